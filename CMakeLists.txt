@@ -1,0 +1,48 @@
+cmake_minimum_required(VERSION 3.18)
+project(lskit VERSION 0.1.0 LANGUAGES CXX)
+
+option(LSKIT_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(LSKIT_BUILD_BENCH "Build the benchmark programs" ON)
+option(LSKIT_STRICT "Treat warnings as errors" OFF)
+option(LSKIT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+# OpenVDB's own CMake module, shipped by libopenvdb-dev under the multiarch cmake/OpenVDB folder.
+if(CMAKE_LIBRARY_ARCHITECTURE)
+  list(APPEND CMAKE_MODULE_PATH "/usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/OpenVDB")
+endif()
+file(GLOB _lskit_ovdb_modules "/usr/lib/*/cmake/OpenVDB")
+list(APPEND CMAKE_MODULE_PATH ${_lskit_ovdb_modules})
+
+find_package(OpenVDB REQUIRED COMPONENTS openvdb)
+find_package(TBB REQUIRED)
+find_package(glm REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PNG REQUIRED)
+find_package(Threads REQUIRED)
+
+# Flags for lskit's own targets only.
+add_library(lskit_flags INTERFACE)
+target_compile_options(lskit_flags INTERFACE -Wall -Wextra -ffp-contract=off)
+if(LSKIT_STRICT)
+  target_compile_options(lskit_flags INTERFACE -Werror)
+endif()
+if(LSKIT_SANITIZE)
+  target_compile_options(lskit_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  target_link_options(lskit_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+add_subdirectory(lib)
+add_subdirectory(tools)
+if(LSKIT_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,676 @@
+// quadric.cpp — lskit::Quadric: validation, canonical form, exact closest point, curvature.
+//
+// Closest point, the method
+// -------------------------
+// Once, in the constructor: diagonalise Q₃ₓ₃ = Σ λᵢ eᵢeᵢᵀ (cyclic Jacobi, double) and move the
+// origin so that, with z = R(x − x0) (R's rows are the eᵢ),
+//     f = Σ λᵢ zᵢ² + 2 Σ bᵢ zᵢ + γ,
+// where bᵢ = 0 on every axis with λᵢ ≠ 0 (completing the square) and, inside the zero eigenspace,
+// the basis is rotated so that the linear part lies along one axis k; if it is non-zero the
+// constant is absorbed into z_k (γ = 0). This is the classical canonical form: ellipsoids and
+// hyperboloids (Σλz² + γ), cones (γ = 0), cylinders and plane pairs (some λ = 0, b = 0),
+// paraboloids and planes (b_k ≠ 0, γ = 0).
+//
+// Per query q (in that frame): the nearest surface point z satisfies z − q + t(Λz + b) = 0, i.e.
+//     zᵢ(t) = (qᵢ − t bᵢ) / (1 + t λᵢ),     g(t) := f(z(t)) = 0,
+// with dg/dt = −2 Σ (λᵢzᵢ + bᵢ)² / (1 + tλᵢ) < 0 on the interval I where all 1 + tλᵢ > 0.
+// Replace f by σf, σ = sign f(q), so the root is at t ≥ 0. For t ∈ I the Lagrangian
+// |z − q|² + t f(z) is strictly convex with minimiser z(t), so a root of g in I gives the GLOBAL
+// nearest point (for every surface point y: |y − q|² = L(y) ≥ L(z(t)) = |z(t) − q|²). By the
+// S-lemma (f takes both signs) the optimal multiplier always lies in the closure of I, so either
+// g has its (unique) root in I, or t sits at the end of I where 1 + tλp = 0 for the most
+// negative normalised eigenvalue λp ("pole", q on a symmetry plane / medial axis). At the pole
+// the components on the pole axes are free; they are fixed by the constraint, and every choice
+// (a circle or a pair of points) is equally near, so one is returned.
+//
+// Numerics. When a pole exists the unknown is s = 1 + tλp ∈ (0, 1] instead of t, and each
+// 1 + tλᵢ is evaluated as cᵢ + s rᵢ with cᵢ = (λp − λᵢ)/λp, rᵢ = λᵢ/λp precomputed, so the
+// denominators keep full relative precision however close the root is to the pole (points next to
+// a symmetry plane). Without a pole σf is convex in z and g is convex and decreasing in t ≥ 0.
+// The root is found by Halley's method (g'' is a by-product of g') started at t = 0, where the
+// first evaluation needs no division, inside a bracket kept from the signs of g; steps that leave
+// the bracket fall back to Newton, then to (geometric) bisection. Near the pole the bracket is
+// tightened with the closed-form bounds of g(s) = λp Q²/s² + rest(s), rest increasing in s.
+// The iteration stops when |g| is at rounding level, or when a Halley step changes every
+// denominator by less than 1e-5 relative (the remaining error is then O(1e-15), cubic); z is
+// updated with the second-order Taylor step in t, which costs no division.
+#include "lskit/quadric.h"
+
+#include "lskit/error.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <limits>
+#include <string>
+
+namespace lskit {
+
+namespace {
+
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+/// Relative threshold below which an eigenvalue (relative to the largest) or a linear term along
+/// the zero eigenspace (relative to |ℓ|) is treated as exactly zero.
+constexpr double kZeroRel = 1e-12;
+/// Halley steps whose relative effect on every denominator is below this end the iteration.
+constexpr double kHalleyStop = 1e-5;
+/// Same for plain Newton steps (quadratic, so the threshold must be the square root of 1e-16).
+constexpr double kNewtonStop = 1e-8;
+constexpr int kMaxIter = 200;
+
+std::string num(double v)
+{
+    char buf[64];
+    const auto r = std::to_chars(buf, buf + sizeof buf, v);
+    return std::string(buf, r.ptr);
+}
+
+std::string entry(int i, int j) { return "Q[" + std::to_string(i) + "][" + std::to_string(j) + "]"; }
+
+/// Eigen-decomposition of a symmetric 3×3 matrix by cyclic Jacobi rotations. `a` is destroyed.
+/// On return w[i] are the eigenvalues and column i of v (v[k][i], k = 0..2) the unit eigenvectors.
+void jacobi3(double a[3][3], double v[3][3], double w[3])
+{
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) v[i][j] = i == j ? 1.0 : 0.0;
+    static const int P[3] = {0, 0, 1}, Qi[3] = {1, 2, 2};
+    for (int sweep = 0; sweep < 64; ++sweep) {
+        if (a[0][1] == 0.0 && a[0][2] == 0.0 && a[1][2] == 0.0) break;
+        for (int k = 0; k < 3; ++k) {
+            const int p = P[k], q = Qi[k];
+            const double apq = a[p][q];
+            if (apq == 0.0) continue;
+            const double app = a[p][p], aqq = a[q][q];
+            const double g = 100.0 * std::abs(apq);
+            if (std::abs(app) + g == std::abs(app) && std::abs(aqq) + g == std::abs(aqq)) {
+                a[p][q] = a[q][p] = 0.0; // below the rounding of both diagonal entries
+                continue;
+            }
+            const double h = aqq - app;
+            double t;
+            if (std::abs(h) + g == std::abs(h)) {
+                t = apq / h;
+            } else {
+                const double theta = 0.5 * h / apq;
+                t = 1.0 / (std::abs(theta) + std::sqrt(1.0 + theta * theta));
+                if (theta < 0.0) t = -t;
+            }
+            const double c = 1.0 / std::sqrt(1.0 + t * t), s = t * c;
+            a[p][p] = app - t * apq;
+            a[q][q] = aqq + t * apq;
+            a[p][q] = a[q][p] = 0.0;
+            const int r = 3 - p - q; // the third index
+            const double arp = a[r][p], arq = a[r][q];
+            a[r][p] = a[p][r] = c * arp - s * arq;
+            a[r][q] = a[q][r] = s * arp + c * arq;
+            for (int m = 0; m < 3; ++m) {
+                const double vp = v[m][p], vq = v[m][q];
+                v[m][p] = c * vp - s * vq;
+                v[m][q] = s * vp + c * vq;
+            }
+        }
+    }
+    for (int i = 0; i < 3; ++i) w[i] = a[i][i];
+}
+
+double checkedInvSq(double a, const char* shape, const char* name)
+{
+    if (!(a > 0.0) || !std::isfinite(a))
+        throw InvalidShape(std::string(shape) + ": " + name + " must be finite and > 0, got " + num(a));
+    const double v = 1.0 / (a * a);
+    if (!std::isfinite(v) || !(v > 0.0) || !std::isnormal(v))
+        throw InvalidShape(std::string(shape) + ": " + name + " = " + num(a) +
+                           " is out of range (1/" + name + "² is not a normal double)");
+    return v;
+}
+
+glm::dmat4 diagonal(double A, double E, double H, double J)
+{
+    glm::dmat4 Q(0.0);
+    Q[0][0] = A;
+    Q[1][1] = E;
+    Q[2][2] = H;
+    Q[3][3] = J;
+    return Q;
+}
+
+} // namespace
+
+// -------------------------------------------------------------------------------------------------
+// Construction
+
+Quadric Quadric::fromMatrix(const glm::dmat4& Qin)
+{
+    double qmax = 0.0;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) {
+            if (!std::isfinite(Qin[i][j]))
+                throw InvalidShape("quadric: " + entry(i, j) + " = " + num(Qin[i][j]) + " is not finite");
+            qmax = std::max(qmax, std::abs(Qin[i][j]));
+        }
+    if (qmax == 0.0) throw InvalidShape("quadric: Q is the zero matrix (f ≡ 0 has no surface)");
+    for (int i = 0; i < 4; ++i)
+        for (int j = i + 1; j < 4; ++j)
+            if (std::abs(Qin[i][j] - Qin[j][i]) > 1e-12 * qmax)
+                throw InvalidShape("quadric: Q must be symmetric: " + entry(i, j) + " = " + num(Qin[i][j]) +
+                                   " differs from " + entry(j, i) + " = " + num(Qin[j][i]));
+    Quadric q;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) q.mQ[i][j] = i == j ? Qin[i][j] : 0.5 * (Qin[i][j] + Qin[j][i]);
+    bool quadOrLinear = false;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 3; ++j) quadOrLinear = quadOrLinear || q.mQ[i][j] != 0.0;
+    if (!quadOrLinear)
+        throw InvalidShape("quadric: only the constant term J = " + num(q.mQ[3][3]) +
+                           " is non-zero (f is constant, no surface)");
+    q.precompute();
+    return q;
+}
+
+void Quadric::precompute()
+{
+    double a[3][3], v[3][3], w[3];
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) a[i][j] = mQ[j][i];
+    jacobi3(a, v, w);
+
+    const glm::dvec3 ell(mQ[3][0], mQ[3][1], mQ[3][2]);
+    const double J = mQ[3][3];
+    const double lmax = std::max({std::abs(w[0]), std::abs(w[1]), std::abs(w[2])});
+
+    glm::dvec3 e[3];
+    double lam[3], b[3];
+    for (int i = 0; i < 3; ++i) {
+        e[i] = glm::dvec3(v[0][i], v[1][i], v[2][i]);
+        lam[i] = std::abs(w[i]) <= kZeroRel * lmax ? 0.0 : w[i];
+        b[i] = glm::dot(e[i], ell);
+    }
+
+    // Zero eigenspace: rotate its basis so the linear part lies along a single axis `lin`.
+    int zeroIdx[3], nz = 0;
+    for (int i = 0; i < 3; ++i)
+        if (lam[i] == 0.0) zeroIdx[nz++] = i;
+    glm::dvec3 wv(0.0);
+    for (int k = 0; k < nz; ++k) wv += b[zeroIdx[k]] * e[zeroIdx[k]];
+    const double wn = glm::length(wv);
+    int lin = -1;
+    if (nz > 0 && wn > 0.0 && wn > kZeroRel * glm::length(ell)) {
+        const glm::dvec3 ek = wv / wn;
+        if (nz == 1) {
+            lin = zeroIdx[0];
+            e[lin] = ek;
+        } else if (nz == 2) {
+            const int i1 = zeroIdx[0], i2 = zeroIdx[1];
+            const glm::dvec3 other = glm::normalize(-b[i2] * e[i1] + b[i1] * e[i2]);
+            lin = i1;
+            e[i1] = ek;
+            e[i2] = other;
+        } else {
+            lin = 0;
+            int m = 0; // the world axis least aligned with ek
+            for (int k = 1; k < 3; ++k)
+                if (std::abs(ek[k]) < std::abs(ek[m])) m = k;
+            glm::dvec3 axis(0.0);
+            axis[m] = 1.0;
+            e[0] = ek;
+            e[1] = glm::normalize(glm::cross(ek, axis));
+            e[2] = glm::cross(ek, e[1]);
+        }
+    }
+    for (int k = 0; k < nz; ++k) b[zeroIdx[k]] = 0.0;
+    if (lin >= 0) b[lin] = wn;
+
+    // Centre: complete the squares, then absorb the constant into the linear axis if there is one.
+    glm::dvec3 x0(0.0);
+    double gam0 = J, cscale = std::abs(J);
+    for (int i = 0; i < 3; ++i) {
+        if (lam[i] == 0.0) continue;
+        const double yc = -b[i] / lam[i];
+        x0 += yc * e[i];
+        gam0 += b[i] * yc;
+        cscale += b[i] * b[i] / std::abs(lam[i]);
+        b[i] = 0.0;
+    }
+    double gam;
+    if (lin >= 0) {
+        x0 += (-gam0 / (2.0 * b[lin])) * e[lin];
+        gam = 0.0;
+    } else {
+        gam = std::abs(gam0) <= 64.0 * kEps * cscale ? 0.0 : gam0;
+    }
+
+    // Validation: f must take both signs.
+    bool anyPos = false, anyNeg = false;
+    for (double l : lam) {
+        anyPos = anyPos || l > 0.0;
+        anyNeg = anyNeg || l < 0.0;
+    }
+    if (lin < 0) {
+        if (!anyPos && !anyNeg)
+            throw InvalidShape("quadric: f is constant up to rounding (no surface)");
+        if (gam > 0.0 && !anyNeg)
+            throw InvalidShape("quadric has no real points: f > 0 everywhere (e.g. x² + y² + z² + 1), "
+                               "minimum of f = " + num(gam));
+        if (gam < 0.0 && !anyPos)
+            throw InvalidShape("quadric has no surface: f < 0 everywhere, every point is inside "
+                               "(e.g. −x² − y² − z² − 1), maximum of f = " + num(gam));
+        if (gam == 0.0 && !(anyPos && anyNeg))
+            throw InvalidShape("degenerate quadric: f never changes sign; its zero set (a point, a line or a "
+                               "double plane, e.g. x² + y² + z² = 0) bounds no inside");
+    }
+
+    for (int i = 0; i < 3; ++i) {
+        mAxis[i] = e[i];
+        mLam[i] = lam[i];
+        mB[i] = b[i];
+    }
+    mX0 = x0;
+    mGam = gam;
+    mBounded = nz == 0 && !(anyPos && anyNeg);
+
+    for (int sd = 0; sd < 2; ++sd) {
+        const double sigma = sd == 0 ? 1.0 : -1.0;
+        Side& S = mSide[sd];
+        int p = 0;
+        for (int i = 0; i < 3; ++i) {
+            S.lam[i] = sigma * lam[i];
+            S.b[i] = sigma * b[i];
+            if (S.lam[i] < S.lam[p]) p = i;
+        }
+        S.gam = sigma * gam;
+        S.poleMask = 0;
+        if (S.lam[p] < 0.0) {
+            S.pole = 1;
+            S.lamP = S.lam[p];
+            for (int i = 0; i < 3; ++i) {
+                S.r[i] = S.lam[i] / S.lamP;
+                S.c[i] = (S.lamP - S.lam[i]) / S.lamP;
+                if (S.c[i] == 0.0) S.poleMask |= 1u << i;
+                S.invc[i] = S.c[i] == 0.0 ? 0.0 : 1.0 / S.c[i];
+            }
+            S.alpha = 1.0 / S.lamP;
+            S.tau = -1.0 / S.lamP;
+            S.xStart = 1.0;
+        } else {
+            S.pole = 0;
+            S.lamP = 0.0;
+            for (int i = 0; i < 3; ++i) {
+                S.r[i] = S.lam[i];
+                S.c[i] = 1.0;
+                S.invc[i] = 1.0;
+            }
+            S.alpha = 1.0;
+            S.tau = 0.0;
+            S.xStart = 0.0;
+        }
+    }
+}
+
+Quadric Quadric::plane(const glm::dvec3& normal, double offset)
+{
+    if (!std::isfinite(normal.x) || !std::isfinite(normal.y) || !std::isfinite(normal.z))
+        throw InvalidShape("plane: normal must be finite, got (" + num(normal.x) + ", " + num(normal.y) + ", " +
+                           num(normal.z) + ")");
+    if (!std::isfinite(offset)) throw InvalidShape("plane: offset must be finite, got " + num(offset));
+    const double m = std::max({std::abs(normal.x), std::abs(normal.y), std::abs(normal.z)});
+    if (m == 0.0) throw InvalidShape("plane: normal must be non-zero");
+    const glm::dvec3 nm = normal / m; // scaled first so |n| cannot overflow or underflow
+    const double len = glm::length(nm);
+    const glm::dvec3 n = nm / len;
+    const double off = (offset / m) / len;
+    if (!std::isfinite(off))
+        throw InvalidShape("plane: offset / |normal| = " + num(offset) + " / " + num(m * len) + " overflows");
+    glm::dmat4 Q(0.0);
+    for (int i = 0; i < 3; ++i) Q[3][i] = Q[i][3] = 0.5 * n[i];
+    Q[3][3] = off;
+    return fromMatrix(Q);
+}
+
+Quadric Quadric::ellipticCylinder(double a, double b)
+{
+    return fromMatrix(diagonal(checkedInvSq(a, "elliptic cylinder", "a"), checkedInvSq(b, "elliptic cylinder", "b"),
+                               0.0, -1.0));
+}
+
+Quadric Quadric::sphere(double r)
+{
+    const double v = checkedInvSq(r, "sphere", "radius");
+    return fromMatrix(diagonal(v, v, v, -1.0));
+}
+
+Quadric Quadric::ellipsoid(double a, double b, double c)
+{
+    return fromMatrix(diagonal(checkedInvSq(a, "ellipsoid", "a"), checkedInvSq(b, "ellipsoid", "b"),
+                               checkedInvSq(c, "ellipsoid", "c"), -1.0));
+}
+
+Quadric Quadric::ellipticCone(double a, double b, double c)
+{
+    return fromMatrix(diagonal(checkedInvSq(a, "elliptic cone", "a"), checkedInvSq(b, "elliptic cone", "b"),
+                               -checkedInvSq(c, "elliptic cone", "c"), 0.0));
+}
+
+Quadric Quadric::ellipticParaboloid(double a, double b)
+{
+    glm::dmat4 Q = diagonal(checkedInvSq(a, "elliptic paraboloid", "a"),
+                            checkedInvSq(b, "elliptic paraboloid", "b"), 0.0, 0.0);
+    Q[3][2] = Q[2][3] = -0.5;
+    return fromMatrix(Q);
+}
+
+Quadric Quadric::hyperbolicParaboloid(double a, double b)
+{
+    glm::dmat4 Q = diagonal(checkedInvSq(a, "hyperbolic paraboloid", "a"),
+                            -checkedInvSq(b, "hyperbolic paraboloid", "b"), 0.0, 0.0);
+    Q[3][2] = Q[2][3] = -0.5;
+    return fromMatrix(Q);
+}
+
+Quadric Quadric::hyperboloid(double a, double b, double c, int sheets)
+{
+    if (sheets != 1 && sheets != 2)
+        throw InvalidShape("hyperboloid: sheets must be 1 or 2, got " + std::to_string(sheets));
+    return fromMatrix(diagonal(checkedInvSq(a, "hyperboloid", "a"), checkedInvSq(b, "hyperboloid", "b"),
+                               -checkedInvSq(c, "hyperboloid", "c"), sheets == 1 ? -1.0 : 1.0));
+}
+
+Quadric Quadric::transformed(const glm::dmat4& M) const
+{
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j)
+            if (!std::isfinite(M[i][j]))
+                throw InvalidShape("transform: M[" + std::to_string(i) + "][" + std::to_string(j) + "] = " +
+                                   num(M[i][j]) + " is not finite");
+    if (std::abs(M[0][3]) > 1e-12 || std::abs(M[1][3]) > 1e-12 || std::abs(M[2][3]) > 1e-12 ||
+        std::abs(M[3][3] - 1.0) > 1e-12)
+        throw InvalidShape("transform is not affine: its last row must be (0 0 0 1), got (" + num(M[0][3]) + " " +
+                           num(M[1][3]) + " " + num(M[2][3]) + " " + num(M[3][3]) + ")");
+    const glm::dmat3 A(M);
+    const glm::dvec3 T(M[3]);
+    const double det = glm::determinant(A);
+    const double hadamard = glm::length(A[0]) * glm::length(A[1]) * glm::length(A[2]);
+    if (!(std::abs(det) > 1e-12 * hadamard))
+        throw InvalidShape("transform is singular: det = " + num(det) + " (columns' length product " + num(hadamard) +
+                           ")");
+    const glm::dmat3 Ai = glm::inverse(A);
+    glm::dmat4 Mi(Ai);
+    Mi[3] = glm::dvec4(-(Ai * T), 1.0);
+    const glm::dmat4 Qn = glm::transpose(Mi) * mQ * Mi;
+    glm::dmat4 Qs;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) Qs[i][j] = i == j ? Qn[i][j] : 0.5 * (Qn[i][j] + Qn[j][i]);
+    try {
+        return fromMatrix(Qs);
+    } catch (const InvalidShape& e) {
+        throw InvalidShape(std::string("transformed ") + e.what());
+    }
+}
+
+// -------------------------------------------------------------------------------------------------
+// Field values
+
+double Quadric::value(const glm::dvec3& p) const
+{
+    const glm::dvec4 P(p, 1.0);
+    return glm::dot(P, mQ * P);
+}
+
+glm::dvec3 Quadric::gradient(const glm::dvec3& p) const
+{
+    return 2.0 * (glm::dmat3(mQ) * p + glm::dvec3(mQ[3]));
+}
+
+glm::dmat3 Quadric::hessian() const { return 2.0 * glm::dmat3(mQ); }
+
+glm::dvec3 Quadric::normal(const glm::dvec3& p) const
+{
+    const glm::dvec3 g = gradient(p);
+    const double len = glm::length(g);
+    return len > 0.0 ? g / len : glm::dvec3(0.0);
+}
+
+// -------------------------------------------------------------------------------------------------
+// Curvature
+
+Quadric::SurfaceCurvature Quadric::curvature(const glm::dvec3& x) const
+{
+    const glm::dvec3 g = gradient(x);
+    const glm::dmat3 Hs = hessian();
+    const double gg = glm::dot(g, g), gl = std::sqrt(gg);
+    if (!(gl > 0.0) || !std::isfinite(gl)) {
+        const glm::dvec3 nanv(kNaN);
+        return {kNaN, kNaN, kNaN, kNaN, nanv, nanv, nanv};
+    }
+    const glm::dvec3 n = g / gl;
+    // adj(Hs) for a symmetric matrix: its columns are the cross products of pairs of columns.
+    const glm::dmat3 adj(glm::cross(Hs[1], Hs[2]), glm::cross(Hs[2], Hs[0]), glm::cross(Hs[0], Hs[1]));
+    const double K = glm::dot(g, adj * g) / (gg * gg);
+    const double trace = Hs[0][0] + Hs[1][1] + Hs[2][2];
+    const double H = (gg * trace - glm::dot(g, Hs * g)) / (2.0 * gg * gl);
+
+    // Tangent frame (u, v, n) right-handed, then the 2×2 shape operator.
+    int m = 0;
+    for (int k = 1; k < 3; ++k)
+        if (std::abs(n[k]) < std::abs(n[m])) m = k;
+    glm::dvec3 axis(0.0);
+    axis[m] = 1.0;
+    const glm::dvec3 u = glm::normalize(glm::cross(n, axis));
+    const glm::dvec3 v = glm::cross(n, u);
+    const glm::dvec3 Hu = Hs * u, Hv = Hs * v;
+    const double a = glm::dot(u, Hu) / gl, b = 0.5 * (glm::dot(u, Hv) + glm::dot(v, Hu)) / gl,
+                 d = glm::dot(v, Hv) / gl;
+    const double disc = std::hypot(0.5 * (a - d), b); // = √(H² − K), without the cancellation
+    const double theta = 0.5 * std::atan2(2.0 * b, a - d);
+    const double c = std::cos(theta), s = std::sin(theta);
+    SurfaceCurvature out;
+    out.H = H;
+    out.K = K;
+    out.k1 = H + disc;
+    out.k2 = H - disc;
+    out.normal = n;
+    out.dir1 = c * u + s * v;
+    out.dir2 = -s * u + c * v;
+    return out;
+}
+
+// -------------------------------------------------------------------------------------------------
+// Closest point
+
+template<bool WantT>
+double Quadric::solve(const glm::dvec3& q, glm::dvec3& zOut, double* tHint) const
+{
+    // f at the query, in the canonical frame.
+    double g0 = mGam, mag0 = std::abs(mGam);
+    for (int i = 0; i < 3; ++i) {
+        g0 += (mLam[i] * q[i] + 2.0 * mB[i]) * q[i];
+        mag0 += std::abs(mLam[i]) * q[i] * q[i] + 2.0 * std::abs(mB[i] * q[i]);
+    }
+    if (!(std::abs(g0) > 4.0 * kEps * mag0)) { // on the surface (or NaN input)
+        zOut = q;
+        if (WantT) *tHint = 0.0;
+        return std::isnan(g0) ? kNaN : 0.0;
+    }
+    const double sigma = g0 > 0.0 ? 1.0 : -1.0;
+    const Side& S = mSide[g0 > 0.0 ? 0 : 1];
+    const double G0 = std::abs(g0);
+
+    double z[3], wv[3], id[3];
+    double x = S.xStart, t = 0.0;
+    // Bracket: g(xpos) > 0, g(xneg) < 0 (the root lies strictly between, in either order).
+    double xpos = S.xStart, xneg = S.pole ? 0.0 : kInf;
+    bool unit = true;       // the current x is t = 0: every denominator is exactly 1
+    bool boundsDone = !S.pole;
+
+    // Pole side, exact symmetry: if the pole axes carry no component, the root may sit at the pole.
+    auto poleAnalysis = [&](bool& atPole) {
+        boundsDone = true;
+        atPole = false;
+        double Q2 = 0.0, rest0 = S.gam, zr[3];
+        int best = -1;
+        for (int i = 0; i < 3; ++i) {
+            if (S.poleMask & (1u << i)) {
+                Q2 += q[i] * q[i];
+                if (best < 0 || std::abs(q[i]) > std::abs(q[best])) best = i;
+                zr[i] = 0.0;
+            } else {
+                zr[i] = (q[i] - S.tau * S.b[i]) * S.invc[i];
+                rest0 += (S.lam[i] * zr[i] + 2.0 * S.b[i]) * zr[i];
+            }
+        }
+        if (Q2 == 0.0) {
+            if (rest0 >= 0.0) { // no root in (0, 1]: the nearest points form the free set at s = 0
+                zr[best] = std::copysign(std::sqrt(rest0 / -S.lamP), q[best]);
+                for (int i = 0; i < 3; ++i) z[i] = zr[i];
+                t = S.tau;
+                atPole = true;
+            }
+            return; // else g(0+) = rest0 < 0 and xneg = 0 is a valid bracket end
+        }
+        // g(s) = λp Q²/s² + rest(s), rest increasing on [0, 1], rest(1) = G0 − λp Q².
+        const double A = -S.lamP * Q2;
+        xneg = std::max(xneg, std::sqrt(A / (G0 + A)));
+        if (rest0 > 0.0) xpos = std::min(xpos, std::sqrt(A / rest0));
+    };
+
+    if (S.pole) {
+        bool exactPole = true;
+        for (int i = 0; i < 3; ++i)
+            if ((S.poleMask & (1u << i)) && q[i] != 0.0) exactPole = false;
+        if (exactPole) {
+            bool atPole;
+            poleAnalysis(atPole);
+            if (atPole) {
+                if (WantT) *tHint = sigma * t;
+                zOut = glm::dvec3(z[0], z[1], z[2]);
+                return sigma * std::sqrt((q[0] - z[0]) * (q[0] - z[0]) + (q[1] - z[1]) * (q[1] - z[1]) +
+                                         (q[2] - z[2]) * (q[2] - z[2]));
+            }
+        }
+    }
+
+    if (WantT) { // warm start from the hint when it is on this side and inside the bracket
+        const double th = sigma * *tHint;
+        if (th > 0.0 && std::isfinite(th)) {
+            const double xh = (th - S.tau) / S.alpha;
+            if (xh > std::min(xpos, xneg) && xh < std::max(xpos, xneg)) {
+                x = xh;
+                t = th;
+                unit = false;
+            }
+        }
+    }
+
+    for (int it = 0;; ++it) {
+        // g, g', g'' in t at x.
+        double g = S.gam, gt = 0.0, gtt = 0.0, mag = std::abs(S.gam), nl = 0.0;
+        for (int i = 0; i < 3; ++i) {
+            id[i] = unit ? 1.0 : 1.0 / (S.c[i] + x * S.r[i]);
+            z[i] = (q[i] - t * S.b[i]) * id[i];
+            wv[i] = S.lam[i] * z[i] + S.b[i];
+            const double w2 = wv[i] * wv[i] * id[i];
+            g += (S.lam[i] * z[i] + 2.0 * S.b[i]) * z[i];
+            mag += std::abs(S.lam[i]) * z[i] * z[i] + 2.0 * std::abs(S.b[i] * z[i]);
+            gt += w2;
+            gtt += S.lam[i] * w2 * id[i];
+            nl = std::max(nl, std::abs(S.lam[i]) * id[i]);
+        }
+        gt *= -2.0;
+        gtt *= 6.0;
+        unit = false;
+        if (std::abs(g) <= 4.0 * kEps * mag) break; // z is on the surface to rounding
+        if (g > 0.0) xpos = x;
+        else xneg = x;
+
+        const double lo = std::min(xpos, xneg), hi = std::max(xpos, xneg);
+        const double den = 2.0 * gt * gt - g * gtt;
+        double dt;
+        double stop;
+        if (den > 0.0) {
+            dt = -2.0 * g * gt / den;
+            stop = kHalleyStop;
+        } else {
+            dt = -g / gt;
+            stop = kNewtonStop;
+        }
+        if (std::abs(dt) * nl <= stop) { // converged: finish with the 2nd-order Taylor step of z(t)
+            for (int i = 0; i < 3; ++i)
+                z[i] += dt * wv[i] * id[i] * (dt * S.lam[i] * id[i] - 1.0);
+            t += dt;
+            break;
+        }
+        double xn = x + dt / S.alpha;
+        if (!(xn > lo && xn < hi) && den > 0.0) { // Halley left the bracket: try Newton
+            dt = -g / gt;
+            xn = x + dt / S.alpha;
+        }
+        if (!(xn > lo && xn < hi)) {
+            if (!boundsDone) {
+                bool atPole;
+                poleAnalysis(atPole); // cannot end at the pole here: some pole component is non-zero
+            }
+            const double l = std::min(xpos, xneg), h = std::max(xpos, xneg);
+            if (!std::isfinite(h)) xn = l > 0.0 ? 2.0 * l : 1.0;
+            else if (l > 0.0 && h > 4.0 * l) xn = std::sqrt(l * h);
+            else xn = 0.5 * (l + h);
+            if (!(h - l > 4.0 * kEps * h)) break; // bracket collapsed to rounding: keep z at x
+        }
+        if (it >= kMaxIter) break;
+        x = xn;
+        t = S.alpha * x + S.tau;
+    }
+    if (WantT) *tHint = sigma * t;
+    zOut = glm::dvec3(z[0], z[1], z[2]);
+    return sigma * std::sqrt((q[0] - z[0]) * (q[0] - z[0]) + (q[1] - z[1]) * (q[1] - z[1]) +
+                             (q[2] - z[2]) * (q[2] - z[2]));
+}
+
+Quadric::ClosestPoint Quadric::closestPoint(const glm::dvec3& p) const
+{
+    const glm::dvec3 d = p - mX0;
+    const glm::dvec3 q(glm::dot(mAxis[0], d), glm::dot(mAxis[1], d), glm::dot(mAxis[2], d));
+    glm::dvec3 z;
+    const double dist = solve<false>(q, z, nullptr);
+    if (dist == 0.0) return {p, 0.0};
+    return {mX0 + z.x * mAxis[0] + z.y * mAxis[1] + z.z * mAxis[2], dist};
+}
+
+double Quadric::signedDistance(const glm::dvec3& p) const
+{
+    const glm::dvec3 d = p - mX0;
+    const glm::dvec3 q(glm::dot(mAxis[0], d), glm::dot(mAxis[1], d), glm::dot(mAxis[2], d));
+    glm::dvec3 z;
+    return solve<false>(q, z, nullptr);
+}
+
+double Quadric::signedDistance(const glm::dvec3& p, double& tHint) const
+{
+    const glm::dvec3 d = p - mX0;
+    const glm::dvec3 q(glm::dot(mAxis[0], d), glm::dot(mAxis[1], d), glm::dot(mAxis[2], d));
+    glm::dvec3 z;
+    return solve<true>(q, z, &tHint);
+}
+
+// -------------------------------------------------------------------------------------------------
+// Extent
+
+void Quadric::bounds(glm::dvec3& lo, glm::dvec3& hi) const
+{
+    if (!mBounded) {
+        lo = glm::dvec3(-kInf);
+        hi = glm::dvec3(kInf);
+        return;
+    }
+    // Canonical form Σ λᵢ zᵢ² + γ = 0 with all λᵢ of the sign opposite to γ: an ellipsoid with
+    // semi-axes √(−γ/λᵢ) along eᵢ; its support in direction eⱼ is √(Σᵢ eᵢ[j]² (−γ/λᵢ)).
+    for (int j = 0; j < 3; ++j) {
+        double s = 0.0;
+        for (int i = 0; i < 3; ++i) s += mAxis[i][j] * mAxis[i][j] * (-mGam / mLam[i]);
+        const double h = std::sqrt(s);
+        lo[j] = mX0[j] - h;
+        hi[j] = mX0[j] + h;
+    }
+}
+
+} // namespace lskit

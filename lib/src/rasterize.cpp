@@ -1,0 +1,73 @@
+#include "lskit/rasterize.h"
+
+#include "rasterize_kernel.h"
+
+#include <openvdb/math/Transform.h>
+
+#include <cmath>
+#include <limits>
+
+namespace lskit {
+
+namespace {
+
+/// World distance of a primitive under a similarity: s · d(M⁻¹ p). Specialised per primitive type
+/// so that the rasterizer's inner loop inlines the distance.
+template<class P>
+struct PlacedDistance {
+    const P& prim;
+    glm::dmat3 lin;
+    glm::dvec3 shift;
+    double scale;
+    bool identity;
+    double operator()(const glm::dvec3& p) const
+    {
+        return identity ? prim.distance(p) : scale * prim.distance(lin * p + shift);
+    }
+};
+
+struct QuadricDistance {
+    const Quadric& q;
+    double operator()(const glm::dvec3& p) const { return q.signedDistance(p); }
+};
+
+} // namespace
+
+float bandBackground(double voxelSize, double halfWidth)
+{
+    const double w = halfWidth * voxelSize;
+    float bg = float(w);
+    while (double(bg) < w) bg = std::nextafter(bg, std::numeric_limits<float>::infinity());
+    return bg;
+}
+
+openvdb::math::Transform::Ptr voxelTransform(double voxelSize)
+{
+    return openvdb::math::Transform::createLinearTransform(voxelSize);
+}
+
+openvdb::FloatGrid::Ptr rasterize(const PlacedPrimitive& shape, const RasterSettings& settings)
+{
+    if (!(settings.voxelSize > 0) || !std::isfinite(settings.voxelSize))
+        throw InputError("voxel size must be a finite number > 0");
+    if (!(settings.halfWidth >= 1) || !std::isfinite(settings.halfWidth))
+        throw InputError("half width must be a finite number >= 1 (voxels)");
+    const Bounds bounds = shape.bounds();
+    if (const auto* q = std::get_if<Quadric>(&shape.primitive))
+        return detail::rasterizeFunction(QuadricDistance{*q}, bounds, settings);
+    return std::visit(
+        [&](const auto& prim) -> openvdb::FloatGrid::Ptr {
+            using P = std::decay_t<decltype(prim)>;
+            if constexpr (std::is_same_v<P, Quadric>) {
+                return nullptr; // handled above
+            } else {
+                const glm::dmat4& inv = shape.toWorld.inverse();
+                PlacedDistance<P> fn{prim, glm::dmat3(inv), glm::dvec3(inv[3]), shape.toWorld.scale(),
+                                     shape.toWorld.isIdentity()};
+                return detail::rasterizeFunction(fn, bounds, settings);
+            }
+        },
+        shape.primitive);
+}
+
+} // namespace lskit

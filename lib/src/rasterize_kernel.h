@@ -1,0 +1,235 @@
+// Private: the top-down sparse rasterizer, templated on the distance function so that the
+// per-voxel call is inlined. See lskit/rasterize.h for the method.
+#pragma once
+
+#include "lskit/error.h"
+#include "lskit/rasterize.h"
+
+#include <openvdb/openvdb.h>
+#include <tbb/parallel_for.h>
+
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+namespace lskit::detail {
+
+using FloatTree = openvdb::FloatTree;
+using RootT = FloatTree::RootNodeType;
+using Int2T = RootT::ChildNodeType;  // 32³ children, 4096³ voxels
+using Int1T = Int2T::ChildNodeType;  // 16³ children, 128³ voxels
+using LeafT = Int1T::ChildNodeType;  // 8³ voxels
+using openvdb::Coord;
+using openvdb::CoordBBox;
+
+/// Index-space box of the voxels that may be active: the shape's bounds grown by the band,
+/// intersected with the domain. Voxel i has its centre at world i·voxelSize.
+inline CoordBBox activeIndexBox(const Bounds& shapeBounds, const RasterSettings& s)
+{
+    const double vs = s.voxelSize, band = s.halfWidth * vs;
+    const Bounds grown = shapeBounds.expanded(band);
+    const double limit = double(1 << 29);
+    CoordBBox box;
+    for (int a = 0; a < 3; ++a) {
+        double lo = std::floor(grown.min[a] / vs), hi = std::ceil(grown.max[a] / vs);
+        if (std::isfinite(s.domain.min[a])) lo = std::max(lo, std::ceil(s.domain.min[a] / vs - 1e-9));
+        if (std::isfinite(s.domain.max[a])) hi = std::min(hi, std::floor(s.domain.max[a] / vs + 1e-9));
+        if (!(std::isfinite(lo) && std::isfinite(hi)))
+            throw InputError("the shape is unbounded: the scene needs a finite \"domain\"");
+        if (lo > hi) return CoordBBox(); // empty
+        if (lo < -limit || hi > limit)
+            throw InputError("the grid would span more than 2^29 voxels along an axis; "
+                             "use a larger voxel_size or a smaller domain");
+        box.min()[a] = int(lo);
+        box.max()[a] = int(hi);
+    }
+    return box;
+}
+
+template<class Fn>
+class SparseRasterizer {
+public:
+    SparseRasterizer(const Fn& fn, const Bounds& shapeBounds, const RasterSettings& s)
+        : mFn(fn), mS(s), mVs(s.voxelSize), mBand(s.halfWidth * s.voxelSize)
+        , mBg(bandBackground(s.voxelSize, s.halfWidth)), mBox(activeIndexBox(shapeBounds, s))
+    {
+    }
+
+    openvdb::FloatGrid::Ptr run()
+    {
+        auto grid = openvdb::FloatGrid::create(mBg);
+        grid->setTransform(voxelTransform(mVs));
+        grid->setGridClass(openvdb::GRID_LEVEL_SET);
+        if (mBox.empty()) return grid;
+        RootT& root = grid->tree().root();
+
+        struct Top { Int2T* node; };
+        std::vector<Int2T*> tops;
+        struct Job { Int2T* parent; Coord origin; Int1T* result; float tile; };
+        std::vector<Job> jobs;
+
+        const Coord lo = mBox.min() & ~(Int2T::DIM - 1), hi = mBox.max();
+        for (int x = lo.x(); x <= hi.x(); x += Int2T::DIM)
+            for (int y = lo.y(); y <= hi.y(); y += Int2T::DIM)
+                for (int z = lo.z(); z <= hi.z(); z += Int2T::DIM) {
+                    const Coord o(x, y, z);
+                    bool near = false;
+                    const double d = centre(o, Int2T::DIM, near);
+                    if (!near) {
+                        if (d < 0) root.addTile(o, -mBg, false);
+                        continue;
+                    }
+                    auto* node = new Int2T(o, mBg, false);
+                    tops.push_back(node);
+                    // Classify the 32³ slots of 128³ voxels.
+                    std::vector<signed char> kind(Int2T::NUM_VALUES, 0);
+                    tbb::parallel_for(tbb::blocked_range<openvdb::Index>(0, Int2T::NUM_VALUES, 512),
+                        [&](const tbb::blocked_range<openvdb::Index>& r) {
+                            for (openvdb::Index n = r.begin(); n != r.end(); ++n) {
+                                const Coord c = node->offsetToGlobalCoord(n);
+                                bool nr = false;
+                                const double dc = centre(c, Int1T::DIM, nr);
+                                kind[n] = (nr && overlaps(c, Int1T::DIM)) ? 1 : (dc < 0 ? -1 : 0);
+                            }
+                        });
+                    for (openvdb::Index n = 0; n < Int2T::NUM_VALUES; ++n) {
+                        if (kind[n] == 1) jobs.push_back({node, node->offsetToGlobalCoord(n), nullptr, 0.f});
+                        else if (kind[n] == -1) node->addTile(n, -mBg, false);
+                    }
+                }
+
+        std::atomic<bool> stop{false};
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, jobs.size(), 1),
+            [&](const tbb::blocked_range<std::size_t>& r) {
+                for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                    if (stop.load(std::memory_order_relaxed)) return;
+                    if (mS.interrupted && mS.interrupted()) { stop = true; return; }
+                    jobs[i].result = buildInt1(jobs[i].origin, jobs[i].tile);
+                }
+            });
+        if (stop) {
+            for (Job& j : jobs) delete j.result;
+            for (Int2T* t : tops) delete t;
+            throw Interrupted();
+        }
+        for (Job& j : jobs) {
+            if (j.result) j.parent->addChild(j.result);
+            else if (j.tile < 0) j.parent->addTile(Int2T::coordToOffset(j.origin), -mBg, false);
+        }
+        for (Int2T* t : tops) root.addChild(t);
+        return grid;
+    }
+
+private:
+    /// Signed distance at the centre of the node of `dim` voxels at `origin`; `near` tells whether
+    /// any voxel of the node may lie in the band (|φ| < band), by the Lipschitz bound.
+    double centre(const Coord& origin, int dim, bool& near) const
+    {
+        const double h = 0.5 * (dim - 1);
+        const glm::dvec3 c((origin.x() + h) * mVs, (origin.y() + h) * mVs, (origin.z() + h) * mVs);
+        const double d = mFn(c);
+        const double reach = mBand + std::sqrt(3.0) * h * mVs;
+        near = !(std::abs(d) >= reach * (1 + 1e-9) + 1e-9 * mVs); // NaN counts as near
+        return d;
+    }
+
+    bool overlaps(const Coord& origin, int dim) const
+    {
+        return mBox.hasOverlap(CoordBBox(origin, origin.offsetBy(dim - 1)));
+    }
+
+    /// Builds the internal node of 128³ voxels at `origin`, or returns null when no voxel in it
+    /// is active (then `tile` gets the sign to use for it).
+    Int1T* buildInt1(const Coord& origin, float& tile) const
+    {
+        auto* node = new Int1T(origin, mBg, false);
+        bool anyChild = false, anyNeg = false, anyPos = false;
+        constexpr int B = 32; // blocks of 4³ leaves
+        for (int bx = 0; bx < int(Int1T::DIM); bx += B)
+            for (int by = 0; by < int(Int1T::DIM); by += B)
+                for (int bz = 0; bz < int(Int1T::DIM); bz += B) {
+                    const Coord bo = origin.offsetBy(bx, by, bz);
+                    bool near = false;
+                    const double d = centre(bo, B, near);
+                    if (!near || !overlaps(bo, B)) {
+                        (d < 0 ? anyNeg : anyPos) = true;
+                        if (d < 0)
+                            for (int x = 0; x < B; x += 8)
+                                for (int y = 0; y < B; y += 8)
+                                    for (int z = 0; z < B; z += 8)
+                                        node->addTile(Int1T::coordToOffset(bo.offsetBy(x, y, z)), -mBg, false);
+                        continue;
+                    }
+                    for (int x = 0; x < B; x += 8)
+                        for (int y = 0; y < B; y += 8)
+                            for (int z = 0; z < B; z += 8) {
+                                const Coord lo = bo.offsetBy(x, y, z);
+                                bool nl = false;
+                                const double dl = centre(lo, 8, nl);
+                                LeafT* leaf = (nl && overlaps(lo, 8)) ? buildLeaf(lo) : nullptr;
+                                if (leaf) {
+                                    node->addChild(leaf);
+                                    anyChild = true;
+                                } else {
+                                    (dl < 0 ? anyNeg : anyPos) = true;
+                                    if (dl < 0) node->addTile(Int1T::coordToOffset(lo), -mBg, false);
+                                }
+                            }
+                }
+        if (!anyChild && !(anyNeg && anyPos)) {
+            tile = anyNeg ? -mBg : mBg;
+            delete node;
+            return nullptr;
+        }
+        return node;
+    }
+
+    /// Fills the leaf at `origin`; returns null when none of its voxels is active.
+    LeafT* buildLeaf(const Coord& o) const
+    {
+        auto* leaf = new LeafT(o, mBg, false);
+        float* data = leaf->buffer().data();
+        auto& mask = leaf->getValueMask();
+        const bool whole = mBox.isInside(CoordBBox(o, o.offsetBy(7)));
+        bool any = false;
+        for (int x = 0; x < 8; ++x) {
+            const double px = double(o.x() + x) * mVs;
+            for (int y = 0; y < 8; ++y) {
+                const double py = double(o.y() + y) * mVs;
+                const openvdb::Index base = openvdb::Index((x << 6) | (y << 3));
+                for (int z = 0; z < 8; ++z) {
+                    const double pz = double(o.z() + z) * mVs;
+                    const float v = float(mFn(glm::dvec3(px, py, pz)));
+                    const bool in = whole || mBox.isInside(o.offsetBy(x, y, z));
+                    if (in && std::abs(v) < mBg) {
+                        data[base + z] = v;
+                        mask.setOn(base + z);
+                        any = true;
+                    } else {
+                        data[base + z] = std::signbit(v) ? -mBg : mBg;
+                    }
+                }
+            }
+        }
+        if (!any) {
+            delete leaf;
+            return nullptr;
+        }
+        return leaf;
+    }
+
+    const Fn& mFn;
+    const RasterSettings& mS;
+    double mVs, mBand;
+    float mBg;
+    CoordBBox mBox;
+};
+
+template<class Fn>
+openvdb::FloatGrid::Ptr rasterizeFunction(const Fn& fn, const Bounds& bounds, const RasterSettings& s)
+{
+    return SparseRasterizer<Fn>(fn, bounds, s).run();
+}
+
+} // namespace lskit::detail

@@ -1,0 +1,534 @@
+#include "lskit/scene.h"
+
+#include "lskit/error.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <initializer_list>
+#include <set>
+#include <sstream>
+#include <vector>
+
+namespace lskit {
+
+namespace {
+
+using nlohmann::json;
+
+/// RFC 6901 escaping of one reference token.
+std::string escapeToken(const std::string& s)
+{
+    std::string out;
+    for (char c : s) {
+        if (c == '~') out += "~0";
+        else if (c == '/') out += "~1";
+        else out += c;
+    }
+    return out;
+}
+
+std::string child(const std::string& ptr, const std::string& key) { return ptr + "/" + escapeToken(key); }
+std::string child(const std::string& ptr, std::size_t i) { return ptr + "/" + std::to_string(i); }
+
+const char* typeName(const json& j)
+{
+    switch (j.type()) {
+    case json::value_t::null: return "null";
+    case json::value_t::boolean: return "a boolean";
+    case json::value_t::string: return "a string";
+    case json::value_t::array: return "an array";
+    case json::value_t::object: return "an object";
+    case json::value_t::number_integer:
+    case json::value_t::number_unsigned:
+    case json::value_t::number_float: return "a number";
+    default: return "an unsupported value";
+    }
+}
+
+std::string show(double v)
+{
+    std::ostringstream s;
+    s.precision(12);
+    s << v;
+    return s.str();
+}
+
+std::size_t editDistance(const std::string& a, const std::string& b)
+{
+    std::vector<std::size_t> row(b.size() + 1);
+    for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+    for (std::size_t i = 1; i <= a.size(); ++i) {
+        std::size_t prev = row[0];
+        row[0] = i;
+        for (std::size_t j = 1; j <= b.size(); ++j) {
+            const std::size_t cur = row[j];
+            row[j] = std::min({row[j] + 1, row[j - 1] + 1, prev + (a[i - 1] == b[j - 1] ? 0 : 1)});
+            prev = cur;
+        }
+    }
+    return row[b.size()];
+}
+
+std::string suggestion(const std::string& word, const std::vector<std::string>& options)
+{
+    std::string best;
+    std::size_t bestD = 3;
+    for (const auto& o : options) {
+        const std::size_t d = editDistance(word, o);
+        if (d < bestD) { bestD = d; best = o; }
+    }
+    return best.empty() ? std::string() : " (did you mean \"" + best + "\"?)";
+}
+
+std::string joinQuoted(const std::vector<std::string>& v)
+{
+    std::string s;
+    for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + ("\"" + v[i] + "\"");
+    return s;
+}
+
+/// 1-based line and column of byte offset `pos` in `text`.
+void lineColumn(const std::string& text, std::size_t pos, std::size_t& line, std::size_t& col)
+{
+    line = 1;
+    col = 1;
+    pos = std::min(pos, text.size());
+    for (std::size_t i = 0; i < pos; ++i) {
+        if (text[i] == '\n') { ++line; col = 1; }
+        else ++col;
+    }
+}
+
+/// Syntax checking pass: reports line:column of syntax errors and rejects duplicate keys
+/// (nlohmann's DOM parser silently keeps the last one), with the JSON pointer of the object.
+class StrictSax : public nlohmann::json_sax<json> {
+public:
+    StrictSax(std::string file, const std::string& text) : mFile(std::move(file)), mText(text) {}
+
+    bool null() override { return value(); }
+    bool boolean(bool) override { return value(); }
+    bool number_integer(number_integer_t) override { return value(); }
+    bool number_unsigned(number_unsigned_t) override { return value(); }
+    bool number_float(number_float_t, const string_t&) override { return value(); }
+    bool string(string_t&) override { return value(); }
+    bool binary(binary_t&) override { return value(); }
+    bool start_object(std::size_t) override
+    {
+        value();
+        mStack.push_back({true, 0, {}, pointer()});
+        mPath.emplace_back();
+        return true;
+    }
+    bool key(string_t& k) override
+    {
+        Frame& f = mStack.back();
+        if (!f.keys.insert(k).second)
+            throw SceneError(mFile, f.pointer, "duplicate key \"" + k + "\"");
+        mPath.back() = "/" + escapeToken(k);
+        return true;
+    }
+    bool end_object() override { return pop(); }
+    bool start_array(std::size_t) override
+    {
+        value();
+        mStack.push_back({false, 0, {}, pointer()});
+        mPath.emplace_back();
+        return true;
+    }
+    bool end_array() override { return pop(); }
+    bool parse_error(std::size_t position, const std::string&, const nlohmann::detail::exception& ex) override
+    {
+        std::size_t line, column;
+        lineColumn(mText, position ? position - 1 : 0, line, column);
+        // nlohmann's message looks like "[json.exception.parse_error.101] parse error at line 3,
+        // column 5: syntax error while parsing ..."; keep the part after the location.
+        std::string msg = ex.what();
+        const auto colon = msg.find(": ");
+        if (colon != std::string::npos) msg = msg.substr(colon + 2);
+        throw SceneError(mFile, line, column, msg);
+    }
+
+private:
+    struct Frame {
+        bool object;
+        std::size_t index;
+        std::set<std::string> keys;
+        std::string pointer;
+    };
+    std::string pointer() const
+    {
+        std::string p;
+        for (const auto& s : mPath) p += s;
+        return p;
+    }
+    bool value()
+    {
+        if (!mStack.empty() && !mStack.back().object)
+            mPath.back() = "/" + std::to_string(mStack.back().index++);
+        return true;
+    }
+    bool pop()
+    {
+        mStack.pop_back();
+        mPath.pop_back();
+        return true;
+    }
+    std::string mFile;
+    std::vector<Frame> mStack;
+    std::vector<std::string> mPath;
+    const std::string& mText;
+};
+
+class Parser {
+public:
+    explicit Parser(std::string file) : mFile(std::move(file)) {}
+
+    [[noreturn]] void fail(const std::string& ptr, const std::string& msg) const
+    {
+        throw SceneError(mFile, ptr, msg);
+    }
+
+    void allowKeys(const json& j, const std::string& ptr, const std::vector<std::string>& keys) const
+    {
+        for (auto it = j.begin(); it != j.end(); ++it) {
+            if (std::find(keys.begin(), keys.end(), it.key()) == keys.end())
+                fail(child(ptr, it.key()), "unknown key \"" + it.key() + "\"" + suggestion(it.key(), keys)
+                                               + "; allowed here: " + joinQuoted(keys));
+        }
+    }
+
+    const json& require(const json& j, const std::string& ptr, const std::string& key) const
+    {
+        auto it = j.find(key);
+        if (it == j.end()) fail(ptr, "missing required key \"" + key + "\"");
+        return *it;
+    }
+
+    double number(const json& j, const std::string& ptr) const
+    {
+        if (!j.is_number()) fail(ptr, std::string("must be a number, got ") + typeName(j));
+        const double v = j.get<double>();
+        if (!std::isfinite(v)) fail(ptr, "must be a finite number");
+        return v;
+    }
+    double positive(const json& j, const std::string& ptr) const
+    {
+        const double v = number(j, ptr);
+        if (!(v > 0)) fail(ptr, "must be > 0, got " + show(v));
+        return v;
+    }
+    double numberOr(const json& obj, const std::string& ptr, const std::string& key, double dflt) const
+    {
+        auto it = obj.find(key);
+        return it == obj.end() ? dflt : number(*it, child(ptr, key));
+    }
+    glm::dvec3 vec3(const json& j, const std::string& ptr) const
+    {
+        if (!j.is_array() || j.size() != 3)
+            fail(ptr, std::string("must be an array of 3 numbers, got ") + describe(j));
+        return {number(j[0], child(ptr, 0)), number(j[1], child(ptr, 1)), number(j[2], child(ptr, 2))};
+    }
+    glm::dvec3 vec3Or(const json& obj, const std::string& ptr, const std::string& key, glm::dvec3 dflt) const
+    {
+        auto it = obj.find(key);
+        return it == obj.end() ? dflt : vec3(*it, child(ptr, key));
+    }
+    glm::dvec3 positiveVec(const json& j, const std::string& ptr, std::size_t n) const
+    {
+        if (!j.is_array() || j.size() != n)
+            fail(ptr, "must be an array of " + std::to_string(n) + " numbers > 0, got " + describe(j));
+        glm::dvec3 v(0.0);
+        for (std::size_t i = 0; i < n; ++i) v[int(i)] = positive(j[i], child(ptr, i));
+        return v;
+    }
+    glm::dmat4 matrix4(const json& j, const std::string& ptr, bool rowMajorAffine) const
+    {
+        if (!j.is_array() || j.size() != 4) fail(ptr, "must be an array of 4 rows of 4 numbers, got " + describe(j));
+        glm::dmat4 m(0.0);
+        for (std::size_t r = 0; r < 4; ++r) {
+            const std::string rp = child(ptr, r);
+            if (!j[r].is_array() || j[r].size() != 4) fail(rp, "must be a row of 4 numbers, got " + describe(j[r]));
+            for (std::size_t c = 0; c < 4; ++c) m[int(c)][int(r)] = number(j[r][c], child(rp, c));
+        }
+        (void)rowMajorAffine;
+        return m;
+    }
+    std::string describe(const json& j) const
+    {
+        if (j.is_array()) return "an array of " + std::to_string(j.size());
+        return typeName(j);
+    }
+
+    Affine transform(const json& j, const std::string& ptr) const
+    {
+        if (!j.is_object()) fail(ptr, std::string("must be an object, got ") + typeName(j));
+        if (j.contains("matrix")) {
+            allowKeys(j, ptr, {"matrix"});
+            const std::string mp = child(ptr, "matrix");
+            const glm::dmat4 m = matrix4(j["matrix"], mp, true);
+            try {
+                return Affine::fromMatrix(m);
+            } catch (const InvalidShape& e) {
+                fail(mp, e.what());
+            }
+        }
+        allowKeys(j, ptr, {"translate", "rotate", "scale"});
+        const glm::dvec3 t = vec3Or(j, ptr, "translate", glm::dvec3(0.0));
+        const glm::dvec3 r = vec3Or(j, ptr, "rotate", glm::dvec3(0.0));
+        glm::dvec3 s(1.0);
+        if (auto it = j.find("scale"); it != j.end()) {
+            const std::string sp = child(ptr, "scale");
+            if (it->is_number()) {
+                const double v = number(*it, sp);
+                if (v == 0) fail(sp, "must be non-zero");
+                s = glm::dvec3(v);
+            } else {
+                if (!it->is_array() || it->size() != 3)
+                    fail(sp, "must be a number or an array of 3 numbers, got " + describe(*it));
+                s = vec3(*it, sp);
+                for (int i = 0; i < 3; ++i)
+                    if (s[i] == 0) fail(child(sp, std::size_t(i)), "must be non-zero (a zero scale is singular)");
+            }
+        }
+        return Affine::fromTRS(t, r, s);
+    }
+
+    Shape node(const json& j, const std::string& ptr, const Affine& parent, int depth) const
+    {
+        if (depth > kMaxSceneDepth)
+            fail(ptr, "nesting is deeper than the limit of " + std::to_string(kMaxSceneDepth) + " levels");
+        if (!j.is_object()) fail(ptr, std::string("a shape node must be an object, got ") + typeName(j));
+        const json& typeJ = require(j, ptr, "type");
+        if (!typeJ.is_string()) fail(child(ptr, "type"), std::string("must be a string, got ") + typeName(typeJ));
+        const std::string type = typeJ.get<std::string>();
+
+        Affine toWorld = parent;
+        if (auto it = j.find("transform"); it != j.end()) toWorld = parent * transform(*it, child(ptr, "transform"));
+
+        static const std::vector<std::string> kTypes = {
+            "sphere", "box", "torus", "cylinder", "capsule", "cone", "halfspace",
+            "quadric", "plane", "elliptic_cylinder", "ellipsoid", "elliptic_cone",
+            "elliptic_paraboloid", "hyperbolic_paraboloid", "hyperboloid",
+            "union", "intersection", "difference"};
+        if (type == "union" || type == "intersection" || type == "difference")
+            return csg(j, ptr, type, toWorld, depth);
+
+        auto keys = [&](std::initializer_list<std::string> own) {
+            std::vector<std::string> k{"type", "transform"};
+            k.insert(k.end(), own);
+            allowKeys(j, ptr, k);
+        };
+        auto param = [&](const std::string& key) { return child(ptr, key); };
+
+        Shape out;
+        out.pointer = ptr;
+        try {
+            if (type == "sphere") {
+                keys({"radius", "center"});
+                out.node = PlacedPrimitive{Sphere(positive(require(j, ptr, "radius"), param("radius")),
+                                                  vec3Or(j, ptr, "center", glm::dvec3(0.0))), toWorld};
+            } else if (type == "box") {
+                keys({"size", "center", "rounding"});
+                const glm::dvec3 size = positiveVec(require(j, ptr, "size"), param("size"), 3);
+                const double rounding = numberOr(j, ptr, "rounding", 0.0);
+                if (rounding < 0) fail(param("rounding"), "must be >= 0, got " + show(rounding));
+                out.node = PlacedPrimitive{Box(size, vec3Or(j, ptr, "center", glm::dvec3(0.0)), rounding), toWorld};
+            } else if (type == "torus") {
+                keys({"major_radius", "minor_radius"});
+                out.node = PlacedPrimitive{Torus(positive(require(j, ptr, "major_radius"), param("major_radius")),
+                                                 positive(require(j, ptr, "minor_radius"), param("minor_radius"))),
+                                           toWorld};
+            } else if (type == "cylinder") {
+                keys({"radius", "height"});
+                out.node = PlacedPrimitive{Cylinder(positive(require(j, ptr, "radius"), param("radius")),
+                                                    positive(require(j, ptr, "height"), param("height"))),
+                                           toWorld};
+            } else if (type == "capsule") {
+                keys({"a", "b", "radius"});
+                out.node = PlacedPrimitive{Capsule(vec3(require(j, ptr, "a"), param("a")),
+                                                   vec3(require(j, ptr, "b"), param("b")),
+                                                   positive(require(j, ptr, "radius"), param("radius"))),
+                                           toWorld};
+            } else if (type == "cone") {
+                keys({"radius", "height"});
+                out.node = PlacedPrimitive{Cone(positive(require(j, ptr, "radius"), param("radius")),
+                                                positive(require(j, ptr, "height"), param("height"))),
+                                           toWorld};
+            } else if (type == "halfspace") {
+                keys({"normal", "offset"});
+                const glm::dvec3 n = vec3(require(j, ptr, "normal"), param("normal"));
+                if (n == glm::dvec3(0.0)) fail(param("normal"), "must be non-zero");
+                const HalfSpace local(n, numberOr(j, ptr, "offset", 0.0));
+                // A half-space stays a half-space under any affine map: fold the map in exactly.
+                // local: n·x + o < 0 with x = L⁻¹w + t  ⇒  (L⁻ᵀn)·w + (n·t + o) < 0.
+                const glm::dmat4& inv = toWorld.inverse();
+                const glm::dvec3 wn = glm::transpose(glm::dmat3(inv)) * local.normal;
+                const double wo = glm::dot(local.normal, glm::dvec3(inv[3])) + local.offset;
+                out.node = PlacedPrimitive{HalfSpace(wn, wo), Affine()};
+            } else if (std::find(kTypes.begin(), kTypes.end(), type) != kTypes.end()) {
+                out.node = PlacedPrimitive{quadric(j, ptr, type, toWorld, keys), Affine()};
+            } else {
+                fail(child(ptr, "type"), "unknown shape type \"" + type + "\"" + suggestion(type, kTypes)
+                                             + "; known types: " + joinQuoted(kTypes));
+            }
+        } catch (const InvalidShape& e) {
+            fail(ptr, std::string(type) + ": " + e.what());
+        }
+        return out;
+    }
+
+    template<class Keys>
+    Quadric quadric(const json& j, const std::string& ptr, const std::string& type, const Affine& toWorld,
+                    Keys&& keys) const
+    {
+        auto param = [&](const std::string& key) { return child(ptr, key); };
+        Quadric q = [&]() -> Quadric {
+            if (type == "quadric") {
+                keys({"Q"});
+                const std::string qp = param("Q");
+                const glm::dmat4 m = matrix4(require(j, ptr, "Q"), qp, false);
+                try {
+                    return Quadric::fromMatrix(m);
+                } catch (const InvalidShape& e) {
+                    fail(qp, e.what());
+                }
+            }
+            if (type == "plane") {
+                keys({"normal", "offset"});
+                const glm::dvec3 n = vec3(require(j, ptr, "normal"), param("normal"));
+                if (n == glm::dvec3(0.0)) fail(param("normal"), "must be non-zero");
+                return Quadric::plane(n, numberOr(j, ptr, "offset", 0.0));
+            }
+            if (type == "hyperboloid") {
+                keys({"radii", "sheets"});
+                const glm::dvec3 r = positiveVec(require(j, ptr, "radii"), param("radii"), 3);
+                int sheets = 1;
+                if (auto it = j.find("sheets"); it != j.end()) {
+                    if (!it->is_number_integer() || (it->get<long long>() != 1 && it->get<long long>() != 2))
+                        fail(param("sheets"), "must be 1 or 2, got " + it->dump());
+                    sheets = int(it->get<long long>());
+                }
+                return Quadric::hyperboloid(r.x, r.y, r.z, sheets);
+            }
+            keys({"radii"});
+            const bool three = type == "ellipsoid" || type == "elliptic_cone";
+            const glm::dvec3 r = positiveVec(require(j, ptr, "radii"), param("radii"), three ? 3 : 2);
+            if (type == "elliptic_cylinder") return Quadric::ellipticCylinder(r.x, r.y);
+            if (type == "ellipsoid") return Quadric::ellipsoid(r.x, r.y, r.z);
+            if (type == "elliptic_cone") return Quadric::ellipticCone(r.x, r.y, r.z);
+            if (type == "elliptic_paraboloid") return Quadric::ellipticParaboloid(r.x, r.y);
+            return Quadric::hyperbolicParaboloid(r.x, r.y);
+        }();
+        if (!toWorld.isIdentity()) q = q.transformed(toWorld.matrix());
+        return q;
+    }
+
+    Shape csg(const json& j, const std::string& ptr, const std::string& type, const Affine& toWorld, int depth) const
+    {
+        allowKeys(j, ptr, {"type", "transform", "children", "blend"});
+        Shape out;
+        out.pointer = ptr;
+        out.node = type == "union" ? CsgOp::Union : type == "intersection" ? CsgOp::Intersection : CsgOp::Difference;
+        const double k = numberOr(j, ptr, "blend", 0.0);
+        if (k < 0) fail(child(ptr, "blend"), "must be >= 0, got " + show(k));
+        // The blend radius is a world length: it scales with the node's transform.
+        out.blend = k * toWorld.scale();
+        const json& kids = require(j, ptr, "children");
+        const std::string cp = child(ptr, "children");
+        if (!kids.is_array()) fail(cp, std::string("must be an array of shape nodes, got ") + typeName(kids));
+        if (kids.size() < 2)
+            fail(cp, type + " needs at least 2 children, got " + std::to_string(kids.size()));
+        for (std::size_t i = 0; i < kids.size(); ++i) out.children.push_back(node(kids[i], child(cp, i), toWorld, depth + 1));
+        return out;
+    }
+
+    std::string mFile;
+};
+
+/// First leaf (depth-first) whose bounds are infinite.
+const Shape* firstUnbounded(const Shape& s)
+{
+    if (s.isLeaf()) return s.leaf().bounds().isFinite() ? nullptr : &s;
+    for (const Shape& c : s.children)
+        if (const Shape* u = firstUnbounded(c)) return u;
+    return nullptr;
+}
+
+} // namespace
+
+Scene parseScene(const std::string& text, const std::string& file)
+{
+    if (text.find_first_not_of(" \t\r\n") == std::string::npos)
+        throw SceneError(file, 1, 1, "the file is empty; expected a JSON object");
+    {
+        StrictSax sax(file, text);
+        json::sax_parse(text, &sax);
+    }
+    json doc;
+    try {
+        doc = json::parse(text);
+    } catch (const json::parse_error& e) {
+        std::size_t line, col;
+        lineColumn(text, e.byte ? e.byte - 1 : 0, line, col);
+        std::string msg = e.what();
+        const auto colon = msg.find(": ");
+        if (colon != std::string::npos) msg = msg.substr(colon + 2);
+        throw SceneError(file, line, col, msg);
+    } catch (const json::exception& e) {
+        throw SceneError(file, "", e.what());
+    }
+
+    Parser p(file);
+    if (!doc.is_object()) p.fail("", std::string("a scene must be a JSON object, got ") + typeName(doc));
+    p.allowKeys(doc, "", {"$schema", "lskit", "voxel_size", "half_width", "name", "domain", "shape"});
+
+    Scene scene;
+    scene.fileName = file;
+    scene.text = text;
+    const json& ver = p.require(doc, "", "lskit");
+    if (!ver.is_number_integer() || ver.get<long long>() != 1)
+        p.fail("/lskit", "unsupported format version " + ver.dump() + "; this lskit reads version 1");
+    scene.voxelSize = p.positive(p.require(doc, "", "voxel_size"), "/voxel_size");
+    scene.halfWidth = p.numberOr(doc, "", "half_width", 3.0);
+    if (!(scene.halfWidth >= 1)) p.fail("/half_width", "must be >= 1 (voxels), got " + show(scene.halfWidth));
+    if (auto it = doc.find("name"); it != doc.end()) {
+        if (!it->is_string() || it->get<std::string>().empty())
+            p.fail("/name", std::string("must be a non-empty string, got ") + typeName(*it));
+        scene.name = it->get<std::string>();
+    }
+    if (auto it = doc.find("domain"); it != doc.end()) {
+        if (!it->is_object()) p.fail("/domain", std::string("must be an object {\"min\", \"max\"}, got ") + typeName(*it));
+        p.allowKeys(*it, "/domain", {"min", "max"});
+        Bounds d{p.vec3(p.require(*it, "/domain", "min"), "/domain/min"),
+                 p.vec3(p.require(*it, "/domain", "max"), "/domain/max")};
+        for (int a = 0; a < 3; ++a)
+            if (!(d.min[a] < d.max[a]))
+                p.fail("/domain", "empty domain: min[" + std::to_string(a) + "] = " + show(d.min[a])
+                                      + " is not less than max[" + std::to_string(a) + "] = " + show(d.max[a]));
+        scene.domain = d;
+    }
+    scene.shape = p.node(p.require(doc, "", "shape"), "/shape", Affine(), 0);
+
+    if (!scene.domain && !scene.shape.bounds().isFinite()) {
+        const Shape* u = firstUnbounded(scene.shape);
+        p.fail(u ? u->pointer : "/shape",
+               std::string("the shape is unbounded (") + (u ? u->leaf().typeName() : "shape")
+                   + "): the scene needs a \"domain\" {\"min\": [x,y,z], \"max\": [x,y,z]}");
+    }
+    return scene;
+}
+
+Scene loadScene(const std::string& path)
+{
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw IoError(path, "cannot open the scene file for reading");
+    std::ostringstream ss;
+    ss << in.rdbuf();
+    if (in.bad()) throw IoError(path, "read error");
+    return parseScene(ss.str(), path);
+}
+
+} // namespace lskit

@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Quick start: install the dependencies, build lskit, build the bundled classic CSG example and
+# print a summary of the .vdb it wrote (with lskit info and OpenVDB's own vdb_print).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install-deps.sh
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
+cmake --build build -j "$(nproc)" --target lskit_cli
+mkdir -p out
+./build/bin/lskit build data/scenes/classic_csg.json -o out/classic_csg.vdb
+./build/bin/lskit info out/classic_csg.vdb
+vdb_print -l out/classic_csg.vdb

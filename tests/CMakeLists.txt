@@ -1,0 +1,11 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB LSKIT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
+add_executable(lskit_tests ${LSKIT_TEST_SOURCES})
+target_link_libraries(lskit_tests PRIVATE lskit::lskit GTest::gtest GTest::gtest_main
+  nlohmann_json::nlohmann_json lskit_flags)
+target_compile_definitions(lskit_tests PRIVATE
+  LSKIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  LSKIT_CLI="$<TARGET_FILE:lskit_cli>")
+add_dependencies(lskit_tests lskit_cli)
+gtest_discover_tests(lskit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

@@ -1,0 +1,93 @@
+// lskit — command line entry point: a try/catch around the verbs, mapping errors to exit codes
+// (0 success, 2 bad input or usage, 1 anything else, 130/143 interrupted by SIGINT/SIGTERM).
+#include "cli.h"
+
+#include "lskit/build.h"
+#include "lskit/error.h"
+
+#include <openvdb/openvdb.h>
+#include <tbb/global_control.h>
+
+#include <csignal>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <memory>
+
+namespace lskit::cli {
+
+std::atomic<int> gSignal{0};
+bool interruptRequested() { return gSignal.load(std::memory_order_relaxed) != 0; }
+
+std::string formatBytes(double b)
+{
+    const char* units[] = {"B", "KiB", "MiB", "GiB", "TiB"};
+    int u = 0;
+    while (b >= 1024 && u < 4) { b /= 1024; ++u; }
+    char buf[32];
+    std::snprintf(buf, sizeof buf, u ? "%.1f %s" : "%.0f %s", b, units[u]);
+    return buf;
+}
+
+} // namespace lskit::cli
+
+namespace {
+
+void onSignal(int sig) { lskit::cli::gSignal.store(sig); }
+
+int interruptedExit()
+{
+    const int sig = lskit::cli::gSignal.load();
+    std::cerr << "lskit: interrupted\n";
+    return sig == SIGTERM ? 143 : 130;
+}
+
+} // namespace
+
+int main(int argc, char** argv)
+{
+    using namespace lskit::cli;
+    CLI::App app{"lskit — exact sparse narrow-band level sets from JSON scenes of implicit shapes, on OpenVDB"};
+    app.require_subcommand(1);
+    app.set_version_flag("--version", std::string(lskit::versionString()));
+    Common common;
+    std::map<CLI::App*, Action> actions;
+    auto add = [&](Action (*adder)(CLI::App&, Common&)) {
+        const std::size_t before = app.get_subcommands({}).size();
+        Action a = adder(app, common);
+        auto subs = app.get_subcommands({});
+        if (subs.size() > before) actions[subs.back()] = std::move(a);
+    };
+    add(addBuild);
+    add(addInfo);
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        const int rc = app.exit(e);
+        return rc == 0 ? 0 : 2;
+    }
+
+    std::signal(SIGINT, onSignal);
+    std::signal(SIGTERM, onSignal);
+    std::unique_ptr<tbb::global_control> threads;
+    if (common.threads > 0)
+        threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                        std::size_t(common.threads));
+    try {
+        openvdb::initialize();
+        for (auto& [sub, action] : actions)
+            if (sub->parsed()) return action();
+        return 2;
+    } catch (const lskit::Interrupted&) {
+        return interruptedExit();
+    } catch (const lskit::InputError& e) {
+        if (interruptRequested()) return interruptedExit();
+        std::cerr << "lskit: error: " << e.what() << "\n";
+        return 2;
+    } catch (const std::exception& e) {
+        if (interruptRequested()) return interruptedExit();
+        std::cerr << "lskit: error: " << e.what() << "\n";
+        return 1;
+    }
+}
