@@ -1,6 +1,6 @@
 file(GLOB LSKIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 file(GLOB LSKIT_HEADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/include/lskit/*.h)
-add_library(lskit ${LSKIT_SOURCES} ${LSKIT_HEADERS})
+add_library(lskit STATIC ${LSKIT_SOURCES} ${LSKIT_HEADERS})
 add_library(lskit::lskit ALIAS lskit)
 target_include_directories(lskit PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

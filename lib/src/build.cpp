@@ -20,7 +20,9 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
         if (p.exact()) return rasterize(p, settings);
         // A bound, not a distance: its band {|φ₀| < w} contains the true band. Redistance it.
         stats.redistanced = true;
-        return redistance(*rasterize(p, settings), settings.halfWidth);
+        openvdb::FloatGrid::Ptr g = rasterize(p, settings);
+        redistanceToField(*g, [&p](const glm::dvec3& x) { return p.distance(x); }, settings.halfWidth);
+        return g;
     }
     RasterSettings childSettings = settings;
     if (s.blend > 0) {
@@ -42,7 +44,7 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
     }
     if (s.blend > 0) {
         stats.redistanced = true;
-        acc = redistance(*acc, settings.halfWidth);
+        redistanceToField(*acc, [&s](const glm::dvec3& x) { return s.evaluate(x); }, settings.halfWidth);
     }
     return acc;
 }

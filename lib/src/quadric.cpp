@@ -27,13 +27,19 @@
 // 1 + tλᵢ is evaluated as cᵢ + s rᵢ with cᵢ = (λp − λᵢ)/λp, rᵢ = λᵢ/λp precomputed, so the
 // denominators keep full relative precision however close the root is to the pole (points next to
 // a symmetry plane). Without a pole σf is convex in z and g is convex and decreasing in t ≥ 0.
-// The root is found by Halley's method (g'' is a by-product of g') started at t = 0, where the
-// first evaluation needs no division, inside a bracket kept from the signs of g; steps that leave
-// the bracket fall back to Newton, then to (geometric) bisection. Near the pole the bracket is
-// tightened with the closed-form bounds of g(s) = λp Q²/s² + rest(s), rest increasing in s.
-// The iteration stops when |g| is at rounding level, or when a Halley step changes every
-// denominator by less than 1e-5 relative (the remaining error is then O(1e-15), cubic); z is
-// updated with the second-order Taylor step in t, which costs no division.
+// g', g'' and g''' are cheap by-products of g, so the steps are Householder's third-order method
+// (quartic convergence), falling back to Halley, Newton and (geometric) bisection inside a bracket
+// kept from the signs of g.
+//  * Fast path (most queries near the surface): at t = 0 every denominator is 1, so a first
+//    Householder step costs one division; one evaluation at its t1 and a second step that is
+//    already below 1e-4 (relative change of every denominator, error left O(1e-16)) finish it,
+//    with z updated by the third-order expansion of zᵢ/(1 + dt λᵢ/dᵢ) (no division). Straight-
+//    line code: ~50 ns per query for a unit-size ellipsoid within 0.02 of its surface.
+//  * General iteration otherwise (far points, near a medial axis or a singular gradient), started
+//    from the fast path's t1 or the caller's hint. Near the pole the bracket is tightened with the
+//    closed-form bounds of g(s) = λp Q²/s² + rest(s), rest increasing in s, and the exact pole case
+//    (Q = 0) is resolved in closed form. It stops when |g| is at rounding level, when a
+//    Householder (Halley) step is below 1e-4 (1e-5), or when the bracket collapses to rounding.
 #include "lskit/quadric.h"
 
 #include "lskit/error.h"
@@ -54,10 +60,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 /// Relative threshold below which an eigenvalue (relative to the largest) or a linear term along
 /// the zero eigenspace (relative to |ℓ|) is treated as exactly zero.
 constexpr double kZeroRel = 1e-12;
-/// Halley steps whose relative effect on every denominator is below this end the iteration.
-constexpr double kHalleyStop = 1e-5;
-/// Same for plain Newton steps (quadratic, so the threshold must be the square root of 1e-16).
-constexpr double kNewtonStop = 1e-8;
 constexpr int kMaxIter = 200;
 
 std::string num(double v)
@@ -268,7 +270,7 @@ void Quadric::precompute()
     }
     mX0 = x0;
     mGam = gam;
-    mBounded = nz == 0 && !(anyPos && anyNeg);
+    mBounded = nz == 0 && !anyNeg; // Q₃ₓ₃ positive definite: the inside is a solid ellipsoid
 
     for (int sd = 0; sd < 2; ++sd) {
         const double sigma = sd == 0 ? 1.0 : -1.0;
@@ -478,80 +480,195 @@ Quadric::SurfaceCurvature Quadric::curvature(const glm::dvec3& x) const
 // -------------------------------------------------------------------------------------------------
 // Closest point
 
-template<bool WantT>
-double Quadric::solve(const glm::dvec3& q, glm::dvec3& zOut, double* tHint) const
+namespace {
+
+/// One root-finding step for g(t) = 0 from g and its first three t-derivatives. Returns the
+/// order of the step taken: 3 = Householder (quartic convergence), 2 = Halley (cubic), 1 = Newton.
+/// The higher orders are used only where their correction to Newton is moderate
+/// (|g g''| ≤ g'², |g² g'''| ≤ |g'|³); elsewhere (g' ≈ 0: the centre of an ellipsoid, the axis of
+/// a cylinder) their steps are tiny but meaningless, and Newton, which then leaves the bracket,
+/// hands over to bisection.
+inline int rootStep(double g, double gt, double gtt, double gttt, double& dt)
 {
+    const double gt2 = gt * gt, gt3 = gt2 * gt;
+    const double a2 = g * gtt; // Halley ratio r2 = a2 / g'²
+    if (gt != 0.0 && std::abs(a2) <= gt2) {
+        const double a3 = g * g * gttt; // r3 = a3 / g'³
+        // Householder: dt = 3g(2g'² − g g'') / (−6g'³ + 6g g' g'' − g² g''').
+        const double den = -6.0 * gt3 + 6.0 * a2 * gt - a3;
+        if (std::abs(a3) <= std::abs(gt3) && -den * gt > 0.5 * gt2 * gt2) {
+            dt = 3.0 * g * (2.0 * gt2 - a2) / den;
+            return 3;
+        }
+        dt = -2.0 * g * gt / (2.0 * gt2 - a2);
+        return 2;
+    }
+    dt = -g / gt;
+    return 1;
+}
+
+/// Converged when a step of this order moves every denominator 1 + tλᵢ by less than this
+/// (relative): the error left is then O(step⁴) resp. O(step³), ~1e-16.
+constexpr double kStopOrder3 = 1e-4;
+constexpr double kStopOrder2 = 1e-5;
+
+} // namespace
+
+/// Pole side: bracket from g(s) = λp Q²/s² + rest(s), rest increasing on [0, 1] (Q² = the query's
+/// squared components on the pole axes): g ≤ 0 at s = xneg, g ≥ 0 at s = xpos. If Q² = 0 and
+/// rest(0) ≥ 0 there is no root in (0, 1]: the nearest points are at the pole, s = 0, where the
+/// pole components are free; atPole is set and z, t hold one of those points.
+[[gnu::noinline]] Quadric::PoleInfo Quadric::poleAnalysis(const Side& S, const double q[3], double G0)
+{
+    PoleInfo out;
+    double Q2 = 0.0, rest0 = S.gam;
+    int best = -1;
+    for (int i = 0; i < 3; ++i) {
+        if (S.poleMask & (1u << i)) {
+            Q2 += q[i] * q[i];
+            if (best < 0 || std::abs(q[i]) > std::abs(q[best])) best = i;
+            out.z[i] = 0.0;
+        } else {
+            out.z[i] = (q[i] - S.tau * S.b[i]) * S.invc[i];
+            rest0 += (S.lam[i] * out.z[i] + 2.0 * S.b[i]) * out.z[i];
+        }
+    }
+    if (Q2 == 0.0) {
+        if (rest0 >= 0.0) {
+            out.z[best] = std::copysign(std::sqrt(rest0 / -S.lamP), q[best]);
+            out.t = S.tau;
+            out.atPole = true;
+        }
+        return out; // else g(0+) = rest0 < 0: s = 0 is a valid bracket end
+    }
+    const double A = -S.lamP * Q2;
+    out.xneg = std::sqrt(A / (G0 + A));             // g ≤ 0 there since rest ≤ rest(1) = G0 + A
+    if (rest0 > 0.0) out.xpos = std::sqrt(A / rest0); // g ≥ 0 there since rest ≥ rest(0)
+    return out;
+}
+
+/// The signed distance |q − z| (with the query's sign) and the outputs of solve().
+double Quadric::finish(double sigma, double t, const double q[3], const double z[3], glm::dvec3& zOut,
+                       double* tHint)
+{
+    if (tHint) *tHint = sigma * t;
+    zOut = glm::dvec3(z[0], z[1], z[2]);
+    return sigma * std::sqrt((q[0] - z[0]) * (q[0] - z[0]) + (q[1] - z[1]) * (q[1] - z[1]) +
+                             (q[2] - z[2]) * (q[2] - z[2]));
+}
+
+template<bool WantT>
+double Quadric::solve(const glm::dvec3& qv, glm::dvec3& zOut, double* tHint) const
+{
+    const double q[3] = {qv.x, qv.y, qv.z};
     // f at the query, in the canonical frame.
     double g0 = mGam, mag0 = std::abs(mGam);
     for (int i = 0; i < 3; ++i) {
         g0 += (mLam[i] * q[i] + 2.0 * mB[i]) * q[i];
         mag0 += std::abs(mLam[i]) * q[i] * q[i] + 2.0 * std::abs(mB[i] * q[i]);
     }
-    if (!(std::abs(g0) > 4.0 * kEps * mag0)) { // on the surface (or NaN input)
-        zOut = q;
+    if (!(std::abs(g0) > 4.0 * kEps * mag0)) { // on the surface (or a non-finite query)
+        zOut = qv;
         if (WantT) *tHint = 0.0;
-        return std::isnan(g0) ? kNaN : 0.0;
+        return std::isfinite(mag0) ? 0.0 : kNaN;
     }
     const double sigma = g0 > 0.0 ? 1.0 : -1.0;
     const Side& S = mSide[g0 > 0.0 ? 0 : 1];
     const double G0 = std::abs(g0);
 
-    double z[3], wv[3], id[3];
+    double tStart = 0.0;
+    // Fast path, straight-line code for the common case (the query is not near a pole or a
+    // singular point of the gradient): one Householder step from t = 0, where g and its
+    // derivatives need no division, one evaluation at that t1, and a second Householder step that
+    // must already be below the convergence threshold. Anything else goes to the general,
+    // bracketed iteration. The first step is t1 = N/Dn; the denominators are evaluated as
+    // 1/(1 + t1 λᵢ) = Dn/(Dn + N λᵢ) so that none of the four divisions waits for another.
+    {
+        double gt = 0.0, gtt = 0.0, gttt = 0.0;
+        for (int i = 0; i < 3; ++i) {
+            const double w = S.lam[i] * q[i] + S.b[i], w2 = w * w;
+            gt += w2;
+            gtt += S.lam[i] * w2;
+            gttt += S.lam[i] * S.lam[i] * w2;
+        }
+        gt *= -2.0;
+        gtt *= 6.0;
+        gttt *= -24.0;
+        const double gt2 = gt * gt, gt3 = gt2 * gt, a2 = G0 * gtt, a3 = G0 * G0 * gttt;
+        const double Dn = -6.0 * gt3 + 6.0 * a2 * gt - a3, N = 3.0 * G0 * (2.0 * gt2 - a2);
+        // Householder conditions as in rootStep() (g' < 0 here, so Dn > 0 and t1 > 0).
+        bool ok = std::abs(a2) <= gt2 && std::abs(a3) <= -gt3 && -Dn * gt > 0.5 * gt2 * gt2;
+        double z[3], id[3], u[3];
+        for (int i = 0; i < 3; ++i) {
+            const double dD = Dn + N * S.lam[i]; // Dn (1 + t1 λᵢ), t1 = N/Dn
+            ok = ok && dD >= 0.25 * Dn;           // far enough from the pole for full precision
+            id[i] = Dn / dD;
+        }
+        if (ok) {
+            const double t1 = N / Dn;
+            double g = S.gam, nl = 0.0;
+            gt = gtt = gttt = 0.0;
+            for (int i = 0; i < 3; ++i) {
+                z[i] = (q[i] - t1 * S.b[i]) * id[i];
+                const double lz = S.lam[i] * z[i], w = lz + S.b[i], w2 = w * w * id[i];
+                u[i] = S.lam[i] * id[i];
+                g += (lz + 2.0 * S.b[i]) * z[i];
+                gt += w2;
+                gtt += u[i] * w2;
+                gttt += u[i] * u[i] * w2;
+                nl = std::max(nl, std::abs(u[i]));
+            }
+            gt *= -2.0;
+            gtt *= 6.0;
+            gttt *= -24.0;
+            const double h2 = gt * gt, h3 = h2 * gt, b2 = g * gtt, b3 = g * g * gttt;
+            const double D2 = -6.0 * h3 + 6.0 * b2 * gt - b3, N2 = 3.0 * g * (2.0 * h2 - b2);
+            if (std::abs(b2) <= h2 && std::abs(b3) <= -h3 && -D2 * gt > 0.5 * h2 * h2 &&
+                std::abs(N2) * nl <= kStopOrder3 * D2) {
+                const double dt = N2 / D2;
+                for (int i = 0; i < 3; ++i) {
+                    const double v = dt * u[i];
+                    z[i] = z[i] * (1.0 - v * (1.0 - v * (1.0 - v))) - dt * S.b[i];
+                }
+                return finish(sigma, t1 + dt, q, z, zOut, WantT ? tHint : nullptr);
+            }
+            tStart = t1; // a good start for the general iteration
+        }
+    }
+    return iterate<WantT>(S, sigma, G0, q, tStart, zOut, tHint);
+}
+
+/// The general iteration: bracketed Householder/Halley/Newton with bisection fallback and pole
+/// handling, started at tStart (normalised multiplier, 0 for none), else at the caller's hint,
+/// else at t = 0.
+template<bool WantT>
+[[gnu::noinline]] double Quadric::iterate(const Side& S, double sigma, double G0, const double q[3], double tStart,
+                        glm::dvec3& zOut, double* tHint) const
+{
+    double z[3], id[3];
     double x = S.xStart, t = 0.0;
     // Bracket: g(xpos) > 0, g(xneg) < 0 (the root lies strictly between, in either order).
     double xpos = S.xStart, xneg = S.pole ? 0.0 : kInf;
-    bool unit = true;       // the current x is t = 0: every denominator is exactly 1
     bool boundsDone = !S.pole;
-
-    // Pole side, exact symmetry: if the pole axes carry no component, the root may sit at the pole.
-    auto poleAnalysis = [&](bool& atPole) {
-        boundsDone = true;
-        atPole = false;
-        double Q2 = 0.0, rest0 = S.gam, zr[3];
-        int best = -1;
-        for (int i = 0; i < 3; ++i) {
-            if (S.poleMask & (1u << i)) {
-                Q2 += q[i] * q[i];
-                if (best < 0 || std::abs(q[i]) > std::abs(q[best])) best = i;
-                zr[i] = 0.0;
-            } else {
-                zr[i] = (q[i] - S.tau * S.b[i]) * S.invc[i];
-                rest0 += (S.lam[i] * zr[i] + 2.0 * S.b[i]) * zr[i];
-            }
-        }
-        if (Q2 == 0.0) {
-            if (rest0 >= 0.0) { // no root in (0, 1]: the nearest points form the free set at s = 0
-                zr[best] = std::copysign(std::sqrt(rest0 / -S.lamP), q[best]);
-                for (int i = 0; i < 3; ++i) z[i] = zr[i];
-                t = S.tau;
-                atPole = true;
-            }
-            return; // else g(0+) = rest0 < 0 and xneg = 0 is a valid bracket end
-        }
-        // g(s) = λp Q²/s² + rest(s), rest increasing on [0, 1], rest(1) = G0 − λp Q².
-        const double A = -S.lamP * Q2;
-        xneg = std::max(xneg, std::sqrt(A / (G0 + A)));
-        if (rest0 > 0.0) xpos = std::min(xpos, std::sqrt(A / rest0));
-    };
 
     if (S.pole) {
         bool exactPole = true;
         for (int i = 0; i < 3; ++i)
             if ((S.poleMask & (1u << i)) && q[i] != 0.0) exactPole = false;
         if (exactPole) {
-            bool atPole;
-            poleAnalysis(atPole);
-            if (atPole) {
-                if (WantT) *tHint = sigma * t;
-                zOut = glm::dvec3(z[0], z[1], z[2]);
-                return sigma * std::sqrt((q[0] - z[0]) * (q[0] - z[0]) + (q[1] - z[1]) * (q[1] - z[1]) +
-                                         (q[2] - z[2]) * (q[2] - z[2]));
+            const PoleInfo pi = poleAnalysis(S, q, G0);
+            boundsDone = true;
+            if (pi.atPole) {
+                for (int i = 0; i < 3; ++i) z[i] = pi.z[i];
+                t = pi.t;
+                return finish(sigma, t, q, z, zOut, WantT ? tHint : nullptr);
             }
         }
     }
 
-    if (WantT) { // warm start from the hint when it is on this side and inside the bracket
-        const double th = sigma * *tHint;
+    bool unit = true; // x is t = 0: every denominator is exactly 1 (no division needed)
+    {                 // start from tStart, else from the caller's hint, if inside the bracket
+        const double th = tStart > 0.0 ? tStart : WantT ? sigma * *tHint : 0.0;
         if (th > 0.0 && std::isfinite(th)) {
             const double xh = (th - S.tau) / S.alpha;
             if (xh > std::min(xpos, xneg) && xh < std::max(xpos, xneg)) {
@@ -563,67 +680,80 @@ double Quadric::solve(const glm::dvec3& q, glm::dvec3& zOut, double* tHint) cons
     }
 
     for (int it = 0;; ++it) {
-        // g, g', g'' in t at x.
-        double g = S.gam, gt = 0.0, gtt = 0.0, mag = std::abs(S.gam), nl = 0.0;
-        for (int i = 0; i < 3; ++i) {
-            id[i] = unit ? 1.0 : 1.0 / (S.c[i] + x * S.r[i]);
-            z[i] = (q[i] - t * S.b[i]) * id[i];
-            wv[i] = S.lam[i] * z[i] + S.b[i];
-            const double w2 = wv[i] * wv[i] * id[i];
-            g += (S.lam[i] * z[i] + 2.0 * S.b[i]) * z[i];
-            mag += std::abs(S.lam[i]) * z[i] * z[i] + 2.0 * std::abs(S.b[i] * z[i]);
-            gt += w2;
-            gtt += S.lam[i] * w2 * id[i];
-            nl = std::max(nl, std::abs(S.lam[i]) * id[i]);
+        // g and its t-derivatives at x. With uᵢ = λᵢ/dᵢ and wᵢ = λᵢzᵢ + bᵢ:
+        //   g' = −2 Σ wᵢ²/dᵢ,  g'' = 6 Σ uᵢ wᵢ²/dᵢ,  g''' = −24 Σ uᵢ² wᵢ²/dᵢ.
+        double qs = 0.0, gt = 0.0, gtt = 0.0, gttt = 0.0, mag = std::abs(S.gam), nl = 0.0;
+        if (unit) {
+            for (int i = 0; i < 3; ++i) {
+                id[i] = 1.0;
+                z[i] = q[i];
+            }
+        } else {
+            for (int i = 0; i < 3; ++i) {
+                id[i] = 1.0 / (S.c[i] + x * S.r[i]);
+                z[i] = (q[i] - t * S.b[i]) * id[i];
+            }
         }
+        unit = false;
+        for (int i = 0; i < 3; ++i) {
+            const double lz = S.lam[i] * z[i], w = lz + S.b[i];
+            const double w2 = w * w * id[i], u = S.lam[i] * id[i];
+            qs += (lz + 2.0 * S.b[i]) * z[i];
+            mag += std::abs(lz * z[i]) + 2.0 * std::abs(S.b[i] * z[i]);
+            gt += w2;
+            gtt += u * w2;
+            gttt += u * u * w2;
+            nl = std::max(nl, std::abs(u));
+        }
+        const double g = S.gam + qs;
         gt *= -2.0;
         gtt *= 6.0;
-        unit = false;
+        gttt *= -24.0;
         if (std::abs(g) <= 4.0 * kEps * mag) break; // z is on the surface to rounding
         if (g > 0.0) xpos = x;
         else xneg = x;
 
-        const double lo = std::min(xpos, xneg), hi = std::max(xpos, xneg);
-        const double den = 2.0 * gt * gt - g * gtt;
         double dt;
-        double stop;
-        if (den > 0.0) {
-            dt = -2.0 * g * gt / den;
-            stop = kHalleyStop;
-        } else {
-            dt = -g / gt;
-            stop = kNewtonStop;
-        }
-        if (std::abs(dt) * nl <= stop) { // converged: finish with the 2nd-order Taylor step of z(t)
-            for (int i = 0; i < 3; ++i)
-                z[i] += dt * wv[i] * id[i] * (dt * S.lam[i] * id[i] - 1.0);
+        const int order = rootStep(g, gt, gtt, gttt, dt);
+        const double rel = std::abs(dt) * nl;
+        if ((order == 3 && rel <= kStopOrder3) || (order == 2 && rel <= kStopOrder2)) {
+            // Converged. Finish with z(t + dt) = zᵢ/(1 + dt uᵢ) − dt bᵢ (exact: bᵢ ≠ 0 only where
+            // λᵢ = 0), the reciprocal expanded to third order (error ≤ rel⁴).
+            for (int i = 0; i < 3; ++i) {
+                const double v = dt * S.lam[i] * id[i];
+                z[i] = z[i] * (1.0 - v * (1.0 - v * (1.0 - v))) - dt * S.b[i];
+            }
             t += dt;
             break;
         }
+        const double lo = std::min(xpos, xneg), hi = std::max(xpos, xneg);
         double xn = x + dt / S.alpha;
-        if (!(xn > lo && xn < hi) && den > 0.0) { // Halley left the bracket: try Newton
+        if (!(xn > lo && xn < hi) && order > 1) { // the higher-order step left the bracket: Newton
             dt = -g / gt;
             xn = x + dt / S.alpha;
         }
-        if (!(xn > lo && xn < hi)) {
-            if (!boundsDone) {
-                bool atPole;
-                poleAnalysis(atPole); // cannot end at the pole here: some pole component is non-zero
+        if (!(xn > lo && xn < hi)) { // Newton left it too: bisect (geometric across decades)
+            if (!boundsDone) { // cannot end at the pole here: some pole component is non-zero
+                const PoleInfo pi = poleAnalysis(S, q, G0);
+                boundsDone = true;
+                xneg = std::max(xneg, pi.xneg);
+                xpos = std::min(xpos, pi.xpos);
             }
             const double l = std::min(xpos, xneg), h = std::max(xpos, xneg);
             if (!std::isfinite(h)) xn = l > 0.0 ? 2.0 * l : 1.0;
             else if (l > 0.0 && h > 4.0 * l) xn = std::sqrt(l * h);
             else xn = 0.5 * (l + h);
-            if (!(h - l > 4.0 * kEps * h)) break; // bracket collapsed to rounding: keep z at x
+            if (!(h - l > 4.0 * kEps * h)) { // bracket collapsed to rounding: the root is xn
+                t = S.alpha * xn + S.tau;
+                for (int i = 0; i < 3; ++i) z[i] = (q[i] - t * S.b[i]) / (S.c[i] + xn * S.r[i]);
+                break;
+            }
         }
         if (it >= kMaxIter) break;
         x = xn;
         t = S.alpha * x + S.tau;
     }
-    if (WantT) *tHint = sigma * t;
-    zOut = glm::dvec3(z[0], z[1], z[2]);
-    return sigma * std::sqrt((q[0] - z[0]) * (q[0] - z[0]) + (q[1] - z[1]) * (q[1] - z[1]) +
-                             (q[2] - z[2]) * (q[2] - z[2]));
+    return finish(sigma, t, q, z, zOut, WantT ? tHint : nullptr);
 }
 
 Quadric::ClosestPoint Quadric::closestPoint(const glm::dvec3& p) const

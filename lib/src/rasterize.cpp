@@ -11,19 +11,22 @@ namespace lskit {
 
 namespace {
 
-/// World distance of a primitive under a similarity: s · d(M⁻¹ p). Specialised per primitive type
-/// so that the rasterizer's inner loop inlines the distance.
+/// World distance of a primitive under a similarity: s · d(M⁻¹ p), with M⁻¹ = (lin, shift).
+/// One functor type per primitive type so that the rasterizer's inner loop inlines the distance.
 template<class P>
 struct PlacedDistance {
     const P& prim;
     glm::dmat3 lin;
     glm::dvec3 shift;
     double scale;
-    bool identity;
-    double operator()(const glm::dvec3& p) const
-    {
-        return identity ? prim.distance(p) : scale * prim.distance(lin * p + shift);
-    }
+    double operator()(const glm::dvec3& p) const { return scale * prim.distance(lin * p + shift); }
+};
+
+/// The identity placement: the primitive's own distance.
+template<class P>
+struct LocalDistance {
+    const P& prim;
+    double operator()(const glm::dvec3& p) const { return prim.distance(p); }
 };
 
 struct QuadricDistance {
@@ -61,9 +64,10 @@ openvdb::FloatGrid::Ptr rasterize(const PlacedPrimitive& shape, const RasterSett
             if constexpr (std::is_same_v<P, Quadric>) {
                 return nullptr; // handled above
             } else {
+                if (shape.toWorld.isIdentity())
+                    return detail::rasterizeFunction(LocalDistance<P>{prim}, bounds, settings);
                 const glm::dmat4& inv = shape.toWorld.inverse();
-                PlacedDistance<P> fn{prim, glm::dmat3(inv), glm::dvec3(inv[3]), shape.toWorld.scale(),
-                                     shape.toWorld.isIdentity()};
+                const PlacedDistance<P> fn{prim, glm::dmat3(inv), glm::dvec3(inv[3]), shape.toWorld.scale()};
                 return detail::rasterizeFunction(fn, bounds, settings);
             }
         },

@@ -9,6 +9,7 @@
 #include <tbb/parallel_for.h>
 
 #include <atomic>
+#include <cstdint>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -186,35 +187,73 @@ private:
     }
 
     /// Fills the leaf at `origin`; returns null when none of its voxels is active.
+    /// The leaf's eight 4³ octants are culled like nodes first (a distance at the octant's centre
+    /// farther than its half-diagonal plus the band means no voxel of it is in the band), which
+    /// skips about a third of the evaluations near a surface. Then the distances of the remaining
+    /// voxels, then the band test, writing the value mask a 64-bit word at a time.
     LeafT* buildLeaf(const Coord& o) const
     {
-        auto* leaf = new LeafT(o, mBg, false);
-        float* data = leaf->buffer().data();
-        auto& mask = leaf->getValueMask();
-        const bool whole = mBox.isInside(CoordBBox(o, o.offsetBy(7)));
-        bool any = false;
-        for (int x = 0; x < 8; ++x) {
-            const double px = double(o.x() + x) * mVs;
-            for (int y = 0; y < 8; ++y) {
-                const double py = double(o.y() + y) * mVs;
-                const openvdb::Index base = openvdb::Index((x << 6) | (y << 3));
-                for (int z = 0; z < 8; ++z) {
-                    const double pz = double(o.z() + z) * mVs;
-                    const float v = float(mFn(glm::dvec3(px, py, pz)));
-                    const bool in = whole || mBox.isInside(o.offsetBy(x, y, z));
-                    if (in && std::abs(v) < mBg) {
-                        data[base + z] = v;
-                        mask.setOn(base + z);
-                        any = true;
-                    } else {
-                        data[base + z] = std::signbit(v) ? -mBg : mBg;
+        // Allocated without filling (PartialCreate): every value is written below.
+        auto* leaf = new LeafT(openvdb::PartialCreate(), o, mBg, false);
+        float* v = leaf->buffer().data();
+        bool anyNear = false;
+        for (int sx = 0; sx < 8; sx += 4)
+            for (int sy = 0; sy < 8; sy += 4)
+                for (int sz = 0; sz < 8; sz += 4) {
+                    bool near = false;
+                    const double dc = centre(o.offsetBy(sx, sy, sz), 4, near);
+                    if (!near) {
+                        const float fill = std::signbit(dc) ? -mBg : mBg;
+                        for (int x = sx; x < sx + 4; ++x)
+                            for (int y = sy; y < sy + 4; ++y)
+                                for (int z = sz; z < sz + 4; ++z) v[(x << 6) | (y << 3) | z] = fill;
+                        continue;
+                    }
+                    anyNear = true;
+                    for (int x = sx; x < sx + 4; ++x) {
+                        const double px = double(o.x() + x) * mVs;
+                        for (int y = sy; y < sy + 4; ++y) {
+                            const double py = double(o.y() + y) * mVs;
+                            float* row = v + ((x << 6) | (y << 3));
+                            for (int z = sz; z < sz + 4; ++z)
+                                row[z] = float(mFn(glm::dvec3(px, py, double(o.z() + z) * mVs)));
+                        }
                     }
                 }
+        if (!anyNear) {
+            delete leaf;
+            return nullptr;
+        }
+        const bool whole = mBox.isInside(CoordBBox(o, o.offsetBy(7)));
+        std::uint64_t words[LeafT::SIZE / 64];
+        std::uint64_t any = 0;
+        for (int w = 0; w < int(LeafT::SIZE / 64); ++w) { // w = x: one word per yz slab
+            std::uint64_t bits = 0;
+            const float* vw = v + w * 64;
+            for (int i = 0; i < 64; ++i) bits |= std::uint64_t(std::abs(vw[i]) < mBg) << i;
+            if (!whole && bits) {
+                for (int i = 0; i < 64; ++i)
+                    if (!mBox.isInside(o.offsetBy(w, i >> 3, i & 7))) bits &= ~(std::uint64_t(1) << i);
             }
+            words[w] = bits;
+            any |= bits;
         }
         if (!any) {
             delete leaf;
             return nullptr;
+        }
+        float* data = v;
+        auto& mask = leaf->getValueMask();
+        for (int w = 0; w < int(LeafT::SIZE / 64); ++w) mask.template getWord<std::uint64_t>(w) = words[w];
+        if (whole) {
+            // Branch-free: inside the band keep the value, outside clamp to ±background.
+            for (int n = 0; n < int(LeafT::SIZE); ++n) {
+                const float a = std::abs(v[n]);
+                data[n] = a < mBg ? v[n] : std::copysign(mBg, v[n]);
+            }
+        } else {
+            for (int n = 0; n < int(LeafT::SIZE); ++n)
+                data[n] = (words[n >> 6] >> (n & 63)) & 1 ? v[n] : std::copysign(mBg, v[n]);
         }
         return leaf;
     }

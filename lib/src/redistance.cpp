@@ -27,6 +27,127 @@ void trimToBand(openvdb::FloatGrid& grid, float bg)
     openvdb::tools::pruneLevelSet(grid.tree());
 }
 
+namespace {
+
+glm::dvec3 gradient(const Field& f, const glm::dvec3& x, double h)
+{
+    return glm::dvec3(f(x + glm::dvec3(h, 0, 0)) - f(x - glm::dvec3(h, 0, 0)),
+                      f(x + glm::dvec3(0, h, 0)) - f(x - glm::dvec3(0, h, 0)),
+                      f(x + glm::dvec3(0, 0, h)) - f(x - glm::dvec3(0, 0, h))) / (2 * h);
+}
+
+/// Newton steps x ← x − f∇f/|∇f|² onto the zero set; false if the gradient vanishes.
+bool newton(const Field& f, glm::dvec3& x, double h, double tol, int steps)
+{
+    for (int i = 0; i < steps; ++i) {
+        const double v = f(x);
+        if (std::abs(v) < tol) return true;
+        const glm::dvec3 g = gradient(f, x, h);
+        const double g2 = glm::dot(g, g);
+        if (!(g2 > 1e-24)) return false;
+        x -= (v / g2) * g;
+    }
+    return std::abs(f(x)) < tol;
+}
+
+} // namespace
+
+bool footPoint(const Field& f, const glm::dvec3& p, double scale, glm::dvec3& x)
+{
+    const double h = 1e-4 * scale, tol = 1e-9 * scale;
+    x = p;
+    if (!newton(f, x, h, tol, 20)) return false;
+    for (int it = 0; it < 30; ++it) {
+        const glm::dvec3 g = gradient(f, x, h);
+        const double gl = glm::length(g);
+        if (!(gl > 1e-12)) return false;
+        const glm::dvec3 n = g / gl, r = p - x;
+        const glm::dvec3 t = r - glm::dot(r, n) * n; // tangential offset of p from x
+        if (glm::length(t) < 1e-8 * scale) return true;
+        x += t;
+        if (!newton(f, x, h, tol, 20)) return false;
+    }
+    return false;
+}
+
+void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double halfWidth)
+{
+    using TreeT = openvdb::FloatTree;
+    using VecTreeT = openvdb::Vec3fTree;
+    const double vs = grid.voxelSize()[0];
+    const openvdb::math::Transform& xform = grid.transform();
+    const float bg = bandBackground(vs, halfWidth);
+    const double bandWidth = double(bg);
+    auto worldOf = [&](const openvdb::Coord& c) {
+        const openvdb::Vec3d w = xform.indexToWorld(c);
+        return glm::dvec3(w.x(), w.y(), w.z());
+    };
+
+    // Pass 1: the foot point of every voxel that may be in the band, stored as the offset
+    // x − p (float keeps it to ~1e-7 of its length). A voxel whose foot point is not found keeps
+    // the first-order estimate f/|∇f| and stores no foot point (marked inactive).
+    VecTreeT feet(grid.tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
+    {
+        openvdb::tree::LeafManager<TreeT> leaves(grid.tree());
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            float* data = leaf.buffer().data();
+            VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                const glm::dvec3 p = worldOf(it.getCoord());
+                const double f = field(p);
+                fl->setValueOff(it.pos());
+                // The field is 1-Lipschitz: |f| ≥ band means the distance is too.
+                if (std::abs(f) >= bandWidth) {
+                    data[it.pos()] = std::signbit(f) ? -bg : bg;
+                    continue;
+                }
+                glm::dvec3 x;
+                if (footPoint(field, p, vs, x)) {
+                    data[it.pos()] = float(std::copysign(glm::length(p - x), f));
+                    const glm::dvec3 off = x - p;
+                    fl->setValueOn(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
+                } else {
+                    const glm::dvec3 g = gradient(field, p, 1e-4 * vs);
+                    const double gl = glm::length(g);
+                    data[it.pos()] = float(gl > 1e-12 ? f / gl : f);
+                }
+            }
+        });
+    }
+    // Pass 2: the iteration finds a closest point that is only locally nearest near creases
+    // (two candidate feet). A neighbour's foot point is also on the surface, so the distance is
+    // at most |p − x_q| for each of the 26 neighbours q: take the minimum.
+    openvdb::FloatTree result(grid.tree());
+    {
+        openvdb::tree::LeafManager<TreeT> leaves(result);
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
+            const TreeT::LeafNodeType* src = grid.tree().probeConstLeaf(leaf.origin());
+            float* data = leaf.buffer().data();
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                const float v = src->getValue(it.pos());
+                if (!(std::abs(v) < bg)) continue;
+                const openvdb::Coord c = it.getCoord();
+                double best = std::abs(double(v));
+                for (int dx = -1; dx <= 1; ++dx)
+                    for (int dy = -1; dy <= 1; ++dy)
+                        for (int dz = -1; dz <= 1; ++dz) {
+                            if (!(dx | dy | dz)) continue;
+                            const openvdb::Coord q = c.offsetBy(dx, dy, dz);
+                            openvdb::Vec3f off;
+                            if (!facc.probeValue(q, off)) continue;
+                            const glm::dvec3 r(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z());
+                            best = std::min(best, glm::length(r));
+                        }
+                data[it.pos()] = float(std::copysign(best, double(v)));
+            }
+        });
+    }
+    grid.tree().clear();
+    grid.tree().merge(result);
+    trimToBand(grid, bg);
+}
+
 openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& grid, double halfWidth)
 {
     const double vs = grid.voxelSize()[0];

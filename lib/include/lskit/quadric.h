@@ -137,27 +137,33 @@ public:
     /// of a sphere, axis of a cylinder or cone) any one of them is returned. When p is on the
     /// surface (|f| at rounding level) the result is {p, 0}. The sign is taken from f evaluated in
     /// the quadric's eigenframe; it can differ from the sign of value(p) only when |distance| is at
-    /// the level of rounding error. p must be finite.
+    /// the level of rounding error. A non-finite p gives NaN.
     ClosestPoint closestPoint(const glm::dvec3& p) const;
     /// closestPoint(p).distance without forming the world-space point. Allocation-free and meant
     /// for per-voxel use (tens of nanoseconds for points near the surface).
     double signedDistance(const glm::dvec3& p) const;
-    /// Same, warm-started: tHint is the Lagrange multiplier t of a previous nearby query (pass 0
-    /// for none; 0 is also the default start) and receives this query's t. Useful when sweeping
-    /// neighbouring voxels. A bad hint costs iterations, never accuracy.
+    /// Same, warm-started: tHint is the Lagrange multiplier t of a previous nearby query (in
+    /// x − p + (t/2)∇f(x) = 0; pass 0 for none) and receives this query's t. Points near the
+    /// surface are solved from t = 0 by a two-step fast path that needs no hint; the hint only
+    /// seeds the general iteration used farther out or near a medial axis (about 10% faster on a
+    /// voxel sweep of a band ±0.3 around a unit-size ellipsoid). A bad hint (wrong sign, outside
+    /// the admissible interval, NaN) is ignored; a poor one costs iterations, never accuracy.
     double signedDistance(const glm::dvec3& p, double& tHint) const;
 
     // ---------------------------------------------------------------------------------------------
     // Extent.
 
-    /// True for ellipsoids (and spheres): Q₃ₓ₃ definite and the surface real (always real after
-    /// validation).
+    /// True when the inside {f < 0} is bounded: ellipsoids and spheres, i.e. Q₃ₓ₃ positive
+    /// definite (the surface is then real by validation). The complement of an ellipsoid
+    /// (Q₃ₓ₃ negative definite, e.g. −x² − y² − z² + 1) has a bounded surface but an unbounded
+    /// inside, and reports false; so does every other quadric.
     bool bounded() const { return mBounded; }
-    /// Exact axis-aligned bounding box of a bounded quadric. With the surface written as
-    /// (x − c)ᵀ A (x − c) = 1, A symmetric positive definite, the half-extent along world axis j is
-    /// √((A⁻¹)ⱼⱼ) (the support function of the ellipsoid in direction eⱼ). For an unbounded
-    /// quadric lo = (−∞, −∞, −∞) and hi = (+∞, +∞, +∞) (no per-axis refinement, even for a
-    /// cylinder whose axis is aligned with z).
+    /// Exact axis-aligned bounding box of the surface (and inside) of a bounded() quadric. With
+    /// the surface written as (x − c)ᵀ A (x − c) = 1, A symmetric positive definite (A = Q₃ₓ₃/(−γ)
+    /// with c the centre and γ the value of f there), the half-extent along world axis j is
+    /// √((A⁻¹)ⱼⱼ): the support function of the ellipsoid in direction eⱼ. When !bounded(),
+    /// lo = (−∞, −∞, −∞) and hi = (+∞, +∞, +∞), with no per-axis refinement (not even for a
+    /// cylinder whose axis is aligned with z, nor for the complement of an ellipsoid).
     void bounds(glm::dvec3& lo, glm::dvec3& hi) const;
 
 private:
@@ -177,8 +183,19 @@ private:
         int pole;                 // 1 when a pole exists
         unsigned poleMask;        // bit i set when axis i has dᵢ = x exactly (c[i] = 0)
     };
+    struct PoleInfo {
+        bool atPole = false;
+        double xneg = 0.0, xpos = 1.0, t = 0.0;
+        double z[3] = {0.0, 0.0, 0.0};
+    };
+    static PoleInfo poleAnalysis(const Side& S, const double q[3], double G0);
+    static double finish(double sigma, double t, const double q[3], const double z[3], glm::dvec3& zOut,
+                         double* tHint);
     template<bool WantT>
     double solve(const glm::dvec3& q, glm::dvec3& z, double* tHint) const;
+    template<bool WantT>
+    double iterate(const Side& S, double sigma, double G0, const double q[3], double tStart, glm::dvec3& zOut,
+                   double* tHint) const;
 
     glm::dmat4 mQ{0.0};
     // Canonical frame: z = R (x − x0) with R's rows the orthonormal eigen-axes eᵢ, and

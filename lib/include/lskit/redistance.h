@@ -1,14 +1,38 @@
 // lskit/redistance.h — restoring the signed-distance property of a level set.
 //
 // Smooth CSG blends and primitives placed by non-uniform scales or shears give fields with the
-// right zero set and sign but |∇φ| ≠ 1. redistance() solves the Eikonal equation |∇φ| = 1 over
-// the grid's active voxels with OpenVDB's fast sweeping (tools::sdfToSdf), keeping the zero
-// crossing, and then trims the result to a narrow band of the requested half width.
+// right zero set and sign but |∇φ| ≠ 1. Two ways to make them distances again:
+//  - redistanceToField(): when the field is known analytically (always, for scene shapes), each
+//    active voxel gets its exact distance to the field's zero set by a closest-point (foot-point)
+//    projection: Newton steps onto f = 0 alternated with tangential steps toward the voxel, in
+//    double precision. The zero set is kept exactly and |∇φ| = 1 up to float rounding.
+//  - redistance(): for a grid alone, OpenVDB's fast sweeping (tools::sdfToSdf), a first-order
+//    Eikonal solver (interface errors of a few tenths of a voxel).
+// Both then trim the result to a narrow band of the requested half width.
 #pragma once
 
+#include <glm/glm.hpp>
 #include <openvdb/openvdb.h>
 
+#include <functional>
+
 namespace lskit {
+
+/// A scalar field in world space (world units), negative inside; its zero set is the surface.
+using Field = std::function<double(const glm::dvec3&)>;
+
+/// Replaces every active value of `grid` by the signed distance to the zero set of `field`
+/// (sign from the field), then trims to a band of `halfWidth` voxels. `field` must be
+/// 1-Lipschitz or less (|∇f| ≤ 1, e.g. a smooth minimum of distances, or a distance bound) so
+/// that the grid's active band {|f| < w} contains the true band {distance < w}; it must be
+/// callable from many threads at once. Voxels where the projection does not converge (the medial
+/// axis of a kinked field) keep the first-order estimate f/|∇f|.
+void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double halfWidth);
+
+/// The closest point of the zero set of `field` to `p` by foot-point iteration, starting from p.
+/// `scale` is a length of the problem (a voxel size) for step and tolerance choices. Returns
+/// false when the iteration did not converge.
+bool footPoint(const Field& field, const glm::dvec3& p, double scale, glm::dvec3& closest);
 
 /// Returns a narrow-band level set of half width `halfWidth` voxels with the zero set of `grid`
 /// and |∇φ| ≈ 1. The input's active band must be at least as wide as the wanted band (wider is
