@@ -148,6 +148,7 @@ struct Spec {
     std::vector<Chart> charts;
     double scale;              // a length typical of the shape (largest radius)
     std::vector<dvec3> special; // local points of interest (centre, apex, axis, vertices)
+    bool thin = false;          // curvature up to ~1e3: beyond the finite-difference curvature check
 };
 
 Chart periodicChart(std::function<dvec3(double, double)> S, double v0, double v1, int nv, int nphi = 96)
@@ -189,6 +190,8 @@ std::vector<Spec> allSpecs()
     }
     ellipsoid("ellipsoid(1,0.7,0.4)", 1.0, 0.7, 0.4);
     ellipsoid("spheroid(1.3,1.3,0.6)", 1.3, 1.3, 0.6);
+    ellipsoid("needle(1,0.05,0.03)", 1.0, 0.05, 0.03);
+    s.back().thin = true;
     auto cylinder = [&](double a, double b) {
         Spec e{"cylinder(" + std::to_string(a) + "," + std::to_string(b) + ")", Quadric::ellipticCylinder(a, b),
                [=](const dvec3& x) { return x.x * x.x / (a * a) + x.y * x.y / (b * b) - 1.0; }, {}, std::max(a, b),
@@ -212,6 +215,8 @@ std::vector<Spec> allSpecs()
     };
     cone(1.0, 0.6, 1.2);
     cone(0.7, 0.7, 1.0);
+    cone(0.05, 0.08, 1.0);
+    s.back().thin = true;
     auto paraboloid = [&](double a, double b) {
         Spec e{"elliptic paraboloid(" + std::to_string(a) + "," + std::to_string(b) + ")",
                Quadric::ellipticParaboloid(a, b),
@@ -250,6 +255,8 @@ std::vector<Spec> allSpecs()
         s.push_back(e);
     };
     hyp1(1.0, 0.7, 0.8);
+    hyp1(0.05, 0.04, 1.0);
+    s.back().thin = true;
     auto hyp2 = [&](double a, double b, double c) {
         Spec e{"hyperboloid2(" + std::to_string(a) + "," + std::to_string(b) + "," + std::to_string(c) + ")",
                Quadric::hyperboloid(a, b, c, 2),
@@ -598,6 +605,58 @@ TEST(Quadric, DegenerateQuadricsMatchBruteForceReference)
     EXPECT_GT(checked, 1000);
 }
 
+TEST(Quadric, ScaleAndTranslationInvariance)
+{
+    // Uniform scaling by k scales distances by k; translating far away changes nothing; the
+    // answer is continuous across symmetry planes; and it satisfies the optimality conditions
+    // (on the surface, p − x parallel to ∇f(x)). Covers extreme aspect ratios (1 : 1e-3), sizes
+    // 1e-6 .. 1e6 and translations of 2e3 sizes. Tolerances, relative to max(|d|, size):
+    // scaling 1e-13 (observed ~2e-15); translation 2e-12 (the query's own coordinates carry
+    // rounding 2e3·eps ≈ 5e-13); continuity: a 1e-13 move changes d by ≤ 2e-13; optimality 1e-12.
+    const std::vector<Quadric> shapes = {
+        Quadric::ellipsoid(1, 0.7, 0.4), Quadric::ellipsoid(1, 1e-3, 1e-3), Quadric::ellipsoid(1, 1, 1e-4),
+        Quadric::sphere(1), Quadric::ellipticCylinder(1, 0.6), Quadric::ellipticCone(1, 0.6, 1.2),
+        Quadric::ellipticCone(0.01, 0.01, 1), Quadric::ellipticParaboloid(1, 0.7),
+        Quadric::hyperbolicParaboloid(1, 0.8), Quadric::hyperboloid(1, 0.7, 0.8, 1),
+        Quadric::hyperboloid(0.9, 0.6, 0.7, 2), Quadric::hyperboloid(1e-3, 1e-3, 1, 1), Quadric::plane({1, 2, 3}, 0.5)};
+    int bad = 0;
+    for (std::size_t si = 0; si < shapes.size(); ++si) {
+        const Quadric& q0 = shapes[si];
+        Rng r(400 + si);
+        for (double k : {1e-6, 1e-3, 1.0, 1e3, 1e6}) {
+            dmat4 S(k);
+            S[3][3] = 1.0;
+            const Quadric qs = q0.transformed(S);
+            dmat4 T(1.0);
+            T[3] = dvec4(1e3 * k, -2e3 * k, 5e2 * k, 1.0);
+            const Quadric qt = qs.transformed(T);
+            for (int i = 0; i < 200; ++i) {
+                dvec3 p = r.box(2.0);
+                const int mode = i % 5; // symmetry planes, the axis, next to z = 0
+                if (mode == 1) p.x = 0;
+                if (mode == 2) p.y = 0;
+                if (mode == 3) p.x = p.y = 0;
+                if (mode == 4) p.z = 1e-12 * r.uni(-1.0, 1.0);
+                const double d0 = q0.signedDistance(p), sc = std::max(std::abs(d0), 1.0);
+                bool ok = std::abs(qs.signedDistance(k * p) / k - d0) <= 1e-13 * sc;
+                ok = ok && std::abs(qt.signedDistance(k * p + dvec3(T[3])) / k - d0) <= 2e-12 * sc;
+                ok = ok && std::abs(q0.signedDistance(p + dvec3(1e-13, 0, 0)) - d0) <= 2e-13 * sc;
+                const auto c = q0.closestPoint(p);
+                const dvec3 g = q0.gradient(c.point);
+                const double gl = glm::length(g);
+                if (gl > 1e-6 && c.distance != 0.0)
+                    ok = ok && glm::length(glm::cross(p - c.point, g / gl)) <= 1e-12 * sc &&
+                         std::abs(q0.value(c.point)) / gl <= 1e-12 * sc;
+                if (!ok && ++bad <= 10)
+                    ADD_FAILURE() << "shape " << si << " k=" << k << " p=(" << p.x << ", " << p.y << ", " << p.z
+                                  << ") d0=" << d0 << " scaled=" << qs.signedDistance(k * p) / k
+                                  << " translated=" << qt.signedDistance(k * p + dvec3(T[3])) / k;
+            }
+        }
+    }
+    EXPECT_EQ(bad, 0);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Exact answers at symmetric points (identity frame: the pole cases hit exactly).
 
@@ -931,14 +990,14 @@ TEST(Quadric, CurvatureMatchesFiniteDifferencesOfTheDistance)
     // signed distance in the tangent plane, and H = ½ Δd = ½ ∇·n (the sign convention under test).
     // Tolerance 2e-5 · max(|k|, 1): see fdCurvature() for the error budget.
     const std::vector<Spec> specs = allSpecs();
-    int checked = 0;
     for (std::size_t si = 0; si < specs.size(); ++si) {
         const Spec& spec = specs[si];
-        if (spec.name == "plane") continue;
+        if (spec.name == "plane" || spec.thin) continue;
+        int got = 0;
         const Affine M = randomAffine(3, 300 + si);
         const Quadric q = spec.q.transformed(M.matrix());
         Rng r(600 + si);
-        for (int k = 0, got = 0; k < 2000 && got < 8; ++k) {
+        for (int k = 0; k < 2000 && got < 8; ++k) {
             const Chart& c = spec.charts[std::size_t(k) % spec.charts.size()];
             const dvec3 xl = c.S(r.uni(c.u0, c.u1), r.uni(c.v0, c.v1));
             if (glm::length(xl) > 2.0 || glm::length(xl) < 0.3) continue; // skip the far part and the cone apex
@@ -952,11 +1011,10 @@ TEST(Quadric, CurvatureMatchesFiniteDifferencesOfTheDistance)
             EXPECT_NEAR(fd.kvv, cv.k2, 2e-5 * s) << spec.name;
             EXPECT_NEAR(fd.kuv, 0.0, 2e-5 * s) << spec.name;
             EXPECT_NEAR(fd.halfLaplacian, cv.H, 2e-5 * s) << spec.name;
-            ++checked;
             ++got;
         }
+        EXPECT_EQ(got, 8) << spec.name;
     }
-    EXPECT_GE(checked, 8 * int(specs.size() - 1));
 }
 
 TEST(Quadric, CurvatureOffTheSurfaceIsThatOfTheLevelSet)

@@ -512,7 +512,7 @@ TEST(SceneErrors, Name)
 {
     const std::string sphere = R"({"type": "sphere", "radius": 1})";
     EXPECT_POINTER_ERROR(sceneWith(sphere, R"("name": 3,)"), "/name", "must be a non-empty string, got a number");
-    EXPECT_POINTER_ERROR(sceneWith(sphere, R"("name": "",)"), "/name", "must be a non-empty string");
+    EXPECT_POINTER_ERROR(sceneWith(sphere, R"("name": "",)"), "/name", "must not be empty");
 }
 
 TEST(SceneErrors, UnknownTopLevelKey)
@@ -753,9 +753,9 @@ TEST(SceneErrors, MatrixTransform)
 TEST(SceneErrors, ZeroScale)
 {
     EXPECT_POINTER_ERROR(sceneWith(R"({"type": "sphere", "radius": 1, "transform": {"scale": 0}})"),
-                         "/shape/transform/scale", "must be non-zero");
+                         "/shape/transform/scale", "must be > 0, got 0");
     EXPECT_POINTER_ERROR(sceneWith(R"({"type": "sphere", "radius": 1, "transform": {"scale": [1, 0, 1]}})"),
-                         "/shape/transform/scale/1", "must be non-zero");
+                         "/shape/transform/scale/1", "must be > 0, got 0");
     EXPECT_POINTER_ERROR(sceneWith(R"({"type": "sphere", "radius": 1, "transform": {"scale": [1, 1]}})"),
                          "/shape/transform/scale", "must be a number or an array of 3 numbers, got an array of 2");
 }
@@ -863,14 +863,15 @@ TEST(SceneErrors, QuadricMatrix)
                          "/shape/P", "unknown key \"P\"", "allowed here: \"type\", \"transform\", \"Q\"");
 }
 
-TEST(SceneErrors, GeneralQuadricCountsAsUnbounded)
+TEST(SceneErrors, GeneralQuadricBoundedOnlyWhenItsSurfaceIs)
 {
-    // docs/scene-format.md: "a general `quadric` counts as unbounded whatever its `Q`", so even a
-    // sphere written as a quadric needs a domain (data/scene.schema.json enforces the same rule).
+    // A general `quadric` is bounded exactly when its surface is (an ellipsoid written as Q): then
+    // it needs no domain. Any other Q (here a cylinder) does, and the message names the node.
+    EXPECT_NO_THROW(lskit::parseScene(
+        sceneWith(R"({"type": "quadric", "Q": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, -1]]})")));
     EXPECT_POINTER_ERROR(
-        sceneWith(R"({"type": "quadric", "Q": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, -1]]})"), "/shape",
+        sceneWith(R"({"type": "quadric", "Q": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, -1]]})"), "/shape",
         "unbounded", "\"domain\"");
-    // The ellipsoid preset is bounded and needs none.
     EXPECT_NO_THROW(lskit::parseScene(sceneWith(R"({"type": "ellipsoid", "radii": [1, 2, 3]})")));
 }
 

@@ -80,10 +80,14 @@ HalfSpace::HalfSpace(const glm::dvec3& n, double off)
 {
     requireFinite("normal", n);
     if (!std::isfinite(off)) throw InvalidShape("offset must be finite");
-    const double len = glm::length(n);
-    if (!(len > 0)) throw InvalidShape("normal must be non-zero");
-    normal = n / len;
-    offset = off / len;
+    // Scale by the largest component first so that the length neither overflows nor underflows.
+    const double m = std::max(std::abs(n.x), std::max(std::abs(n.y), std::abs(n.z)));
+    if (!(m > 0)) throw InvalidShape("normal must be non-zero");
+    const glm::dvec3 u = n / m;
+    const double len = glm::length(u);
+    normal = u / len;
+    offset = (off / m) / len;
+    if (!std::isfinite(offset)) throw InvalidShape("offset is too large for the normal's magnitude");
 }
 
 } // namespace lskit

@@ -167,19 +167,24 @@ Quadric Quadric::fromMatrix(const glm::dmat4& Qin)
     if (!quadOrLinear)
         throw InvalidShape("quadric: only the constant term J = " + num(q.mQ[3][3]) +
                            " is non-zero (f is constant, no surface)");
+    q.mO = glm::dvec3(0.0);
+    q.mA3 = glm::dmat3(q.mQ);
+    q.mL = glm::dvec3(q.mQ[3]);
+    q.mC = q.mQ[3][3];
     q.precompute();
     return q;
 }
 
 void Quadric::precompute()
 {
+    // Works on the centred form f = dᵀ A3 d + 2 Lᵀd + C, d = x − mO.
     double a[3][3], v[3][3], w[3];
     for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j) a[i][j] = mQ[j][i];
+        for (int j = 0; j < 3; ++j) a[i][j] = mA3[j][i];
     jacobi3(a, v, w);
 
-    const glm::dvec3 ell(mQ[3][0], mQ[3][1], mQ[3][2]);
-    const double J = mQ[3][3];
+    const glm::dvec3 ell = mL;
+    const double J = mC;
     const double lmax = std::max({std::abs(w[0]), std::abs(w[1]), std::abs(w[2])});
 
     glm::dvec3 e[3];
@@ -268,8 +273,14 @@ void Quadric::precompute()
         mLam[i] = lam[i];
         mB[i] = b[i];
     }
-    mX0 = x0;
     mGam = gam;
+    // Re-centre the stored form on the canonical centre (vertex for paraboloids): f = dᵀA3 d +
+    // 2 Lᵀd + γ with d = x − x0 and L along the linear axis only. transformed() maps this form
+    // (centre by M, A3 and L by M⁻ᵀ·M⁻¹, γ unchanged), so moving a quadric far from the origin never
+    // goes through the cancellation J = x0ᵀA3x0 − … of the 4×4 matrix.
+    mO += x0;
+    mL = lin >= 0 ? b[lin] * e[lin] : glm::dvec3(0.0);
+    mC = gam;
     mBounded = nz == 0 && !anyNeg; // Q₃ₓ₃ positive definite: the inside is a solid ellipsoid
 
     for (int sd = 0; sd < 2; ++sd) {
@@ -283,6 +294,8 @@ void Quadric::precompute()
         }
         S.gam = sigma * gam;
         S.poleMask = 0;
+        S.centralOut = lin < 0 && S.gam < 0.0;
+        for (int i = 0; i < 3; ++i) S.centralOut = S.centralOut && S.lam[i] >= 0.0;
         if (S.lam[p] < 0.0) {
             S.pole = 1;
             S.lamP = S.lam[p];
@@ -397,17 +410,32 @@ Quadric Quadric::transformed(const glm::dmat4& M) const
         throw InvalidShape("transform is singular: det = " + num(det) + " (columns' length product " + num(hadamard) +
                            ")");
     const glm::dmat3 Ai = glm::inverse(A);
-    glm::dmat4 Mi(Ai);
-    Mi[3] = glm::dvec4(-(Ai * T), 1.0);
-    const glm::dmat4 Qn = glm::transpose(Mi) * mQ * Mi;
-    glm::dmat4 Qs;
+    // Map the centred form: with x = M y, f'(x) = f(M⁻¹x) and M⁻¹x − o = A⁻¹(x − o'), o' = M o.
+    Quadric out;
+    out.mO = A * mO + T;
+    const glm::dmat3 An = glm::transpose(Ai) * mA3 * Ai;
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) out.mA3[i][j] = i == j ? An[i][j] : 0.5 * (An[i][j] + An[j][i]);
+    out.mL = glm::transpose(Ai) * mL;
+    out.mC = mC;
+    // The 4×4 matrix M⁻ᵀ Q M⁻¹, assembled from the centred form (for matrix() only).
+    const glm::dvec3 o = out.mO, lf = out.mL - out.mA3 * o;
+    for (int i = 0; i < 3; ++i) {
+        for (int j = 0; j < 3; ++j) out.mQ[i][j] = out.mA3[i][j];
+        out.mQ[3][i] = out.mQ[i][3] = lf[i];
+    }
+    out.mQ[3][3] = glm::dot(o, out.mA3 * o) - 2.0 * glm::dot(out.mL, o) + out.mC;
     for (int i = 0; i < 4; ++i)
-        for (int j = 0; j < 4; ++j) Qs[i][j] = i == j ? Qn[i][j] : 0.5 * (Qn[i][j] + Qn[j][i]);
+        for (int j = 0; j < 4; ++j)
+            if (!std::isfinite(out.mQ[i][j]))
+                throw InvalidShape("transformed quadric: " + entry(i, j) + " = " + num(out.mQ[i][j]) +
+                                   " is not finite (the transform overflows)");
     try {
-        return fromMatrix(Qs);
+        out.precompute();
     } catch (const InvalidShape& e) {
         throw InvalidShape(std::string("transformed ") + e.what());
     }
+    return out;
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -415,16 +443,13 @@ Quadric Quadric::transformed(const glm::dmat4& M) const
 
 double Quadric::value(const glm::dvec3& p) const
 {
-    const glm::dvec4 P(p, 1.0);
-    return glm::dot(P, mQ * P);
+    const glm::dvec3 d = p - mO;
+    return glm::dot(d, mA3 * d) + 2.0 * glm::dot(mL, d) + mC;
 }
 
-glm::dvec3 Quadric::gradient(const glm::dvec3& p) const
-{
-    return 2.0 * (glm::dmat3(mQ) * p + glm::dvec3(mQ[3]));
-}
+glm::dvec3 Quadric::gradient(const glm::dvec3& p) const { return 2.0 * (mA3 * (p - mO) + mL); }
 
-glm::dmat3 Quadric::hessian() const { return 2.0 * glm::dmat3(mQ); }
+glm::dmat3 Quadric::hessian() const { return 2.0 * mA3; }
 
 glm::dvec3 Quadric::normal(const glm::dvec3& p) const
 {
@@ -666,12 +691,34 @@ template<bool WantT>
         }
     }
 
-    bool unit = true; // x is t = 0: every denominator is exactly 1 (no division needed)
-    {                 // start from tStart, else from the caller's hint, if inside the bracket
+    if (S.centralOut) {
+        // No pole, no linear term, γ < 0 (outside an ellipsoid or a cylinder): g − γ is a sum of
+        // terms Aᵢ/(1 + tλᵢ)², Aᵢ = λᵢqᵢ² ≥ 0, so each term alone bounds the root from below and
+        // their sum with the smallest positive λ from above. Far from elongated shapes this
+        // replaces dozens of Newton steps that would each grow t by at most 1.5×.
+        double lo = 0.0, sum = 0.0, lmin = kInf;
+        for (int i = 0; i < 3; ++i) {
+            if (!(S.lam[i] > 0.0)) continue;
+            const double A = S.lam[i] * q[i] * q[i];
+            lo = std::max(lo, (std::sqrt(A / -S.gam) - 1.0) / S.lam[i]);
+            sum += A;
+            lmin = std::min(lmin, S.lam[i]);
+        }
+        const double hi = (std::sqrt(sum / -S.gam) - 1.0) / lmin;
+        if (lo > 0.0) {
+            xpos = lo; // g(lo) ≥ 0
+            if (!(tStart > lo)) tStart = lo;
+        }
+        if (hi > xpos && hi < xneg) xneg = hi; // g(hi) ≤ 0
+    }
+
+    double dxPrev = kInf; // the previous step in x
+    bool unit = true;     // x is t = 0: every denominator is exactly 1 (no division needed)
+    {                     // start from tStart, else from the caller's hint, if inside the bracket
         const double th = tStart > 0.0 ? tStart : WantT ? sigma * *tHint : 0.0;
         if (th > 0.0 && std::isfinite(th)) {
             const double xh = (th - S.tau) / S.alpha;
-            if (xh > std::min(xpos, xneg) && xh < std::max(xpos, xneg)) {
+            if (xh >= std::min(xpos, xneg) && xh <= std::max(xpos, xneg) && xh != 0.0) {
                 x = xh;
                 t = th;
                 unit = false;
@@ -710,8 +757,14 @@ template<bool WantT>
         gtt *= 6.0;
         gttt *= -24.0;
         if (std::abs(g) <= 4.0 * kEps * mag) break; // z is on the surface to rounding
-        if (g > 0.0) xpos = x;
-        else xneg = x;
+        // Tighten the bracket (g increases with x = s on the pole side, decreases with x = t else).
+        if (S.pole) {
+            if (g > 0.0) xpos = std::min(xpos, x);
+            else xneg = std::max(xneg, x);
+        } else {
+            if (g > 0.0) xpos = std::max(xpos, x);
+            else xneg = std::min(xneg, x);
+        }
 
         double dt;
         const int order = rootStep(g, gt, gtt, gttt, dt);
@@ -727,12 +780,32 @@ template<bool WantT>
             break;
         }
         const double lo = std::min(xpos, xneg), hi = std::max(xpos, xneg);
+        bool rational = false;
+        if ((order == 1 || rel > 1e-2) && gtt != 0.0) {
+            // Far from the root g is typically dominated by one term C/(1 + tλ)² (far from an
+            // elongated shape, or near a pole), on which Newton only moves t by a factor ≤ 1.5 per
+            // step and Householder is not much better. Fit g ≈ E + C/(1 + dt m)² to g, g', g''
+            // (m = −g''/(3g'), E = g − 3g'²/(2g'')) and jump to its root: exact for a single term
+            // (a sphere), third order in general; the higher-order steps take over near the root.
+            const double m = -gtt / (3.0 * gt), E = g - 1.5 * gt * gt / gtt, ratio = (g - E) / -E;
+            if (ratio > 0.0 && std::isfinite(ratio)) {
+                const double dr = (std::sqrt(ratio) - 1.0) / m, xr = x + dr / S.alpha;
+                // (closed bracket: for a sphere the bound from centralOut is the root itself)
+                if (xr >= lo && xr <= hi && xr != x && !(S.pole && xr <= 0.0)) {
+                    dt = dr;
+                    rational = true;
+                }
+            }
+        }
         double xn = x + dt / S.alpha;
-        if (!(xn > lo && xn < hi) && order > 1) { // the higher-order step left the bracket: Newton
+        if (!rational && !(xn > lo && xn < hi) && order > 1) { // the step left the bracket: Newton
             dt = -g / gt;
             xn = x + dt / S.alpha;
         }
-        if (!(xn > lo && xn < hi)) { // Newton left it too: bisect (geometric across decades)
+        // Plain Newton steps that do not at least halve (rtsafe's rule: g far from its tangent,
+        // e.g. two competing poles of a narrow cone) are replaced by bisection.
+        const bool slow = order == 1 && !rational && std::abs(xn - x) > 0.5 * dxPrev;
+        if (!rational && (slow || !(xn > lo && xn < hi))) { // bisect (geometric across decades)
             if (!boundsDone) { // cannot end at the pole here: some pole component is non-zero
                 const PoleInfo pi = poleAnalysis(S, q, G0);
                 boundsDone = true;
@@ -743,13 +816,14 @@ template<bool WantT>
             if (!std::isfinite(h)) xn = l > 0.0 ? 2.0 * l : 1.0;
             else if (l > 0.0 && h > 4.0 * l) xn = std::sqrt(l * h);
             else xn = 0.5 * (l + h);
-            if (!(h - l > 4.0 * kEps * h)) { // bracket collapsed to rounding: the root is xn
+            if (std::isfinite(h) && !(h - l > 4.0 * kEps * h)) { // collapsed to rounding: root = xn
                 t = S.alpha * xn + S.tau;
                 for (int i = 0; i < 3; ++i) z[i] = (q[i] - t * S.b[i]) / (S.c[i] + xn * S.r[i]);
                 break;
             }
         }
         if (it >= kMaxIter) break;
+        dxPrev = std::abs(xn - x);
         x = xn;
         t = S.alpha * x + S.tau;
     }
@@ -758,17 +832,17 @@ template<bool WantT>
 
 Quadric::ClosestPoint Quadric::closestPoint(const glm::dvec3& p) const
 {
-    const glm::dvec3 d = p - mX0;
+    const glm::dvec3 d = p - mO;
     const glm::dvec3 q(glm::dot(mAxis[0], d), glm::dot(mAxis[1], d), glm::dot(mAxis[2], d));
     glm::dvec3 z;
     const double dist = solve<false>(q, z, nullptr);
     if (dist == 0.0) return {p, 0.0};
-    return {mX0 + z.x * mAxis[0] + z.y * mAxis[1] + z.z * mAxis[2], dist};
+    return {mO + z.x * mAxis[0] + z.y * mAxis[1] + z.z * mAxis[2], dist};
 }
 
 double Quadric::signedDistance(const glm::dvec3& p) const
 {
-    const glm::dvec3 d = p - mX0;
+    const glm::dvec3 d = p - mO;
     const glm::dvec3 q(glm::dot(mAxis[0], d), glm::dot(mAxis[1], d), glm::dot(mAxis[2], d));
     glm::dvec3 z;
     return solve<false>(q, z, nullptr);
@@ -776,7 +850,7 @@ double Quadric::signedDistance(const glm::dvec3& p) const
 
 double Quadric::signedDistance(const glm::dvec3& p, double& tHint) const
 {
-    const glm::dvec3 d = p - mX0;
+    const glm::dvec3 d = p - mO;
     const glm::dvec3 q(glm::dot(mAxis[0], d), glm::dot(mAxis[1], d), glm::dot(mAxis[2], d));
     glm::dvec3 z;
     return solve<true>(q, z, &tHint);
@@ -798,8 +872,8 @@ void Quadric::bounds(glm::dvec3& lo, glm::dvec3& hi) const
         double s = 0.0;
         for (int i = 0; i < 3; ++i) s += mAxis[i][j] * mAxis[i][j] * (-mGam / mLam[i]);
         const double h = std::sqrt(s);
-        lo[j] = mX0[j] - h;
-        hi[j] = mX0[j] + h;
+        lo[j] = mO[j] - h;
+        hi[j] = mO[j] + h;
     }
 }
 

@@ -193,8 +193,8 @@ private:
     /// voxels, then the band test, writing the value mask a 64-bit word at a time.
     LeafT* buildLeaf(const Coord& o) const
     {
-        // Allocated without filling (PartialCreate): every value is written below.
-        auto* leaf = new LeafT(openvdb::PartialCreate(), o, mBg, false);
+        // (Not PartialCreate: its buffer misbehaves once openvdb::initialize() has run.)
+        auto* leaf = new LeafT(o, mBg, false);
         float* v = leaf->buffer().data();
         bool anyNear = false;
         for (int sx = 0; sx < 8; sx += 4)

@@ -12,6 +12,8 @@
 #include <sstream>
 #include <vector>
 
+#include <sys/stat.h>
+
 namespace lskit {
 
 namespace {
@@ -102,6 +104,21 @@ void lineColumn(const std::string& text, std::size_t pos, std::size_t& line, std
     }
 }
 
+/// nlohmann's message without its "[json.exception.…] " tag and "parse error at line L, column C: "
+/// prefix (the location is reported by lskit itself).
+std::string cleanMessage(std::string msg)
+{
+    if (msg.rfind("[json.exception", 0) == 0) {
+        const auto close = msg.find("] ");
+        if (close != std::string::npos) msg = msg.substr(close + 2);
+    }
+    if (msg.rfind("parse error", 0) == 0) {
+        const auto colon = msg.find(": ");
+        if (colon != std::string::npos) msg = msg.substr(colon + 2);
+    }
+    return msg;
+}
+
 /// Syntax checking pass: reports line:column of syntax errors and rejects duplicate keys
 /// (nlohmann's DOM parser silently keeps the last one), with the JSON pointer of the object.
 class StrictSax : public nlohmann::json_sax<json> {
@@ -118,6 +135,7 @@ public:
     bool start_object(std::size_t) override
     {
         value();
+        checkDepth();
         mStack.push_back({true, 0, {}, pointer()});
         mPath.emplace_back();
         return true;
@@ -134,21 +152,25 @@ public:
     bool start_array(std::size_t) override
     {
         value();
+        checkDepth();
         mStack.push_back({false, 0, {}, pointer()});
         mPath.emplace_back();
         return true;
     }
     bool end_array() override { return pop(); }
-    bool parse_error(std::size_t position, const std::string&, const nlohmann::detail::exception& ex) override
+    bool parse_error(std::size_t position, const std::string& lastToken, const nlohmann::detail::exception& ex) override
     {
+        // `position` counts the characters read: the error is at the last one read, except that an
+        // unexpected string is reported where it starts (its opening quote), not at its end.
+        std::size_t at = position ? position - 1 : 0;
+        const bool stringToken = lastToken.size() >= 2 && lastToken.front() == '"' && lastToken.back() == '"'
+                                 && lastToken.find('\n') == std::string::npos;
+        if (stringToken && position >= lastToken.size()) at = position - lastToken.size();
         std::size_t line, column;
-        lineColumn(mText, position ? position - 1 : 0, line, column);
+        lineColumn(mText, at, line, column);
         // nlohmann's message looks like "[json.exception.parse_error.101] parse error at line 3,
         // column 5: syntax error while parsing ..."; keep the part after the location.
-        std::string msg = ex.what();
-        const auto colon = msg.find(": ");
-        if (colon != std::string::npos) msg = msg.substr(colon + 2);
-        throw SceneError(mFile, line, column, msg);
+        throw SceneError(mFile, line, column, cleanMessage(ex.what()));
     }
 
 private:
@@ -158,6 +180,14 @@ private:
         std::set<std::string> keys;
         std::string pointer;
     };
+    /// Scenes nest two JSON levels per CSG level (node object, children array); reject far deeper
+    /// documents here, before the DOM parser spends time and memory on them.
+    void checkDepth() const
+    {
+        if (mStack.size() > std::size_t(2 * kMaxSceneDepth + 8))
+            throw SceneError(mFile, pointer(), "nesting is deeper than the limit of " + std::to_string(kMaxSceneDepth)
+                                                   + " shape levels");
+    }
     std::string pointer() const
     {
         std::string p;
@@ -283,14 +313,16 @@ public:
             const std::string sp = child(ptr, "scale");
             if (it->is_number()) {
                 const double v = number(*it, sp);
-                if (v == 0) fail(sp, "must be non-zero");
+                if (!(v > 0)) fail(sp, "must be > 0, got " + show(v) + " (use the \"matrix\" form for reflections)");
                 s = glm::dvec3(v);
             } else {
                 if (!it->is_array() || it->size() != 3)
                     fail(sp, "must be a number or an array of 3 numbers, got " + describe(*it));
                 s = vec3(*it, sp);
                 for (int i = 0; i < 3; ++i)
-                    if (s[i] == 0) fail(child(sp, std::size_t(i)), "must be non-zero (a zero scale is singular)");
+                    if (!(s[i] > 0))
+                        fail(child(sp, std::size_t(i)),
+                             "must be > 0, got " + show(s[i]) + " (use the \"matrix\" form for reflections)");
             }
         }
         return Affine::fromTRS(t, r, s);
@@ -451,7 +483,10 @@ public:
 /// First leaf (depth-first) whose bounds are infinite.
 const Shape* firstUnbounded(const Shape& s)
 {
-    if (s.isLeaf()) return s.leaf().bounds().isFinite() ? nullptr : &s;
+    if (s.isLeaf()) {
+        const Bounds b = s.leaf().bounds();
+        return b.isEmpty() || b.isFinite() ? nullptr : &s;
+    }
     for (const Shape& c : s.children)
         if (const Shape* u = firstUnbounded(c)) return u;
     return nullptr;
@@ -473,12 +508,9 @@ Scene parseScene(const std::string& text, const std::string& file)
     } catch (const json::parse_error& e) {
         std::size_t line, col;
         lineColumn(text, e.byte ? e.byte - 1 : 0, line, col);
-        std::string msg = e.what();
-        const auto colon = msg.find(": ");
-        if (colon != std::string::npos) msg = msg.substr(colon + 2);
-        throw SceneError(file, line, col, msg);
+        throw SceneError(file, line, col, cleanMessage(e.what()));
     } catch (const json::exception& e) {
-        throw SceneError(file, "", e.what());
+        throw SceneError(file, "", cleanMessage(e.what()));
     }
 
     Parser p(file);
@@ -496,7 +528,8 @@ Scene parseScene(const std::string& text, const std::string& file)
     if (!(scene.halfWidth >= 1)) p.fail("/half_width", "must be >= 1 (voxels), got " + show(scene.halfWidth));
     if (auto it = doc.find("name"); it != doc.end()) {
         if (!it->is_string() || it->get<std::string>().empty())
-            p.fail("/name", std::string("must be a non-empty string, got ") + typeName(*it));
+            p.fail("/name", it->is_string() ? std::string("must not be empty")
+                                             : std::string("must be a non-empty string, got ") + typeName(*it));
         scene.name = it->get<std::string>();
     }
     if (auto it = doc.find("domain"); it != doc.end()) {
@@ -512,7 +545,8 @@ Scene parseScene(const std::string& text, const std::string& file)
     }
     scene.shape = p.node(p.require(doc, "", "shape"), "/shape", Affine(), 0);
 
-    if (!scene.domain && !scene.shape.bounds().isFinite()) {
+    const Bounds sb = scene.shape.bounds();
+    if (!scene.domain && !sb.isEmpty() && !sb.isFinite()) {
         const Shape* u = firstUnbounded(scene.shape);
         p.fail(u ? u->pointer : "/shape",
                std::string("the shape is unbounded (") + (u ? u->leaf().typeName() : "shape")
@@ -523,6 +557,8 @@ Scene parseScene(const std::string& text, const std::string& file)
 
 Scene loadScene(const std::string& path)
 {
+    struct stat st {};
+    if (::stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) throw IoError(path, "is a directory, not a scene file");
     std::ifstream in(path, std::ios::binary);
     if (!in) throw IoError(path, "cannot open the scene file for reading");
     std::ostringstream ss;

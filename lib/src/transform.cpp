@@ -34,10 +34,11 @@ Affine::Affine() : mM(1.0), mInv(1.0) {}
 
 Affine::Affine(const glm::dmat4& m) : mM(m), mInv(glm::inverse(m))
 {
-    const glm::dmat3 l(m);
-    const glm::dvec3 ev = symmetricEigenvalues(glm::transpose(l) * l);
-    mSigmaMin = std::sqrt(std::max(ev.x, 0.0));
-    mSigmaMax = std::sqrt(std::max(ev.z, 0.0));
+    // The largest eigenvalue of a Gram matrix is accurate in closed form, the smallest is not (it
+    // cancels). So σmax from LᵀL and σmin = 1/σmax(L⁻¹) from L⁻ᵀL⁻¹.
+    const glm::dmat3 l(m), li(mInv);
+    mSigmaMax = std::sqrt(std::max(symmetricEigenvalues(glm::transpose(l) * l).z, 0.0));
+    mSigmaMin = 1.0 / std::sqrt(symmetricEigenvalues(glm::transpose(li) * li).z);
     mSimilarity = (mSigmaMax - mSigmaMin) <= 1e-9 * mSigmaMax;
 }
 

@@ -3,6 +3,9 @@
 #include "lskit/error.h"
 
 #include <openvdb/io/File.h>
+#include <openvdb/io/Stream.h>
+
+#include <fstream>
 
 #include <cerrno>
 #include <cstdio>
@@ -111,16 +114,18 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
 {
     initializeOpenVdb();
     writeAtomically(path, [&](const std::string& tmp) {
+        // Through our own stream: io::File does not check the stream after writing, so a full disk
+        // would go unnoticed. The bytes are those io::File writes.
+        std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
+        if (!os) throw IoError(path, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));
         try {
-            openvdb::io::File file(tmp);
-            file.write(grids, meta);
-            file.close();
+            openvdb::io::Stream(os).write(grids, meta);
         } catch (const openvdb::Exception& e) {
             throw IoError(path, std::string("cannot write: ") + e.what());
         }
-        // io::File does not report short writes (disk full) reliably: check the size landed.
-        struct stat st {};
-        if (::stat(tmp.c_str(), &st) != 0 || st.st_size == 0) throw IoError(path, "cannot write (disk full?)");
+        os.flush();
+        os.close();
+        if (os.fail()) throw IoError(path, "cannot write (disk full?)");
     });
 }
 

@@ -58,8 +58,8 @@ private:
     std::size_t mLine = 0, mColumn = 0;
 };
 
-/// A file that cannot be read or written (missing, unreadable, not a VDB, no such grid, disk
-/// full). `path()` names the file.
+/// A file that cannot be read or written (missing, unreadable, a directory, disk full).
+/// `path()` names the file. Content problems are BadFileError.
 class IoError : public Error {
 public:
     IoError(std::string path, const std::string& detail);

@@ -10,7 +10,7 @@
 // Conventions (used everywhere in this file; all quantities are in world length units):
 //   * Inside is f < 0, outside f > 0. Signed distances are negative inside.
 //   * Q₃ₓ₃ is the upper-left 3×3 block (A..H), ℓ = (D, G, I) the linear part, J the constant.
-//     ∇f(p) = 2 (Q₃ₓ₃ x + ℓ) (the first three rows of Q times p, doubled); the Hessian is the
+//     ∇f(p) = 2 (Q₃ₓ₃ p + ℓ) (the first three rows of Q times (p, 1), doubled); the Hessian is the
 //     constant 2 Q₃ₓ₃.
 //   * The unit normal is n = ∇f / |∇f|: it points outwards (towards f > 0).
 //   * Mean curvature H = ½ ∇·n, Gaussian curvature K = k1 k2, H = (k1 + k2) / 2, k1 ≥ k2.
@@ -24,8 +24,9 @@
 //
 // Distances are exact (up to double rounding): closestPoint() solves the Lagrange condition
 // x − p + (t/2)∇f(x) = 0, f(x) = 0 for the global minimiser (see quadric.cpp for the method and
-// the proof sketch that the root found is the global one). Every member function is const and
-// touches no mutable state, so one Quadric may be queried from many threads at once.
+// the proof sketch that the root found is the global one). Every query is a const member function
+// that touches no mutable state and allocates nothing, so one Quadric may be queried from many
+// threads at once.
 #pragma once
 
 #include <glm/glm.hpp>
@@ -78,10 +79,13 @@ public:
     static Quadric hyperboloid(double a, double b, double c, int sheets);
 
     /// The image of this surface under the invertible affine map M (world = M · local):
-    /// Q' = M⁻ᵀ Q M⁻¹ (inside maps to inside). Throws InvalidShape when M has a non-finite entry,
-    /// when its last row differs from (0, 0, 0, 1) by more than 1e-12, or when its linear part is
-    /// singular: |det A| ≤ 1e-12 · |a₀||a₁||a₂| with aᵢ the columns of A (by Hadamard's inequality
-    /// the ratio is 1 for orthogonal columns and 0 for dependent ones, whatever the overall scale).
+    /// Q' = M⁻ᵀ Q M⁻¹ (inside maps to inside). Computed on the centred form (centre ↦ M·centre,
+    /// Q₃ₓ₃ ↦ A⁻ᵀQ₃ₓ₃A⁻¹ with A the linear part, f(centre) unchanged), so a translation far from
+    /// the origin costs no precision; matrix() returns the assembled M⁻ᵀ Q M⁻¹. Throws
+    /// InvalidShape when M has a non-finite entry, when its last row differs from (0, 0, 0, 1) by
+    /// more than 1e-12, or when A is singular: |det A| ≤ 1e-12 · |a₀||a₁||a₂| with aᵢ the columns
+    /// of A (by Hadamard's inequality the ratio is 1 for orthogonal columns and 0 for dependent
+    /// ones, whatever the overall scale).
     Quadric transformed(const glm::dmat4& M) const;
 
     // ---------------------------------------------------------------------------------------------
@@ -89,9 +93,12 @@ public:
 
     /// The symmetric matrix Q (after symmetrisation, see fromMatrix()).
     const glm::dmat4& matrix() const { return mQ; }
-    /// f(p) = pᵀQp, in the units of Q (a length only for plane()).
+    /// f(p) = pᵀQp, in the units of Q (a length only for plane()). Evaluated in the centred form
+    /// (p − c)ᵀQ₃ₓ₃(p − c) + 2ℓ_cᵀ(p − c) + f(c) about the quadric's centre (vertex) c, which equals
+    /// pᵀQp up to rounding (and the snapping described at fromMatrix()) but keeps its digits when
+    /// the quadric sits far from the origin.
     double value(const glm::dvec3& p) const;
-    /// ∇f(p) = 2 (Q₃ₓ₃ p + ℓ).
+    /// ∇f(p) = 2 (Q₃ₓ₃ p + ℓ) (centred form, as value()).
     glm::dvec3 gradient(const glm::dvec3& p) const;
     /// The constant Hessian 2 Q₃ₓ₃.
     glm::dmat3 hessian() const;
@@ -181,6 +188,7 @@ private:
         double lamP;              // the most negative normalised eigenvalue (pole side only)
         double xStart;            // x at t = 0 (1 on the pole side, 0 otherwise)
         int pole;                 // 1 when a pole exists
+        bool centralOut;          // no pole, no linear term, gam < 0 (outside ellipsoid/cylinder)
         unsigned poleMask;        // bit i set when axis i has dᵢ = x exactly (c[i] = 0)
     };
     struct PoleInfo {
@@ -198,10 +206,16 @@ private:
                    double* tHint) const;
 
     glm::dmat4 mQ{0.0};
-    // Canonical frame: z = R (x − x0) with R's rows the orthonormal eigen-axes eᵢ, and
+    // Centred form f = dᵀ A3 d + 2 Lᵀd + C with d = x − mO, mO the canonical centre (the vertex
+    // of a paraboloid): evaluated by value()/gradient() and mapped by transformed() without
+    // cancellation.
+    glm::dvec3 mO{0.0};
+    glm::dmat3 mA3{0.0};
+    glm::dvec3 mL{0.0};
+    double mC = 0.0;
+    // Canonical frame: z = R (x − mO) with R's rows the orthonormal eigen-axes eᵢ, and
     // f = Σ λᵢ zᵢ² + 2 Σ bᵢ zᵢ + γ with bᵢ ≠ 0 only on (at most) one zero-eigenvalue axis.
     glm::dvec3 mAxis[3]{};
-    glm::dvec3 mX0{0.0};
     double mLam[3]{}, mB[3]{}, mGam = 0.0;
     Side mSide[2]{}; // [0]: σ = +1 (query outside), [1]: σ = −1 (query inside)
     bool mBounded = false;
