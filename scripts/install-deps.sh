@@ -7,7 +7,7 @@ PACKAGES=(
   libopenvdb-dev libboost-iostreams-dev libtbb-dev libblosc-dev zlib1g-dev libimath-dev
   libglm-dev nlohmann-json3-dev libcli11-dev libpng-dev
   libgtest-dev libgmock-dev
-  libopenvdb-tools python3-openvdb
+  libopenvdb-tools python3-openvdb python3-jsonschema
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi

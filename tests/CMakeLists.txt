@@ -9,3 +9,10 @@ target_compile_definitions(lskit_tests PRIVATE
   LSKIT_CLI="$<TARGET_FILE:lskit_cli>")
 add_dependencies(lskit_tests lskit_cli)
 gtest_discover_tests(lskit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# The example scenes against the published JSON Schema (Debian's python3-jsonschema).
+find_program(LSKIT_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(LSKIT_SYSTEM_PYTHON)
+  add_test(NAME SceneSchema.ExamplesValidate
+           COMMAND ${LSKIT_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/data/validate_scenes.py)
+endif()

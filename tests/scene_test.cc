@@ -747,7 +747,7 @@ TEST(SceneErrors, MatrixTransform)
     // The two forms cannot be mixed (data/scenes/bad/mixed_transform.json).
     EXPECT_POINTER_ERROR(
         sceneWith(R"({"type": "sphere", "radius": 1, "transform": {"translate": [1, 0, 0], "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}})"),
-        "/shape/transform/translate", "unknown key \"translate\"");
+        "/shape/transform/translate", "cannot be combined with \"matrix\"");
 }
 
 TEST(SceneErrors, ZeroScale)
@@ -940,7 +940,7 @@ TEST(SceneFiles, EveryBadSceneIsRejectedForTheExpectedReason)
         std::vector<std::string> parts; ///< in what()
     };
     const std::map<std::string, Expect> expected = {
-        {"mixed_transform.json", {"/shape/transform/translate", 0, {"unknown key \"translate\""}}},
+        {"mixed_transform.json", {"/shape/transform/translate", 0, {"cannot be combined with \"matrix\""}}},
         {"negative_radius.json", {"/shape/children/1/radius", 0, {"/shape/children/1/radius", "> 0", "got -1"}}},
         {"one_child.json", {"/shape/children", 0, {"at least 2 children, got 1"}}},
         {"syntax_error.json", {"", 3, {":3:", "syntax error"}}},

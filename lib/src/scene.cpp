@@ -296,6 +296,10 @@ public:
     {
         if (!j.is_object()) fail(ptr, std::string("must be an object, got ") + typeName(j));
         if (j.contains("matrix")) {
+            for (const char* k : {"translate", "rotate", "scale"})
+                if (j.contains(k))
+                    fail(child(ptr, k), std::string("\"") + k
+                                            + "\" cannot be combined with \"matrix\": use one form or the other");
             allowKeys(j, ptr, {"matrix"});
             const std::string mp = child(ptr, "matrix");
             const glm::dmat4 m = matrix4(j["matrix"], mp, true);

@@ -33,14 +33,15 @@ int runBuild(const BuildOptions& o, const Common& c)
     if (!c.quiet) {
         const openvdb::CoordBBox ib = grid->evalActiveVoxelBoundingBox();
         const openvdb::BBoxd wb = grid->transform().indexToWorld(ib);
-        std::cout << "lskit build: wrote " << o.output << ": level set \"" << grid->getName() << "\", "
-                  << grid->activeVoxelCount() << " active voxels in " << grid->tree().leafCount()
-                  << " leaves, " << formatBytes(double(grid->memUsage())) << " in memory; voxel size "
-                  << grid->voxelSize()[0] << ", band ±" << grid->background() / grid->voxelSize()[0]
-                  << " voxels; bbox " << wb.min() << " – " << wb.max() << " (index " << ib.min() << " – "
-                  << ib.max() << "); " << stats.leafShapes << " shape(s), " << stats.csgOperations
-                  << " CSG operation(s)" << (stats.redistanced ? ", redistanced" : "") << "; built in "
-                  << stats.seconds << " s, " << total << " s in all.\n";
+        const double vs = grid->voxelSize()[0];
+        std::cout << "lskit build: wrote " << o.output << "\n"
+                  << "  level set \"" << grid->getName() << "\": " << grid->activeVoxelCount() << " active voxels in "
+                  << grid->tree().leafCount() << " leaves, " << formatBytes(double(grid->memUsage())) << " in memory\n"
+                  << "  voxel size " << vs << ", band ±" << grid->background() / vs << " voxels, world bbox "
+                  << wb.min() << " – " << wb.max() << " (index " << ib.min() << " – " << ib.max() << ")\n"
+                  << "  " << stats.leafShapes << " shape(s), " << stats.csgOperations << " CSG operation(s)"
+                  << (stats.redistanced ? ", redistanced (smooth blend or non-uniform transform)" : "")
+                  << "; built in " << stats.seconds << " s, " << total << " s with I/O\n";
     }
     return 0;
 }
