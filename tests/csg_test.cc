@@ -8,6 +8,9 @@
 #include "lskit/redistance.h"
 
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <cstring>
 #include <openvdb/tools/Diagnostics.h>
 
 #include <cmath>
@@ -244,6 +247,37 @@ TEST(Build, EmptyResultIsAnError)
         FAIL() << "expected SceneError";
     } catch (const lskit::SceneError& e) {
         EXPECT_NE(std::string(e.what()).find("does not cross the domain"), std::string::npos) << e.what();
+    }
+}
+
+} // namespace
+
+namespace {
+
+openvdb::FloatGrid::Ptr buildWithThreads(const std::string& file, std::size_t threads)
+{
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+    return lskit::buildScene(lskit::loadScene(std::string(LSKIT_SOURCE_DIR) + "/data/scenes/" + file));
+}
+
+// The output does not depend on the thread count: same topology, bit-identical values.
+TEST(Build, DeterministicAcrossThreadCounts)
+{
+    for (const char* file : {"classic_csg.json", "smooth_blend.json", "transforms.json", "quadric_csg.json"}) {
+        const auto a = buildWithThreads(file, 1);
+        const auto b = buildWithThreads(file, 2);
+        const auto c = buildWithThreads(file, 2);
+        ASSERT_EQ(a->activeVoxelCount(), b->activeVoxelCount()) << file;
+        EXPECT_TRUE(a->tree().hasSameTopology(b->tree())) << file;
+        EXPECT_TRUE(b->tree().hasSameTopology(c->tree())) << file;
+        auto bacc = b->getConstAccessor();
+        auto cacc = c->getConstAccessor();
+        std::size_t differ = 0;
+        for (auto it = a->cbeginValueOn(); it; ++it) {
+            const float vb = bacc.getValue(it.getCoord()), vc = cacc.getValue(it.getCoord());
+            if (std::memcmp(&*it, &vb, sizeof(float)) != 0 || std::memcmp(&vb, &vc, sizeof(float)) != 0) ++differ;
+        }
+        EXPECT_EQ(differ, 0u) << file;
     }
 }
 

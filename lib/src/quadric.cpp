@@ -781,12 +781,12 @@ template<bool WantT>
         }
         const double lo = std::min(xpos, xneg), hi = std::max(xpos, xneg);
         bool rational = false;
-        if ((order == 1 || rel > 1e-2) && gtt != 0.0) {
-            // Far from the root g is typically dominated by one term C/(1 + tλ)² (far from an
-            // elongated shape, or near a pole), on which Newton only moves t by a factor ≤ 1.5 per
-            // step and Householder is not much better. Fit g ≈ E + C/(1 + dt m)² to g, g', g''
-            // (m = −g''/(3g'), E = g − 3g'²/(2g'')) and jump to its root: exact for a single term
-            // (a sphere), third order in general; the higher-order steps take over near the root.
+        if (order == 1 && gtt != 0.0) {
+            // Far from the root (Newton regime) g is typically dominated by one term C/(1 + tλ)²
+            // (far from an elongated shape, or near a pole), on which Newton only moves t by a
+            // factor ≤ 1.5 per step. Fit g ≈ E + C/(1 + dt m)² to g, g', g'' (m = −g''/(3g'),
+            // E = g − 3g'²/(2g'')) and jump to its root: exact for a single term (a sphere), third
+            // order in general; the higher-order steps take over near the root.
             const double m = -gtt / (3.0 * gt), E = g - 1.5 * gt * gt / gtt, ratio = (g - E) / -E;
             if (ratio > 0.0 && std::isfinite(ratio)) {
                 const double dr = (std::sqrt(ratio) - 1.0) / m, xr = x + dr / S.alpha;

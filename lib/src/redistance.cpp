@@ -63,7 +63,9 @@ bool footPoint(const Field& f, const glm::dvec3& p, double scale, glm::dvec3& x)
         if (!(gl > 1e-12)) return false;
         const glm::dvec3 n = g / gl, r = p - x;
         const glm::dvec3 t = r - glm::dot(r, n) * n; // tangential offset of p from x
-        if (glm::length(t) < 1e-8 * scale) return true;
+        // The distance error of a foot point off by a tangential t is about |t|²/(2·distance):
+        // 1e-5 of a voxel in t is far below float resolution.
+        if (glm::length(t) < 1e-5 * scale) return true;
         x += t;
         if (!newton(f, x, h, tol, 20)) return false;
     }

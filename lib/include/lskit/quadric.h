@@ -152,9 +152,10 @@ public:
     /// Same, warm-started: tHint is the Lagrange multiplier t of a previous nearby query (in
     /// x − p + (t/2)∇f(x) = 0; pass 0 for none) and receives this query's t. Points near the
     /// surface are solved from t = 0 by a two-step fast path that needs no hint; the hint only
-    /// seeds the general iteration used farther out or near a medial axis (about 10% faster on a
-    /// voxel sweep of a band ±0.3 around a unit-size ellipsoid). A bad hint (wrong sign, outside
-    /// the admissible interval, NaN) is ignored; a poor one costs iterations, never accuracy.
+    /// seeds the general iteration used farther out or near a medial axis, where it saves little
+    /// (0–15% on voxel sweeps of bands ±0.02 … ±0.3 around a unit-size ellipsoid): the overload
+    /// is mostly useful for getting t back. A bad hint (wrong sign, outside the admissible
+    /// interval, NaN) is ignored; a poor one costs iterations, never accuracy.
     double signedDistance(const glm::dvec3& p, double& tHint) const;
 
     // ---------------------------------------------------------------------------------------------
