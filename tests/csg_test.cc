@@ -11,6 +11,7 @@
 #include <tbb/global_control.h>
 
 #include <cstring>
+#include <filesystem>
 #include <openvdb/tools/Diagnostics.h>
 
 #include <cmath>
@@ -279,6 +280,26 @@ TEST(Build, DeterministicAcrossThreadCounts)
         }
         EXPECT_EQ(differ, 0u) << file;
     }
+}
+
+} // namespace
+
+namespace {
+
+// Every bundled example scene builds into a valid, non-empty level set.
+TEST(Build, EveryExampleSceneIsAValidLevelSet)
+{
+    std::size_t n = 0;
+    for (const auto& entry : std::filesystem::directory_iterator(std::string(LSKIT_SOURCE_DIR) + "/data/scenes")) {
+        if (entry.path().extension() != ".json") continue;
+        const lskit::Scene scene = lskit::loadScene(entry.path().string());
+        const auto grid = lskit::buildScene(scene);
+        EXPECT_GT(grid->activeVoxelCount(), 1000u) << entry.path();
+        EXPECT_EQ(grid->getName(), scene.name);
+        EXPECT_EQ(openvdb::tools::checkLevelSet(*grid, 8), "") << entry.path();
+        ++n;
+    }
+    EXPECT_GE(n, 10u);
 }
 
 } // namespace

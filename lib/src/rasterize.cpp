@@ -29,9 +29,29 @@ struct LocalDistance {
     double operator()(const glm::dvec3& p) const { return prim.distance(p); }
 };
 
+/// A quadric's exact distance, with a cheap test that skips the exact solve for voxels that are
+/// certainly outside the band: within distance r of p, |∇f| ≤ |∇f(p)| + r·‖H‖ (H = 2Q₃ₓ₃ is
+/// constant), so f changes by less than r·(|∇f(p)| + r‖H‖) there; when |f(p)| exceeds that for
+/// r = band, no surface point is within the band of p.
 struct QuadricDistance {
     const Quadric& q;
+    double hessianNorm; // Frobenius norm of the Hessian, an upper bound of its spectral norm
+    explicit QuadricDistance(const Quadric& quadric) : q(quadric)
+    {
+        const glm::dmat3 h = quadric.hessian();
+        double s = 0;
+        for (int c = 0; c < 3; ++c)
+            for (int r = 0; r < 3; ++r) s += h[c][r] * h[c][r];
+        hessianNorm = std::sqrt(s);
+    }
     double operator()(const glm::dvec3& p) const { return q.signedDistance(p); }
+    double bandDistance(const glm::dvec3& p, double band) const
+    {
+        const double f = q.value(p);
+        const double reach = band * (glm::length(q.gradient(p)) + band * hessianNorm);
+        if (std::abs(f) > reach * (1 + 1e-9)) return std::copysign(2 * band, f);
+        return q.signedDistance(p);
+    }
 };
 
 } // namespace
@@ -57,7 +77,7 @@ openvdb::FloatGrid::Ptr rasterize(const PlacedPrimitive& shape, const RasterSett
         throw InputError("half width must be a finite number >= 1 (voxels)");
     const Bounds bounds = shape.bounds();
     if (const auto* q = std::get_if<Quadric>(&shape.primitive))
-        return detail::rasterizeFunction(QuadricDistance{*q}, bounds, settings);
+        return detail::rasterizeFunction(QuadricDistance(*q), bounds, settings);
     return std::visit(
         [&](const auto& prim) -> openvdb::FloatGrid::Ptr {
             using P = std::decay_t<decltype(prim)>;

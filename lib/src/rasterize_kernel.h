@@ -48,6 +48,19 @@ inline CoordBBox activeIndexBox(const Bounds& shapeBounds, const RasterSettings&
     return box;
 }
 
+/// The value of a voxel: `fn.bandDistance(p, band)` when the function has it (exact where
+/// |d| < band, and any value with |v| ≥ band elsewhere, with the right sign), else fn(p).
+template<class F>
+auto voxelValue(const F& f, const glm::dvec3& p, double band, int) -> decltype(f.bandDistance(p, band))
+{
+    return f.bandDistance(p, band);
+}
+template<class F>
+double voxelValue(const F& f, const glm::dvec3& p, double, long)
+{
+    return f(p);
+}
+
 template<class Fn>
 class SparseRasterizer {
 public:
@@ -216,7 +229,7 @@ private:
                             const double py = double(o.y() + y) * mVs;
                             float* row = v + ((x << 6) | (y << 3));
                             for (int z = sz; z < sz + 4; ++z)
-                                row[z] = float(mFn(glm::dvec3(px, py, double(o.z() + z) * mVs)));
+                                row[z] = float(voxelValue(mFn, glm::dvec3(px, py, double(o.z() + z) * mVs), mBand, 0));
                         }
                     }
                 }
