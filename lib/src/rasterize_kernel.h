@@ -9,6 +9,9 @@
 #include <tbb/parallel_for.h>
 
 #include <atomic>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #include <cstdint>
 #include <cmath>
 #include <limits>
@@ -199,6 +202,22 @@ private:
         return node;
     }
 
+    /// Bit i set when |v[i]| < background, for 64 values (one yz slab of a leaf).
+    std::uint64_t bandBits(const float* v) const
+    {
+        std::uint64_t bits = 0;
+#if defined(__SSE2__)
+        const __m128 bg = _mm_set1_ps(mBg), absMask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+        for (int i = 0; i < 64; i += 4) {
+            const __m128 a = _mm_and_ps(_mm_loadu_ps(v + i), absMask);
+            bits |= std::uint64_t(_mm_movemask_ps(_mm_cmplt_ps(a, bg))) << i;
+        }
+#else
+        for (int i = 0; i < 64; ++i) bits |= std::uint64_t(std::abs(v[i]) < mBg) << i;
+#endif
+        return bits;
+    }
+
     /// Fills the leaf at `origin`; returns null when none of its voxels is active.
     /// The leaf's eight 4³ octants are culled like nodes first (a distance at the octant's centre
     /// farther than its half-diagonal plus the band means no voxel of it is in the band), which
@@ -206,9 +225,7 @@ private:
     /// voxels, then the band test, writing the value mask a 64-bit word at a time.
     LeafT* buildLeaf(const Coord& o) const
     {
-        // (Not PartialCreate: its buffer misbehaves once openvdb::initialize() has run.)
-        auto* leaf = new LeafT(o, mBg, false);
-        float* v = leaf->buffer().data();
+        alignas(64) float v[LeafT::SIZE]; // hot in cache; copied into a leaf only if one is needed
         bool anyNear = false;
         for (int sx = 0; sx < 8; sx += 4)
             for (int sy = 0; sy < 8; sy += 4)
@@ -233,17 +250,12 @@ private:
                         }
                     }
                 }
-        if (!anyNear) {
-            delete leaf;
-            return nullptr;
-        }
+        if (!anyNear) return nullptr;
         const bool whole = mBox.isInside(CoordBBox(o, o.offsetBy(7)));
         std::uint64_t words[LeafT::SIZE / 64];
         std::uint64_t any = 0;
         for (int w = 0; w < int(LeafT::SIZE / 64); ++w) { // w = x: one word per yz slab
-            std::uint64_t bits = 0;
-            const float* vw = v + w * 64;
-            for (int i = 0; i < 64; ++i) bits |= std::uint64_t(std::abs(vw[i]) < mBg) << i;
+            std::uint64_t bits = bandBits(v + w * 64);
             if (!whole && bits) {
                 for (int i = 0; i < 64; ++i)
                     if (!mBox.isInside(o.offsetBy(w, i >> 3, i & 7))) bits &= ~(std::uint64_t(1) << i);
@@ -251,11 +263,11 @@ private:
             words[w] = bits;
             any |= bits;
         }
-        if (!any) {
-            delete leaf;
-            return nullptr;
-        }
-        float* data = v;
+        if (!any) return nullptr;
+        // (Not LeafNode's PartialCreate constructor: its buffer misbehaves once
+        // openvdb::initialize() has run; the fill by the ordinary constructor is cheap.)
+        auto* leaf = new LeafT(o, mBg, false);
+        float* data = leaf->buffer().data();
         auto& mask = leaf->getValueMask();
         for (int w = 0; w < int(LeafT::SIZE / 64); ++w) mask.template getWord<std::uint64_t>(w) = words[w];
         if (whole) {

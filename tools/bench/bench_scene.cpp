@@ -14,6 +14,7 @@
 // Each variant is checked against `pruned` (same active voxel count and values).
 //
 // Usage: bench_scene SCENE.json [repeats=5] [--json] [--split] [--voxel-size V]
+// repeats = 0 skips the buildScene timing (with --split: only the split is measured, once).
 #include "lskit/build.h"
 #include "lskit/csg.h"
 #include "lskit/rasterize.h"
@@ -115,7 +116,7 @@ int main(int argc, char** argv)
         else if (!std::strcmp(argv[i], "--split")) split = true;
         else if (!std::strcmp(argv[i], "--voxel-size") && i + 1 < argc) vsOverride = std::atof(argv[++i]);
         else if (path.empty()) path = argv[i];
-        else repeats = std::max(1, std::atoi(argv[i]));
+        else repeats = std::max(0, std::atoi(argv[i]));
     }
     if (path.empty()) {
         std::fprintf(stderr, "usage: bench_scene SCENE.json [repeats=5] [--json] [--split] [--voxel-size V]\n");
@@ -125,16 +126,21 @@ int main(int argc, char** argv)
     const lskit::Scene scene = lskit::loadScene(path);
 
     lskit::BuildStats stats;
-    openvdb::FloatGrid::Ptr g = lskit::buildScene(scene, &stats, vsOverride); // warm-up
-    std::vector<double> t;
-    for (int r = 0; r < repeats; ++r) {
-        g.reset();
-        const auto t0 = Clock::now();
-        g = lskit::buildScene(scene, &stats, vsOverride);
-        t.push_back(since(t0));
+    openvdb::FloatGrid::Ptr g;
+    double build = -1, voxels = 0;
+    if (repeats > 0) {
+        g = lskit::buildScene(scene, &stats, vsOverride); // warm-up
+        std::vector<double> t;
+        for (int r = 0; r < repeats; ++r) {
+            g.reset();
+            const auto t0 = Clock::now();
+            g = lskit::buildScene(scene, &stats, vsOverride);
+            t.push_back(since(t0));
+        }
+        build = median(t);
+        voxels = double(g->activeVoxelCount());
     }
-    const double build = median(t), voxels = double(g->activeVoxelCount());
-    const double vs = g->voxelSize()[0];
+    const double vs = vsOverride > 0 ? vsOverride : scene.voxelSize;
 
     // --split: rasterize vs combine, and the other combination orders.
     bool didSplit = false;
@@ -152,7 +158,7 @@ int main(int argc, char** argv)
         if (scene.domain) s.domain = *scene.domain;
         std::vector<double> ra, pr, on, pa;
         openvdb::FloatGrid::Ptr ref, once, pair;
-        for (int r = 0; r < std::max(1, repeats / 2); ++r) { // these are slow: half the repeats
+        for (int r = 0; r < std::max(1, repeats / 2); ++r) { // these are slow: half the repeats (at least one)
             auto t0 = Clock::now();
             GridVec leaves = rasterizeLeaves(root, s);
             ra.push_back(since(t0));
@@ -172,6 +178,7 @@ int main(int argc, char** argv)
                 pa.push_back(since(t0));
             }
         }
+        if (repeats == 0) voxels = double(ref->activeVoxelCount());
         tRaster = median(ra);
         tPruned = median(pr);
         tOnce = median(on);
@@ -182,11 +189,17 @@ int main(int argc, char** argv)
         }
     }
 
+    if (repeats == 0 && !didSplit) {
+        std::fprintf(stderr, "bench_scene: nothing to do (repeats = 0 and no --split)\n");
+        return 2;
+    }
     if (json) {
-        std::printf("{\"scene\": \"%s\", \"repeats\": %d, \"voxel_size\": %.9g, \"build_s\": %.4f, \"active_voxels\": %.0f, "
-                    "\"voxels_per_s\": %.4g, \"leaf_shapes\": %zu, \"csg_operations\": %zu, \"redistanced\": %s",
-                    path.c_str(), repeats, vs, build, voxels, voxels / build, stats.leafShapes, stats.csgOperations,
-                    stats.redistanced ? "true" : "false");
+        std::printf("{\"scene\": \"%s\", \"repeats\": %d, \"voxel_size\": %.9g, \"active_voxels\": %.0f",
+                    path.c_str(), repeats, vs, voxels);
+        if (build >= 0)
+            std::printf(", \"build_s\": %.4f, \"voxels_per_s\": %.4g, \"leaf_shapes\": %zu, \"csg_operations\": %zu, "
+                        "\"redistanced\": %s",
+                        build, voxels / build, stats.leafShapes, stats.csgOperations, stats.redistanced ? "true" : "false");
         if (didSplit)
             std::printf(", \"split\": {\"rasterize_s\": %.4f, \"csg_pruned_each_s\": %.4f, \"csg_prune_once_s\": %.4f, "
                         "\"csg_pairwise_s\": %.4f, \"prune_once_same\": %s, \"prune_once_max_diff_voxels\": %.3g, "
@@ -196,10 +209,13 @@ int main(int argc, char** argv)
         std::printf("}\n");
         return 0;
     }
-    std::printf("%s: voxel size %g, median of %d builds: %.4f s, %.0f active voxels, %.3g voxels/s; "
-                "%zu shape(s), %zu CSG operation(s)%s\n",
-                path.c_str(), vs, repeats, build, voxels, voxels / build, stats.leafShapes, stats.csgOperations,
-                stats.redistanced ? ", redistanced" : "");
+    if (build >= 0)
+        std::printf("%s: voxel size %g, median of %d builds: %.4f s, %.0f active voxels, %.3g voxels/s; "
+                    "%zu shape(s), %zu CSG operation(s)%s\n",
+                    path.c_str(), vs, repeats, build, voxels, voxels / build, stats.leafShapes, stats.csgOperations,
+                    stats.redistanced ? ", redistanced" : "");
+    else
+        std::printf("%s: voxel size %g, %.0f active voxels\n", path.c_str(), vs, voxels);
     if (didSplit) {
         std::printf("  rasterize the %zu leaves                 %8.3f s\n", root.children.size(), tRaster);
         std::printf("  combine, csgUnion pruning every step    %8.3f s   (what lskit does)\n", tPruned);
