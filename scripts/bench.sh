@@ -315,7 +315,7 @@ def perf_profile(cmd, label):
     rows = []
     for line in inc.splitlines():
         m = re.match(r"\s*([\d.]+)%\s+([\d.]+)%\s+\[[.k]\]\s+(.*)$", line)
-        if m: rows.append((float(m.group(1)), float(m.group(2)), m.group(3).rstrip()))
+        if m: rows.append((float(m.group(1)), float(m.group(2)), re.sub(r"(\s+-)*\s*$", "", m.group(3))))
     inclusive = {}
     for name, rx in PERF_INCLUSIVE:
         hits = [c for c, _, sym in rows if re.match(rx, sym)]

@@ -303,3 +303,41 @@ TEST(Build, EveryExampleSceneIsAValidLevelSet)
 }
 
 } // namespace
+
+namespace {
+
+// A union of many small primitives (the parallel reduction path, and nodes skipped by bounds):
+// every voxel of the box around them is active exactly where the min of the exact distances is
+// in the band, with that value.
+TEST(SharpCsgMany, UnionOfManySpheresMatchesMinOfDistances)
+{
+    std::vector<Shape> kids;
+    std::uint32_t seed = 12345;
+    auto rnd = [&seed] { seed = seed * 1664525u + 1013904223u; return double(seed >> 8) / double(1u << 24); };
+    for (int i = 0; i < 60; ++i)
+        kids.push_back(leaf(lskit::Sphere(0.03 + 0.05 * rnd(), {rnd(), rnd(), rnd()})));
+    const Shape shape = csg(CsgOp::Union, kids);
+    lskit::RasterSettings s;
+    s.voxelSize = 0.01;
+    const auto grid = lskit::buildLevelSet(shape, s);
+    const float bg = grid->background();
+    auto acc = grid->getConstAccessor();
+    std::size_t wrong = 0, active = 0;
+    for (auto c = openvdb::CoordBBox(openvdb::Coord(-12), openvdb::Coord(112)).begin(); c; ++c) {
+        const double ref = shape.evaluate(world(*grid, *c));
+        const bool in = std::abs(ref) < 0.999 * bg, out = std::abs(ref) > 1.001 * bg;
+        const bool on = acc.isValueOn(*c);
+        if ((in && !on) || (out && on)) ++wrong;
+        if (on) {
+            ++active;
+            if (std::abs(acc.getValue(*c) - ref) > 1e-7) ++wrong;
+        } else if (out && std::signbit(acc.getValue(*c)) != std::signbit(ref)) {
+            ++wrong;
+        }
+    }
+    EXPECT_EQ(wrong, 0u);
+    EXPECT_EQ(active, grid->activeVoxelCount());
+    EXPECT_EQ(openvdb::tools::checkLevelSet(*grid, 8), "");
+}
+
+} // namespace

@@ -4,6 +4,9 @@
 #include "lskit/error.h"
 #include "lskit/redistance.h"
 
+#include <openvdb/tools/Prune.h>
+#include <tbb/parallel_reduce.h>
+
 #include <chrono>
 #include <cmath>
 
@@ -11,15 +14,47 @@ namespace lskit {
 
 namespace {
 
-openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, BuildStats& stats)
+std::size_t csgOperationCount(const Shape& s)
+{
+    if (s.isLeaf()) return 0;
+    std::size_t n = s.children.size() - 1;
+    for (const Shape& c : s.children) n += csgOperationCount(c);
+    return n;
+}
+
+openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings);
+
+/// Sharp union (or intersection) of children [begin, end): the children are built and combined
+/// in parallel by a deterministic reduction (the split does not depend on the thread count), with
+/// pruning left to the caller. min and max are exact, so the result does not depend on the order.
+openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, std::size_t begin, std::size_t end, CsgOp op,
+                                    const RasterSettings& settings)
+{
+    using Ptr = openvdb::FloatGrid::Ptr;
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<std::size_t>(begin, end, 4), Ptr(),
+        [&](const tbb::blocked_range<std::size_t>& r, Ptr acc) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                Ptr g = compose(s.children[i], settings);
+                if (!acc) acc = g;
+                else csgCombine(*acc, *g, op, 0, /*prune=*/false);
+            }
+            return acc;
+        },
+        [&](Ptr a, Ptr b) {
+            if (!a) return b;
+            if (b) csgCombine(*a, *b, op, 0, /*prune=*/false);
+            return a;
+        });
+}
+
+openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings)
 {
     if (settings.interrupted && settings.interrupted()) throw Interrupted();
     if (s.isLeaf()) {
-        ++stats.leafShapes;
         const PlacedPrimitive& p = s.leaf();
         if (p.exact()) return rasterize(p, settings);
         // A bound, not a distance: its band {|φ₀| < w} contains the true band. Redistance it.
-        stats.redistanced = true;
         openvdb::FloatGrid::Ptr g = rasterize(p, settings);
         redistanceToField(*g, [&p](const glm::dvec3& x) { return p.distance(x); }, settings.halfWidth);
         return g;
@@ -36,14 +71,25 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
     // the node's bounds the result is outside the band whatever the clipped child holds there.
     const Bounds roi = s.bounds().expanded((childSettings.halfWidth + 2) * settings.voxelSize);
     childSettings.domain = settings.domain.intersected(roi);
-    openvdb::FloatGrid::Ptr acc = compose(s.children.front(), childSettings, stats);
-    for (std::size_t i = 1; i < s.children.size(); ++i) {
-        openvdb::FloatGrid::Ptr g = compose(s.children[i], childSettings, stats);
-        csgCombine(*acc, *g, s.op(), s.blend);
-        ++stats.csgOperations;
+    if (s.blend <= 0) {
+        // Sharp: a ∪ b ∪ c … and a ∩ b ∩ c … by parallel reduction; a − b − c … = a − (b ∪ c ∪ …).
+        openvdb::FloatGrid::Ptr acc;
+        if (s.op() == CsgOp::Difference) {
+            acc = compose(s.children.front(), childSettings);
+            openvdb::FloatGrid::Ptr rest = reduceSharp(s, 1, s.children.size(), CsgOp::Union, childSettings);
+            csgCombine(*acc, *rest, CsgOp::Difference, 0, false);
+        } else {
+            acc = reduceSharp(s, 0, s.children.size(), s.op(), childSettings);
+        }
+        openvdb::tools::pruneLevelSet(acc->tree());
+        return acc;
     }
-    if (s.blend > 0) {
-        stats.redistanced = true;
+    openvdb::FloatGrid::Ptr acc = compose(s.children.front(), childSettings);
+    for (std::size_t i = 1; i < s.children.size(); ++i) {
+        openvdb::FloatGrid::Ptr g = compose(s.children[i], childSettings);
+        csgCombine(*acc, *g, s.op(), s.blend);
+    }
+    {
         redistanceToField(*acc, [&s](const glm::dvec3& x) { return s.evaluate(x); }, settings.halfWidth);
     }
     return acc;
@@ -57,8 +103,11 @@ openvdb::FloatGrid::Ptr buildLevelSet(const Shape& shape, const RasterSettings& 
 {
     const auto t0 = std::chrono::steady_clock::now();
     BuildStats local;
-    openvdb::FloatGrid::Ptr g = compose(shape, settings, local);
+    openvdb::FloatGrid::Ptr g = compose(shape, settings);
     g->setGridClass(openvdb::GRID_LEVEL_SET);
+    local.leafShapes = shape.leafCount();
+    local.csgOperations = csgOperationCount(shape);
+    local.redistanced = shape.needsRedistance();
     local.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (stats) *stats = local;
     return g;

@@ -8,7 +8,7 @@
 
 namespace lskit {
 
-void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double k)
+void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double k, bool prune)
 {
     if (a.transform() != b.transform())
         throw InputError("CSG of grids with different transforms (voxel sizes or offsets)");
@@ -17,9 +17,9 @@ void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double k
 
     if (k <= 0) {
         switch (op) {
-        case CsgOp::Union: openvdb::tools::csgUnion(a, b); break;
-        case CsgOp::Intersection: openvdb::tools::csgIntersection(a, b); break;
-        case CsgOp::Difference: openvdb::tools::csgDifference(a, b); break;
+        case CsgOp::Union: openvdb::tools::csgUnion(a, b, prune); break;
+        case CsgOp::Intersection: openvdb::tools::csgIntersection(a, b, prune); break;
+        case CsgOp::Difference: openvdb::tools::csgDifference(a, b, prune); break;
         }
         return;
     }
@@ -48,7 +48,7 @@ void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double k
         }
     });
     // Tiles: where both are tiles the blend of two ±bg constants keeps the sharp sign.
-    openvdb::tools::pruneLevelSet(a.tree());
+    if (prune) openvdb::tools::pruneLevelSet(a.tree());
     b.clear();
 }
 

@@ -71,6 +71,18 @@ public:
         : mFn(fn), mS(s), mVs(s.voxelSize), mBand(s.halfWidth * s.voxelSize)
         , mBg(bandBackground(s.voxelSize, s.halfWidth)), mBox(activeIndexBox(shapeBounds, s))
     {
+        // Index box outside of which every voxel is outside the shape and outside the band: its
+        // bounds grown by the band and a voxel for rounding. Nodes there become outside tiles
+        // without evaluating anything, which matters for small shapes in large nodes (a CSG of
+        // many small primitives).
+        mBounded = shapeBounds.isFinite();
+        if (mBounded) {
+            const Bounds g = shapeBounds.expanded(mBand + mVs);
+            for (int a = 0; a < 3; ++a) {
+                mOuter.min()[a] = int(std::max(std::floor(g.min[a] / mVs), -double(1 << 30)));
+                mOuter.max()[a] = int(std::min(std::ceil(g.max[a] / mVs), double(1 << 30)));
+            }
+        }
     }
 
     openvdb::FloatGrid::Ptr run()
@@ -105,6 +117,10 @@ public:
                         [&](const tbb::blocked_range<openvdb::Index>& r) {
                             for (openvdb::Index n = r.begin(); n != r.end(); ++n) {
                                 const Coord c = node->offsetToGlobalCoord(n);
+                                if (certainlyOutside(c, Int1T::DIM)) {
+                                    kind[n] = 0;
+                                    continue;
+                                }
                                 bool nr = false;
                                 const double dc = centre(c, Int1T::DIM, nr);
                                 kind[n] = (nr && overlaps(c, Int1T::DIM)) ? 1 : (dc < 0 ? -1 : 0);
@@ -151,6 +167,13 @@ private:
         return d;
     }
 
+    /// True when the node lies outside the shape's bounds grown by the band: all of it is outside
+    /// the shape and none of it is in the band.
+    bool certainlyOutside(const Coord& origin, int dim) const
+    {
+        return mBounded && !mOuter.hasOverlap(CoordBBox(origin, origin.offsetBy(dim - 1)));
+    }
+
     bool overlaps(const Coord& origin, int dim) const
     {
         return mBox.hasOverlap(CoordBBox(origin, origin.offsetBy(dim - 1)));
@@ -167,6 +190,10 @@ private:
             for (int by = 0; by < int(Int1T::DIM); by += B)
                 for (int bz = 0; bz < int(Int1T::DIM); bz += B) {
                     const Coord bo = origin.offsetBy(bx, by, bz);
+                    if (certainlyOutside(bo, B)) {
+                        anyPos = true;
+                        continue;
+                    }
                     bool near = false;
                     const double d = centre(bo, B, near);
                     if (!near || !overlaps(bo, B)) {
@@ -287,7 +314,8 @@ private:
     const RasterSettings& mS;
     double mVs, mBand;
     float mBg;
-    CoordBBox mBox;
+    CoordBBox mBox, mOuter;
+    bool mBounded = false;
 };
 
 template<class Fn>
