@@ -87,7 +87,9 @@ TEST_P(SharpCsg, MatchesMinMaxOfAnalyticDistances)
         const double ref = shape.evaluate(world(*grid, *c));
         if (std::abs(ref) < 0.99 * bg && !acc.isValueOn(*c)) ++missing;
         if (std::abs(ref) > 1.01 * bg && acc.isValueOn(*c)) ++extra;
-        if (std::abs(ref) > 1.01 * bg) EXPECT_EQ(std::signbit(acc.getValue(*c)), std::signbit(ref)) << *c;
+        if (std::abs(ref) > 1.01 * bg) {
+            EXPECT_EQ(std::signbit(acc.getValue(*c)), std::signbit(ref)) << *c;
+        }
     }
     EXPECT_EQ(missing, 0u);
     EXPECT_EQ(extra, 0u);

@@ -93,7 +93,6 @@ public:
         if (mBox.empty()) return grid;
         RootT& root = grid->tree().root();
 
-        struct Top { Int2T* node; };
         std::vector<Int2T*> tops;
         struct Job { Int2T* parent; Coord origin; Int1T* result; float tile; };
         std::vector<Job> jobs;

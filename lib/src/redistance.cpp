@@ -4,7 +4,6 @@
 #include "lskit/rasterize.h"
 
 #include <openvdb/tools/ChangeBackground.h>
-#include <openvdb/tools/FastSweeping.h>
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 
@@ -148,24 +147,6 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
     grid.tree().clear();
     grid.tree().merge(result);
     trimToBand(grid, bg);
-}
-
-openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& grid, double halfWidth)
-{
-    const double vs = grid.voxelSize()[0];
-    const float bg = bandBackground(vs, halfWidth);
-    if (grid.activeVoxelCount() == 0) {
-        auto out = grid.deepCopy();
-        trimToBand(*out, bg);
-        return out;
-    }
-    openvdb::FloatGrid::Ptr out = openvdb::tools::sdfToSdf(grid, 0.f, 1);
-    if (!out) throw Error("redistancing failed (fast sweeping returned no grid)");
-    out->setTransform(grid.transform().copy());
-    out->setGridClass(openvdb::GRID_LEVEL_SET);
-    out->setName(grid.getName());
-    trimToBand(*out, bg);
-    return out;
 }
 
 } // namespace lskit

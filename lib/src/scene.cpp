@@ -274,7 +274,8 @@ public:
         for (std::size_t i = 0; i < n; ++i) v[int(i)] = positive(j[i], child(ptr, i));
         return v;
     }
-    glm::dmat4 matrix4(const json& j, const std::string& ptr, bool rowMajorAffine) const
+    /// A 4×4 matrix given as 4 rows (row-major) → GLM's column-major m[col][row].
+    glm::dmat4 matrix4(const json& j, const std::string& ptr) const
     {
         if (!j.is_array() || j.size() != 4) fail(ptr, "must be an array of 4 rows of 4 numbers, got " + describe(j));
         glm::dmat4 m(0.0);
@@ -283,7 +284,6 @@ public:
             if (!j[r].is_array() || j[r].size() != 4) fail(rp, "must be a row of 4 numbers, got " + describe(j[r]));
             for (std::size_t c = 0; c < 4; ++c) m[int(c)][int(r)] = number(j[r][c], child(rp, c));
         }
-        (void)rowMajorAffine;
         return m;
     }
     std::string describe(const json& j) const
@@ -302,7 +302,7 @@ public:
                                             + "\" cannot be combined with \"matrix\": use one form or the other");
             allowKeys(j, ptr, {"matrix"});
             const std::string mp = child(ptr, "matrix");
-            const glm::dmat4 m = matrix4(j["matrix"], mp, true);
+            const glm::dmat4 m = matrix4(j["matrix"], mp);
             try {
                 return Affine::fromMatrix(m);
             } catch (const InvalidShape& e) {
@@ -425,7 +425,7 @@ public:
             if (type == "quadric") {
                 keys({"Q"});
                 const std::string qp = param("Q");
-                const glm::dmat4 m = matrix4(require(j, ptr, "Q"), qp, false);
+                const glm::dmat4 m = matrix4(require(j, ptr, "Q"), qp);
                 try {
                     return Quadric::fromMatrix(m);
                 } catch (const InvalidShape& e) {

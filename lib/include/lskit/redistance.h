@@ -1,14 +1,13 @@
 // lskit/redistance.h — restoring the signed-distance property of a level set.
 //
 // Smooth CSG blends and primitives placed by non-uniform scales or shears give fields with the
-// right zero set and sign but |∇φ| ≠ 1. Two ways to make them distances again:
-//  - redistanceToField(): when the field is known analytically (always, for scene shapes), each
-//    active voxel gets its exact distance to the field's zero set by a closest-point (foot-point)
-//    projection: Newton steps onto f = 0 alternated with tangential steps toward the voxel, in
-//    double precision. The zero set is kept exactly and |∇φ| = 1 up to float rounding.
-//  - redistance(): for a grid alone, OpenVDB's fast sweeping (tools::sdfToSdf), a first-order
-//    Eikonal solver (interface errors of a few tenths of a voxel).
-// Both then trim the result to a narrow band of the requested half width.
+// right zero set and sign but |∇φ| ≠ 1. Since the field is known analytically (always, for scene
+// shapes), redistanceToField() gives each active voxel its exact distance to the field's zero set
+// by a closest-point (foot-point) projection: Newton steps onto f = 0 alternated with tangential
+// steps toward the voxel, in double precision. The zero set is kept exactly and |∇φ| = 1 up to
+// float rounding. (OpenVDB's fast sweeping, tools::sdfToSdf, was measured for this and rejected:
+// a first-order Eikonal solver, it moved the zero set by up to 0.43 voxel and left |∇φ| off by up
+// to 42 % near the surface.) The result is trimmed to a narrow band of the requested half width.
 #pragma once
 
 #include <glm/glm.hpp>
@@ -33,11 +32,6 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
 /// `scale` is a length of the problem (a voxel size) for step and tolerance choices. Returns
 /// false when the iteration did not converge.
 bool footPoint(const Field& field, const glm::dvec3& p, double scale, glm::dvec3& closest);
-
-/// Returns a narrow-band level set of half width `halfWidth` voxels with the zero set of `grid`
-/// and |∇φ| ≈ 1. The input's active band must be at least as wide as the wanted band (wider is
-/// better: values near the edge of the input band are recomputed from the interface).
-openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& grid, double halfWidth);
 
 /// Sets every active voxel with |φ| ≥ background inactive with value ±background (sign of φ)
 /// and every inactive value to ±background, then prunes: the result is a symmetric narrow band.

@@ -89,8 +89,9 @@ struct Shape {
     /// intersection: the intersection of the children's; union: their union), grown by the
     /// blend radius where smooth CSG can add material.
     Bounds bounds() const;
-    /// True when every leaf is exact and every CSG node is sharp: the rasterized grid is then
-    /// a valid level set without redistancing.
+    /// True when some leaf is not exact (a non-similarity placement) or some CSG node is smooth:
+    /// the build then redistances that part. False means the composed grid is a valid level set
+    /// as it is.
     bool needsRedistance() const;
     /// Number of leaves.
     std::size_t leafCount() const;
