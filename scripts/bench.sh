@@ -214,6 +214,9 @@ def machine_info():
             info["mem_gib"] = round(int(m.group(1)) / 2**20, 1)
     except OSError: pass
     info["loadavg_start"] = os.getloadavg()
+    git = capture(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"])
+    dirty = capture(["git", "-C", ROOT, "status", "--porcelain", "--", "lib", "tools"]).stdout.strip()
+    info["git_commit"] = (git.stdout.strip() or "?") + (" + uncommitted changes in lib/ or tools/" if dirty else "")
     info["lskit_version"] = capture([LSKIT, "--version"]).stdout.strip()
     vt = capture([VDB_TOOL, "-version"])
     m = re.search(r"(\d+\.\d+\.\d+)", vt.stdout + vt.stderr)
@@ -300,7 +303,7 @@ PERF_INCLUSIVE = [
     ("lskit::rasterize (one grid per sphere)", r"lskit::rasterize\b"),
     ("lskit::csgCombine → openvdb::tools::csgUnion", r"lskit::csgCombine"),
     ("  csgUnion's composite walk (DynamicNodeManager::foreachTopDown, CsgUnionOp)", r"openvdb::v\d+_\d+::tree::DynamicNodeManager<"),
-    ("  csgUnion's tools::pruneLevelSet of the whole accumulator, after every composite", r"openvdb::v\d+_\d+::tools::pruneLevelSet<"),
+    ("tools::pruneLevelSet (inside csgUnion when prune=true, or once at the end)", r"openvdb::v\d+_\d+::tools::pruneLevelSet<"),
     ("lskit::writeVdb (compress, write, fsync, rename)", r"lskit::writeVdb"),
 ]
 
@@ -536,12 +539,12 @@ if CFG["many_sub"]:
 sc_split = many_inputs(spheres[:CFG["split_count"]], n6, f"split{CFG['split_count']}")[0]
 busy = wait_quiet()
 log(f"6. split of the build of {CFG['split_count']:,} spheres: bench_scene --split")
-r = capture([BENCH_SCENE, sc_split, "0", "--split", "--json"])
+r = capture([BENCH_SCENE, sc_split, "1", "--split", "--json"])
 try:
     split = json.loads(r.stdout.strip().splitlines()[-1])
 except Exception:
     split = {"error": (r.stderr or r.stdout)[-500:]}
-split["cmd"] = shlex.join([BENCH_SCENE, sc_split, "0", "--split", "--json"])
+split["cmd"] = shlex.join([BENCH_SCENE, sc_split, "1", "--split", "--json"])
 split["others_runnable_at_start"] = busy
 raw["6_split"] = split
 missed6 = any(row["no"] in ("6", "6b") and row["met"] is False for row in rows)
@@ -635,21 +638,24 @@ def many_section():
     s = raw.get("6_split", {})
     if "split" in s:
         sp = s["split"]
-        k = CFG["split_count"]
-        out.append(f"In-process split for the first {k:,} spheres (`bench_scene --split`: it replays build.cpp's steps with "
-                   f"the public API, and times two other ways to combine the same grids; {s['active_voxels']:,.0f} active voxels):")
+        k = sp["children"]
+        out.append(f"In-process, the first {k:,} spheres ({s['active_voxels']:,.0f} active voxels; `bench_scene --split`, one run "
+                   f"each). lskit's own buildScene against three ways to combine the same sphere grids with the public API, "
+                   f"each streaming (rasterize a sphere, combine it, next):")
         out.append("")
-        out.append("| step | time (s) | note |")
-        out.append("|---|---|---|")
-        tot = sp["rasterize_s"] + sp["csg_pruned_each_s"]
-        out.append(f"| rasterize the {k:,} spheres | {sp['rasterize_s']:.3f} | {100 * sp['rasterize_s'] / tot:.0f} % of rasterize + combine |")
-        out.append(f"| combine as lskit does: {k - 1:,} × tools::csgUnion(acc, g), each pruning the whole accumulator | "
-                   f"{sp['csg_pruned_each_s']:.3f} | {100 * sp['csg_pruned_each_s'] / tot:.0f} % |")
-        out.append(f"| (alternative) the same sequence with prune=false, one pruneLevelSet at the end | {sp['csg_prune_once_s']:.3f} | "
-                   f"identical grid: {'yes' if sp['prune_once_same'] else 'NO'} |")
-        if sp.get("csg_pairwise_s", -1) >= 0:
-            out.append(f"| (alternative) balanced pairwise reduction, prune=false, one prune at the end | {sp['csg_pairwise_s']:.3f} | "
-                       f"identical grid: {'yes' if sp['pairwise_same'] else 'NO'} |")
+        out.append("| how | total (s) | rasterize (s) | combine (s) | same grid |")
+        out.append("|---|---|---|---|---|")
+        if "build_s" in s:
+            out.append(f"| **lskit::buildScene** (what `lskit build` runs) | {s['build_s']:.3f} | — | — | — |")
+        out.append(f"| naive left fold: acc = csgUnion(acc, g) with OpenVDB's default prune=true, which prunes the whole "
+                   f"accumulator after every composite | {sp['naive_total_s']:.3f} | {sp['rasterize_s']:.3f} | {sp['combine_s']:.3f} | (reference) |")
+        out.append(f"| left fold with prune=false, one pruneLevelSet at the end | {sp['prune_once_total_s']:.3f} | "
+                   f"{sp['prune_once_total_s'] - sp['prune_once_combine_s']:.3f} | {sp['prune_once_combine_s']:.3f} | "
+                   f"{'yes' if sp['prune_once_same'] else 'NO'} |")
+        if "pairwise_total_s" in sp:
+            out.append(f"| balanced pairwise reduction (binary counter, O(log n) grids alive), prune once | {sp['pairwise_total_s']:.3f} | "
+                       f"{sp['pairwise_total_s'] - sp['pairwise_combine_s']:.3f} | {sp['pairwise_combine_s']:.3f} | "
+                       f"{'yes' if sp['pairwise_same'] else 'NO'} |")
     elif s:
         out.append(f"bench_scene --split failed: `{s.get('error', '')[-200:]}`")
     p = raw.get("6_profile")
@@ -665,6 +671,12 @@ def many_section():
         out.append("Hottest functions by self time: " + "; ".join(f"{t['self_pct']:.1f} % `{t['symbol'][:100]}`" for t in p["top_self"][:5]))
     elif p:
         out.append(f"perf profile not available: {p.get('error', '')}")
+    elif not opt["profile"]:
+        out.append("")
+        out.append("(perf profile skipped: --no-profile)")
+    else:
+        out.append("")
+        out.append("(no perf profile: task 6 met its target)")
     return "\n".join(out)
 
 def commands_section():
@@ -696,7 +708,7 @@ Times are wall time of the whole process (start to exit: read the scene, build, 
 in-process; peak RSS is the child's ru_maxrss from wait4(). Ratio < 1: lskit is faster.
 
 Machine: {MACHINE['nproc']} CPUs ({MACHINE.get('cpu', '?')}), {MACHINE.get('mem_gib', '?')} GiB RAM, Linux {MACHINE['kernel']};
-{MACHINE['lskit_version']}, {MACHINE['vdb_tool_version']}, both on {', '.join(os.path.basename(l) for l in MACHINE['libopenvdb'])};
+{MACHINE['lskit_version']} (commit {MACHINE['git_commit']}), {MACHINE['vdb_tool_version']}, both on {', '.join(os.path.basename(l) for l in MACHINE['libopenvdb'])};
 scratch files on {MACHINE['scratch_fs']}; load average {MACHINE['loadavg_start'][0]:.2f} at the start, {MACHINE['loadavg_end'][0]:.2f} at the end;
 waited {MACHINE['waited_for_quiet_s']:.0f} s in all for other processes to go idle (the number runnable at each task's start is in results.json).
 

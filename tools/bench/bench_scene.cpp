@@ -3,15 +3,17 @@
 // Loads SCENE.json once, builds it with lskit::buildScene (one warm-up, then `repeats` timed
 // builds) and prints the median build time, the active voxel count and voxels per second.
 //
-// With --split, and when the root of the scene is a sharp CSG node over leaves (as a union of
-// many spheres is), it also replays the pipeline of lib/src/build.cpp by hand to split the time
-// into rasterizing the leaves and combining them, and times two other ways of combining the same
-// rasterized grids (nothing in the library changes; this only measures what they would give):
-//   pruned      what buildLevelSet does: a ← a ∪ bᵢ with openvdb::tools::csgUnion(a, b), which
-//               prunes all of `a` after every composite (csgUnion's default prune = true);
-//   prune-once  the same sequence with prune = false, and one pruneLevelSet at the end;
-//   pairwise    a balanced binary reduction (grid i ∪ grid i+step), prune = false, one prune at the end.
-// Each variant is checked against `pruned` (same active voxel count and values).
+// With --split, and when the root of the scene is a sharp CSG node over primitive leaves (as a
+// union of many spheres is), it also combines the same children in three ways with the public API,
+// single-threaded except inside lskit::rasterize and the OpenVDB composites, streaming (rasterize a
+// child, combine it, next child) and timing the rasterizing and the combining apart:
+//   naive       acc ← acc op gᵢ with openvdb::tools::csgUnion/…(acc, g) and its default
+//               prune = true, which prunes all of acc after every composite;
+//   prune-once  the same left fold with prune = false, and one pruneLevelSet at the end;
+//   pairwise    (union only) a balanced binary reduction, built like a binary counter so that only
+//               O(log n) grids are alive at a time; prune = false, one pruneLevelSet at the end.
+// Each variant's grid is checked against the naive one (same active voxels, same values). Compare
+// them with the buildScene time (repeats ≥ 1), which is what lskit itself does.
 //
 // Usage: bench_scene SCENE.json [repeats=5] [--json] [--split] [--voxel-size V]
 // repeats = 0 skips the buildScene timing (with --split: only the split is measured, once).
@@ -30,13 +32,14 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
+using GridPtr = openvdb::FloatGrid::Ptr;
 
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
@@ -45,20 +48,6 @@ double median(std::vector<double> v)
     std::sort(v.begin(), v.end());
     const std::size_t n = v.size();
     return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-using GridVec = std::vector<openvdb::FloatGrid::Ptr>;
-
-/// The leaves of a CSG root rasterized as buildLevelSet's compose() does for them (children
-/// clipped to the node's bounds grown by the band + 2 voxels).
-GridVec rasterizeLeaves(const lskit::Shape& root, const lskit::RasterSettings& s)
-{
-    lskit::RasterSettings cs = s;
-    cs.domain = s.domain.intersected(root.bounds().expanded((s.halfWidth + 2) * s.voxelSize));
-    GridVec grids;
-    grids.reserve(root.children.size());
-    for (const lskit::Shape& c : root.children) grids.push_back(lskit::rasterize(c.leaf(), cs));
-    return grids;
 }
 
 void composite(openvdb::FloatGrid& a, openvdb::FloatGrid& b, lskit::CsgOp op, bool prune)
@@ -70,25 +59,65 @@ void composite(openvdb::FloatGrid& a, openvdb::FloatGrid& b, lskit::CsgOp op, bo
     }
 }
 
-openvdb::FloatGrid::Ptr sequential(GridVec g, lskit::CsgOp op, bool prune)
+struct Timed {
+    GridPtr grid;
+    double rasterize = 0, total = 0;
+};
+
+/// Rasterizes the children one at a time, as build.cpp's compose() does (each clipped to the
+/// node's bounds grown by the band + 2 voxels), and hands each grid to `take`.
+template<class Take>
+double streamLeaves(const lskit::Shape& root, const lskit::RasterSettings& s, Take&& take)
 {
-    for (std::size_t i = 1; i < g.size(); ++i) {
-        composite(*g[0], *g[i], op, prune);
-        g[i].reset();
+    lskit::RasterSettings cs = s;
+    cs.domain = s.domain.intersected(root.bounds().expanded((s.halfWidth + 2) * s.voxelSize));
+    double tr = 0;
+    for (const lskit::Shape& c : root.children) {
+        const auto t0 = Clock::now();
+        GridPtr g = lskit::rasterize(c.leaf(), cs);
+        tr += since(t0);
+        take(std::move(g));
     }
-    if (!prune) openvdb::tools::pruneLevelSet(g[0]->tree());
-    return g[0];
+    return tr;
 }
 
-openvdb::FloatGrid::Ptr pairwise(GridVec g)
+Timed leftFold(const lskit::Shape& root, const lskit::RasterSettings& s, bool prune)
 {
-    for (std::size_t step = 1; step < g.size(); step *= 2)
-        for (std::size_t i = 0; i + step < g.size(); i += 2 * step) {
-            openvdb::tools::csgUnion(*g[i], *g[i + step], false);
-            g[i + step].reset();
+    Timed r;
+    const auto t0 = Clock::now();
+    r.rasterize = streamLeaves(root, s, [&](GridPtr g) {
+        if (!r.grid) r.grid = std::move(g);
+        else composite(*r.grid, *g, root.op(), prune);
+    });
+    if (!prune) openvdb::tools::pruneLevelSet(r.grid->tree());
+    r.total = since(t0);
+    return r;
+}
+
+/// Union as a balanced tree: a stack of (grid, leaf count); equal counts on top are merged.
+Timed pairwise(const lskit::Shape& root, const lskit::RasterSettings& s)
+{
+    Timed r;
+    const auto t0 = Clock::now();
+    std::vector<std::pair<GridPtr, std::size_t>> stack;
+    r.rasterize = streamLeaves(root, s, [&](GridPtr g) {
+        stack.emplace_back(std::move(g), 1);
+        while (stack.size() >= 2 && stack[stack.size() - 2].second == stack.back().second) {
+            auto top = std::move(stack.back());
+            stack.pop_back();
+            openvdb::tools::csgUnion(*stack.back().first, *top.first, false);
+            stack.back().second += top.second;
         }
-    openvdb::tools::pruneLevelSet(g[0]->tree());
-    return g[0];
+    });
+    while (stack.size() >= 2) {
+        auto top = std::move(stack.back());
+        stack.pop_back();
+        openvdb::tools::csgUnion(*stack.back().first, *top.first, false);
+    }
+    r.grid = stack.front().first;
+    openvdb::tools::pruneLevelSet(r.grid->tree());
+    r.total = since(t0);
+    return r;
 }
 
 /// Largest |a − b| over the active voxels of `a` (in voxels), and whether the active sets match.
@@ -126,7 +155,7 @@ int main(int argc, char** argv)
     const lskit::Scene scene = lskit::loadScene(path);
 
     lskit::BuildStats stats;
-    openvdb::FloatGrid::Ptr g;
+    GridPtr g;
     double build = -1, voxels = 0;
     if (repeats > 0) {
         g = lskit::buildScene(scene, &stats, vsOverride); // warm-up
@@ -140,52 +169,31 @@ int main(int argc, char** argv)
         build = median(t);
         voxels = double(g->activeVoxelCount());
     }
+    g.reset();
     const double vs = vsOverride > 0 ? vsOverride : scene.voxelSize;
 
-    // --split: rasterize vs combine, and the other combination orders.
-    bool didSplit = false;
-    double tRaster = 0, tPruned = 0, tOnce = 0, tPair = -1, dOnce = 0, dPair = 0;
-    bool sameOnce = true, samePair = true;
+    // --split: rasterize vs combine, and the other combination orders. One run of each.
     const lskit::Shape& root = scene.shape;
     const bool flat = !root.isLeaf() && root.blend == 0 && !root.needsRedistance()
                       && std::all_of(root.children.begin(), root.children.end(),
                                      [](const lskit::Shape& c) { return c.isLeaf(); });
-    if (split && flat) {
-        didSplit = true;
+    const bool didSplit = split && flat;
+    Timed naive, once, pair;
+    std::pair<double, bool> dOnce{0, true}, dPair{0, true};
+    if (didSplit) {
         lskit::RasterSettings s;
-        s.voxelSize = vsOverride > 0 ? vsOverride : scene.voxelSize;
+        s.voxelSize = vs;
         s.halfWidth = scene.halfWidth;
         if (scene.domain) s.domain = *scene.domain;
-        std::vector<double> ra, pr, on, pa;
-        openvdb::FloatGrid::Ptr ref, once, pair;
-        for (int r = 0; r < std::max(1, repeats / 2); ++r) { // these are slow: half the repeats (at least one)
-            auto t0 = Clock::now();
-            GridVec leaves = rasterizeLeaves(root, s);
-            ra.push_back(since(t0));
-            GridVec copy1, copy2;
-            for (auto& l : leaves) copy1.push_back(l->deepCopy());
-            if (root.op() == lskit::CsgOp::Union)
-                for (auto& l : leaves) copy2.push_back(l->deepCopy());
-            t0 = Clock::now();
-            ref = sequential(std::move(leaves), root.op(), true);
-            pr.push_back(since(t0));
-            t0 = Clock::now();
-            once = sequential(std::move(copy1), root.op(), false);
-            on.push_back(since(t0));
-            if (!copy2.empty()) {
-                t0 = Clock::now();
-                pair = pairwise(std::move(copy2));
-                pa.push_back(since(t0));
-            }
-        }
-        if (repeats == 0) voxels = double(ref->activeVoxelCount());
-        tRaster = median(ra);
-        tPruned = median(pr);
-        tOnce = median(on);
-        std::tie(dOnce, sameOnce) = compare(*ref, *once, vs);
-        if (pair) {
-            tPair = median(pa);
-            std::tie(dPair, samePair) = compare(*ref, *pair, vs);
+        naive = leftFold(root, s, true);
+        if (repeats == 0) voxels = double(naive.grid->activeVoxelCount());
+        once = leftFold(root, s, false);
+        dOnce = compare(*naive.grid, *once.grid, vs);
+        once.grid.reset();
+        if (root.op() == lskit::CsgOp::Union) {
+            pair = pairwise(root, s);
+            dPair = compare(*naive.grid, *pair.grid, vs);
+            pair.grid.reset();
         }
     }
 
@@ -193,6 +201,7 @@ int main(int argc, char** argv)
         std::fprintf(stderr, "bench_scene: nothing to do (repeats = 0 and no --split)\n");
         return 2;
     }
+    const bool hasPair = didSplit && root.op() == lskit::CsgOp::Union;
     if (json) {
         std::printf("{\"scene\": \"%s\", \"repeats\": %d, \"voxel_size\": %.9g, \"active_voxels\": %.0f",
                     path.c_str(), repeats, vs, voxels);
@@ -200,12 +209,18 @@ int main(int argc, char** argv)
             std::printf(", \"build_s\": %.4f, \"voxels_per_s\": %.4g, \"leaf_shapes\": %zu, \"csg_operations\": %zu, "
                         "\"redistanced\": %s",
                         build, voxels / build, stats.leafShapes, stats.csgOperations, stats.redistanced ? "true" : "false");
-        if (didSplit)
-            std::printf(", \"split\": {\"rasterize_s\": %.4f, \"csg_pruned_each_s\": %.4f, \"csg_prune_once_s\": %.4f, "
-                        "\"csg_pairwise_s\": %.4f, \"prune_once_same\": %s, \"prune_once_max_diff_voxels\": %.3g, "
-                        "\"pairwise_same\": %s, \"pairwise_max_diff_voxels\": %.3g}",
-                        tRaster, tPruned, tOnce, tPair, sameOnce ? "true" : "false", dOnce,
-                        samePair ? "true" : "false", dPair);
+        if (didSplit) {
+            std::printf(", \"split\": {\"children\": %zu, \"naive_total_s\": %.4f, \"rasterize_s\": %.4f, "
+                        "\"combine_s\": %.4f, \"prune_once_total_s\": %.4f, \"prune_once_combine_s\": %.4f, "
+                        "\"prune_once_same\": %s, \"prune_once_max_diff_voxels\": %.3g",
+                        root.children.size(), naive.total, naive.rasterize, naive.total - naive.rasterize,
+                        once.total, once.total - once.rasterize, dOnce.second ? "true" : "false", dOnce.first);
+            if (hasPair)
+                std::printf(", \"pairwise_total_s\": %.4f, \"pairwise_combine_s\": %.4f, \"pairwise_same\": %s, "
+                            "\"pairwise_max_diff_voxels\": %.3g",
+                            pair.total, pair.total - pair.rasterize, dPair.second ? "true" : "false", dPair.first);
+            std::printf("}");
+        }
         std::printf("}\n");
         return 0;
     }
@@ -217,13 +232,16 @@ int main(int argc, char** argv)
     else
         std::printf("%s: voxel size %g, %.0f active voxels\n", path.c_str(), vs, voxels);
     if (didSplit) {
-        std::printf("  rasterize the %zu leaves                 %8.3f s\n", root.children.size(), tRaster);
-        std::printf("  combine, csgUnion pruning every step    %8.3f s   (what lskit does)\n", tPruned);
-        std::printf("  combine, prune once at the end          %8.3f s   (same result: %s, max diff %.2g voxel)\n",
-                    tOnce, sameOnce ? "yes" : "NO", dOnce);
-        if (tPair >= 0)
-            std::printf("  combine, pairwise tree, prune once      %8.3f s   (same result: %s, max diff %.2g voxel)\n",
-                        tPair, samePair ? "yes" : "NO", dPair);
+        std::printf("  naive left fold, prune after each           %8.3f s = rasterize %.3f s + combine %.3f s\n",
+                    naive.total, naive.rasterize, naive.total - naive.rasterize);
+        std::printf("  prune once at the end                       %8.3f s = rasterize %.3f s + combine %.3f s"
+                    "   (same grid: %s, max diff %.2g voxel)\n",
+                    once.total, once.rasterize, once.total - once.rasterize, dOnce.second ? "yes" : "NO", dOnce.first);
+        if (hasPair)
+            std::printf("  pairwise tree, prune once                   %8.3f s = rasterize %.3f s + combine %.3f s"
+                        "   (same grid: %s, max diff %.2g voxel)\n",
+                        pair.total, pair.rasterize, pair.total - pair.rasterize, dPair.second ? "yes" : "NO",
+                        dPair.first);
     } else if (split) {
         std::printf("  (--split needs a sharp CSG root over primitive leaves)\n");
     }
