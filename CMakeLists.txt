@@ -31,7 +31,7 @@ find_package(Threads REQUIRED)
 
 # Flags for lskit's own targets only.
 add_library(lskit_flags INTERFACE)
-target_compile_options(lskit_flags INTERFACE -Wall -Wextra -ffp-contract=off)
+target_compile_options(lskit_flags INTERFACE -Wall -Wextra -ffp-contract=off -fno-math-errno)
 if(LSKIT_STRICT)
   target_compile_options(lskit_flags INTERFACE -Werror)
 endif()

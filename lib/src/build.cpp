@@ -7,7 +7,10 @@
 #include <openvdb/tools/Prune.h>
 #include <tbb/parallel_reduce.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdint>
+#include <vector>
 #include <cmath>
 
 namespace lskit {
@@ -31,11 +34,33 @@ openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, std::size_t begin, std::size
                                     const RasterSettings& settings)
 {
     using Ptr = openvdb::FloatGrid::Ptr;
+    // Combine spatial neighbours first (children in Morton order of their bounds' centres), so the
+    // partial results of the reduction stay compact: for 10,000 random spheres this keeps the
+    // peak memory near that of the final grid instead of several grids spanning the whole scene.
+    std::vector<std::size_t> order(end - begin);
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = begin + i;
+    if (order.size() > 2) {
+        const Bounds all = s.bounds();
+        std::vector<std::uint64_t> key(s.children.size(), 0);
+        for (std::size_t i : order) {
+            const Bounds b = s.children[i].bounds();
+            if (!b.isFinite() || !all.isFinite()) continue;
+            const glm::dvec3 c = (0.5 * (b.min + b.max) - all.min) / glm::max(all.extent(), glm::dvec3(1e-300));
+            std::uint64_t k = 0;
+            const std::uint64_t q[3] = {std::uint64_t(std::clamp(c.x, 0.0, 1.0) * 1048575.0),
+                                        std::uint64_t(std::clamp(c.y, 0.0, 1.0) * 1048575.0),
+                                        std::uint64_t(std::clamp(c.z, 0.0, 1.0) * 1048575.0)};
+            for (int bit = 19; bit >= 0; --bit)
+                for (int a = 0; a < 3; ++a) k = (k << 1) | ((q[a] >> bit) & 1);
+            key[i] = k;
+        }
+        std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return key[a] < key[b]; });
+    }
     return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<std::size_t>(begin, end, 4), Ptr(),
+        tbb::blocked_range<std::size_t>(0, order.size(), 4), Ptr(),
         [&](const tbb::blocked_range<std::size_t>& r, Ptr acc) {
             for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                Ptr g = compose(s.children[i], settings);
+                Ptr g = compose(s.children[order[i]], settings);
                 if (!acc) acc = g;
                 else csgCombine(*acc, *g, op, 0, /*prune=*/false);
             }
