@@ -9,4 +9,4 @@ cmake --build build -j "$(nproc)" --target lskit_cli
 mkdir -p out
 ./build/bin/lskit build data/scenes/classic_csg.json -o out/classic_csg.vdb
 ./build/bin/lskit info out/classic_csg.vdb
-vdb_print -l out/classic_csg.vdb
+vdb_print out/classic_csg.vdb
