@@ -102,9 +102,12 @@ TEST(Cli, UnknownVerbIsUsageError)
 {
     const auto r = runCli({"frobnicate"});
     EXPECT_EQ(r.exitCode, 2) << describe(r);
-    // CLI11 reports "A subcommand is required" (it does not name the unknown word).
-    EXPECT_FALSE(r.err.empty()) << describe(r);
+    EXPECT_TRUE(contains(r.err, "unknown verb \"frobnicate\"")) << describe(r);
     EXPECT_TRUE(r.out.empty()) << describe(r);
+    // Not hidden behind --help either.
+    const auto h = runCli({"frobnicate", "--help"});
+    EXPECT_EQ(h.exitCode, 2) << describe(h);
+    EXPECT_TRUE(contains(h.err, "unknown verb")) << describe(h);
 }
 
 TEST(Cli, UnknownOptionIsUsageError)

@@ -61,6 +61,16 @@ int main(int argc, char** argv)
     add(addBuild);
     add(addInfo);
 
+    // An unknown verb gets a clear message (CLI11 alone says "A subcommand is required", and
+    // `lskit typo --help` would print the top-level help and exit 0).
+    if (argc > 1 && argv[1][0] != '-') {
+        bool known = false;
+        for (const CLI::App* sub : app.get_subcommands({})) known = known || sub->check_name(argv[1]);
+        if (!known) {
+            std::cerr << "lskit: error: unknown verb \"" << argv[1] << "\"; run 'lskit --help' for the list\n";
+            return 2;
+        }
+    }
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
