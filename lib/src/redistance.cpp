@@ -123,10 +123,11 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
         openvdb::tree::LeafManager<TreeT> leaves(result);
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
             openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
-            const TreeT::LeafNodeType* src = grid.tree().probeConstLeaf(leaf.origin());
+            // `result` is a copy of the pass-1 grid: each voxel reads its own pass-1 value before
+            // overwriting it, and the neighbours' feet come from `feet`, not from these values.
             float* data = leaf.buffer().data();
             for (auto it = leaf.beginValueOn(); it; ++it) {
-                const float v = src->getValue(it.pos());
+                const float v = data[it.pos()];
                 if (!(std::abs(v) < bg)) continue;
                 const openvdb::Coord c = it.getCoord();
                 double best = std::abs(double(v));
