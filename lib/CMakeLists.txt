@@ -8,4 +8,4 @@ target_include_directories(lskit PUBLIC
 target_compile_definitions(lskit PUBLIC GLM_FORCE_CXX17 PRIVATE LSKIT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(lskit
   PUBLIC OpenVDB::openvdb TBB::tbb glm::glm
-  PRIVATE nlohmann_json::nlohmann_json PNG::PNG lskit_flags)
+  PRIVATE nlohmann_json::nlohmann_json PNG::PNG Freetype::Freetype lskit_flags)

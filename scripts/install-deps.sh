@@ -5,7 +5,7 @@ set -euo pipefail
 PACKAGES=(
   build-essential cmake ninja-build pkg-config
   libopenvdb-dev libboost-iostreams-dev libtbb-dev libblosc-dev zlib1g-dev libimath-dev
-  libglm-dev nlohmann-json3-dev libcli11-dev libpng-dev
+  libglm-dev nlohmann-json3-dev libcli11-dev libpng-dev libfreetype-dev fonts-dejavu-core
   libgtest-dev libgmock-dev
   libopenvdb-tools python3-openvdb python3-jsonschema
 )

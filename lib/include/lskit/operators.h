@@ -1,0 +1,80 @@
+// lskit/operators.h — differential operators on narrow-band level-set grids.
+//
+// Each operator reads a FloatGrid level set φ (a signed distance in world units, negative inside)
+// and returns a new grid with φ's transform and with active voxels only where the operator's
+// stencil fits entirely inside φ's active band: values near the band's edge, where a stencil
+// would read the background, are meaningless and are left out (inactive, background value)
+// rather than written. Work is done in parallel over leaf nodes; results do not depend on the
+// thread count.
+//
+// Conventions (as in quadric.h): the normal n = ∇φ/|∇φ| points outward; mean curvature
+// H = ½∇·n = (k1 + k2)/2, Gaussian curvature K = k1·k2, k1 ≥ k2, so a sphere of radius R has
+// H = 1/R, K = 1/R², k1 = k2 = 1/R. Curvatures are in 1/world length; the Laplacian ∇²φ in
+// 1/world length (for a distance to a surface it equals 2H of the level set through the voxel).
+//
+// Order 2 uses OpenVDB's stencils (math::GradStencil / CurvatureStencil, and math::WenoStencil
+// for the upwind gradient); order 4 uses wider 4th-order central differences of φ (5 points per
+// axis for first and second derivatives, and the matching mixed derivatives). Principal
+// curvatures clamp H² − K at zero, so umbilic points (spheres) give k1 = k2 = H, never NaN.
+#pragma once
+
+#include <openvdb/openvdb.h>
+
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace lskit {
+
+/// The derived grids lskit knows, by their grid names.
+enum class Operator {
+    Gradient,          ///< "gradient", Vec3f, ∇φ (1 for a true distance, unitless)
+    Normal,            ///< "normal", Vec3f, ∇φ/|∇φ|
+    Laplacian,         ///< "laplacian", float, ∇²φ, 1/length
+    MeanCurvature,     ///< "mean_curvature", float, H, 1/length
+    GaussianCurvature, ///< "gaussian_curvature", float, K, 1/length²
+    K1,                ///< "k1", float, larger principal curvature, 1/length
+    K2,                ///< "k2", float, smaller principal curvature, 1/length
+};
+
+/// Finite-difference scheme.
+enum class Scheme {
+    Central2,  ///< 2nd-order central differences (OpenVDB's GradStencil / CurvatureStencil)
+    Weno5,     ///< 5th-order WENO upwind gradient (math::WenoStencil); gradient and normal only,
+               ///< curvatures fall back to Central2
+    Central4,  ///< 4th-order central differences on a radius-2 stencil (lskit's own)
+};
+
+/// The grid name of an operator ("mean_curvature", ...).
+const char* operatorName(Operator op);
+/// Parses a grid name; throws InputError naming the bad word and listing the valid ones.
+Operator parseOperator(const std::string& name);
+/// Parses a comma-separated list ("mean_curvature,gradient"); throws InputError on a bad word.
+std::vector<Operator> parseOperatorList(const std::string& list);
+/// All operators, in enum order.
+std::vector<Operator> allOperators();
+
+/// Half width, in voxels, of the stencil of `scheme` (1 for Central2, 3 for Weno5, 2 for Central4):
+/// a voxel gets a derived value only when every voxel within this distance along each axis (and
+/// the diagonal neighbours the mixed derivatives use) is active in φ.
+int stencilRadius(Scheme scheme);
+
+struct OperatorSettings {
+    Scheme scheme = Scheme::Central2;
+    /// Polled between leaf batches; when it returns true the operator throws lskit::Interrupted.
+    std::function<bool()> interrupted;
+};
+
+/// Computes `op` on the level set `phi`. The result is named operatorName(op), has phi's
+/// transform, grid class GRID_UNKNOWN (vector grids: VEC_COVARIANT for "gradient",
+/// VEC_COVARIANT_NORMALIZE for "normal"), and is active exactly where the stencil fits (see above).
+/// Throws InputError when phi is not a level set (grid class) or is empty.
+openvdb::GridBase::Ptr computeOperator(const openvdb::FloatGrid& phi, Operator op,
+                                       const OperatorSettings& settings = {});
+
+/// Several operators at once, sharing one pass of derivatives where possible; results in the
+/// order asked.
+openvdb::GridPtrVec computeOperators(const openvdb::FloatGrid& phi, const std::vector<Operator>& ops,
+                                     const OperatorSettings& settings = {});
+
+} // namespace lskit
