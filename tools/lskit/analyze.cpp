@@ -1,0 +1,104 @@
+// lskit analyze IN.vdb -o OUT.vdb --grids mean_curvature,... — derived grids of a level set.
+#include "cli.h"
+
+#include "lskit/analyze.h"
+#include "lskit/error.h"
+#include "lskit/operators.h"
+#include "lskit/vdb_io.h"
+
+#include <openvdb/openvdb.h>
+
+#include <chrono>
+#include <iostream>
+#include <memory>
+
+namespace lskit::cli {
+
+namespace {
+
+struct AnalyzeOptions {
+    std::string input, output, grids = "mean_curvature", gridName, scheme = "central";
+    int order = 2;
+};
+
+Scheme pickScheme(const AnalyzeOptions& o)
+{
+    if (o.scheme == "weno") {
+        if (o.order != 2)
+            throw InputError("--scheme weno is the 5th-order WENO upwind gradient; it does not combine with --order "
+                             + std::to_string(o.order) + " (use --scheme central --order 4)");
+        return Scheme::Weno5;
+    }
+    return o.order == 4 ? Scheme::Central4 : Scheme::Central2;
+}
+
+const char* schemeLabel(Scheme s)
+{
+    switch (s) {
+    case Scheme::Central2: return "2nd-order central differences (OpenVDB stencils)";
+    case Scheme::Weno5: return "5th-order WENO upwind gradient (curvatures: 2nd-order central)";
+    case Scheme::Central4: return "4th-order central differences";
+    }
+    return "";
+}
+
+int runAnalyze(const AnalyzeOptions& o, const Common& c)
+{
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::vector<Operator> ops = parseOperatorList(o.grids);
+    const Scheme scheme = pickScheme(o);
+    VdbContents contents = readVdb(o.input);
+    const openvdb::FloatGrid::Ptr phi = findLevelSet(contents.grids, o.gridName, o.input);
+    OperatorSettings settings;
+    settings.scheme = scheme;
+    settings.interrupted = interruptRequested;
+    const openvdb::GridPtrVec derived = computeOperators(*phi, ops, settings);
+    const std::vector<std::string> replaced = addDerivedGrids(contents.grids, derived, phi->getName());
+    if (interruptRequested()) throw Interrupted();
+    openvdb::GridCPtrVec out(contents.grids.begin(), contents.grids.end());
+    writeVdb(o.output, out, contents.metadata ? *contents.metadata : openvdb::MetaMap());
+    const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!c.quiet) {
+        std::cout << "lskit analyze: wrote " << o.output << "\n"
+                  << "  level set \"" << phi->getName() << "\": " << phi->activeVoxelCount() << " active voxels, voxel size "
+                  << phi->voxelSize()[0] << "\n"
+                  << "  scheme: " << schemeLabel(scheme) << "; values only where the stencil (radius "
+                  << stencilRadius(scheme) << ") fits in the band\n";
+        for (const auto& g : derived) {
+            const bool rep = std::find(replaced.begin(), replaced.end(), g->getName()) != replaced.end();
+            std::cout << "  " << (rep ? "replaced" : "added") << " \"" << g->getName() << "\" (" << g->valueType()
+                      << "): " << g->activeVoxelCount() << " active voxels\n";
+        }
+        std::cout << "  " << contents.grids.size() << " grid(s) in the file; " << total << " s\n";
+    }
+    return 0;
+}
+
+} // namespace
+
+Action addAnalyze(CLI::App& app, Common& common)
+{
+    auto o = std::make_shared<AnalyzeOptions>();
+    CLI::App* sub = app.add_subcommand(
+        "analyze", "Add derived grids (gradient, normal, Laplacian, curvatures) of a level set to a .vdb file");
+    sub->add_option("input", o->input, "Input .vdb file with a level set")->required();
+    sub->add_option("-o,--output", o->output,
+                    "Output .vdb file (written atomically; may be the input): the input's grids plus the derived ones")
+        ->required();
+    sub->add_option("--grids", o->grids,
+                    "Comma-separated derived grids: gradient, normal, laplacian, mean_curvature, gaussian_curvature, "
+                    "k1, k2, or all; a grid of the same name in the file is replaced")
+        ->capture_default_str();
+    sub->add_option("--order", o->order, "Accuracy order of the central differences: 2 (OpenVDB's stencils) or 4")
+        ->check(CLI::IsMember({2, 4}))
+        ->capture_default_str();
+    sub->add_option("--scheme", o->scheme, "central, or weno (5th-order WENO upwind gradient and normal)")
+        ->check(CLI::IsMember({"central", "weno"}))
+        ->capture_default_str();
+    sub->add_option("--grid", o->gridName, "Name of the level set to analyze (default: the first float level set)");
+    sub->add_option("--threads", common.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 4096));
+    sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success");
+    return [o, &common] { return runAnalyze(*o, common); };
+}
+
+} // namespace lskit::cli
