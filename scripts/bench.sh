@@ -285,7 +285,7 @@ def many_inputs(spheres, n, tag):
 # help lists it as a subcommand and `lskit VERB --help` succeeds.
 # The command lines are a guess at the interface; adjust them when the verbs land.
 LSKIT_MESH = lambda src, dst: [LSKIT, "mesh", src, "-o", dst, "--quiet"]
-LSKIT_CURVATURE = lambda src, dst: [LSKIT, "analyze", src, "--mean-curvature", "-o", dst, "--quiet"]
+LSKIT_CURVATURE = lambda src, dst: [LSKIT, "analyze", src, "-o", dst, "--grids", "mean_curvature", "--quiet"]
 
 def lskit_has_verb(verb):
     top = capture([LSKIT, "--help"]).stdout

@@ -299,8 +299,8 @@ INSTANTIATE_TEST_SUITE_P(Operators, OperatorsSphere,
                          });
 
 // WENO5 upwind gradient: on the unit sphere at h = 1/32, a unit gradient and the right normal
-// at voxels within one voxel of the surface (5th order on smooth data; the bounds are the
-// measured errors with a 1.5× margin).
+// at voxels within one voxel of the surface (5th order on smooth data: measured 1.8e-7 for both,
+// the level of float rounding; the bounds leave 5×, still 300× below central differences' 3.5e-4).
 TEST(OperatorsWeno, GradientOfSphereIsUnitAndRadial)
 {
     const TestSurface s = sphere(1.0);
@@ -325,8 +325,8 @@ TEST(OperatorsWeno, GradientOfSphereIsUnitAndRadial)
     }
     std::printf("  weno5 sphere h=1/32: max ||∇φ| − 1| %.3e (central2 %.3e), max normal angle %.3e\n", worstNorm,
                 worstNorm2, worstDir);
-    EXPECT_LE(worstNorm, 1e-3);
-    EXPECT_LE(worstDir, 1e-3);
+    EXPECT_LE(worstNorm, 1e-6);
+    EXPECT_LE(worstDir, 1e-6);
 }
 
 // ------------------------------------------------------------------------------------------------
