@@ -339,6 +339,9 @@ void drawPanel(Image& img, int x0, int y0, int w, int h, const Panel& p)
                 ymin = std::min(ymin, c.y[i]);
                 ymax = std::max(ymax, c.y[i]);
             }
+    // errors at double round-off (e.g. K of a cylinder, exactly 0 up to 1e-16) would squash the
+    // axis: the range spans at most 9 decades below the largest error; lower points are not drawn
+    ymin = std::max(ymin, ymax * 1e-9);
     img.drawLine(left, bottom, right, bottom, black, 1.2);
     img.drawLine(left, top, left, bottom, black, 1.2);
     if (!(xmin <= xmax)) {
@@ -411,7 +414,7 @@ void drawPanel(Image& img, int x0, int y0, int w, int h, const Panel& p)
     for (const Curve& c : p.curves) {
         double px = NAN, py = NAN;
         for (std::size_t i = 0; i < c.x.size(); ++i) {
-            if (!(c.x[i] > 0 && c.y[i] > 0 && std::isfinite(c.y[i]))) {
+            if (!(c.x[i] > 0 && c.y[i] >= ymin && std::isfinite(c.y[i]))) {
                 px = py = NAN;
                 continue;
             }
