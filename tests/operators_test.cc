@@ -414,6 +414,9 @@ TEST(OperatorsTopology, Central2CoversOneVoxelOfTheSurfaceInTheDefaultBand)
     const Errors e = measure(ellipsoid(), 1.0 / 32, Scheme::Central2, 3);
     EXPECT_GT(e.count, 1000u);
     EXPECT_EQ(e.missing, 0u);
+    // What the CLI's note for --order 4 says: a band of 3 leaves gaps near the surface, 4 none.
+    EXPECT_GT(measure(ellipsoid(), 1.0 / 32, Scheme::Central4, 3).missing, 0u);
+    EXPECT_EQ(measure(ellipsoid(), 1.0 / 32, Scheme::Central4, 4).missing, 0u);
 }
 
 // ------------------------------------------------------------------------------------------------

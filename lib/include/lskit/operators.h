@@ -14,7 +14,8 @@
 //
 // Order 2 uses OpenVDB's stencils (math::GradStencil / CurvatureStencil, and math::WenoStencil
 // for the upwind gradient); order 4 uses wider 4th-order central differences of φ (5 points per
-// axis for first and second derivatives, and the matching mixed derivatives). Principal
+// axis for first and second derivatives, and the matching mixed derivatives), evaluated in double
+// from φ's float values, then the closed-form H and K of quadric.h (Goldman 2005). Principal
 // curvatures clamp H² − K at zero, so umbilic points (spheres) give k1 = k2 = H, never NaN.
 #pragma once
 
@@ -57,6 +58,20 @@ std::vector<Operator> allOperators();
 /// Half width, in voxels, of the stencil of `scheme` (1 for Central2, 3 for Weno5, 2 for Central4):
 /// a voxel gets a derived value only when every voxel within this distance along each axis (and
 /// the diagonal neighbours the mixed derivatives use) is active in φ.
+///
+/// Precisely, the topology rule: an output voxel is active iff it is active in φ and so is every
+/// offset of the scheme's support, the union of what all operators of that scheme read (so every
+/// grid of one scheme has the same active set):
+///   * Central2: the 6 face neighbours (±1 on one axis) and the 12 edge neighbours (±1, ±1 on two
+///     axes) — CurvatureStencil's 19-point stencil;
+///   * Weno5: ±1, ±2, ±3 on each axis (WenoStencil) and the 12 edge neighbours (its Laplacian
+///     and curvatures are Central2's);
+///   * Central4: ±1, ±2 on each axis and, in each of the three coordinate planes, the offsets
+///     (±1, ±1), (±2, ±1), (±1, ±2) of the 4th-order mixed derivatives (48 offsets in all).
+/// A voxel at distance d from the surface therefore keeps its values when d + reach < band, with
+/// reach √2 voxels for Central2 and √5 for Central4 along the worst direction: with the default
+/// band of 3 voxels Central2 covers every voxel within one voxel of the surface, Central4 needs a
+/// band of 4 for that. Inactive output voxels hold 0, the background of every derived grid.
 int stencilRadius(Scheme scheme);
 
 struct OperatorSettings {
