@@ -50,7 +50,8 @@ enum class Scheme {
 const char* operatorName(Operator op);
 /// Parses a grid name; throws InputError naming the bad word and listing the valid ones.
 Operator parseOperator(const std::string& name);
-/// Parses a comma-separated list ("mean_curvature,gradient"); throws InputError on a bad word.
+/// Parses a comma-separated list ("mean_curvature,gradient"; spaces around names are ignored,
+/// repeated names kept once, "all" is allOperators()); throws InputError on a bad or empty word.
 std::vector<Operator> parseOperatorList(const std::string& list);
 /// All operators, in enum order.
 std::vector<Operator> allOperators();
