@@ -1,0 +1,363 @@
+#include "lskit/mesh.h"
+
+#include "lskit/error.h"
+
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/VolumeToMesh.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+#include <tbb/parallel_sort.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+namespace lskit {
+
+const MeshAttribute* Mesh::attribute(const std::string& name) const
+{
+    for (const auto& a : attributes)
+        if (a.name == name) return &a;
+    return nullptr;
+}
+
+void Mesh::validate() const
+{
+    const std::size_t n = points.size();
+    if (!normals.empty() && normals.size() != n)
+        throw InputError("mesh: " + std::to_string(normals.size()) + " normals for " + std::to_string(n) + " vertices");
+    if (!colors.empty() && colors.size() != n)
+        throw InputError("mesh: " + std::to_string(colors.size()) + " colours for " + std::to_string(n) + " vertices");
+    for (const auto& a : attributes)
+        if (a.values.size() != n)
+            throw InputError("mesh: attribute \"" + a.name + "\" has " + std::to_string(a.values.size())
+                             + " values for " + std::to_string(n) + " vertices");
+    auto check = [n](const auto& faces, const char* kind) {
+        constexpr int N = std::decay_t<decltype(faces[0])>::size;
+        const bool bad = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, faces.size(), 1 << 14), false,
+            [&](const tbb::blocked_range<std::size_t>& r, bool acc) {
+                for (std::size_t i = r.begin(); i != r.end() && !acc; ++i)
+                    for (int k = 0; k < N; ++k) acc = acc || faces[i][k] >= n;
+                return acc;
+            },
+            [](bool a, bool b) { return a || b; });
+        if (bad) {
+            for (std::size_t i = 0; i < faces.size(); ++i)
+                for (int k = 0; k < N; ++k)
+                    if (faces[i][k] >= n)
+                        throw InputError(std::string("mesh: ") + kind + " " + std::to_string(i) + " uses vertex "
+                                         + std::to_string(faces[i][k]) + " of " + std::to_string(n));
+        }
+    };
+    check(triangles, "triangle");
+    check(quads, "quad");
+}
+
+namespace {
+
+/// Evaluates the interpolated central-difference gradient of a float tree in index space.
+/// The 32 voxels read are those at most one step outside the cell's 2×2×2 corners along one axis.
+template<class Accessor>
+openvdb::Vec3d indexGradient(Accessor& acc, const openvdb::Vec3d& q)
+{
+    const openvdb::Coord i0(int(std::floor(q[0])), int(std::floor(q[1])), int(std::floor(q[2])));
+    const double fx = q[0] - i0[0], fy = q[1] - i0[1], fz = q[2] - i0[2];
+    // v[a][b][c] for a, b, c in -1..2 (index +1); the 8 corners of the 4³ block are not needed.
+    float v[4][4][4];
+    for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 4; ++b)
+            for (int c = 0; c < 4; ++c) {
+                const int outside = (a == 0 || a == 3) + (b == 0 || b == 3) + (c == 0 || c == 3);
+                if (outside <= 1) v[a][b][c] = acc.getValue(i0.offsetBy(a - 1, b - 1, c - 1));
+            }
+    const double wx[2] = {1 - fx, fx}, wy[2] = {1 - fy, fy}, wz[2] = {1 - fz, fz};
+    openvdb::Vec3d g(0.0);
+    for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b)
+            for (int c = 0; c < 2; ++c) {
+                const double w = wx[a] * wy[b] * wz[c];
+                const int A = a + 1, B = b + 1, C = c + 1;
+                g[0] += w * 0.5 * (double(v[A + 1][B][C]) - double(v[A - 1][B][C]));
+                g[1] += w * 0.5 * (double(v[A][B + 1][C]) - double(v[A][B - 1][C]));
+                g[2] += w * 0.5 * (double(v[A][B][C + 1]) - double(v[A][B][C - 1]));
+            }
+    return g;
+}
+
+openvdb::Vec3d worldGradient(const openvdb::math::Transform& xf, const openvdb::Vec3d& gIndex, const openvdb::Vec3d& q)
+{
+    return xf.baseMap()->isLinear() ? xf.baseMap()->applyIJT(gIndex) : xf.baseMap()->applyIJT(gIndex, q);
+}
+
+openvdb::Vec3f normalised(const openvdb::Vec3d& g)
+{
+    const double len = g.length();
+    if (!(len > 0) || !std::isfinite(len)) return openvdb::Vec3f(0.0f);
+    return openvdb::Vec3f(float(g[0] / len), float(g[1] / len), float(g[2] / len));
+}
+
+void checkInterrupt(const MeshSettings& s)
+{
+    if (s.interrupted && s.interrupted()) throw Interrupted();
+}
+
+} // namespace
+
+openvdb::Vec3f levelSetGradient(const openvdb::FloatGrid& grid, const openvdb::Vec3d& p)
+{
+    auto acc = grid.getConstAccessor();
+    const openvdb::Vec3d q = grid.worldToIndex(p);
+    const openvdb::Vec3d g = worldGradient(grid.transform(), indexGradient(acc, q), q);
+    return openvdb::Vec3f(float(g[0]), float(g[1]), float(g[2]));
+}
+
+openvdb::Vec3f levelSetNormal(const openvdb::FloatGrid& grid, const openvdb::Vec3d& p)
+{
+    auto acc = grid.getConstAccessor();
+    const openvdb::Vec3d q = grid.worldToIndex(p);
+    return normalised(worldGradient(grid.transform(), indexGradient(acc, q), q));
+}
+
+Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
+{
+    if (!(s.adaptivity >= 0 && s.adaptivity <= 1))
+        throw InputError("adaptivity must be in [0, 1], got " + std::to_string(s.adaptivity));
+    if (!std::isfinite(s.isovalue)) throw InputError("isovalue must be finite");
+    Mesh mesh;
+    if (grid.empty()) return mesh;
+    checkInterrupt(s);
+
+    openvdb::tools::VolumeToMesh mesher(s.isovalue, s.adaptivity);
+    mesher(grid);
+    checkInterrupt(s);
+
+    const std::size_t np = mesher.pointListSize();
+    const openvdb::tools::PointList& pts = mesher.pointList();
+    mesh.points.resize(np);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) mesh.points[i] = pts[i];
+    });
+
+    // Faces: volumeToMesh winds them inward; reverse each (keep the first vertex).
+    const std::size_t pools = mesher.polygonPoolListSize();
+    openvdb::tools::PolygonPoolList& pool = mesher.polygonPoolList();
+    std::vector<std::size_t> q0(pools + 1, 0), t0(pools + 1, 0);
+    for (std::size_t i = 0; i < pools; ++i) {
+        q0[i + 1] = q0[i] + pool[i].numQuads();
+        t0[i + 1] = t0[i] + pool[i].numTriangles();
+    }
+    mesh.quads.resize(q0[pools]);
+    mesh.triangles.resize(t0[pools]);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, pools), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            const openvdb::tools::PolygonPool& pp = pool[i];
+            for (std::size_t k = 0, n = pp.numQuads(); k < n; ++k) {
+                const openvdb::Vec4I& f = pp.quad(k);
+                mesh.quads[q0[i] + k] = openvdb::Vec4I(f[0], f[3], f[2], f[1]);
+            }
+            for (std::size_t k = 0, n = pp.numTriangles(); k < n; ++k) {
+                const openvdb::Vec3I& f = pp.triangle(k);
+                mesh.triangles[t0[i] + k] = openvdb::Vec3I(f[0], f[2], f[1]);
+            }
+        }
+    });
+    checkInterrupt(s);
+
+    if (s.normals) {
+        mesh.normals.resize(np);
+        const openvdb::math::Transform& xf = grid.transform();
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+            auto acc = grid.getConstAccessor();
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const openvdb::Vec3d q = xf.worldToIndex(openvdb::Vec3d(mesh.points[i]));
+                mesh.normals[i] = normalised(worldGradient(xf, indexGradient(acc, q), q));
+            }
+        });
+        checkInterrupt(s);
+    }
+    if (s.triangles) triangulate(mesh);
+    return mesh;
+}
+
+int splitQuad(const std::vector<openvdb::Vec3f>& P, const openvdb::Vec4I& f, openvdb::Vec3I out[2])
+{
+    unsigned u[4];
+    int n = 0;
+    for (int k = 0; k < 4; ++k)
+        if (n == 0 || f[k] != u[n - 1]) u[n++] = f[k];
+    while (n > 1 && u[n - 1] == u[0]) --n;
+    if (n < 3) return 0;
+    if (n == 3) {
+        if (u[0] == u[2]) return 0;
+        out[0] = openvdb::Vec3I(u[0], u[1], u[2]);
+        return 1;
+    }
+    if (u[0] == u[2] || u[1] == u[3]) return 0; // (a, b, a, c): zero area
+    const unsigned a = f[0], b = f[1], c = f[2], d = f[3];
+    if ((P[a] - P[c]).lengthSqr() <= (P[b] - P[d]).lengthSqr()) {
+        out[0] = openvdb::Vec3I(a, b, c);
+        out[1] = openvdb::Vec3I(a, c, d);
+    } else {
+        out[0] = openvdb::Vec3I(a, b, d);
+        out[1] = openvdb::Vec3I(b, c, d);
+    }
+    return 2;
+}
+
+void triangulate(Mesh& mesh)
+{
+    if (mesh.quads.empty()) return;
+    std::vector<openvdb::Vec3I> tris;
+    tris.reserve(mesh.triangles.size() + 2 * mesh.quads.size());
+    tris.insert(tris.end(), mesh.triangles.begin(), mesh.triangles.end());
+    openvdb::Vec3I t[2];
+    for (const openvdb::Vec4I& f : mesh.quads) {
+        const int n = splitQuad(mesh.points, f, t);
+        for (int k = 0; k < n; ++k) tris.push_back(t[k]);
+    }
+    mesh.triangles = std::move(tris);
+    mesh.quads.clear();
+    mesh.quads.shrink_to_fit();
+}
+
+std::vector<float> sampleAtVertices(const Mesh& mesh, const openvdb::FloatGrid& grid)
+{
+    std::vector<float> out(mesh.points.size());
+    const openvdb::math::Transform& xf = grid.transform();
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+        auto acc = grid.getConstAccessor();
+        for (std::size_t i = r.begin(); i != r.end(); ++i)
+            out[i] = openvdb::tools::BoxSampler::sample(acc, xf.worldToIndex(openvdb::Vec3d(mesh.points[i])));
+    });
+    return out;
+}
+
+const MeshAttribute& sampleAttribute(Mesh& mesh, const openvdb::FloatGrid& grid, const std::string& name)
+{
+    std::vector<float> values = sampleAtVertices(mesh, grid);
+    for (auto& a : mesh.attributes)
+        if (a.name == name) {
+            a.values = std::move(values);
+            return a;
+        }
+    mesh.attributes.push_back({name, std::move(values)});
+    return mesh.attributes.back();
+}
+
+void colorize(Mesh& mesh, const std::vector<float>& values, Colormap map, const std::array<double, 2>& range)
+{
+    if (values.size() != mesh.points.size())
+        throw InputError("colorize: " + std::to_string(values.size()) + " values for " + std::to_string(mesh.points.size())
+                         + " vertices");
+    mesh.colors.resize(values.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, values.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) mesh.colors[i] = mapValue(map, values[i], range[0], range[1]);
+    });
+}
+
+double enclosedVolume(const Mesh& mesh)
+{
+    if (mesh.points.empty()) return 0;
+    openvdb::Vec3d lo(mesh.points[0]), hi(mesh.points[0]);
+    for (const auto& p : mesh.points)
+        for (int k = 0; k < 3; ++k) {
+            lo[k] = std::min(lo[k], double(p[k]));
+            hi[k] = std::max(hi[k], double(p[k]));
+        }
+    const openvdb::Vec3d o = 0.5 * (lo + hi);
+    auto P = [&](unsigned i) { return openvdb::Vec3d(mesh.points[i]) - o; };
+    auto tri = [&](unsigned a, unsigned b, unsigned c) { return P(a).dot(P(b).cross(P(c))); };
+    const double t = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, mesh.triangles.size(), 1 << 14), 0.0,
+        [&](const tbb::blocked_range<std::size_t>& r, double acc) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const auto& f = mesh.triangles[i];
+                acc += tri(f[0], f[1], f[2]);
+            }
+            return acc;
+        },
+        std::plus<double>());
+    const double q = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, mesh.quads.size(), 1 << 14), 0.0,
+        [&](const tbb::blocked_range<std::size_t>& r, double acc) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const auto& f = mesh.quads[i];
+                acc += tri(f[0], f[1], f[2]) + tri(f[0], f[2], f[3]);
+            }
+            return acc;
+        },
+        std::plus<double>());
+    return (t + q) / 6.0;
+}
+
+ManifoldReport checkClosedManifold(const Mesh& mesh)
+{
+    ManifoldReport rep;
+    const std::size_t corners = 3 * mesh.triangles.size() + 4 * mesh.quads.size();
+    std::vector<std::uint64_t> e(corners);
+    auto key = [](std::uint64_t u, std::uint64_t v) { return (u << 32) | v; };
+    constexpr std::uint64_t kSkip = ~std::uint64_t(0);
+    // Directed edges; faces with a repeated index are counted as degenerate and contribute none.
+    auto fill = [&](const auto& faces, std::size_t base, int n) {
+        return tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, faces.size(), 1 << 14), std::size_t(0),
+            [&](const tbb::blocked_range<std::size_t>& r, std::size_t deg) {
+                for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                    const auto& f = faces[i];
+                    bool degenerate = false;
+                    for (int a = 0; a < n; ++a)
+                        for (int b = a + 1; b < n; ++b) degenerate = degenerate || f[a] == f[b];
+                    for (int k = 0; k < n; ++k)
+                        e[base + n * i + k] = degenerate ? kSkip : key(f[k], f[(k + 1) % n]);
+                    deg += degenerate;
+                }
+                return deg;
+            },
+            std::plus<std::size_t>());
+    };
+    rep.degenerateFaces = fill(mesh.triangles, 0, 3) + fill(mesh.quads, 3 * mesh.triangles.size(), 4);
+    tbb::parallel_sort(e.begin(), e.end());
+    e.erase(std::lower_bound(e.begin(), e.end(), kSkip), e.end());
+
+    struct Counts {
+        std::size_t edges = 0, boundary = 0, nonManifold = 0, misoriented = 0;
+    };
+    auto count = [&](std::uint64_t k) {
+        const auto r = std::equal_range(e.begin(), e.end(), k);
+        return std::size_t(r.second - r.first);
+    };
+    const Counts c = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, e.size(), 1 << 14), Counts(),
+        [&](const tbb::blocked_range<std::size_t>& r, Counts acc) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                if (i > 0 && e[i] == e[i - 1]) continue; // not the first of its run
+                std::size_t j = i + 1;
+                while (j < e.size() && e[j] == e[i]) ++j;
+                const std::uint64_t u = e[i] >> 32, v = e[i] & 0xffffffffu;
+                const std::size_t a = j - i;
+                const std::size_t b = count(key(v, u));
+                if (u > v && b > 0) continue; // counted with its reverse
+                ++acc.edges;
+                if (a + b == 1) ++acc.boundary;
+                else if (a + b >= 3) ++acc.nonManifold;
+                else if (a != 1) ++acc.misoriented;
+            }
+            return acc;
+        },
+        [](Counts x, const Counts& y) {
+            x.edges += y.edges;
+            x.boundary += y.boundary;
+            x.nonManifold += y.nonManifold;
+            x.misoriented += y.misoriented;
+            return x;
+        });
+    rep.edges = c.edges;
+    rep.boundaryEdges = c.boundary;
+    rep.nonManifoldEdges = c.nonManifold;
+    rep.misorientedEdges = c.misoriented;
+    return rep;
+}
+
+} // namespace lskit
