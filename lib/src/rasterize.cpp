@@ -78,10 +78,11 @@ openvdb::FloatGrid::Ptr rasterize(const PlacedPrimitive& shape, const RasterSett
     const Bounds bounds = shape.bounds();
     if (const auto* q = std::get_if<Quadric>(&shape.primitive))
         return detail::rasterizeFunction(QuadricDistance(*q), bounds, settings);
+    if (const auto* m = std::get_if<MeshSolid>(&shape.primitive)) return m->rasterize(settings);
     return std::visit(
         [&](const auto& prim) -> openvdb::FloatGrid::Ptr {
             using P = std::decay_t<decltype(prim)>;
-            if constexpr (std::is_same_v<P, Quadric>) {
+            if constexpr (std::is_same_v<P, Quadric> || std::is_same_v<P, MeshSolid>) {
                 return nullptr; // handled above
             } else {
                 if (shape.toWorld.isIdentity())

@@ -1,6 +1,7 @@
 #include "lskit/scene.h"
 
 #include "lskit/error.h"
+#include "lskit/mesh_io.h"
 
 #include <nlohmann/json.hpp>
 
@@ -216,6 +217,9 @@ class Parser {
 public:
     explicit Parser(std::string file) : mFile(std::move(file)) {}
 
+    /// The scene's voxel size, needed by mesh nodes (their sampled distance field).
+    double voxelSize = 0.01;
+
     [[noreturn]] void fail(const std::string& ptr, const std::string& msg) const
     {
         throw SceneError(mFile, ptr, msg);
@@ -347,7 +351,7 @@ public:
         static const std::vector<std::string> kTypes = {
             "sphere", "box", "torus", "cylinder", "capsule", "cone", "halfspace",
             "quadric", "plane", "elliptic_cylinder", "ellipsoid", "elliptic_cone",
-            "elliptic_paraboloid", "hyperbolic_paraboloid", "hyperboloid",
+            "elliptic_paraboloid", "hyperbolic_paraboloid", "hyperboloid", "mesh",
             "union", "intersection", "difference"};
         if (type == "union" || type == "intersection" || type == "difference")
             return csg(j, ptr, type, toWorld, depth);
@@ -404,6 +408,9 @@ public:
                 const glm::dvec3 wn = glm::transpose(glm::dmat3(inv)) * local.normal;
                 const double wo = glm::dot(local.normal, glm::dvec3(inv[3])) + local.offset;
                 out.node = PlacedPrimitive{HalfSpace(wn, wo), Affine()};
+            } else if (type == "mesh") {
+                keys({"file", "unsigned"});
+                out.node = PlacedPrimitive{mesh(j, ptr, toWorld), Affine()};
             } else if (std::find(kTypes.begin(), kTypes.end(), type) != kTypes.end()) {
                 out.node = PlacedPrimitive{quadric(j, ptr, type, toWorld, keys), Affine()};
             } else {
@@ -414,6 +421,44 @@ public:
             fail(ptr, std::string(type) + ": " + e.what());
         }
         return out;
+    }
+
+    /// A mesh node: the file (relative to the scene file's directory) read and placed in world
+    /// space. Read errors keep the mesh file's own location (line or byte) and gain the node's
+    /// pointer.
+    MeshSolid mesh(const json& j, const std::string& ptr, const Affine& toWorld) const
+    {
+        const json& fileJ = require(j, ptr, "file");
+        if (!fileJ.is_string() || fileJ.get<std::string>().empty())
+            fail(child(ptr, "file"), std::string("must be a non-empty string (a .obj, .ply or .stl path), got ") +
+                                         typeName(fileJ));
+        bool unsignedField = false;
+        if (auto it = j.find("unsigned"); it != j.end()) {
+            if (!it->is_boolean()) fail(child(ptr, "unsigned"), std::string("must be true or false, got ") + typeName(*it));
+            unsignedField = it->get<bool>();
+        }
+        std::string path = fileJ.get<std::string>();
+        if (path.front() != '/') {
+            const auto slash = mFile.find_last_of('/');
+            if (slash != std::string::npos) path = mFile.substr(0, slash + 1) + path;
+        }
+        Mesh m;
+        try {
+            m = readMesh(path);
+        } catch (const Error& e) {
+            fail(child(ptr, "file"), std::string("cannot use the mesh: ") + e.what());
+        }
+        for (auto& p : m.points) {
+            const glm::dvec3 w = toWorld.apply(glm::dvec3(p[0], p[1], p[2]));
+            p = openvdb::Vec3f(float(w.x), float(w.y), float(w.z));
+        }
+        if (glm::determinant(glm::dmat3(toWorld.matrix())) < 0) {
+            // A mirror turns the faces inside out; rewind them so they stay outward.
+            for (auto& t : m.triangles) std::swap(t[1], t[2]);
+            for (auto& q : m.quads) std::swap(q[1], q[3]);
+        }
+        m.normals.clear();
+        return MeshSolid(m, unsignedField, voxelSize, path);
     }
 
     template<class Keys>
@@ -547,6 +592,7 @@ Scene parseScene(const std::string& text, const std::string& file)
                                       + " is not less than max[" + std::to_string(a) + "] = " + show(d.max[a]));
         scene.domain = d;
     }
+    p.voxelSize = scene.voxelSize;
     scene.shape = p.node(p.require(doc, "", "shape"), "/shape", Affine(), 0);
 
     const Bounds sb = scene.shape.bounds();

@@ -9,7 +9,8 @@ template<class... Ts> Overloaded(Ts...) -> Overloaded<Ts...>;
 
 bool PlacedPrimitive::exact() const
 {
-    return std::holds_alternative<Quadric>(primitive) || toWorld.isSimilarity();
+    return std::holds_alternative<Quadric>(primitive) || std::holds_alternative<MeshSolid>(primitive) ||
+           toWorld.isSimilarity();
 }
 
 double PlacedPrimitive::distance(const glm::dvec3& world) const
@@ -39,7 +40,8 @@ const char* PlacedPrimitive::typeName() const
         [](const Sphere&) { return "sphere"; }, [](const Box&) { return "box"; },
         [](const Torus&) { return "torus"; }, [](const Cylinder&) { return "cylinder"; },
         [](const Capsule&) { return "capsule"; }, [](const Cone&) { return "cone"; },
-        [](const HalfSpace&) { return "halfspace"; }, [](const Quadric&) { return "quadric"; }},
+        [](const HalfSpace&) { return "halfspace"; }, [](const Quadric&) { return "quadric"; },
+        [](const MeshSolid&) { return "mesh"; }},
         primitive);
 }
 

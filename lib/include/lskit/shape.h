@@ -7,6 +7,7 @@
 #pragma once
 
 #include "lskit/bounds.h"
+#include "lskit/mesh_solid.h"
 #include "lskit/primitives.h"
 #include "lskit/quadric.h"
 #include "lskit/transform.h"
@@ -19,9 +20,9 @@
 
 namespace lskit {
 
-/// Any leaf shape. Quadrics carry their transform folded into Q (they stay exact under every
-/// affine map), so their placement is always the identity.
-using Primitive = std::variant<Sphere, Box, Torus, Cylinder, Capsule, Cone, HalfSpace, Quadric>;
+/// Any leaf shape. Quadrics carry their transform folded into Q and meshes into their vertices
+/// (both stay exact under every affine map), so their placement is always the identity.
+using Primitive = std::variant<Sphere, Box, Torus, Cylinder, Capsule, Cone, HalfSpace, Quadric, MeshSolid>;
 
 /// A primitive placed in world space by an affine map (world = toWorld · local).
 struct PlacedPrimitive {

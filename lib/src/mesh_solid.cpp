@@ -1,0 +1,158 @@
+// Polygon meshes as scene shapes, through openvdb::tools::meshToLevelSet.
+#include "lskit/mesh_solid.h"
+
+#include "lskit/error.h"
+#include "lskit/rasterize.h"
+
+#include <openvdb/tools/ChangeBackground.h>
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/LevelSetUtil.h>
+#include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/Prune.h>
+#include <openvdb/util/NullInterrupter.h>
+
+#include <cmath>
+#include <mutex>
+#include <sstream>
+
+namespace lskit {
+
+struct MeshSolid::Data {
+    std::vector<openvdb::Vec3s> points;
+    std::vector<openvdb::Vec3I> triangles;
+    std::vector<openvdb::Vec4I> quads;
+    bool unsignedField = false;
+    double sampleVoxelSize = 0;
+    std::string source;
+    Bounds bounds;
+    // The sampled level set behind distance(), built on first use.
+    mutable std::once_flag sampleOnce;
+    mutable openvdb::FloatGrid::Ptr sample;
+};
+
+namespace {
+
+/// OpenVDB's interrupter interface over lskit's polling callback.
+struct PollInterrupter : openvdb::util::NullInterrupter {
+    const std::function<bool()>* poll;
+    explicit PollInterrupter(const std::function<bool()>* p) : poll(p) {}
+    bool wasInterrupted(int = -1) override { return *poll && (*poll)(); }
+};
+
+openvdb::FloatGrid::Ptr meshGrid(const MeshSolid::Data& d, double voxelSize, double halfWidth,
+                                 const std::function<bool()>& interrupted)
+{
+    const openvdb::math::Transform::Ptr xform = voxelTransform(voxelSize);
+    // meshToVolume takes index-space points.
+    std::vector<openvdb::Vec3s> index(d.points.size());
+    for (std::size_t i = 0; i < d.points.size(); ++i)
+        index[i] = openvdb::Vec3s(xform->worldToIndex(openvdb::Vec3d(d.points[i])));
+    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> tris(index, d.triangles);
+    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec4I> quads(index, d.quads);
+    PollInterrupter interrupter(&interrupted);
+    const float w = float(halfWidth);
+    const int flags = d.unsignedField ? openvdb::tools::UNSIGNED_DISTANCE_FIELD : 0;
+    openvdb::FloatGrid::Ptr g;
+    if (d.quads.empty())
+        g = openvdb::tools::meshToVolume<openvdb::FloatGrid>(interrupter, tris, *xform, w, w, flags);
+    else if (d.triangles.empty())
+        g = openvdb::tools::meshToVolume<openvdb::FloatGrid>(interrupter, quads, *xform, w, w, flags);
+    else {
+        // One adapter over both: split quads into triangles (meshToVolume handles the polygon
+        // list as quads with a repeated last index for triangles).
+        std::vector<openvdb::Vec4I> polys;
+        polys.reserve(d.triangles.size() + d.quads.size());
+        for (const auto& t : d.triangles) polys.emplace_back(t[0], t[1], t[2], openvdb::util::INVALID_IDX);
+        polys.insert(polys.end(), d.quads.begin(), d.quads.end());
+        openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec4I> all(index, polys);
+        g = openvdb::tools::meshToVolume<openvdb::FloatGrid>(interrupter, all, *xform, w, w, flags);
+    }
+    if (interrupted && interrupted()) throw Interrupted();
+    // The same background as every other lskit grid of this band (CSG needs equal bands).
+    if (!d.unsignedField) openvdb::tools::changeLevelSetBackground(g->tree(), bandBackground(voxelSize, halfWidth));
+    g->setTransform(xform);
+    g->setGridClass(d.unsignedField ? openvdb::GRID_UNKNOWN : openvdb::GRID_LEVEL_SET);
+    return g;
+}
+
+} // namespace
+
+MeshSolid::MeshSolid(const Mesh& mesh, bool unsignedField, double sampleVoxelSize, std::string source)
+{
+    auto d = std::make_shared<Data>();
+    d->unsignedField = unsignedField;
+    d->sampleVoxelSize = sampleVoxelSize;
+    d->source = std::move(source);
+    if (mesh.points.empty() || mesh.faceCount() == 0)
+        throw InvalidShape("mesh " + d->source + " has no faces");
+    if (!(sampleVoxelSize > 0)) throw InvalidShape("mesh voxel size must be > 0");
+    for (const auto& p : mesh.points) {
+        if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
+            throw InvalidShape("mesh " + d->source + " has a non-finite vertex coordinate");
+        d->bounds.min = glm::min(d->bounds.min, glm::dvec3(p[0], p[1], p[2]));
+        d->bounds.max = glm::max(d->bounds.max, glm::dvec3(p[0], p[1], p[2]));
+    }
+    mesh.validate();
+    if (!unsignedField) {
+        const ManifoldReport r = checkClosedManifold(mesh);
+        if (r.boundaryEdges || r.nonManifoldEdges || r.degenerateFaces) {
+            std::ostringstream os;
+            os << "mesh " << d->source << " is not closed: " << r.boundaryEdges << " boundary edge(s), "
+               << r.nonManifoldEdges << " edge(s) shared by more than two faces, " << r.degenerateFaces
+               << " degenerate face(s); a level set needs an inside (use \"unsigned\": true for an open surface)";
+            throw InvalidShape(os.str());
+        }
+    }
+    d->points = mesh.points;
+    d->triangles = mesh.triangles;
+    d->quads = mesh.quads;
+    mData = std::move(d);
+}
+
+bool MeshSolid::isUnsigned() const { return mData->unsignedField; }
+const std::string& MeshSolid::source() const { return mData->source; }
+std::size_t MeshSolid::pointCount() const { return mData->points.size(); }
+std::size_t MeshSolid::faceCount() const { return mData->triangles.size() + mData->quads.size(); }
+Bounds MeshSolid::bounds() const { return mData->bounds; }
+
+double MeshSolid::distance(const glm::dvec3& world) const
+{
+    const Data& d = *mData;
+    std::call_once(d.sampleOnce, [&d]() { d.sample = meshGrid(d, d.sampleVoxelSize, kSampleBand, {}); });
+    const openvdb::Vec3d ijk = d.sample->transform().worldToIndex(openvdb::Vec3d(world.x, world.y, world.z));
+    const openvdb::FloatGrid::ConstAccessor acc = d.sample->getConstAccessor();
+    const double v = openvdb::tools::BoxSampler::sample(acc, ijk);
+    const double band = kSampleBand * d.sampleVoxelSize;
+    if (std::abs(v) < band * 0.999) return v;
+    // Outside the sampled band: at least the band, and at least the distance to the vertex box.
+    const glm::dvec3 q = glm::max(d.bounds.min - world, glm::max(world - d.bounds.max, glm::dvec3(0.0)));
+    return std::copysign(std::max(band, glm::length(q)), v);
+}
+
+openvdb::FloatGrid::Ptr MeshSolid::rasterize(const RasterSettings& settings) const
+{
+    openvdb::FloatGrid::Ptr g = meshGrid(*mData, settings.voxelSize, settings.halfWidth, settings.interrupted);
+    const Bounds& dom = settings.domain;
+    const Bounds& b = mData->bounds;
+    const bool inside = dom.min.x <= b.min.x && dom.min.y <= b.min.y && dom.min.z <= b.min.z &&
+                        dom.max.x >= b.max.x && dom.max.y >= b.max.y && dom.max.z >= b.max.z;
+    if (!inside && !dom.isEmpty()) {
+        // Keep the band inside the domain only (as the analytic rasterizer does). Voxels are
+        // deactivated rather than cut away so that the sign of interior tiles survives.
+        const openvdb::math::Transform& xf = g->transform();
+        const float bg = g->background();
+        for (auto it = g->tree().beginValueOn(); it; ++it) {
+            const openvdb::Vec3d w = xf.indexToWorld(it.getCoord());
+            if (w.x() < dom.min.x || w.y() < dom.min.y || w.z() < dom.min.z || w.x() > dom.max.x ||
+                w.y() > dom.max.y || w.z() > dom.max.z)
+            {
+                it.setValue(*it < 0 ? -bg : bg);
+                it.setActiveState(false);
+            }
+        }
+        openvdb::tools::pruneLevelSet(g->tree());
+    }
+    return g;
+}
+
+} // namespace lskit
