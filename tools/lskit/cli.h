@@ -8,6 +8,12 @@
 #include <functional>
 #include <string>
 
+#include <openvdb/openvdb.h>
+
+namespace lskit {
+struct VdbContents;
+}
+
 namespace lskit::cli {
 
 /// Options shared by every verb.
@@ -21,10 +27,19 @@ using Action = std::function<int()>;
 
 Action addBuild(CLI::App& app, Common& common);
 Action addInfo(CLI::App& app, Common& common);
+Action addMesh(CLI::App& app, Common& common);
+Action addGlyphs(CLI::App& app, Common& common);
 
 /// Set by SIGINT / SIGTERM; the library polls it through interruptRequested().
 extern std::atomic<int> gSignal;
 bool interruptRequested();
+
+/// The grid `name` of a file as a FloatGrid (BadFileError listing the grids when there is none, or
+/// naming its type when it is not float). An empty name picks the first float level set (or, when
+/// there is none, the first grid). Defined in mesh.cpp.
+openvdb::FloatGrid::Ptr levelSetGrid(const VdbContents& c, const std::string& name, const std::string& path);
+/// The float grid `name` (required) of a file; errors as levelSetGrid.
+openvdb::FloatGrid::Ptr floatGrid(const VdbContents& c, const std::string& name, const std::string& path);
 
 /// Human-readable byte count ("12.3 MiB").
 std::string formatBytes(double bytes);
