@@ -234,7 +234,7 @@ TEST(MeshSphere, TrianglesKeepTheSurface)
     EXPECT_EQ(t.triangles.size(), 2 * q.quads.size());
     EXPECT_EQ(t.points.size(), q.points.size());
     EXPECT_TRUE(lskit::checkClosedManifold(t).ok());
-    EXPECT_NEAR(lskit::enclosedVolume(t), lskit::enclosedVolume(q), 1e-4 * lskit::enclosedVolume(q));
+    EXPECT_NEAR(lskit::enclosedVolume(t), lskit::enclosedVolume(q), 1e-12 * lskit::enclosedVolume(q));
 }
 
 TEST(MeshSphere, AdaptiveMeshIsClosedWithFewerFaces)

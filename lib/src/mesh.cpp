@@ -283,8 +283,9 @@ double enclosedVolume(const Mesh& mesh)
         tbb::blocked_range<std::size_t>(0, mesh.quads.size(), 1 << 14), 0.0,
         [&](const tbb::blocked_range<std::size_t>& r, double acc) {
             for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                const auto& f = mesh.quads[i];
-                acc += tri(f[0], f[1], f[2]) + tri(f[0], f[2], f[3]);
+                openvdb::Vec3I t[2];
+                const int n = splitQuad(mesh.points, mesh.quads[i], t);
+                for (int k = 0; k < n; ++k) acc += tri(t[k][0], t[k][1], t[k][2]);
             }
             return acc;
         },

@@ -853,13 +853,12 @@ Mesh readPly(const std::string& path, const std::string& text)
     bool sawFace = false;
     std::vector<unsigned> poly;
     for (const PlyElement& e : elems) {
-        // Guard allocations against absurd counts: every element takes at least one byte.
+        // Allocate no more than the data can hold (a corrupt count must not exhaust memory); a
+        // truncated file then fails below where its data ends.
         std::size_t minBytes = 0;
         for (const auto& p : e.props) minBytes += p.list ? ptypeSize(p.countType) : ptypeSize(p.type);
-        if (enc == PlyEncoding::Ascii) minBytes = e.props.empty() ? 0 : 2 * e.props.size();
-        if (minBytes > 0 && e.count > dataBytes / minBytes + 1)
-            throw fail(e.line, "element '" + e.name + "' declares " + std::to_string(e.count)
-                                   + " entries, more than the file's " + std::to_string(dataBytes) + " data bytes can hold");
+        if (enc == PlyEncoding::Ascii) minBytes = 2 * e.props.size();
+        const std::size_t cap = minBytes == 0 ? e.count : std::min(e.count, dataBytes / minBytes + 1);
         const bool isVertex = &e == vertexEl;
         const bool isFace = e.name == "face" && !sawFace;
         int listProp = -1;
@@ -872,13 +871,15 @@ Mesh readPly(const std::string& path, const std::string& text)
             if (isFloat(e.props[std::size_t(listProp)].type))
                 throw fail(e.line, "the face list 'vertex_indices' must have an integer type");
         }
-        if (isVertex) {
-            m.points.resize(e.count);
-            if (haveN) m.normals.resize(e.count);
-            if (haveC) m.colors.resize(e.count);
-            for (auto& a : m.attributes) a.values.resize(e.count);
-        }
+        auto allocate = [&](std::size_t n) {
+            m.points.resize(n);
+            if (haveN) m.normals.resize(n);
+            if (haveC) m.colors.resize(n);
+            for (auto& a : m.attributes) a.values.resize(n);
+        };
+        if (isVertex) allocate(cap);
         for (std::size_t i = 0; i < e.count; ++i) {
+            if (isVertex && i == m.points.size()) allocate(std::min(e.count, 2 * i + 1));
             body.begin(e.name + " " + std::to_string(i));
             for (std::size_t pi = 0; pi < e.props.size(); ++pi) {
                 const PlyProperty& p = e.props[pi];

@@ -98,7 +98,8 @@ const MeshAttribute& sampleAttribute(Mesh& mesh, const openvdb::FloatGrid& grid,
 /// Throws InputError when values.size() differs from the vertex count.
 void colorize(Mesh& mesh, const std::vector<float>& values, Colormap map, const std::array<double, 2>& range);
 
-/// Signed volume enclosed by the faces (divergence theorem; quads split into two triangles),
+/// Signed volume enclosed by the faces (divergence theorem; quads split as splitQuad() does, so
+/// the value is that of the triangulated mesh and of the STL file),
 /// world units³. Positive for a closed mesh wound outward, negative when wound inward;
 /// meaningless for an open mesh. Summed in double relative to the bounding-box centre.
 double enclosedVolume(const Mesh& mesh);
