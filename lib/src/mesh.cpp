@@ -57,21 +57,64 @@ void Mesh::validate() const
 
 namespace {
 
-/// Evaluates the interpolated central-difference gradient of a float tree in index space.
-/// The 32 voxels read are those at most one step outside the cell's 2×2×2 corners along one axis.
+using FloatLeaf = openvdb::FloatTree::LeafNodeType;
+
+/// The 32 voxels of the stencil, as offsets (0..3) from the block origin i0 − (1, 1, 1): the 4³
+/// block without the voxels that are outside the cell's 2×2×2 corners along two or more axes.
+struct StencilTable {
+    unsigned char a[32], b[32], c[32];
+    StencilTable()
+    {
+        int n = 0;
+        for (int x = 0; x < 4; ++x)
+            for (int y = 0; y < 4; ++y)
+                for (int z = 0; z < 4; ++z)
+                    if ((x == 0 || x == 3) + (y == 0 || y == 3) + (z == 0 || z == 3) <= 1) {
+                        a[n] = (unsigned char)x;
+                        b[n] = (unsigned char)y;
+                        c[n] = (unsigned char)z;
+                        ++n;
+                    }
+    }
+};
+const StencilTable kStencil;
+
+/// Evaluates the interpolated central-difference gradient of a float tree in index space: the
+/// central differences at the 8 voxel centres around q, trilinearly weighted. The 32 voxels read
+/// lie in at most 8 leaves, which are looked up once and then read directly; where one of them is
+/// missing (a tile) the values come through the accessor.
 template<class Accessor>
 openvdb::Vec3d indexGradient(Accessor& acc, const openvdb::Vec3d& q)
 {
     const openvdb::Coord i0(int(std::floor(q[0])), int(std::floor(q[1])), int(std::floor(q[2])));
     const double fx = q[0] - i0[0], fy = q[1] - i0[1], fz = q[2] - i0[2];
+    const openvdb::Coord lo = i0.offsetBy(-1);
+    const openvdb::Coord base(lo[0] & ~7, lo[1] & ~7, lo[2] & ~7);
+    // Which axes the 4-voxel block crosses a leaf boundary on.
+    const int cross = int((lo[0] & 7) >= 5) | int((lo[1] & 7) >= 5) << 1 | int((lo[2] & 7) >= 5) << 2;
+    const float* data[8] = {};
+    bool direct = true;
+    for (int k = 0; k < 8 && direct; ++k) {
+        if ((k & ~cross) != 0) continue;
+        const FloatLeaf* leaf = acc.probeConstLeaf(base.offsetBy(8 * (k & 1), 4 * (k & 2), 2 * (k & 4)));
+        if (leaf) data[k] = leaf->buffer().data();
+        else direct = false;
+    }
     // v[a][b][c] for a, b, c in -1..2 (index +1); the 8 corners of the 4³ block are not needed.
     float v[4][4][4];
-    for (int a = 0; a < 4; ++a)
-        for (int b = 0; b < 4; ++b)
-            for (int c = 0; c < 4; ++c) {
-                const int outside = (a == 0 || a == 3) + (b == 0 || b == 3) + (c == 0 || c == 3);
-                if (outside <= 1) v[a][b][c] = acc.getValue(i0.offsetBy(a - 1, b - 1, c - 1));
-            }
+    if (direct) {
+        for (int n = 0; n < 32; ++n) {
+            const int a = kStencil.a[n], b = kStencil.b[n], c = kStencil.c[n];
+            const int x = lo[0] + a - base[0], y = lo[1] + b - base[1], z = lo[2] + c - base[2]; // 0..11
+            const int k = (x >> 3) | ((y >> 3) << 1) | ((z >> 3) << 2);
+            v[a][b][c] = data[k][((x & 7) << 6) | ((y & 7) << 3) | (z & 7)];
+        }
+    } else {
+        for (int n = 0; n < 32; ++n) {
+            const int a = kStencil.a[n], b = kStencil.b[n], c = kStencil.c[n];
+            v[a][b][c] = acc.getValue(lo.offsetBy(a, b, c));
+        }
+    }
     const double wx[2] = {1 - fx, fx}, wy[2] = {1 - fy, fy}, wz[2] = {1 - fz, fz};
     openvdb::Vec3d g(0.0);
     for (int a = 0; a < 2; ++a)
@@ -85,6 +128,9 @@ openvdb::Vec3d indexGradient(Accessor& acc, const openvdb::Vec3d& q)
             }
     return g;
 }
+
+/// An accessor that is not registered with the tree (the tree is not modified while it lives).
+using FastAccessor = openvdb::tree::ValueAccessor<const openvdb::FloatTree, false>;
 
 openvdb::Vec3d worldGradient(const openvdb::math::Transform& xf, const openvdb::Vec3d& gIndex, const openvdb::Vec3d& q)
 {
@@ -107,7 +153,7 @@ void checkInterrupt(const MeshSettings& s)
 
 openvdb::Vec3f levelSetGradient(const openvdb::FloatGrid& grid, const openvdb::Vec3d& p)
 {
-    auto acc = grid.getConstAccessor();
+    FastAccessor acc(grid.tree());
     const openvdb::Vec3d q = grid.worldToIndex(p);
     const openvdb::Vec3d g = worldGradient(grid.transform(), indexGradient(acc, q), q);
     return openvdb::Vec3f(float(g[0]), float(g[1]), float(g[2]));
@@ -115,7 +161,7 @@ openvdb::Vec3f levelSetGradient(const openvdb::FloatGrid& grid, const openvdb::V
 
 openvdb::Vec3f levelSetNormal(const openvdb::FloatGrid& grid, const openvdb::Vec3d& p)
 {
-    auto acc = grid.getConstAccessor();
+    FastAccessor acc(grid.tree());
     const openvdb::Vec3d q = grid.worldToIndex(p);
     return normalised(worldGradient(grid.transform(), indexGradient(acc, q), q));
 }
@@ -168,13 +214,30 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
     if (s.normals) {
         mesh.normals.resize(np);
         const openvdb::math::Transform& xf = grid.transform();
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
-            auto acc = grid.getConstAccessor();
-            for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                const openvdb::Vec3d q = xf.worldToIndex(openvdb::Vec3d(mesh.points[i]));
-                mesh.normals[i] = normalised(worldGradient(xf, indexGradient(acc, q), q));
-            }
-        });
+        if (xf.isLinear()) {
+            // Constant maps: world → index, and index gradient → world gradient (inverse
+            // Jacobian transpose), applied without a virtual call per vertex.
+            const openvdb::Mat4d toIndex = xf.baseMap()->getAffineMap()->getConstMat4().inverse();
+            const openvdb::Vec3d ijt[3] = {xf.baseMap()->applyIJT(openvdb::Vec3d(1, 0, 0)),
+                                           xf.baseMap()->applyIJT(openvdb::Vec3d(0, 1, 0)),
+                                           xf.baseMap()->applyIJT(openvdb::Vec3d(0, 0, 1))};
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+                FastAccessor acc(grid.tree());
+                for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                    const openvdb::Vec3d q = toIndex.transform(openvdb::Vec3d(mesh.points[i]));
+                    const openvdb::Vec3d g = indexGradient(acc, q);
+                    mesh.normals[i] = normalised(g[0] * ijt[0] + g[1] * ijt[1] + g[2] * ijt[2]);
+                }
+            });
+        } else {
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+                FastAccessor acc(grid.tree());
+                for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                    const openvdb::Vec3d q = xf.worldToIndex(openvdb::Vec3d(mesh.points[i]));
+                    mesh.normals[i] = normalised(worldGradient(xf, indexGradient(acc, q), q));
+                }
+            });
+        }
         checkInterrupt(s);
     }
     if (s.triangles) triangulate(mesh);
