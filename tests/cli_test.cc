@@ -294,13 +294,14 @@ TEST(Cli, FailedBuildLeavesExistingOutputByteIdentical)
     EXPECT_EQ(dir.list(), (std::vector<std::string>{"misses.json", "out.vdb", "small.json"}));
 }
 
-TEST(Cli, BuildMissingSceneFileIsIoError)
+TEST(Cli, BuildMissingSceneFileExitsTwo)
 {
-    // main.cpp maps IoError (not an InputError) to exit code 1.
+    // A missing input is bad input (InputFileError): exit 2, like a wrong scene.
     TempDir dir;
     const std::string scene = (dir / "nope.json").string();
     const auto r = runCli({"build", scene, "-o", (dir / "o.vdb").string()});
-    EXPECT_EQ(r.exitCode, 1) << describe(r);
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "No such file or directory")) << describe(r);
     EXPECT_TRUE(contains(r.err, scene)) << describe(r);
     EXPECT_TRUE(dir.list().empty());
 }
@@ -376,22 +377,22 @@ TEST_F(CliInfo, JsonOutputParses)
     EXPECT_NEAR(g["world_bbox"][1][0].get<double>(), 1.5, 0.1);
 }
 
-TEST(Cli, InfoMissingFileExitsOne)
+TEST(Cli, InfoMissingFileExitsTwo)
 {
-    // IoError is not an InputError: main.cpp maps it to 1.
+    // A missing input is an InputFileError: exit 2 (before issue 6 it was 1).
     TempDir dir;
     const std::string path = (dir / "missing.vdb").string();
     const auto r = runCli({"info", path});
-    EXPECT_EQ(r.exitCode, 1) << describe(r);
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, path)) << describe(r);
     EXPECT_TRUE(r.out.empty()) << describe(r);
 }
 
-TEST(Cli, InfoOnADirectoryExitsOne)
+TEST(Cli, InfoOnADirectoryExitsTwo)
 {
     TempDir dir;
     const auto r = runCli({"info", dir.path().string()});
-    EXPECT_EQ(r.exitCode, 1) << describe(r);
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "is a directory")) << describe(r);
 }
 

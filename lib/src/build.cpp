@@ -10,12 +10,67 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
+#include <memory>
+#include <mutex>
 #include <vector>
 #include <cmath>
 
 namespace lskit {
 
 namespace {
+
+/// The progress of a whole build, in work units: one per leaf rasterized, one per redistancing,
+/// a quarter per grid composite. Steps report fractions of their unit; the sum goes to the
+/// caller's callback as a fraction of the total. Thread-safe.
+class Tracker {
+public:
+    Tracker(const RasterSettings::ProgressFn& out, double total) : mOut(out), mTotal(std::max(total, 1.0)) {}
+
+    /// A callback for one unit of work of step `step`, taking that unit's own fraction done.
+    std::function<void(double)> unit(const char* step)
+    {
+        if (!mOut) return {};
+        auto last = std::make_shared<double>(0.0);
+        return [this, last, step](double f) {
+            std::lock_guard<std::mutex> lock(mMutex);
+            f = std::clamp(f, 0.0, 1.0);
+            if (f > *last) {
+                mDone += f - *last;
+                *last = f;
+            }
+            mOut(std::min(1.0, mDone / mTotal), step);
+        };
+    }
+    /// Reports `units` of step `step` as done at once.
+    void add(double units, const char* step)
+    {
+        if (!mOut) return;
+        std::lock_guard<std::mutex> lock(mMutex);
+        mDone += units;
+        mOut(std::min(1.0, mDone / mTotal), step);
+    }
+
+private:
+    RasterSettings::ProgressFn mOut;
+    double mTotal;
+    double mDone = 0;
+    std::mutex mMutex;
+};
+
+constexpr double kCsgUnits = 0.25;
+
+double workUnits(const Shape& s)
+{
+    if (s.isLeaf()) return s.leaf().exact() ? 1 : 2;
+    double n = kCsgUnits * double(s.children.size() - 1) + (s.blend > 0 ? 1 : 0);
+    for (const Shape& c : s.children) n += workUnits(c);
+    return n;
+}
+
+void poll(const RasterSettings& s)
+{
+    if (s.interrupted && s.interrupted()) throw Interrupted();
+}
 
 std::size_t csgOperationCount(const Shape& s)
 {
@@ -25,13 +80,13 @@ std::size_t csgOperationCount(const Shape& s)
     return n;
 }
 
-openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings);
+openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, Tracker& tracker);
 
 /// Sharp union (or intersection) of children [begin, end): the children are built and combined
 /// in parallel by a deterministic reduction (the split does not depend on the thread count), with
 /// pruning left to the caller. min and max are exact, so the result does not depend on the order.
 openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, std::size_t begin, std::size_t end, CsgOp op,
-                                    const RasterSettings& settings)
+                                    const RasterSettings& settings, Tracker& tracker)
 {
     using Ptr = openvdb::FloatGrid::Ptr;
     // Combine spatial neighbours first (children in Morton order of their bounds' centres), so the
@@ -60,28 +115,42 @@ openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, std::size_t begin, std::size
         tbb::blocked_range<std::size_t>(0, order.size(), 4), Ptr(),
         [&](const tbb::blocked_range<std::size_t>& r, Ptr acc) {
             for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                Ptr g = compose(s.children[order[i]], settings);
+                Ptr g = compose(s.children[order[i]], settings, tracker);
                 if (!acc) acc = g;
-                else csgCombine(*acc, *g, op, 0, /*prune=*/false);
+                else {
+                    poll(settings);
+                    csgCombine(*acc, *g, op, 0, /*prune=*/false);
+                    tracker.add(kCsgUnits, "CSG");
+                }
             }
             return acc;
         },
         [&](Ptr a, Ptr b) {
             if (!a) return b;
-            if (b) csgCombine(*a, *b, op, 0, /*prune=*/false);
+            if (b) {
+                poll(settings);
+                csgCombine(*a, *b, op, 0, /*prune=*/false);
+                tracker.add(kCsgUnits, "CSG");
+            }
             return a;
         });
 }
 
-openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings)
+openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, Tracker& tracker)
 {
-    if (settings.interrupted && settings.interrupted()) throw Interrupted();
+    poll(settings);
     if (s.isLeaf()) {
         const PlacedPrimitive& p = s.leaf();
-        if (p.exact()) return rasterize(p, settings);
+        RasterSettings leafSettings = settings;
+        if (auto unit = tracker.unit("rasterize"))
+            leafSettings.progress = [unit](double f, const char*) { unit(f); };
+        else
+            leafSettings.progress = nullptr;
+        openvdb::FloatGrid::Ptr g = rasterize(p, leafSettings);
+        if (p.exact()) return g;
         // A bound, not a distance: its band {|φ₀| < w} contains the true band. Redistance it.
-        openvdb::FloatGrid::Ptr g = rasterize(p, settings);
-        redistanceToField(*g, [&p](const glm::dvec3& x) { return p.distance(x); }, settings.halfWidth);
+        redistanceToField(*g, [&p](const glm::dvec3& x) { return p.distance(x); }, settings.halfWidth,
+                          settings.interrupted, tracker.unit("redistance"));
         return g;
     }
     RasterSettings childSettings = settings;
@@ -100,23 +169,27 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings)
         // Sharp: a ∪ b ∪ c … and a ∩ b ∩ c … by parallel reduction; a − b − c … = a − (b ∪ c ∪ …).
         openvdb::FloatGrid::Ptr acc;
         if (s.op() == CsgOp::Difference) {
-            acc = compose(s.children.front(), childSettings);
-            openvdb::FloatGrid::Ptr rest = reduceSharp(s, 1, s.children.size(), CsgOp::Union, childSettings);
+            acc = compose(s.children.front(), childSettings, tracker);
+            openvdb::FloatGrid::Ptr rest =
+                reduceSharp(s, 1, s.children.size(), CsgOp::Union, childSettings, tracker);
+            poll(settings);
             csgCombine(*acc, *rest, CsgOp::Difference, 0, false);
+            tracker.add(kCsgUnits, "CSG");
         } else {
-            acc = reduceSharp(s, 0, s.children.size(), s.op(), childSettings);
+            acc = reduceSharp(s, 0, s.children.size(), s.op(), childSettings, tracker);
         }
+        poll(settings);
         openvdb::tools::pruneLevelSet(acc->tree());
         return acc;
     }
-    openvdb::FloatGrid::Ptr acc = compose(s.children.front(), childSettings);
+    openvdb::FloatGrid::Ptr acc = compose(s.children.front(), childSettings, tracker);
     for (std::size_t i = 1; i < s.children.size(); ++i) {
-        openvdb::FloatGrid::Ptr g = compose(s.children[i], childSettings);
-        csgCombine(*acc, *g, s.op(), s.blend);
+        openvdb::FloatGrid::Ptr g = compose(s.children[i], childSettings, tracker);
+        csgCombine(*acc, *g, s.op(), s.blend, true, settings.interrupted);
+        tracker.add(kCsgUnits, "CSG");
     }
-    {
-        redistanceToField(*acc, [&s](const glm::dvec3& x) { return s.evaluate(x); }, settings.halfWidth);
-    }
+    redistanceToField(*acc, [&s](const glm::dvec3& x) { return s.evaluate(x); }, settings.halfWidth,
+                      settings.interrupted, tracker.unit("redistance"));
     return acc;
 }
 
@@ -128,7 +201,8 @@ openvdb::FloatGrid::Ptr buildLevelSet(const Shape& shape, const RasterSettings& 
 {
     const auto t0 = std::chrono::steady_clock::now();
     BuildStats local;
-    openvdb::FloatGrid::Ptr g = compose(shape, settings);
+    Tracker tracker(settings.progress, workUnits(shape));
+    openvdb::FloatGrid::Ptr g = compose(shape, settings, tracker);
     g->setGridClass(openvdb::GRID_LEVEL_SET);
     local.leafShapes = shape.leafCount();
     local.csgOperations = csgOperationCount(shape);
@@ -139,13 +213,14 @@ openvdb::FloatGrid::Ptr buildLevelSet(const Shape& shape, const RasterSettings& 
 }
 
 openvdb::FloatGrid::Ptr buildScene(const Scene& scene, BuildStats* stats, double vsOverride, double hwOverride,
-                                   std::function<bool()> interrupted)
+                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
 {
     RasterSettings s;
     s.voxelSize = vsOverride > 0 ? vsOverride : scene.voxelSize;
     s.halfWidth = hwOverride > 0 ? hwOverride : scene.halfWidth;
     if (scene.domain) s.domain = *scene.domain;
     s.interrupted = std::move(interrupted);
+    s.progress = std::move(progress);
     BuildStats local;
     openvdb::FloatGrid::Ptr g = buildLevelSet(scene.shape, s, &local);
     if (g->activeVoxelCount() == 0)

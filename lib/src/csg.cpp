@@ -6,9 +6,12 @@
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 
+#include <atomic>
+
 namespace lskit {
 
-void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double k, bool prune)
+void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double k, bool prune,
+                const std::function<bool()>& interrupted)
 {
     if (a.transform() != b.transform())
         throw InputError("CSG of grids with different transforms (voxel sizes or offsets)");
@@ -31,7 +34,13 @@ void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double k
     a.tree().topologyUnion(b.tree());
     const TreeT& bt = b.constTree();
     openvdb::tree::LeafManager<TreeT> leaves(a.tree());
+    std::atomic<bool> stop{false};
     leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+        if (stop.load(std::memory_order_relaxed)) return;
+        if (interrupted && interrupted()) {
+            stop = true;
+            return;
+        }
         const TreeT::LeafNodeType* bl = bt.probeConstLeaf(leaf.origin());
         const float bTile = bl ? 0.f : bt.getValue(leaf.origin());
         float* data = leaf.buffer().data();
@@ -47,6 +56,7 @@ void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double k
             }
         }
     });
+    if (stop) throw Interrupted();
     // Tiles: where both are tiles the blend of two ±bg constants keeps the sharp sign.
     if (prune) openvdb::tools::pruneLevelSet(a.tree());
     b.clear();

@@ -9,6 +9,7 @@
 #include <tbb/parallel_for.h>
 
 #include <atomic>
+#include <mutex>
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
@@ -132,12 +133,19 @@ public:
                 }
 
         std::atomic<bool> stop{false};
+        std::size_t done = 0; // guarded by progressMutex
+        std::mutex progressMutex;
+        if (mS.progress) mS.progress(0.0, "rasterize");
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, jobs.size(), 1),
             [&](const tbb::blocked_range<std::size_t>& r) {
                 for (std::size_t i = r.begin(); i != r.end(); ++i) {
                     if (stop.load(std::memory_order_relaxed)) return;
                     if (mS.interrupted && mS.interrupted()) { stop = true; return; }
                     jobs[i].result = buildInt1(jobs[i].origin, jobs[i].tile);
+                    if (mS.progress) {
+                        std::lock_guard<std::mutex> lock(progressMutex);
+                        mS.progress(double(++done) / double(jobs.size()), "rasterize");
+                    }
                 }
             });
         if (stop) {

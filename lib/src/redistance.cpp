@@ -7,6 +7,9 @@
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 
+#include <atomic>
+#include <mutex>
+
 namespace lskit {
 
 void trimToBand(openvdb::FloatGrid& grid, float bg)
@@ -71,7 +74,8 @@ bool footPoint(const Field& f, const glm::dvec3& p, double scale, glm::dvec3& x)
     return false;
 }
 
-void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double halfWidth)
+void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double halfWidth,
+                       const std::function<bool()>& interrupted, const std::function<void(double)>& progress)
 {
     using TreeT = openvdb::FloatTree;
     using VecTreeT = openvdb::Vec3fTree;
@@ -88,9 +92,29 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
     // x − p (float keeps it to ~1e-7 of its length). A voxel whose foot point is not found keeps
     // the first-order estimate f/|∇f| and stores no foot point (marked inactive).
     VecTreeT feet(grid.tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
+    // Interruption and progress, per leaf: pass 1 (the foot points) is nearly all the work.
+    std::atomic<bool> stop{false};
+    std::size_t done = 0; // guarded by progressMutex
+    std::mutex progressMutex;
+    auto poll = [&]() {
+        if (stop.load(std::memory_order_relaxed)) return true;
+        if (interrupted && interrupted()) {
+            stop = true;
+            return true;
+        }
+        return false;
+    };
     {
         openvdb::tree::LeafManager<TreeT> leaves(grid.tree());
+        const std::size_t leafCount = leaves.leafCount();
+        const std::size_t step = std::max<std::size_t>(1, leafCount / 1000);
+        if (progress) progress(0.0);
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
+            if (progress) {
+                std::lock_guard<std::mutex> lock(progressMutex);
+                if (++done % step == 0) progress(0.95 * double(done) / double(leafCount));
+            }
             float* data = leaf.buffer().data();
             VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
             for (auto it = leaf.beginValueOn(); it; ++it) {
@@ -118,10 +142,12 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
     // Pass 2: the iteration finds a closest point that is only locally nearest near creases
     // (two candidate feet). A neighbour's foot point is also on the surface, so the distance is
     // at most |p − x_q| for each of the 26 neighbours q: take the minimum.
+    if (stop) throw Interrupted();
     openvdb::FloatTree result(grid.tree());
     {
         openvdb::tree::LeafManager<TreeT> leaves(result);
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
             openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
             // `result` is a copy of the pass-1 grid: each voxel reads its own pass-1 value before
             // overwriting it, and the neighbours' feet come from `feet`, not from these values.
@@ -145,9 +171,11 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
             }
         });
     }
+    if (stop) throw Interrupted();
     grid.tree().clear();
     grid.tree().merge(result);
     trimToBand(grid, bg);
+    if (progress) progress(1.0);
 }
 
 } // namespace lskit

@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <initializer_list>
 #include <set>
@@ -329,7 +331,11 @@ public:
                              "must be > 0, got " + show(s[i]) + " (use the \"matrix\" form for reflections)");
             }
         }
-        return Affine::fromTRS(t, r, s);
+        try {
+            return Affine::fromTRS(t, r, s);
+        } catch (const InvalidShape& e) {
+            fail(ptr, e.what());
+        }
     }
 
     Shape node(const json& j, const std::string& ptr, const Affine& parent, int depth) const
@@ -342,7 +348,14 @@ public:
         const std::string type = typeJ.get<std::string>();
 
         Affine toWorld = parent;
-        if (auto it = j.find("transform"); it != j.end()) toWorld = parent * transform(*it, child(ptr, "transform"));
+        if (auto it = j.find("transform"); it != j.end()) {
+            const Affine local = transform(*it, child(ptr, "transform"));
+            try {
+                toWorld = parent * local;
+            } catch (const InvalidShape& e) {
+                fail(child(ptr, "transform"), std::string("combined with the enclosing transforms: ") + e.what());
+            }
+        }
 
         static const std::vector<std::string> kTypes = {
             "sphere", "box", "torus", "cylinder", "capsule", "cone", "halfspace",
@@ -562,12 +575,13 @@ Scene parseScene(const std::string& text, const std::string& file)
 Scene loadScene(const std::string& path)
 {
     struct stat st {};
-    if (::stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) throw IoError(path, "is a directory, not a scene file");
+    if (::stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode))
+        throw InputFileError(path, "is a directory, not a scene file");
     std::ifstream in(path, std::ios::binary);
-    if (!in) throw IoError(path, "cannot open the scene file for reading");
+    if (!in) throw InputFileError(path, std::string("cannot open the scene file for reading: ") + std::strerror(errno));
     std::ostringstream ss;
     ss << in.rdbuf();
-    if (in.bad()) throw IoError(path, "read error");
+    if (in.bad()) throw InputFileError(path, "read error");
     return parseScene(ss.str(), path);
 }
 

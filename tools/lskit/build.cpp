@@ -1,34 +1,117 @@
 // lskit build SCENE.json -o OUT.vdb — the main job.
 #include "cli.h"
 
+#include "progress.h"
+
 #include "lskit/build.h"
 #include "lskit/error.h"
+#include "lskit/estimate.h"
 #include "lskit/scene.h"
 #include "lskit/vdb_io.h"
 
 #include <openvdb/openvdb.h>
 
 #include <chrono>
+#include <cmath>
+#include <cstdint>
 #include <iostream>
 #include <memory>
+#include <sstream>
 
 namespace lskit::cli {
 
 namespace {
 
+// ---- Limits (issue 6): --dry-run and --max-memory. Kept in one block for easy merging. ----------
+struct LimitOptions {
+    bool dryRun = false;
+    std::string maxMemory; ///< empty: the default, kDefaultMemoryFraction of MemAvailable
+};
+
+/// Share of the available memory a build may use by default.
+constexpr double kDefaultMemoryFraction = 0.8;
+
+void addLimitOptions(CLI::App* sub, LimitOptions& l)
+{
+    sub->add_flag("--dry-run", l.dryRun,
+                  "Print the estimated active voxels, leaves and peak memory, and write nothing (no -o needed)");
+    sub->add_option("--max-memory", l.maxMemory,
+                    "Refuse a build whose estimated peak memory exceeds SIZE (e.g. 500M, 8G; "
+                    "default: 80% of the available memory)");
+}
+
+struct MemoryLimit {
+    double bytes = 0; ///< 0: no limit known
+    std::string source;
+};
+
+MemoryLimit memoryLimit(const LimitOptions& l)
+{
+    if (!l.maxMemory.empty()) return {double(parseMemorySize(l.maxMemory)), "--max-memory " + l.maxMemory};
+    const std::uint64_t avail = availableMemoryBytes();
+    if (avail == 0) return {0, "no limit: /proc/meminfo is not readable"};
+    return {kDefaultMemoryFraction * double(avail),
+            "default: 80% of the " + formatBytes(double(avail)) + " available"};
+}
+
+std::string describeEstimate(const BuildEstimate& e)
+{
+    if (!std::isfinite(e.peakBytes) || !std::isfinite(e.activeVoxels) || e.peakBytes > 1e300)
+        return "more voxels and memory than can be counted (the estimate overflows)";
+    std::ostringstream s;
+    s.precision(3);
+    s << "about " << e.activeVoxels << " active voxels in " << e.leaves << " leaves, a grid of "
+      << formatBytes(e.gridBytes) << ", peak memory " << formatBytes(e.peakBytes);
+    return s.str();
+}
+
+/// Runs before anything is allocated: prints the estimate for --dry-run (returns true: stop
+/// there), or throws InputError (exit 2) when the estimate exceeds the limit.
+bool checkLimits(const LimitOptions& l, const Scene& scene, double vs, double hw)
+{
+    const BuildEstimate e = estimateScene(scene, vs, hw);
+    const MemoryLimit limit = memoryLimit(l);
+    const bool over = limit.bytes > 0 && e.peakBytes > limit.bytes;
+    if (l.dryRun) {
+        std::cout << "lskit build --dry-run: " << scene.fileName << "\n"
+                  << "  estimate: " << describeEstimate(e) << "\n"
+                  << "  limit: " << (limit.bytes > 0 ? formatBytes(limit.bytes) + " (" + limit.source + ")" : limit.source)
+                  << "\n  " << (over ? "the build would be refused (over the limit)" : "the build fits the limit")
+                  << "; nothing written\n";
+        return true;
+    }
+    if (over)
+        throw InputError(scene.fileName + ": the build would need " + describeEstimate(e) + ", more than the limit of "
+                         + formatBytes(limit.bytes) + " (" + limit.source
+                         + "); use a larger voxel_size, a smaller domain, or raise --max-memory");
+    return false;
+}
+// ---- end of Limits ----------------------------------------------------------------------------
+
 struct BuildOptions {
     std::string scene, output;
     double voxelSize = 0, halfWidth = 0;
+    LimitOptions limits;
 };
 
 int runBuild(const BuildOptions& o, const Common& c)
 {
     const auto t0 = std::chrono::steady_clock::now();
+    if (o.output.empty() && !o.limits.dryRun)
+        throw InputError("--output is required (the .vdb file to write), except with --dry-run");
     const Scene scene = loadScene(o.scene);
+    if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
     BuildStats stats;
-    openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested);
+    ProgressBar bar(ProgressBar::shouldShow(c.quiet));
+    RasterSettings::ProgressFn onProgress;
+    if (bar.enabled()) onProgress = [&bar](double f, const char* step) { bar.update(f, step); };
+    openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
     if (interruptRequested()) throw Interrupted();
-    writeVdb(o.output, {grid});
+    WriteHooks hooks;
+    hooks.interrupted = interruptRequested;
+    if (bar.enabled()) hooks.progress = [&bar](double f) { bar.update(f, "write"); };
+    writeVdb(o.output, {grid}, openvdb::MetaMap(), hooks);
+    bar.clear();
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!c.quiet) {
         const openvdb::CoordBBox ib = grid->evalActiveVoxelBoundingBox();
@@ -53,13 +136,14 @@ Action addBuild(CLI::App& app, Common& common)
     auto o = std::make_shared<BuildOptions>();
     CLI::App* sub = app.add_subcommand("build", "Build the narrow-band level set of a JSON scene and write it as .vdb");
     sub->add_option("scene", o->scene, "Scene file (JSON, format version 1; see docs/scene-format.md)")->required();
-    sub->add_option("-o,--output", o->output, "Output .vdb file (written atomically)")->required();
+    sub->add_option("-o,--output", o->output, "Output .vdb file (written atomically; required unless --dry-run)");
     sub->add_option("--voxel-size", o->voxelSize, "Override the scene's voxel_size (world units, > 0)")
         ->check(CLI::PositiveNumber);
     sub->add_option("--half-width", o->halfWidth, "Override the scene's half_width (voxels, >= 1)")
         ->check(CLI::Range(1.0, 1e6));
     sub->add_option("--threads", common.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 4096));
-    sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success");
+    sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success (and no progress bar)");
+    addLimitOptions(sub, o->limits);
     return [o, &common] { return runBuild(*o, common); };
 }
 

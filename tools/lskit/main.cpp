@@ -1,5 +1,5 @@
 // lskit — command line entry point: a try/catch around the verbs, mapping errors to exit codes
-// (0 success, 2 bad input or usage, 1 anything else, 130/143 interrupted by SIGINT/SIGTERM).
+// (0 success, 2 bad input, usage or an input file that cannot be opened, 1 anything else, 130/143 interrupted by SIGINT/SIGTERM).
 #include "cli.h"
 
 #include "lskit/build.h"
@@ -71,6 +71,9 @@ int main(int argc, char** argv)
             return 2;
         }
     }
+    // Handlers first, so a signal that comes while the options are parsed is seen by the first poll.
+    std::signal(SIGINT, onSignal);
+    std::signal(SIGTERM, onSignal);
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -78,8 +81,6 @@ int main(int argc, char** argv)
         return rc == 0 ? 0 : 2;
     }
 
-    std::signal(SIGINT, onSignal);
-    std::signal(SIGTERM, onSignal);
     std::unique_ptr<tbb::global_control> threads;
     if (common.threads > 0)
         threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
@@ -91,6 +92,11 @@ int main(int argc, char** argv)
         return 2;
     } catch (const lskit::Interrupted&) {
         return interruptedExit();
+    } catch (const lskit::InputFileError& e) {
+        // An input that cannot be opened (missing, unreadable, a directory) is bad input: 2.
+        if (interruptRequested()) return interruptedExit();
+        std::cerr << "lskit: error: " << e.what() << "\n";
+        return 2;
     } catch (const lskit::InputError& e) {
         if (interruptRequested()) return interruptedExit();
         std::cerr << "lskit: error: " << e.what() << "\n";

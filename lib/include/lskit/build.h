@@ -32,9 +32,13 @@ openvdb::FloatGrid::Ptr buildLevelSet(const Shape& shape, const RasterSettings& 
 /// `lskit_scene` (the scene text), `lskit_redistanced` (bool). `settings.voxelSize`/`halfWidth`
 /// come from the scene unless overridden by the caller via the optional arguments (≤ 0: keep).
 /// Throws SceneError when the surface does not cross the domain (an empty grid).
+/// `interrupted` and `progress` are optional and behave as in RasterSettings: the build polls
+/// `interrupted` in every long step (rasterizing, CSG, redistancing) and throws Interrupted;
+/// `progress` gets the fraction of the whole build done and the current step's name.
 openvdb::FloatGrid::Ptr buildScene(const Scene& scene, BuildStats* stats = nullptr,
                                    double voxelSizeOverride = 0, double halfWidthOverride = 0,
-                                   std::function<bool()> interrupted = {});
+                                   std::function<bool()> interrupted = {},
+                                   RasterSettings::ProgressFn progress = {});
 
 /// "lskit <version>".
 const char* versionString();

@@ -12,13 +12,18 @@
 
 #include <openvdb/openvdb.h>
 
+#include <functional>
+
 namespace lskit {
 
 /// In place a ← a op b, like OpenVDB's composites: `b` is consumed (left empty). `blend` is the
 /// smooth radius k in world units (0: sharp). `prune` collapses uniform nodes of the result into
 /// tiles (tools::pruneLevelSet); a chain of many operations prunes once at the end instead.
-/// Throws InputError when the grids' transforms or backgrounds differ.
-void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double blend = 0, bool prune = true);
+/// Throws InputError when the grids' transforms or backgrounds differ. `interrupted` (optional)
+/// is polled once per leaf of a smooth blend (sharp composites are OpenVDB's and are not
+/// interruptible inside); when it returns true this throws Interrupted and `a` is unspecified.
+void csgCombine(openvdb::FloatGrid& a, openvdb::FloatGrid& b, CsgOp op, double blend = 0, bool prune = true,
+                const std::function<bool()>& interrupted = {});
 
 /// Extra band width (world units) the inputs of a smooth blend need so that the blended values
 /// are right wherever the result is within its own band: where |a − b| ≥ k the blend is the sharp

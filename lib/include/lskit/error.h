@@ -69,6 +69,14 @@ private:
     std::string mPath;
 };
 
+/// An input file that cannot be opened or read: missing, unreadable, a directory. Something the
+/// user fixes by naming another file, so the CLI maps it to exit code 2 like other bad input;
+/// other IoErrors (an output that cannot be written, a full disk) give 1. Still an IoError.
+class InputFileError : public IoError {
+public:
+    using IoError::IoError;
+};
+
 /// A file that exists and was read but whose content is not what the operation needs (not a VDB,
 /// no grid of that name, a fog volume given where a level set is needed). Exit code 2.
 class BadFileError : public InputError {

@@ -32,7 +32,15 @@ struct RasterSettings {
     /// shapes; the infinite box means "no clipping".
     Bounds domain = Bounds::infinite();
     /// Polled between blocks of work; when it returns true the rasterizer throws Interrupted.
+    /// buildLevelSet() also polls it in CSG and redistancing. Optional (empty: never interrupted).
     std::function<bool()> interrupted;
+    /// Optional progress report: called with the fraction of the work done, in [0, 1], and the
+    /// name of the current step ("rasterize", "CSG", "redistance"). rasterize() reports its own
+    /// fraction; buildLevelSet() reports the fraction of the whole build. Calls may come from
+    /// several threads, but never two at once (they are serialised), and can be frequent
+    /// (thousands per build): throttle any display in the callback. It must not throw.
+    using ProgressFn = std::function<void(double fraction, const char* step)>;
+    ProgressFn progress;
 };
 
 /// Rasterizes one placed primitive as a narrow-band level set (FloatGrid, class level set,

@@ -26,7 +26,12 @@ using Field = std::function<double(const glm::dvec3&)>;
 /// that the grid's active band {|f| < w} contains the true band {distance < w}; it must be
 /// callable from many threads at once. Voxels where the projection does not converge (the medial
 /// axis of a kinked field) keep the first-order estimate f/|∇f|.
-void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double halfWidth);
+/// `interrupted` (optional) is polled once per leaf; when it returns true the function throws
+/// Interrupted and `grid` is left in an unspecified but valid state. `progress` (optional) gets
+/// the fraction done in [0, 1], from one thread at a time.
+void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double halfWidth,
+                       const std::function<bool()>& interrupted = {},
+                       const std::function<void(double fraction)>& progress = {});
 
 /// The closest point of the zero set of `field` to `p` by foot-point iteration, starting from p.
 /// `scale` is a length of the problem (a voxel size) for step and tolerance choices. Returns

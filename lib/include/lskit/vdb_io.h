@@ -7,6 +7,7 @@
 
 #include <openvdb/openvdb.h>
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -29,11 +30,23 @@ VdbContents readVdb(const std::string& path);
 /// BadFileError listing the grids present when there is no such grid.
 openvdb::GridBase::Ptr findGrid(const VdbContents& contents, const std::string& name, const std::string& path);
 
+/// `grid` as a FloatGrid level set, for verbs that need one. Throws BadFileError naming the
+/// file, the grid, and what it is instead (another value type, a fog volume or another class).
+openvdb::FloatGrid::Ptr requireLevelSet(const openvdb::GridBase::Ptr& grid, const std::string& path);
+
+/// Optional hooks of a write: `interrupted` is polled about every megabyte written (true: the
+/// write stops, the temporary file is removed and Interrupted is thrown); `progress` gets an
+/// estimate of the fraction written, in [0, 1] (the compressed size is not known in advance).
+struct WriteHooks {
+    std::function<bool()> interrupted;
+    std::function<void(double fraction)> progress;
+};
+
 /// Writes `grids` (and file metadata) to `path` atomically. Throws IoError (nothing written,
 /// an existing file untouched) when the directory is missing or unwritable, the path is a
-/// directory, or the disk is full.
+/// directory, or the disk is full; Interrupted when hooks.interrupted says so.
 void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids,
-              const openvdb::MetaMap& fileMetadata = openvdb::MetaMap());
+              const openvdb::MetaMap& fileMetadata = openvdb::MetaMap(), const WriteHooks& hooks = {});
 
 /// Runs `writer(tempPath)` and renames the temporary file to `path` when it returns normally;
 /// removes the temporary file when it throws (and rethrows). Shared by every lskit output.
