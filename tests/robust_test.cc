@@ -218,12 +218,15 @@ TEST(Interrupt, DuringSmoothCsg)
 {
     // A smooth union: the children, the blend and its redistancing.
     TempDir dir;
-    const std::string scene = writeScene(dir, "s.json", R"({"lskit": 1, "voxel_size": 0.003, "shape":
-        {"type": "union", "blend": 0.3, "children": [{"type": "sphere", "radius": 1, "center": [-0.5, 0, 0]},
+    // (A small blend: the children are rasterized with a band widened by 5k/4, which for
+    // k = 0.3 at this voxel size would be gigabytes and could be refused by the default limit.)
+    const std::string scene = writeScene(dir, "s.json", R"({"lskit": 1, "voxel_size": 0.004, "shape":
+        {"type": "union", "blend": 0.05, "children": [{"type": "sphere", "radius": 1, "center": [-0.5, 0, 0]},
                                                      {"type": "sphere", "radius": 1, "center": [0.5, 0, 0]}]}})");
     const auto out = dir / "o.vdb";
     lskit_test::writeFile(out, "previous content");
-    expectStoppedCleanly(interrupt({"build", scene, "-o", out.string()}, SIGTERM, 800), 143, dir, out);
+    expectStoppedCleanly(interrupt({"build", scene, "-o", out.string(), "--max-memory", "16G"}, SIGTERM, 800), 143,
+                         dir, out);
 }
 
 TEST(Interrupt, DuringManyChildSharpCsg)
@@ -347,7 +350,9 @@ TEST(Progress, LibraryReportsIncreasingFractionsUpToOne)
     for (std::size_t i = 0; i < calls.size(); ++i) {
         EXPECT_GE(calls[i].first, 0.0);
         EXPECT_LE(calls[i].first, 1.0);
-        if (i) EXPECT_GE(calls[i].first, calls[i - 1].first) << "at call " << i;
+        if (i) {
+            EXPECT_GE(calls[i].first, calls[i - 1].first) << "at call " << i;
+        }
         steps.insert(calls[i].second);
     }
     EXPECT_NEAR(calls.back().first, 1.0, 1e-9);
@@ -447,7 +452,9 @@ TEST(BadInput, CorruptedVdbIsABadFileNotACrash)
         const auto r = runCli({"info", path.string()});
         SCOPED_TRACE(at);
         EXPECT_TRUE(r.exitCode == 0 || r.exitCode == 2) << describe(r);
-        if (r.exitCode == 2) EXPECT_TRUE(contains(r.err, path.string())) << describe(r);
+        if (r.exitCode == 2) {
+            EXPECT_TRUE(contains(r.err, path.string())) << describe(r);
+        }
     }
 }
 

@@ -198,6 +198,7 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
     writeAtomically(path, [&](const std::string& tmp) {
         // Through our own stream: io::File does not check the stream after writing, so a full disk
         // would go unnoticed. The bytes are those io::File writes.
+        if (hooks.tempFile) hooks.tempFile(tmp);
         HookedFileBuf buf(hooks, expectedFileBytes(grids));
         if (!buf.open(tmp, std::ios::out | std::ios::binary | std::ios::trunc))
             throw IoError(path, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));

@@ -110,7 +110,14 @@ int runBuild(const BuildOptions& o, const Common& c)
     WriteHooks hooks;
     hooks.interrupted = interruptRequested;
     if (bar.enabled()) hooks.progress = [&bar](double f) { bar.update(f, "write"); };
-    writeVdb(o.output, {grid}, openvdb::MetaMap(), hooks);
+    hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
+    try {
+        writeVdb(o.output, {grid}, openvdb::MetaMap(), hooks);
+    } catch (...) {
+        setPendingTempFile("");
+        throw;
+    }
+    setPendingTempFile("");
     bar.clear();
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!c.quiet) {

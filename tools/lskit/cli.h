@@ -25,6 +25,10 @@ Action addInfo(CLI::App& app, Common& common);
 /// Set by SIGINT / SIGTERM; the library polls it through interruptRequested().
 extern std::atomic<int> gSignal;
 bool interruptRequested();
+/// The temporary output file being written, if any ("" for none): when a signal's grace period
+/// (1 s) runs out before the library has unwound — one OpenVDB step is not interruptible — the
+/// CLI removes it and exits with 130/143 at once.
+void setPendingTempFile(const std::string& path);
 
 /// Human-readable byte count ("12.3 MiB").
 std::string formatBytes(double bytes);

@@ -13,11 +13,29 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <chrono>
+#include <cstdlib>
+
+#include <unistd.h>
 
 namespace lskit::cli {
 
 std::atomic<int> gSignal{0};
 bool interruptRequested() { return gSignal.load(std::memory_order_relaxed) != 0; }
+
+namespace {
+std::mutex gTempMutex;
+std::string gTempFile;
+} // namespace
+
+void setPendingTempFile(const std::string& path)
+{
+    std::lock_guard<std::mutex> lock(gTempMutex);
+    gTempFile = path;
+}
 
 std::string formatBytes(double b)
 {
@@ -34,6 +52,25 @@ std::string formatBytes(double b)
 namespace {
 
 void onSignal(int sig) { lskit::cli::gSignal.store(sig); }
+
+/// After a signal, gives the library one second to unwind by itself (it polls the flag in every
+/// long step); past that — inside a step that cannot be interrupted, such as OpenVDB's size pass
+/// before writing — removes the pending temporary file and exits at once.
+void startWatchdog()
+{
+    std::thread([] {
+        while (lskit::cli::gSignal.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+        const int sig = lskit::cli::gSignal.load();
+        {
+            std::lock_guard<std::mutex> lock(lskit::cli::gTempMutex);
+            if (!lskit::cli::gTempFile.empty()) ::unlink(lskit::cli::gTempFile.c_str());
+        }
+        const char msg[] = "lskit: interrupted\n";
+        (void)!::write(STDERR_FILENO, msg, sizeof msg - 1);
+        std::_Exit(sig == SIGTERM ? 143 : 130);
+    }).detach();
+}
 
 int interruptedExit()
 {
@@ -74,6 +111,7 @@ int main(int argc, char** argv)
     // Handlers first, so a signal that comes while the options are parsed is seen by the first poll.
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);
+    startWatchdog();
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {

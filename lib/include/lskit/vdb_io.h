@@ -37,9 +37,12 @@ openvdb::FloatGrid::Ptr requireLevelSet(const openvdb::GridBase::Ptr& grid, cons
 /// Optional hooks of a write: `interrupted` is polled about every megabyte written (true: the
 /// write stops, the temporary file is removed and Interrupted is thrown); `progress` gets an
 /// estimate of the fraction written, in [0, 1] (the compressed size is not known in advance).
+/// `tempFile` is told the temporary file's path before anything is written to it, for a caller
+/// that must be able to remove it itself (the CLI does when a signal's grace period runs out).
 struct WriteHooks {
     std::function<bool()> interrupted;
     std::function<void(double fraction)> progress;
+    std::function<void(const std::string& tempPath)> tempFile;
 };
 
 /// Writes `grids` (and file metadata) to `path` atomically. Throws IoError (nothing written,
