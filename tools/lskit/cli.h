@@ -35,6 +35,10 @@ Action addGlyphs(CLI::App& app, Common& common);
 /// Set by SIGINT / SIGTERM; the library polls it through interruptRequested().
 extern std::atomic<int> gSignal;
 bool interruptRequested();
+/// The temporary output file being written, if any ("" for none): when a signal's grace period
+/// (1 s) runs out before the library has unwound — one OpenVDB step is not interruptible — the
+/// CLI removes it and exits with 130/143 at once.
+void setPendingTempFile(const std::string& path);
 
 /// The grid `name` of a file as a FloatGrid (BadFileError listing the grids when there is none, or
 /// naming its type when it is not float). An empty name picks the first float level set (or, when

@@ -1,5 +1,5 @@
 // lskit — command line entry point: a try/catch around the verbs, mapping errors to exit codes
-// (0 success, 2 bad input or usage, 1 anything else, 130/143 interrupted by SIGINT/SIGTERM).
+// (0 success, 2 bad input, usage or an input file that cannot be opened, 1 anything else, 130/143 interrupted by SIGINT/SIGTERM).
 #include "cli.h"
 
 #include "lskit/build.h"
@@ -13,11 +13,29 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <chrono>
+#include <cstdlib>
+
+#include <unistd.h>
 
 namespace lskit::cli {
 
 std::atomic<int> gSignal{0};
 bool interruptRequested() { return gSignal.load(std::memory_order_relaxed) != 0; }
+
+namespace {
+std::mutex gTempMutex;
+std::string gTempFile;
+} // namespace
+
+void setPendingTempFile(const std::string& path)
+{
+    std::lock_guard<std::mutex> lock(gTempMutex);
+    gTempFile = path;
+}
 
 std::string formatBytes(double b)
 {
@@ -34,6 +52,25 @@ std::string formatBytes(double b)
 namespace {
 
 void onSignal(int sig) { lskit::cli::gSignal.store(sig); }
+
+/// After a signal, gives the library one second to unwind by itself (it polls the flag in every
+/// long step); past that — inside a step that cannot be interrupted, such as OpenVDB's size pass
+/// before writing — removes the pending temporary file and exits at once.
+void startWatchdog()
+{
+    std::thread([] {
+        while (lskit::cli::gSignal.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+        const int sig = lskit::cli::gSignal.load();
+        {
+            std::lock_guard<std::mutex> lock(lskit::cli::gTempMutex);
+            if (!lskit::cli::gTempFile.empty()) ::unlink(lskit::cli::gTempFile.c_str());
+        }
+        const char msg[] = "lskit: interrupted\n";
+        (void)!::write(STDERR_FILENO, msg, sizeof msg - 1);
+        std::_Exit(sig == SIGTERM ? 143 : 130);
+    }).detach();
+}
 
 int interruptedExit()
 {
@@ -75,6 +112,10 @@ int main(int argc, char** argv)
             return 2;
         }
     }
+    // Handlers first, so a signal that comes while the options are parsed is seen by the first poll.
+    std::signal(SIGINT, onSignal);
+    std::signal(SIGTERM, onSignal);
+    startWatchdog();
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -82,8 +123,6 @@ int main(int argc, char** argv)
         return rc == 0 ? 0 : 2;
     }
 
-    std::signal(SIGINT, onSignal);
-    std::signal(SIGTERM, onSignal);
     std::unique_ptr<tbb::global_control> threads;
     if (common.threads > 0)
         threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
@@ -95,6 +134,11 @@ int main(int argc, char** argv)
         return 2;
     } catch (const lskit::Interrupted&) {
         return interruptedExit();
+    } catch (const lskit::InputFileError& e) {
+        // An input that cannot be opened (missing, unreadable, a directory) is bad input: 2.
+        if (interruptRequested()) return interruptedExit();
+        std::cerr << "lskit: error: " << e.what() << "\n";
+        return 2;
     } catch (const lskit::InputError& e) {
         if (interruptRequested()) return interruptedExit();
         std::cerr << "lskit: error: " << e.what() << "\n";
