@@ -21,6 +21,7 @@ using Action = std::function<int()>;
 
 Action addBuild(CLI::App& app, Common& common);
 Action addInfo(CLI::App& app, Common& common);
+Action addRender(CLI::App& app, Common& common);
 
 /// Set by SIGINT / SIGTERM; the library polls it through interruptRequested().
 extern std::atomic<int> gSignal;
