@@ -60,6 +60,7 @@ int main(int argc, char** argv)
     };
     add(addBuild);
     add(addInfo);
+    add(addAnalyze);
     add(addRender);
 
     // An unknown verb gets a clear message (CLI11 alone says "A subcommand is required", and
