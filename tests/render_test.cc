@@ -548,7 +548,11 @@ TEST(Render, PreviewNamesMissingGridsAndListsThePresentOnes)
         EXPECT_EQ(e.path(), "in.vdb");
     }
     req.color = "height";
-    EXPECT_NO_THROW(lskit::renderPreview(grids, req, s, "in.vdb"));
+    std::vector<std::string> computed;
+    EXPECT_NO_THROW(lskit::renderPreview(grids, req, s, "in.vdb", nullptr, &computed));
+    EXPECT_TRUE(computed.empty());
+    req.color = "gradient"; // a vector operator cannot colour
+    EXPECT_THROW(lskit::renderPreview(grids, req, s, "in.vdb"), lskit::InputError);
     req.surface = "height"; // not a level set
     try {
         lskit::renderPreview(grids, req, s, "in.vdb");
@@ -562,6 +566,52 @@ TEST(Render, PreviewNamesMissingGridsAndListsThePresentOnes)
     EXPECT_THROW(lskit::renderPreview(grids, req, s, "in.vdb"), lskit::BadFileError);
     // No level set at all.
     EXPECT_THROW(lskit::renderPreview({z}, lskit::PreviewRequest{}, s, "in.vdb"), lskit::BadFileError);
+}
+
+// Curvature the grids lack is computed from the level set: a sphere of radius R has H = 1/R, so
+// with the range 1/R ± 0.5 the unshaded disc has the colormap's middle colour, to within 12 levels
+// per channel (an error in H of about ±0.05, 4 % of 1/R, well above the 2nd-order stencil's error at
+// 40 voxels per radius) on all but 1 % of the pixels.
+TEST(Render, PreviewComputesMissingCurvature)
+{
+    const double R = 0.8;
+    const auto phi = sphere(R, {0, 0, 0}, 0.02);
+    lskit::RenderSettings s = plainSettings(240, 180);
+    s.ambient = 1;
+    s.diffuse = 0;
+    s.specular = 0;
+    s.colorBar = false;
+    s.colormap = lskit::Colormap::Viridis;
+    s.range = std::array<double, 2>{1 / R - 0.5, 1 / R + 0.5};
+    lskit::PreviewRequest req;
+    req.color = "mean_curvature";
+    std::vector<std::string> computed;
+    const Image img = lskit::renderPreview({phi}, req, s, "mem", nullptr, &computed);
+    EXPECT_EQ(computed, (std::vector<std::string>{"mean_curvature"}));
+    const Rgb8 mid = lskit::sampleColormap(lskit::Colormap::Viridis, 0.5);
+    std::size_t hits = 0, far = 0;
+    int worst = 0;
+    for (int y = 0; y < img.height(); ++y)
+        for (int x = 0; x < img.width(); ++x) {
+            const Rgb8 p = img.pixel(x, y);
+            if (p == kBlack) continue;
+            ++hits;
+            int d = 0;
+            for (int k = 0; k < 3; ++k) d = std::max(d, std::abs(int(p[k]) - int(mid[k])));
+            far += d > 12;
+            worst = std::max(worst, d);
+        }
+    EXPECT_GT(hits, 3000u);
+    EXPECT_LT(double(far), 0.01 * hits) << far << " of " << hits << ", worst " << worst;
+
+    // Gradient arrows computed the same way.
+    computed.clear();
+    lskit::RenderStats stats;
+    req.color = "none";
+    req.arrows = "gradient";
+    lskit::renderPreview({phi}, req, s, "mem", &stats, &computed);
+    EXPECT_EQ(computed, (std::vector<std::string>{"gradient"}));
+    EXPECT_GT(stats.arrows, 10u);
 }
 
 TEST(Render, InterruptedThrows)

@@ -2,6 +2,7 @@
 #include "lskit/render.h"
 
 #include "lskit/error.h"
+#include "lskit/operators.h"
 
 #include <openvdb/math/Ray.h>
 #include <openvdb/tools/Interpolation.h>
@@ -694,7 +695,15 @@ openvdb::GridBase::Ptr byName(const openvdb::GridPtrVec& grids, const std::strin
 
 } // namespace
 
-bool canComputePreviewGrid(const std::string&) { return false; }
+bool canComputePreviewGrid(const std::string& name)
+{
+    try {
+        parseOperator(name);
+        return true;
+    } catch (const InputError&) {
+        return false;
+    }
+}
 
 Image renderPreview(const openvdb::GridPtrVec& grids, const PreviewRequest& req, const RenderSettings& settings,
                     const std::string& source, RenderStats* stats, std::vector<std::string>* computed)
@@ -718,6 +727,17 @@ Image renderPreview(const openvdb::GridPtrVec& grids, const PreviewRequest& req,
                                            + describeGrids(grids));
         phi = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
     }
+    checkLevelSetGrid(*phi);
+
+    // A derived grid the input lacks, computed from the level set (operators.h, 2nd order).
+    auto derive = [&](const std::string& name) {
+        OperatorSettings os;
+        os.interrupted = settings.interrupted;
+        auto g = computeOperator(*phi, parseOperator(name), os);
+        if (computed) computed->push_back(name);
+        return g;
+    };
+    const std::string computable = "mean_curvature, gaussian_curvature, laplacian, k1, k2";
 
     RenderSettings s = settings;
     openvdb::FloatGrid::Ptr colorGrid;
@@ -727,33 +747,37 @@ Image renderPreview(const openvdb::GridPtrVec& grids, const PreviewRequest& req,
     } else if (req.color == "none") {
         s.color = ColorMode::None;
     } else {
-        const auto g = byName(grids, req.color);
-        if (g) {
-            if (!g->isType<openvdb::FloatGrid>())
-                throw BadFileError(source, "colour grid \"" + req.color + "\" is " + g->valueType()
-                                               + ", not a float grid; " + describeGrids(grids));
-            colorGrid = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-        } else {
-            throw BadFileError(source, "no grid named \"" + req.color + "\" to colour by (use normal, none or a float "
-                                       "grid of the file; " + describeGrids(grids) + ")");
+        openvdb::GridBase::Ptr g = byName(grids, req.color);
+        if (!g && canComputePreviewGrid(req.color)) {
+            const Operator op = parseOperator(req.color);
+            if (op == Operator::Gradient || op == Operator::Normal)
+                throw InputError("\"" + req.color + "\" is a vector grid; colour by normal, none or a float grid ("
+                                 + computable + " are computed when missing), or draw it with --arrows");
+            g = derive(req.color);
         }
+        if (!g)
+            throw BadFileError(source, "no grid named \"" + req.color + "\" to colour by (use normal, none, a float grid "
+                                       "of the file, or one of " + computable + "; " + describeGrids(grids) + ")");
+        if (!g->isType<openvdb::FloatGrid>())
+            throw BadFileError(source, "colour grid \"" + req.color + "\" is " + g->valueType()
+                                           + ", not a float grid; " + describeGrids(grids));
+        colorGrid = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
         s.color = ColorMode::Scalar;
         s.colorGrid = colorGrid.get();
         if (s.colorLabel.empty()) s.colorLabel = req.color;
     }
     if (!req.arrows.empty()) {
-        const auto g = byName(grids, req.arrows);
-        if (g) {
-            if (!g->isType<openvdb::Vec3SGrid>())
-                throw BadFileError(source, "arrow grid \"" + req.arrows + "\" is " + g->valueType()
-                                               + ", not a vec3s grid; " + describeGrids(grids));
-            arrowGrid = openvdb::gridPtrCast<openvdb::Vec3SGrid>(g);
-        } else {
-            throw BadFileError(source, "no grid named \"" + req.arrows + "\" for arrows; " + describeGrids(grids));
-        }
+        openvdb::GridBase::Ptr g = byName(grids, req.arrows);
+        if (!g && (req.arrows == "gradient" || req.arrows == "normal")) g = derive(req.arrows);
+        if (!g)
+            throw BadFileError(source, "no grid named \"" + req.arrows + "\" for arrows (gradient and normal are "
+                                       "computed when missing); " + describeGrids(grids));
+        if (!g->isType<openvdb::Vec3SGrid>())
+            throw BadFileError(source, "arrow grid \"" + req.arrows + "\" is " + g->valueType()
+                                           + ", not a vec3s grid; " + describeGrids(grids));
+        arrowGrid = openvdb::gridPtrCast<openvdb::Vec3SGrid>(g);
         s.arrowGrid = arrowGrid.get();
     }
-    (void)computed;
     return renderLevelSet(*phi, s, stats);
 }
 

@@ -153,8 +153,9 @@ Image renderLevelSet(const openvdb::FloatGrid& levelSet, const RenderSettings& s
 /// Which grids to render, by name.
 struct PreviewRequest {
     std::string surface;          ///< level set to trace; "" → the first level-set grid
-    /// "normal" | "none" | the name of a float grid; "mean_curvature" / "gaussian_curvature" are
-    /// computed from the level set (operators.h) when the grids do not contain them.
+    /// "normal" | "none" | the name of a float grid; the float operators of operators.h
+    /// ("mean_curvature", "gaussian_curvature", "laplacian", "k1", "k2") are computed from the level
+    /// set (2nd order) when the grids do not contain them.
     std::string color = "normal";
     /// "" (no arrows) | the name of a Vec3f grid; "gradient" / "normal" are computed from the level
     /// set when the grids do not contain them.
@@ -170,7 +171,7 @@ Image renderPreview(const openvdb::GridPtrVec& grids, const PreviewRequest& requ
                     const RenderSettings& settings, const std::string& source,
                     RenderStats* stats = nullptr, std::vector<std::string>* computed = nullptr);
 
-/// True when renderPreview() can compute the named derived grid that the input lacks.
+/// True when `name` is an operator of operators.h, which renderPreview() computes when missing.
 bool canComputePreviewGrid(const std::string& name);
 
 } // namespace lskit
