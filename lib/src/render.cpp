@@ -26,6 +26,7 @@ namespace lskit {
 namespace {
 
 using Vec3d = openvdb::Vec3d;
+
 using Intersector = openvdb::tools::LevelSetRayIntersector<openvdb::FloatGrid>;
 using FloatSampler = openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>;
 using VecSampler = openvdb::tools::GridSampler<openvdb::Vec3SGrid::ConstAccessor, openvdb::tools::BoxSampler>;

@@ -12,6 +12,12 @@
 // - Shading is Blinn–Phong, two-sided (a surface seen from inside, where a domain clipped it, is
 //   lit like its outside): colour = base·(ambient + diffuse·max(0, n·l)) + specular·(n·h)^shininess.
 //
+// What the picture shows is the trilinear reconstruction of the grid, which is what the
+// intersector (OpenVDB's LinearSearchImpl root search) intersects: CSG edges sharper than the
+// voxel grid resolves, such as a cap meeting an undercut wall, show voxel-period serrations. They
+// are in the level set, not the renderer (a search sampling 8× finer along the rays was tried and
+// changed them only slightly), and shrink with the voxel size.
+//
 // A render is deterministic: each pixel is computed from its own rays (a fixed N×N grid of
 // sub-pixel positions, no random sampling), colour ranges come from a sorted selection and arrows
 // are drawn in a fixed order, so the same input gives the same bytes for any thread count.
