@@ -53,8 +53,8 @@ pic() {
 }
 
 echo "## CSG of two spheres" >>"$md"; echo >>"$md"
-pic spheres_union spheres_union "Union (spheres_union)" --view front
-pic spheres_intersection spheres_intersection "Intersection (spheres_intersection)" --view front
+pic spheres_union spheres_union "Union (spheres_union)" --view iso
+pic spheres_intersection spheres_intersection "Intersection (spheres_intersection)" --view iso
 pic spheres_difference spheres_difference "Difference (spheres_difference)" --view iso
 
 echo "## Classic CSG" >>"$md"; echo >>"$md"

@@ -614,6 +614,25 @@ TEST(Render, PreviewComputesMissingCurvature)
     EXPECT_GT(stats.arrows, 10u);
 }
 
+TEST(Render, WritePreviewWritesThePicture)
+{
+    TempDir dir;
+    const auto phi = sphere(1.0, {0, 0, 0}, 0.1);
+    lskit::RenderSettings s = plainSettings(64, 48);
+    const std::string png = (dir / "p.png").string();
+    const lskit::RenderStats st = lskit::writePreview(png, {phi}, lskit::PreviewRequest{}, s, "out.vdb");
+    const Image back = lskit::readPng(png);
+    s.color = lskit::ColorMode::Normal; // the request's colour ("normal" by default) decides
+    EXPECT_EQ(back.bytes(), lskit::renderLevelSet(*phi, s).bytes());
+    EXPECT_GT(st.hitPixels, 0u);
+    lskit::PreviewRequest bad;
+    bad.color = "curl";
+    lskit_test::writeFile(png, "old");
+    EXPECT_THROW(lskit::writePreview(png, {phi}, bad, s, "out.vdb"), lskit::BadFileError);
+    EXPECT_EQ(lskit_test::readFile(png), "old");
+    EXPECT_EQ(dir.list(), (std::vector<std::string>{"p.png"}));
+}
+
 TEST(Render, InterruptedThrows)
 {
     const auto phi = sphere(1.0, {0, 0, 0}, 0.05);

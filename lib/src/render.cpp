@@ -782,4 +782,13 @@ Image renderPreview(const openvdb::GridPtrVec& grids, const PreviewRequest& req,
     return renderLevelSet(*phi, s, stats);
 }
 
+RenderStats writePreview(const std::string& pngPath, const openvdb::GridPtrVec& grids, const PreviewRequest& request,
+                         const RenderSettings& settings, const std::string& source, std::vector<std::string>* computed)
+{
+    RenderStats stats;
+    const Image img = renderPreview(grids, request, settings, source, &stats, computed);
+    writePng(pngPath, img);
+    return stats;
+}
+
 } // namespace lskit

@@ -177,6 +177,13 @@ Image renderPreview(const openvdb::GridPtrVec& grids, const PreviewRequest& requ
                     const RenderSettings& settings, const std::string& source,
                     RenderStats* stats = nullptr, std::vector<std::string>* computed = nullptr);
 
+/// renderPreview() and then writePng() (atomic: on any failure nothing is written and an existing
+/// picture is untouched). The entry point for `lskit build SCENE -o OUT.vdb --preview OUT.png`:
+/// `writePreview(png, {grid}, request, settings, outVdbPath)`.
+RenderStats writePreview(const std::string& pngPath, const openvdb::GridPtrVec& grids, const PreviewRequest& request,
+                         const RenderSettings& settings, const std::string& source,
+                         std::vector<std::string>* computed = nullptr);
+
 /// True when `name` is an operator of operators.h, which renderPreview() computes when missing.
 bool canComputePreviewGrid(const std::string& name);
 
