@@ -31,6 +31,7 @@ Action addAnalyze(CLI::App& app, Common& common);
 Action addAccuracy(CLI::App& app, Common& common);
 Action addMesh(CLI::App& app, Common& common);
 Action addGlyphs(CLI::App& app, Common& common);
+Action addRender(CLI::App& app, Common& common);
 
 /// Set by SIGINT / SIGTERM; the library polls it through interruptRequested().
 extern std::atomic<int> gSignal;
