@@ -101,6 +101,7 @@ struct LocalArea {
     }
     double operator()(const HalfSpace&) const { return std::numeric_limits<double>::infinity(); }
     double operator()(const Quadric&) const { return std::numeric_limits<double>::infinity(); }
+    double operator()(const MeshSolid& m) const { return m.surfaceArea(); }
 };
 
 /// How a linear map L changes a surface: the mean over unit normals n (a fixed, even spread of

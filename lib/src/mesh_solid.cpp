@@ -115,6 +115,19 @@ std::size_t MeshSolid::pointCount() const { return mData->points.size(); }
 std::size_t MeshSolid::faceCount() const { return mData->triangles.size() + mData->quads.size(); }
 Bounds MeshSolid::bounds() const { return mData->bounds; }
 
+double MeshSolid::surfaceArea() const
+{
+    const Data& d = *mData;
+    auto tri = [&](unsigned a, unsigned b, unsigned c) {
+        const openvdb::Vec3d pa(d.points[a]), pb(d.points[b]), pc(d.points[c]);
+        return 0.5 * (pb - pa).cross(pc - pa).length();
+    };
+    double area = 0;
+    for (const auto& t : d.triangles) area += tri(t[0], t[1], t[2]);
+    for (const auto& q : d.quads) area += tri(q[0], q[1], q[2]) + tri(q[0], q[2], q[3]);
+    return area;
+}
+
 double MeshSolid::distance(const glm::dvec3& world) const
 {
     const Data& d = *mData;

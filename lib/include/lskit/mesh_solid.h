@@ -48,6 +48,8 @@ public:
     double distance(const glm::dvec3& world) const;
     /// The box of the vertices (world units).
     Bounds bounds() const;
+    /// Total area of the faces (world units², quads split along one diagonal), for estimates.
+    double surfaceArea() const;
 
     /// The level set of the mesh at settings.voxelSize with a band of settings.halfWidth voxels
     /// (meshToLevelSet, or meshToUnsignedDistanceField for an unsigned shell), clipped to
