@@ -234,12 +234,12 @@ TEST_F(CliAnalyze, NoLevelSetInTheFileExitsTwoListingGrids)
     EXPECT_TRUE(contains(r.err, "\"density\" (float, fog volume)")) << describe(r);
 }
 
-TEST_F(CliAnalyze, MissingInputFileExitsOne)
+TEST_F(CliAnalyze, MissingInputFileExitsTwo)
 {
-    // IoError is not an InputError: main.cpp maps it to 1, as for `info`.
+    // A missing input is bad input (InputFileError), exit 2 as for every verb (docs/errors.md).
     const std::string missing = (dir / "missing.vdb").string();
     const auto r = runCli({"analyze", missing, "-o", out});
-    EXPECT_EQ(r.exitCode, 1) << describe(r);
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, missing)) << describe(r);
     EXPECT_FALSE(fs::exists(out));
 }
