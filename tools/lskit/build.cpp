@@ -3,14 +3,20 @@
 
 #include "progress.h"
 
+#include "lskit/analyze.h"
 #include "lskit/build.h"
 #include "lskit/error.h"
 #include "lskit/estimate.h"
+#include "lskit/mesh.h"
+#include "lskit/mesh_io.h"
+#include "lskit/operators.h"
+#include "lskit/render.h"
 #include "lskit/scene.h"
 #include "lskit/vdb_io.h"
 
 #include <openvdb/openvdb.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -88,10 +94,69 @@ bool checkLimits(const LimitOptions& l, const Scene& scene, double vs, double hw
 }
 // ---- end of Limits ----------------------------------------------------------------------------
 
+// ---- Derived outputs (issues 4 and 5): --grids, --mesh, --preview. ------------------------------
+struct OutputOptions {
+    std::string grids;        ///< comma-separated operator names, "" for none
+    int order = 2;            ///< 2 or 4
+    std::string mesh;         ///< .ply/.obj/.stl path, "" for none
+    bool triangles = false;
+    std::string preview;      ///< .png path, "" for none
+    std::string previewColor = "normal";
+    std::string previewView = "iso";
+    std::string previewSize = "800x600";
+};
+
+void addOutputOptions(CLI::App* sub, OutputOptions& o)
+{
+    sub->add_option("--grids", o.grids,
+                    "Also write derived grids, comma-separated: gradient, normal, laplacian, mean_curvature, "
+                    "gaussian_curvature, k1, k2, or all (see docs/operators.md)");
+    sub->add_option("--order", o.order, "Accuracy order of the derived grids: 2 (OpenVDB's stencils) or 4")
+        ->check(CLI::IsMember({2, 4}));
+    sub->add_option("--mesh", o.mesh, "Also write the surface as a mesh (.ply binary, .obj or .stl; outward normals)");
+    sub->add_flag("--triangles", o.triangles, "Split the mesh's quads into triangles (STL always is)");
+    sub->add_option("--preview", o.preview, "Also render a preview picture (.png)");
+    sub->add_option("--preview-color", o.previewColor,
+                    "Colour of the preview: normal, none, or a grid such as mean_curvature (computed when needed)");
+    sub->add_option("--preview-view", o.previewView, "Preview view: iso, front, side or top");
+    sub->add_option("--preview-size", o.previewSize, "Preview size in pixels, WIDTHxHEIGHT");
+}
+
+/// Everything that can be checked before the build is: bad words fail in a second, not after it.
+struct PreparedOutputs {
+    std::vector<Operator> ops;
+    RenderSettings render;
+};
+
+PreparedOutputs prepareOutputs(const OutputOptions& o)
+{
+    PreparedOutputs p;
+    if (!o.grids.empty()) p.ops = parseOperatorList(o.grids);
+    if (!o.mesh.empty()) meshFormatFromPath(o.mesh);
+    if (!o.preview.empty()) {
+        const auto size = parseImageSize(o.previewSize);
+        p.render.width = size[0];
+        p.render.height = size[1];
+        p.render.view = parseView(o.previewView);
+        p.render.interrupted = interruptRequested;
+        if (o.previewColor != "normal" && o.previewColor != "none" && !canComputePreviewGrid(o.previewColor)) {
+            const bool asked = std::find_if(p.ops.begin(), p.ops.end(), [&](Operator op) {
+                                   return o.previewColor == operatorName(op);
+                               }) != p.ops.end();
+            if (!asked)
+                throw InputError("--preview-color \"" + o.previewColor +
+                                 "\": expected normal, none or a derived grid name (mean_curvature, ...)");
+        }
+    }
+    return p;
+}
+// ---- end of Derived outputs -------------------------------------------------------------------
+
 struct BuildOptions {
     std::string scene, output;
     double voxelSize = 0, halfWidth = 0;
     LimitOptions limits;
+    OutputOptions outputs;
 };
 
 int runBuild(const BuildOptions& o, const Common& c)
@@ -99,6 +164,7 @@ int runBuild(const BuildOptions& o, const Common& c)
     const auto t0 = std::chrono::steady_clock::now();
     if (o.output.empty() && !o.limits.dryRun)
         throw InputError("--output is required (the .vdb file to write), except with --dry-run");
+    const PreparedOutputs prepared = prepareOutputs(o.outputs);
     const Scene scene = loadScene(o.scene);
     if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
     BuildStats stats;
@@ -107,17 +173,51 @@ int runBuild(const BuildOptions& o, const Common& c)
     if (bar.enabled()) onProgress = [&bar](double f, const char* step) { bar.update(f, step); };
     openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
     if (interruptRequested()) throw Interrupted();
+    openvdb::GridPtrVec grids{grid};
+    std::vector<std::string> notes;
+    if (!prepared.ops.empty()) {
+        OperatorSettings os;
+        os.scheme = o.outputs.order == 4 ? Scheme::Central4 : Scheme::Central2;
+        os.interrupted = interruptRequested;
+        if (bar.enabled()) bar.update(0, "derive");
+        addDerivedGrids(grids, computeOperators(*grid, prepared.ops, os), grid->getName());
+        const double band = grid->background() / grid->voxelSize()[0];
+        if (os.scheme == Scheme::Central4 && band < 4)
+            notes.push_back("note: the band is " + std::to_string(int(band)) +
+                            " voxels; order 4 needs 4 for values at every voxel within one voxel of the surface "
+                            "(use --half-width 4)");
+    }
     WriteHooks hooks;
     hooks.interrupted = interruptRequested;
     if (bar.enabled()) hooks.progress = [&bar](double f) { bar.update(f, "write"); };
     hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
     try {
-        writeVdb(o.output, {grid}, openvdb::MetaMap(), hooks);
+        openvdb::GridCPtrVec out(grids.begin(), grids.end());
+        writeVdb(o.output, out, openvdb::MetaMap(), hooks);
     } catch (...) {
         setPendingTempFile("");
         throw;
     }
     setPendingTempFile("");
+    if (!o.outputs.mesh.empty()) {
+        if (bar.enabled()) bar.update(0, "mesh");
+        MeshSettings ms;
+        ms.triangles = o.outputs.triangles;
+        ms.interrupted = interruptRequested;
+        const Mesh mesh = meshLevelSet(*grid, ms);
+        writeMesh(o.outputs.mesh, mesh);
+        notes.push_back("mesh " + o.outputs.mesh + ": " + std::to_string(mesh.points.size()) + " vertices, " +
+                        std::to_string(mesh.faceCount()) + " faces");
+    }
+    if (!o.outputs.preview.empty()) {
+        if (bar.enabled()) bar.update(0, "render");
+        PreviewRequest req;
+        req.surface = grid->getName();
+        req.color = o.outputs.previewColor;
+        std::vector<std::string> computed;
+        writePreview(o.outputs.preview, grids, req, prepared.render, o.output, &computed);
+        notes.push_back("preview " + o.outputs.preview);
+    }
     bar.clear();
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!c.quiet) {
@@ -132,6 +232,10 @@ int runBuild(const BuildOptions& o, const Common& c)
                   << "  " << stats.leafShapes << " shape(s), " << stats.csgOperations << " CSG operation(s)"
                   << (stats.redistanced ? ", redistanced (smooth blend or non-uniform transform)" : "")
                   << "; built in " << stats.seconds << " s, " << total << " s with I/O\n";
+        for (std::size_t i = 1; i < grids.size(); ++i)
+            std::cout << "  derived grid \"" << grids[i]->getName() << "\": " << grids[i]->activeVoxelCount()
+                      << " active voxels\n";
+        for (const std::string& n : notes) std::cout << "  " << n << "\n";
     }
     return 0;
 }
@@ -151,6 +255,7 @@ Action addBuild(CLI::App& app, Common& common)
     sub->add_option("--threads", common.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 4096));
     sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success (and no progress bar)");
     addLimitOptions(sub, o->limits);
+    addOutputOptions(sub, o->outputs);
     return [o, &common] { return runBuild(*o, common); };
 }
 
