@@ -52,6 +52,12 @@ struct QuadricDistance {
         if (std::abs(f) > reach * (1 + 1e-9)) return std::copysign(2 * band, f);
         return q.signedDistance(p);
     }
+    /// The same per point (with the tighter, still conservative, bound of
+    /// Quadric::bandDistances()), eight points at a time in SIMD.
+    void bandDistances(const glm::dvec3* p, std::size_t n, double band, double* out) const
+    {
+        q.bandDistances(p, n, band, out);
+    }
 };
 
 } // namespace

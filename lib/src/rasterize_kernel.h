@@ -15,6 +15,8 @@
 #include <cstdint>
 #include <cmath>
 #include <limits>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace lskit::detail {
@@ -63,6 +65,16 @@ double voxelValue(const F& f, const glm::dvec3& p, double, long)
 {
     return f(p);
 }
+
+/// True when the function has a batched `bandDistances(const glm::dvec3* p, std::size_t n,
+/// double band, double* out)` with voxelValue()'s contract for each point; the rasterizer then
+/// hands it the voxels of a leaf octant at a time.
+template<class F, class = void>
+struct HasBandBatch : std::false_type {};
+template<class F>
+struct HasBandBatch<F, std::void_t<decltype(std::declval<const F&>().bandDistances(
+                           static_cast<const glm::dvec3*>(nullptr), std::size_t(0), 0.0, static_cast<double*>(nullptr)))>>
+    : std::true_type {};
 
 template<class Fn>
 class SparseRasterizer {
@@ -160,8 +172,10 @@ private:
     {
         const double h = 0.5 * (dim - 1);
         const glm::dvec3 c((origin.x() + h) * mVs, (origin.y() + h) * mVs, (origin.z() + h) * mVs);
-        const double d = mFn(c);
         const double reach = mBand + std::sqrt(3.0) * h * mVs;
+        // Only the sign and whether |d| < reach matter here, so a function with a cheap band test
+        // (bandDistance) may skip its exact evaluation beyond the reach.
+        const double d = voxelValue(mFn, c, reach * (1 + 2e-9) + 2e-9 * mVs, 0);
         near = !(std::abs(d) >= reach * (1 + 1e-9) + 1e-9 * mVs); // NaN counts as near
         return d;
     }
@@ -266,6 +280,22 @@ private:
                         continue;
                     }
                     anyNear = true;
+                    if constexpr (HasBandBatch<Fn>::value) {
+                        glm::dvec3 pts[64];
+                        double out[64];
+                        int k = 0;
+                        for (int x = sx; x < sx + 4; ++x)
+                            for (int y = sy; y < sy + 4; ++y)
+                                for (int z = sz; z < sz + 4; ++z, ++k)
+                                    pts[k] = glm::dvec3(double(o.x() + x) * mVs, double(o.y() + y) * mVs,
+                                                        double(o.z() + z) * mVs);
+                        mFn.bandDistances(pts, 64, mBand, out);
+                        k = 0;
+                        for (int x = sx; x < sx + 4; ++x)
+                            for (int y = sy; y < sy + 4; ++y)
+                                for (int z = sz; z < sz + 4; ++z, ++k) v[(x << 6) | (y << 3) | z] = float(out[k]);
+                        continue;
+                    }
                     for (int x = sx; x < sx + 4; ++x) {
                         const double px = double(o.x() + x) * mVs;
                         for (int y = sy; y < sy + 4; ++y) {

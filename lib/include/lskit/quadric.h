@@ -31,6 +31,8 @@
 
 #include <glm/glm.hpp>
 
+#include <cstddef>
+
 namespace lskit {
 
 class Quadric {
@@ -157,6 +159,18 @@ public:
     /// is mostly useful for getting t back. A bad hint (wrong sign, outside the admissible
     /// interval, NaN) is ignored; a poor one costs iterations, never accuracy.
     double signedDistance(const glm::dvec3& p, double& tHint) const;
+    /// Batched, band-limited signed distances of the n points p[0..n) (world units), for per-voxel
+    /// use (the rasterizer passes the voxels of a leaf octant). Where |signedDistance(p[k])| < band,
+    /// out[k] is signedDistance(p[k]) (the same arithmetic, so the same double up to the last bit
+    /// on any one build; it is tested to agree within 1e-13 relative). Elsewhere out[k] may instead
+    /// be ±2·band with the sign of f(p[k]): a point is skipped that way when the conservative bound
+    /// |f(p)| > r|∇f(p)| + r²·max|λᵢ(Q₃ₓ₃)| (r = band; the exact change of f within distance r)
+    /// proves that no surface point is within r. band = +∞ gives signedDistance() for every point.
+    /// Eight points at a time are evaluated in SIMD (the common near-surface case: two
+    /// Householder steps from t = 0, see quadric.cpp); the rare points that need the general
+    /// iteration (far away, near a medial axis or a singular gradient, on the surface) fall back to
+    /// signedDistance(). Allocation-free and thread-safe like every query. p and out may not alias.
+    void bandDistances(const glm::dvec3* p, std::size_t n, double band, double* out) const;
 
     // ---------------------------------------------------------------------------------------------
     // Extent.
