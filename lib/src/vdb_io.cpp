@@ -2,8 +2,19 @@
 
 #include "lskit/error.h"
 
+#include <openvdb/io/Archive.h>
+#include <openvdb/io/Compression.h>
 #include <openvdb/io/File.h>
+#include <openvdb/io/GridDescriptor.h>
 #include <openvdb/io/Stream.h>
+#include <openvdb/tools/LevelSetUtil.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <map>
+#include <set>
+#include <sstream>
 
 #include <fstream>
 
@@ -110,16 +121,207 @@ openvdb::GridBase::Ptr findGrid(const VdbContents& c, const std::string& name, c
     throw BadFileError(path, "no grid named \"" + name + "\"; the file has: " + names);
 }
 
-void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta)
+VdbCodec parseVdbCodec(const std::string& word)
+{
+    if (word == "blosc") return VdbCodec::Blosc;
+    if (word == "zip") return VdbCodec::Zip;
+    if (word == "active") return VdbCodec::Active;
+    if (word == "none") return VdbCodec::None;
+    throw InputError("unknown codec \"" + word + "\": use blosc, zip, active or none");
+}
+
+const char* vdbCodecName(VdbCodec codec)
+{
+    switch (codec) {
+    case VdbCodec::Blosc: return "blosc";
+    case VdbCodec::Zip: return "zip";
+    case VdbCodec::Active: return "active";
+    case VdbCodec::None: return "none";
+    }
+    return "?";
+}
+
+namespace {
+
+std::uint32_t codecFlags(VdbCodec c)
+{
+    using namespace openvdb::io;
+    switch (c) {
+    case VdbCodec::Blosc: return COMPRESS_BLOSC | COMPRESS_ACTIVE_MASK;
+    case VdbCodec::Zip: return COMPRESS_ZIP | COMPRESS_ACTIVE_MASK;
+    case VdbCodec::Active: return COMPRESS_ACTIVE_MASK;
+    case VdbCodec::None: return COMPRESS_NONE;
+    }
+    return COMPRESS_BLOSC | COMPRESS_ACTIVE_MASK;
+}
+
+/// OpenVDB's non-seekable archive format (what io::Stream writes, less the optional
+/// file_delayed_load grid metadata), with one difference in how it is produced: the leaf buffers of float grids, which are independent records written in tree
+/// order, are serialised (masks, selection masks, compression) by TBB tasks into memory and then
+/// appended in order, instead of one after the other on one thread. Everything else (header, file
+/// metadata, grid descriptors, grid metadata with the statistics OpenVDB adds, transform, topology)
+/// is written by OpenVDB's own functions in OpenVDB's order. tests/vdb_io_test.cc checks that
+/// everything from the transform on (topology and voxel data) is byte for byte io::Stream's.
+class ParallelArchive : public openvdb::io::Archive {
+public:
+    explicit ParallelArchive(std::uint32_t compression) { setCompression(compression); }
+
+    void writeAll(std::ostream& os, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta) const
+    {
+        using namespace openvdb;
+        // Instanced trees (two grids sharing one tree) are left to OpenVDB.
+        std::set<const TreeBase*> trees;
+        std::map<std::string, int> names;
+        int count = 0;
+        for (const auto& g : grids) {
+            if (!g) continue;
+            ++count;
+            ++names[g->getName()];
+            if (!trees.insert(&g->baseTree()).second) {
+                io::Stream s(os);
+                s.setCompression(compression());
+                s.write(grids, meta);
+                return;
+            }
+        }
+        io::StreamMetadata::Ptr fileMeta = io::getStreamMetadataPtr(os);
+        if (!fileMeta) {
+            fileMeta.reset(new io::StreamMetadata);
+            io::setStreamMetadataPtr(os, fileMeta, /*transfer=*/false);
+        }
+        io::setDataCompression(os, compression());
+        io::setWriteGridStatsMetadata(os, isGridStatsMetadataEnabled());
+        writeHeader(os, /*seekable=*/false);
+        meta.writeMeta(os);
+        const std::int32_t n = count;
+        os.write(reinterpret_cast<const char*>(&n), sizeof n);
+        std::set<std::string> used;
+        for (const auto& g : grids) {
+            if (!g) continue;
+            // Unique descriptor names, as OpenVDB makes them.
+            std::string name = g->getName();
+            if (name.empty() || names[name] > 1) name = io::GridDescriptor::addSuffix(name, 0);
+            for (int k = 1; used.count(name); ++k) name = io::GridDescriptor::addSuffix(g->getName(), k);
+            used.insert(name);
+            io::GridDescriptor gd(name, g->type(), g->saveFloatAsHalf());
+            writeOneGrid(gd, *g, os, fileMeta);
+            io::setDataCompression(os, compression());
+        }
+    }
+
+private:
+    void writeOneGrid(const openvdb::io::GridDescriptor& gd, const openvdb::GridBase& grid, std::ostream& os,
+                      openvdb::io::StreamMetadata::Ptr& fileMeta) const
+    {
+        using namespace openvdb;
+        io::StreamMetadata::Ptr gridMeta(new io::StreamMetadata(*fileMeta));
+        gridMeta->setHalfFloat(grid.saveFloatAsHalf());
+        gridMeta->gridMetadata() = static_cast<const MetaMap&>(grid);
+        io::setStreamMetadataPtr(os, gridMeta, /*transfer=*/false);
+        // (The stream keeps the address of the shared pointer: restore the file-level one.)
+        struct Restore {
+            std::ostream& os;
+            io::StreamMetadata::Ptr& meta;
+            ~Restore() { io::setStreamMetadataPtr(os, meta, /*transfer=*/false); }
+        } restore{os, fileMeta};
+
+        gd.writeHeader(os);
+        gd.writeStreamPos(os); // (zeros: the stream is not seekable)
+        setGridCompression(os, grid);
+        if (io::getWriteGridStatsMetadata(os)) {
+            GridBase::Ptr copy = ConstPtrCast<GridBase>(grid.copyGrid()); // shallow
+            copy->addStatsMetadata();
+            copy->insertMeta(GridBase::META_FILE_COMPRESSION,
+                             StringMetadata(io::compressionToString(io::getDataCompression(os))));
+            copy->writeMeta(os);
+        } else {
+            grid.writeMeta(os);
+        }
+        // (io::Stream would also add "file_delayed_load", per-leaf compressed sizes that let a
+        // delayed-loading reader skip some header parsing; it costs a second compression of every
+        // leaf. Readers do not need it, so it is not written.)
+        grid.writeTransform(os);
+        grid.writeTopology(os);
+        if (const auto* fg = dynamic_cast<const FloatGrid*>(&grid)) writeLeafBuffers(*fg, os, gridMeta);
+        else grid.writeBuffers(os);
+    }
+
+    /// FloatGrid::writeBuffers(os), in parallel: chunks of leaves are serialised into strings by
+    /// TBB tasks carrying the stream state the leaves read (compression flags, background,
+    /// stream metadata), a wave of chunks at a time so that memory stays bounded.
+    static void writeLeafBuffers(const openvdb::FloatGrid& grid, std::ostream& os,
+                                 const openvdb::io::StreamMetadata::Ptr& meta)
+    {
+        using namespace openvdb;
+        using LeafT = FloatTree::LeafNodeType;
+        std::vector<const LeafT*> leaves;
+        leaves.reserve(grid.tree().leafCount());
+        for (auto it = grid.tree().cbeginLeaf(); it; ++it) leaves.push_back(it.getLeaf()); // writeBuffers' order
+        const std::uint32_t flags = io::getDataCompression(os);
+        const void* bg = io::getGridBackgroundValuePtr(os);
+        const bool half = grid.saveFloatAsHalf();
+        constexpr std::size_t kChunk = 256, kWave = 64; // leaves per task, tasks per wave
+        std::vector<std::string> out(kWave);
+        for (std::size_t w0 = 0; w0 < leaves.size(); w0 += kChunk * kWave) {
+            const std::size_t nChunks = std::min(kWave, (leaves.size() - w0 + kChunk - 1) / kChunk);
+            tbb::parallel_for(std::size_t(0), nChunks, [&](std::size_t c) {
+                std::ostringstream ss(std::ios::binary);
+                io::setDataCompression(ss, flags);
+                io::setGridBackgroundValuePtr(ss, bg);
+                io::StreamMetadata::Ptr m = meta;
+                io::setStreamMetadataPtr(ss, m, /*transfer=*/false);
+                const std::size_t b = w0 + c * kChunk, e = std::min(leaves.size(), b + kChunk);
+                for (std::size_t i = b; i < e; ++i) leaves[i]->writeBuffers(ss, half);
+                out[c] = std::move(ss).str();
+            });
+            for (std::size_t c = 0; c < nChunks; ++c) {
+                os.write(out[c].data(), std::streamsize(out[c].size()));
+                std::string().swap(out[c]);
+            }
+        }
+    }
+};
+
+openvdb::GridCPtrVec withOptions(const openvdb::GridCPtrVec& grids, const VdbWriteOptions& o)
+{
+    if (!o.half) return grids;
+    openvdb::GridCPtrVec out;
+    for (const auto& g : grids) {
+        if (g && g->isType<openvdb::FloatGrid>() && !g->saveFloatAsHalf()) {
+            openvdb::GridBase::Ptr c = openvdb::ConstPtrCast<openvdb::GridBase>(g->copyGrid()); // shallow
+            c->setSaveFloatAsHalf(true);
+            out.push_back(c);
+        } else {
+            out.push_back(g);
+        }
+    }
+    return out;
+}
+
+} // namespace
+
+void writeVdbStream(std::ostream& os, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta,
+                    const VdbWriteOptions& options)
+{
+    initializeOpenVdb();
+    try {
+        ParallelArchive(codecFlags(options.codec)).writeAll(os, withOptions(grids, options), meta);
+    } catch (const openvdb::Exception& e) {
+        throw IoError("<stream>", std::string("cannot write: ") + e.what());
+    }
+}
+
+void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta,
+              const VdbWriteOptions& options)
 {
     initializeOpenVdb();
     writeAtomically(path, [&](const std::string& tmp) {
         // Through our own stream: io::File does not check the stream after writing, so a full disk
-        // would go unnoticed. The bytes are those io::File writes.
+        // would go unnoticed.
         std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
         if (!os) throw IoError(path, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));
         try {
-            openvdb::io::Stream(os).write(grids, meta);
+            ParallelArchive(codecFlags(options.codec)).writeAll(os, withOptions(grids, options), meta);
         } catch (const openvdb::Exception& e) {
             throw IoError(path, std::string("cannot write: ") + e.what());
         }
@@ -127,6 +329,15 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
         os.close();
         if (os.fail()) throw IoError(path, "cannot write (disk full?)");
     });
+}
+
+openvdb::FloatGrid::Ptr makeFogVolume(const openvdb::FloatGrid& sdf, const std::string& name)
+{
+    openvdb::FloatGrid::Ptr fog = sdf.deepCopy();
+    openvdb::tools::sdfToFogVolume(*fog);
+    fog->setName(name);
+    fog->setGridClass(openvdb::GRID_FOG_VOLUME);
+    return fog;
 }
 
 } // namespace lskit

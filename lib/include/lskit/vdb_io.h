@@ -7,6 +7,8 @@
 
 #include <openvdb/openvdb.h>
 
+#include <functional>
+#include <iosfwd>
 #include <string>
 #include <vector>
 
@@ -29,11 +31,53 @@ VdbContents readVdb(const std::string& path);
 /// BadFileError listing the grids present when there is no such grid.
 openvdb::GridBase::Ptr findGrid(const VdbContents& contents, const std::string& name, const std::string& path);
 
-/// Writes `grids` (and file metadata) to `path` atomically. Throws IoError (nothing written,
-/// an existing file untouched) when the directory is missing or unwritable, the path is a
-/// directory, or the disk is full.
+/// How voxel data are stored in the file. Every OpenVDB reader (Houdini, Blender, vdb_print,
+/// pyopenvdb) reads all four.
+enum class VdbCodec {
+    Blosc,  ///< OpenVDB's default: only active values (inactive ±background as a bit mask), LZ4 via blosc
+    Zip,    ///< only active values, zlib (smaller for smooth data, many times slower to write)
+    Active, ///< only active values, uncompressed: the fastest to write; for full-precision level
+            ///< sets (whose low mantissa bits are noise) within ~7 % of blosc's size
+    None,   ///< every value of every leaf, uncompressed
+};
+
+/// Parses "blosc", "zip", "active" or "none"; throws InputError naming the accepted words.
+VdbCodec parseVdbCodec(const std::string& word);
+/// The word parseVdbCodec() accepts for `codec`.
+const char* vdbCodecName(VdbCodec codec);
+
+struct VdbWriteOptions {
+    VdbCodec codec = VdbCodec::Blosc;
+    /// Store the float grids' values as 16-bit half floats (Grid::setSaveFloatAsHalf, applied to
+    /// shallow copies: the caller's grids are not modified). Relative rounding error ≤ 2⁻¹¹ of
+    /// each value (normal halves; level-set values are a few voxels, far from half's limits).
+    bool half = false;
+};
+
+/// Writes `grids` (and file metadata) to `path` atomically, in OpenVDB's standard file format:
+/// the bytes io::Stream writes, except that the optional "file_delayed_load" grid metadata (a
+/// reader-side shortcut that costs the writer a second compression of every leaf) is left out.
+/// Every grid gets the statistics metadata that readers show without loading voxels
+/// (file_bbox_min, file_bbox_max in index space, file_mem_bytes, file_voxel_count,
+/// file_compression), computed by OpenVDB's Grid::addStatsMetadata as io::Stream does. The leaves of float grids
+/// are compressed in parallel (TBB) and written in order; any other grid type goes through
+/// OpenVDB's serial writer. Throws IoError (nothing written, an existing file untouched) when the
+/// directory is missing or unwritable, the path is a directory, or the disk is full.
 void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids,
-              const openvdb::MetaMap& fileMetadata = openvdb::MetaMap());
+              const openvdb::MetaMap& fileMetadata = openvdb::MetaMap(), const VdbWriteOptions& options = {});
+
+/// The same bytes written to `os` (no atomic rename, no fsync): for tests and in-memory use.
+/// Throws IoError("<stream>", ...) when OpenVDB fails.
+void writeVdbStream(std::ostream& os, const openvdb::GridCPtrVec& grids,
+                    const openvdb::MetaMap& fileMetadata = openvdb::MetaMap(), const VdbWriteOptions& options = {});
+
+/// A fog volume made from a level set, for renderers that want a density (Blender, Houdini's
+/// volume shaders): a deep copy of `sdf` turned by openvdb::tools::sdfToFogVolume into density
+/// 0 outside and on the surface (inactive), −φ/background in the inner half of the band (a linear
+/// ramp from 0 at the surface towards 1, active) and 1 in the interior (active tiles); background
+/// 0; named `name`, class fog volume, same transform and metadata.
+/// The level set is not changed.
+openvdb::FloatGrid::Ptr makeFogVolume(const openvdb::FloatGrid& sdf, const std::string& name = "density");
 
 /// Runs `writer(tempPath)` and renames the temporary file to `path` when it returns normally;
 /// removes the temporary file when it throws (and rethrows). Shared by every lskit output.
