@@ -257,3 +257,34 @@ TEST(VdbWrite, PyopenvdbReadsLevelSetFogAndHalfValues)
     EXPECT_EQ(rc, 0) << out;
     EXPECT_NE(out.find("ok"), std::string::npos) << out;
 }
+
+#ifdef LSKIT_CLI
+TEST(VdbWrite, CliBuildCodecHalfAndFog)
+{
+    TempDir dir;
+    const std::string scene = (dir / "s.json").string();
+    {
+        std::ofstream f(scene);
+        f << R"({"lskit": 1, "voxel_size": 0.05, "half_width": 3, "name": "ball",
+                "shape": {"type": "sphere", "radius": 0.5}})";
+    }
+    const std::string plain = (dir / "plain.vdb").string(), opts = (dir / "opts.vdb").string();
+    auto r = lskit_test::runCli({"build", scene, "-o", plain, "-q"});
+    ASSERT_EQ(r.exitCode, 0) << lskit_test::describe(r);
+    r = lskit_test::runCli({"build", scene, "-o", opts, "-q", "--codec", "active", "--half", "--fog"});
+    ASSERT_EQ(r.exitCode, 0) << lskit_test::describe(r);
+    const lskit::VdbContents a = lskit::readVdb(plain), b = lskit::readVdb(opts);
+    ASSERT_EQ(a.grids.size(), 1u);
+    ASSERT_EQ(b.grids.size(), 2u);
+    EXPECT_EQ(b.grids[0]->getName(), "ball");
+    EXPECT_EQ(b.grids[1]->getName(), "density");
+    EXPECT_EQ(b.grids[1]->getGridClass(), openvdb::GRID_FOG_VOLUME);
+    EXPECT_TRUE(b.grids[0]->saveFloatAsHalf());
+    EXPECT_FALSE(a.grids[0]->saveFloatAsHalf());
+    EXPECT_EQ(b.grids[0]->metaValue<std::string>("file_compression"), "active values");
+    EXPECT_EQ(a.grids[0]->metaValue<std::string>("file_compression"), "blosc + active values");
+    EXPECT_EQ(b.grids[0]->activeVoxelCount(), a.grids[0]->activeVoxelCount());
+    r = lskit_test::runCli({"build", scene, "-o", opts, "--codec", "lz4"});
+    EXPECT_EQ(r.exitCode, 2) << lskit_test::describe(r);
+}
+#endif

@@ -19,6 +19,10 @@ namespace {
 struct BuildOptions {
     std::string scene, output;
     double voxelSize = 0, halfWidth = 0;
+    // --- output options (file conventions, issue 5; write speed, issue 7) ---
+    std::string codec = "blosc";
+    bool half = false, fog = false;
+    // --- end of output options ---
 };
 
 int runBuild(const BuildOptions& o, const Common& c)
@@ -28,7 +32,14 @@ int runBuild(const BuildOptions& o, const Common& c)
     BuildStats stats;
     openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested);
     if (interruptRequested()) throw Interrupted();
-    writeVdb(o.output, {grid});
+    // --- output options (file conventions, issue 5; write speed, issue 7) ---
+    VdbWriteOptions wo;
+    wo.codec = parseVdbCodec(o.codec);
+    wo.half = o.half;
+    openvdb::GridCPtrVec grids{grid};
+    if (o.fog) grids.push_back(makeFogVolume(*grid, "density"));
+    writeVdb(o.output, grids, openvdb::MetaMap(), wo);
+    // --- end of output options ---
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!c.quiet) {
         const openvdb::CoordBBox ib = grid->evalActiveVoxelBoundingBox();
@@ -59,6 +70,15 @@ Action addBuild(CLI::App& app, Common& common)
     sub->add_option("--half-width", o->halfWidth, "Override the scene's half_width (voxels, >= 1)")
         ->check(CLI::Range(1.0, 1e6));
     sub->add_option("--threads", common.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 4096));
+    // --- output options (file conventions, issue 5; write speed, issue 7) ---
+    sub->add_option("--codec", o->codec,
+                    "File codec: blosc (default, OpenVDB's), zip, active (active values only, uncompressed: "
+                    "fastest to write) or none")
+        ->check(CLI::IsMember({"blosc", "zip", "active", "none"}));
+    sub->add_flag("--half", o->half, "Store voxel values as 16-bit half floats (about 2^-11 relative error)");
+    sub->add_flag("--fog", o->fog,
+                  "Also write a fog volume grid named \"density\" (0 outside, ramp to 1 inside; for renderers)");
+    // --- end of output options ---
     sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success");
     return [o, &common] { return runBuild(*o, common); };
 }
