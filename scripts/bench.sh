@@ -385,10 +385,26 @@ if t1split["lskit_build_s"] is not None and t1split["vdb_tool_write_s"] is not N
                   f"{t1split['vdb_tool_sphere_s']:.2f} s, write {t1split['vdb_tool_write_s']:.2f} s")
     rows[-1]["note"] = split_note
 codec_l, codec_v = li.get("compression", "?"), vi.get("compression", "?")
-notes.append(f"File codec (vdb_print -l, file_compression): lskit writes **{codec_l}** (openvdb::io::Stream default), "
+notes.append(f"File codec (vdb_print -l, file_compression): lskit writes **{codec_l}** (its default, OpenVDB's default codec), "
              f"vdb_tool -write writes **{codec_v}** (its default codec); "
              + ("the same codec on both sides." if codec_l == codec_v else "**they differ**: compare with care.")
              + f" File sizes for task 1: lskit {li.get('bytes', 0) / 2**20:.1f} MiB, vdb_tool {vi.get('bytes', 0) / 2**20:.1f} MiB.")
+
+# 1c. The same with the uncompressed active-values codec on both sides (lskit build --codec active,
+# vdb_tool -write codec=active): full-precision level-set values barely compress (their low mantissa
+# bits are noise), so this is the codec that costs least to write; compared like with like.
+l_out_c, v_out_c = tmp("t1c_lskit.vdb"), tmp("t1c_vdbtool.vdb")
+A = {"cmd": [LSKIT, "build", scene1, "-o", l_out_c, "--quiet", "--codec", "active"], "out": [l_out_c]}
+B = {"cmd": [VDB_TOOL] + vt_sphere(n1) + ["-write", "codec=active", v_out_c], "out": [v_out_c]}
+la, vb, meta = measure_pair(f"1c. sphere r=1 at 1/{n1}, end to end, codec active both sides", A, B)
+lic, vic = vdb_info(l_out_c), vdb_info(v_out_c)
+raw["1c_sphere_end_to_end_codec_active"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": lic,
+                                            "vdb_tool_file": vic}
+add_row("1c", f"sphere r=1, voxel 1/{n1}, band ±3, end to end, both writing codec \"active\" (no blosc)", la,
+        "vdb_tool -sphere -write codec=active", vb, 0.5, voxels=(lic.get("active_voxels"), vic.get("active_voxels")),
+        short="sphere end to end, codec active",
+        note=f"file codec {lic.get('compression', '?')} / {vic.get('compression', '?')}; sizes "
+             f"{lic.get('bytes', 0) / 2**20:.1f} / {vic.get('bytes', 0) / 2**20:.1f} MiB")
 
 busy = wait_quiet()
 log(f"1. sphere in-process: bench_sphere {n1} {R} --json")
