@@ -131,8 +131,11 @@ TEST(Estimate, AbsurdScenesGiveAbsurdEstimatesWithoutAllocating)
         lskit::parseScene(R"({"lskit": 1, "voxel_size": 1e-9, "shape": {"type": "sphere", "radius": 1e6}})"));
     EXPECT_GT(e.peakBytes, 1e30);
     EXPECT_TRUE(std::isfinite(e.peakBytes));
+    lskit::RasterSettings zeroVoxel;
+    zeroVoxel.voxelSize = 0.0;
+    zeroVoxel.halfWidth = 3;
     EXPECT_THROW(lskit::estimateBuild(lskit::parseScene(R"({"lskit": 1, "voxel_size": 1, "shape": {"type": "sphere", "radius": 1}})").shape,
-                                      lskit::RasterSettings{0.0, 3}),
+                                      zeroVoxel),
                  lskit::InputError);
 }
 

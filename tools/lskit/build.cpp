@@ -157,6 +157,10 @@ struct BuildOptions {
     double voxelSize = 0, halfWidth = 0;
     LimitOptions limits;
     OutputOptions outputs;
+    // --- file options (file conventions, issue 5; write speed, issue 7) ---
+    std::string codec = "blosc";
+    bool half = false, fog = false;
+    // --- end of file options ---
 };
 
 int runBuild(const BuildOptions& o, const Common& c)
@@ -187,13 +191,19 @@ int runBuild(const BuildOptions& o, const Common& c)
                             " voxels; order 4 needs 4 for values at every voxel within one voxel of the surface "
                             "(use --half-width 4)");
     }
+    // --- file options (file conventions, issue 5; write speed, issue 7) ---
+    VdbWriteOptions wo;
+    wo.codec = parseVdbCodec(o.codec);
+    wo.half = o.half;
+    if (o.fog) grids.push_back(makeFogVolume(*grid, "density"));
+    // --- end of file options ---
     WriteHooks hooks;
     hooks.interrupted = interruptRequested;
     if (bar.enabled()) hooks.progress = [&bar](double f) { bar.update(f, "write"); };
     hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
     try {
         openvdb::GridCPtrVec out(grids.begin(), grids.end());
-        writeVdb(o.output, out, openvdb::MetaMap(), hooks);
+        writeVdb(o.output, out, openvdb::MetaMap(), wo, hooks);
     } catch (...) {
         setPendingTempFile("");
         throw;
@@ -253,6 +263,15 @@ Action addBuild(CLI::App& app, Common& common)
     sub->add_option("--half-width", o->halfWidth, "Override the scene's half_width (voxels, >= 1)")
         ->check(CLI::Range(1.0, 1e6));
     sub->add_option("--threads", common.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 4096));
+    // --- file options (file conventions, issue 5; write speed, issue 7) ---
+    sub->add_option("--codec", o->codec,
+                    "File codec: blosc (default, OpenVDB's), zip, active (active values only, uncompressed: "
+                    "fastest to write) or none")
+        ->check(CLI::IsMember({"blosc", "zip", "active", "none"}));
+    sub->add_flag("--half", o->half, "Store voxel values as 16-bit half floats (about 2^-11 relative error)");
+    sub->add_flag("--fog", o->fog,
+                  "Also write a fog volume grid named \"density\" (0 outside, ramp to 1 inside; for renderers)");
+    // --- end of file options ---
     sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success (and no progress bar)");
     addLimitOptions(sub, o->limits);
     addOutputOptions(sub, o->outputs);
