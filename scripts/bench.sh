@@ -280,11 +280,13 @@ def many_inputs(spheres, n, tag):
             if k: f.write("-union rebuild=0\n")
     return scene, cfg
 
-# Verbs lskit does not have yet. `lskit VERB --help` alone is no test: CLI11 handles --help before
-# it rejects the unknown positional, so it exits 0 for any VERB. A verb exists when the top-level
-# help lists it as a subcommand and `lskit VERB --help` succeeds.
-# The command lines are a guess at the interface; adjust them when the verbs land.
-LSKIT_MESH = lambda src, dst: [LSKIT, "mesh", src, "-o", dst, "--quiet"]
+# Verbs that may be missing from an older build. `lskit VERB --help` alone is no test: CLI11 handles
+# --help before it rejects the unknown positional, so it exits 0 for any VERB. A verb exists when
+# the top-level help lists it as a subcommand and `lskit VERB --help` succeeds.
+# Task 3 is measured twice: like for like (positions and faces only, as vdb_tool writes: row 3)
+# and with lskit's default per-vertex normals (40 % more bytes: row 3b).
+LSKIT_MESH = lambda src, dst: [LSKIT, "mesh", src, "-o", dst, "--no-normals", "--quiet"]
+LSKIT_MESH_NORMALS = lambda src, dst: [LSKIT, "mesh", src, "-o", dst, "--quiet"]
 LSKIT_CURVATURE = lambda src, dst: [LSKIT, "analyze", src, "-o", dst, "--grids", "mean_curvature", "--quiet"]
 
 def lskit_has_verb(verb):
@@ -457,7 +459,8 @@ nm = CFG["mesh_n"]
 mesh_in = tmp(f"mesh_input_{nm}.vdb")
 capture([LSKIT, "build", sphere_scene(nm), "-o", mesh_in, "--quiet"])
 for no, verb, label, vt_args, ext, lskit_cmd in (
-        ("3", "mesh", "mesh to PLY", ["-ls2mesh"], "ply", LSKIT_MESH),
+        ("3", "mesh", "mesh to PLY (positions and faces, as vdb_tool)", ["-ls2mesh"], "ply", LSKIT_MESH),
+        ("3b", "mesh", "mesh to PLY with lskit's gradient normals", ["-ls2mesh"], "ply", LSKIT_MESH_NORMALS),
         ("4", "analyze", "mean curvature", ["-curvature"], "vdb", LSKIT_CURVATURE)):
     has, probe = lskit_has_verb(verb)
     vo = tmp(f"t{no}_vdbtool.{ext}")
@@ -470,7 +473,7 @@ for no, verb, label, vt_args, ext, lskit_cmd in (
         raw[f"{no}_{verb}"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "probe": probe}
         note = "" if la.get("ok") else (f"`lskit {verb}` exists but `{la['cmd']}` failed: adjust LSKIT_"
                                         f"{'MESH' if verb == 'mesh' else 'CURVATURE'} in scripts/bench.sh")
-        add_row(no, task, la, f"vdb_tool {' '.join(vt_args)}", vb, None, note=note)
+        add_row(no, task, la, f"vdb_tool {' '.join(vt_args)}", vb, 1.0, note=note)
     else:
         vb, meta = measure_one(f"{no}. {label} (vdb_tool only: no `lskit {verb}` yet)", B)
         raw[f"{no}_{verb}"] = {"vdb_tool": vb, "meta": meta, "probe": probe}
