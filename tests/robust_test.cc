@@ -324,6 +324,29 @@ TEST(Progress, BarOnATerminalIsDrawnAndCleared)
     EXPECT_LE(double(draws), 10 * seconds + 2) << describe(r);
 }
 
+TEST(Progress, MeshAndRenderShowTheirStepOnATerminal)
+{
+    if (!fs::exists("/usr/bin/python3")) GTEST_SKIP() << "no /usr/bin/python3 for the pseudo-terminal";
+    TempDir dir;
+    const std::string vdb = (dir / "o.vdb").string();
+    ASSERT_EQ(runCli({"build", writeScene(dir, "s.json", sphereScene(1.0 / 256)), "-o", vdb, "-q"}).exitCode, 0);
+    const auto m = runUnderPty(dir, {"mesh", vdb, "-o", (dir / "o.ply").string()});
+    ASSERT_EQ(m.exitCode, 0) << describe(m);
+    EXPECT_TRUE(contains(m.out, "mesh")) << describe(m);
+    EXPECT_TRUE(contains(m.out, "[")) << describe(m);
+    EXPECT_TRUE(contains(m.out, "\r\x1b[K")) << "the bar is cleared\n" << describe(m);
+    const auto r = runUnderPty(dir, {"render", vdb, "-o", (dir / "o.png").string(), "--size", "640x480", "--samples", "3"});
+    ASSERT_EQ(r.exitCode, 0) << describe(r);
+    EXPECT_TRUE(contains(r.out, "render")) << describe(r);
+    EXPECT_TRUE(contains(r.out, "%")) << describe(r);
+    EXPECT_TRUE(contains(r.out, "\r\x1b[K")) << "the bar is cleared\n" << describe(r);
+    // Without a terminal: nothing extra.
+    const auto plain = runCli({"render", vdb, "-o", (dir / "p.png").string(), "--size", "64x48"});
+    ASSERT_EQ(plain.exitCode, 0) << describe(plain);
+    EXPECT_TRUE(plain.err.empty()) << describe(plain);
+    EXPECT_FALSE(contains(plain.out, "\r")) << describe(plain);
+}
+
 TEST(Progress, QuietOnATerminalDrawsNothing)
 {
     if (!fs::exists("/usr/bin/python3")) GTEST_SKIP() << "no /usr/bin/python3 for the pseudo-terminal";

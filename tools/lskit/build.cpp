@@ -225,7 +225,9 @@ int runBuild(const BuildOptions& o, const Common& c)
         req.surface = grid->getName();
         req.color = o.outputs.previewColor;
         std::vector<std::string> computed;
-        writePreview(o.outputs.preview, grids, req, prepared.render, o.output, &computed);
+        RenderSettings rs = prepared.render;
+        if (bar.enabled()) rs.progress = [&bar](double f) { bar.update(f, "render"); };
+        writePreview(o.outputs.preview, grids, req, rs, o.output, &computed);
         notes.push_back("preview " + o.outputs.preview);
     }
     bar.clear();

@@ -1,6 +1,7 @@
 // lskit mesh IN.vdb -o OUT.{ply,obj,stl} — polygon mesh of a level set, with optional per-vertex
 // attributes and colours sampled from other grids of the same file.
 #include "cli.h"
+#include "progress.h"
 
 #include "lskit/build.h"
 #include "lskit/colormap.h"
@@ -78,6 +79,9 @@ int runMesh(const MeshOptions& o, const Common& c)
     s.triangles = o.triangles;
     s.normals = !o.noNormals;
     s.interrupted = interruptRequested;
+    // volumeToMesh reports no progress of its own: the bar names the step and its elapsed time.
+    ProgressBar bar(ProgressBar::shouldShow(c.quiet));
+    bar.update(0.0, "mesh");
     Mesh mesh = meshLevelSet(*grid, s);
     if (interruptRequested()) throw Interrupted();
     if (mesh.points.empty())
@@ -93,7 +97,9 @@ int runMesh(const MeshOptions& o, const Common& c)
     w.ascii = o.ascii;
     w.normals = !o.noNormals;
     w.comment = std::string("created by ") + versionString() + " from " + o.input + " grid " + grid->getName();
+    bar.update(0.9, "write");
     writeMesh(o.output, format, mesh, w);
+    bar.clear();
     if (c.quiet) return 0;
 
     const ManifoldReport rep = checkClosedManifold(mesh);

@@ -1,5 +1,6 @@
 // lskit render IN.vdb -o OUT.png — a ray-traced preview picture of a level set.
 #include "cli.h"
+#include "progress.h"
 
 #include "lskit/colormap.h"
 #include "lskit/error.h"
@@ -35,6 +36,8 @@ int runRender(const RenderOptions& o, const Common& c)
     s.samples = o.samples;
     if (o.flat) s.background = Background::Flat;
     s.interrupted = interruptRequested;
+    ProgressBar bar(ProgressBar::shouldShow(c.quiet));
+    if (bar.enabled()) s.progress = [&bar](double f) { bar.update(f, "render"); };
     PreviewRequest req;
     req.surface = o.grid;
     req.color = o.color;
@@ -46,6 +49,7 @@ int runRender(const RenderOptions& o, const Common& c)
     const Image img = renderPreview(contents.grids, req, s, o.input, &stats, &computed);
     if (interruptRequested()) throw Interrupted();
     writePng(o.output, img);
+    bar.clear();
     if (!c.quiet) {
         for (const auto& name : computed)
             std::cout << "lskit render: \"" << name << "\" is not in " << o.input << "; computed it from the level set\n";
