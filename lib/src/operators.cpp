@@ -19,8 +19,10 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
@@ -214,6 +216,295 @@ bool curvaturesFromDerivatives(const double g[3], const double h[3][3], double& 
     return true;
 }
 
+// ------------------------------------------------------------------------------------------------
+// Central4's rounding filter (see docs/operators.md, "Order 4 and the float floor").
+//
+// φ is stored as float, so every value carries a rounding error of at most half an ulp, and the
+// compact 4th-order second differences amplify it by ~1/h² (a floor of order 1e-7/h under H and
+// K). A second 4th-order estimate of the Hessian, fitted over all 93 voxels with |offset|² ≤ 8
+// (max coordinate 2, so the same padding), carries about half that noise but a larger truncation
+// error. Per voxel and per quantity Q ∈ {H, K, ∇²φ}, the two estimates are compared: the part of
+// their difference D = Q_wide − Q_compact that rounding can explain is bounded by
+// B = Σⱼ |∂D/∂φⱼ| · ½ulp(φⱼ) (exact bound to first order, from the stored values themselves).
+// |D| ≤ B/2 takes the wide estimate, |D| ≥ B the compact one, linear in between. Where the
+// difference is truncation (coarse grids, high curvature) the result is the compact formula's;
+// where it is rounding (fine grids) the wide one's. Both are 4th-order consistent, so is any
+// blend of them.
+
+/// A centrally symmetric stencil for one Hessian component, in index units: the centre weight
+/// and one weight per offset pair ±o (applied to φ(o) + φ(−o)).
+struct PairStencil {
+    double centre = 0;
+    std::vector<double> pair;
+};
+
+/// The offsets o of the wide neighbourhood, one of each pair ±o: 0 < |o|² ≤ 8 and o
+/// lexicographically positive (46 pairs).
+const std::vector<Coord>& widePairs()
+{
+    static const std::vector<Coord> pairs = [] {
+        std::vector<Coord> out;
+        for (int x = -2; x <= 2; ++x)
+            for (int y = -2; y <= 2; ++y)
+                for (int z = -2; z <= 2; ++z) {
+                    const int r2 = x * x + y * y + z * z;
+                    const bool positive = x > 0 || (x == 0 && (y > 0 || (y == 0 && z > 0)));
+                    if (r2 > 0 && r2 <= 8 && positive) out.emplace_back(x, y, z);
+                }
+        return out;
+    }();
+    return pairs;
+}
+
+using LD = long double;
+
+LD power(LD x, int k)
+{
+    LD r = 1;
+    while (k-- > 0) r *= x;
+    return r;
+}
+
+/// Solves A x = b (n×n, row-major) by Gaussian elimination with partial pivoting, in place.
+void solveDense(std::vector<LD>& A, std::vector<LD>& b, int n)
+{
+    for (int c = 0; c < n; ++c) {
+        int piv = c;
+        for (int r = c + 1; r < n; ++r)
+            if (std::fabs(A[std::size_t(r) * n + c]) > std::fabs(A[std::size_t(piv) * n + c])) piv = r;
+        if (!(std::fabs(A[std::size_t(piv) * n + c]) > 1e-30L)) throw std::logic_error("operators: singular stencil system");
+        if (piv != c) {
+            for (int k = 0; k < n; ++k) std::swap(A[std::size_t(c) * n + k], A[std::size_t(piv) * n + k]);
+            std::swap(b[c], b[piv]);
+        }
+        for (int r = c + 1; r < n; ++r) {
+            const LD f = A[std::size_t(r) * n + c] / A[std::size_t(c) * n + c];
+            if (f == 0) continue;
+            for (int k = c; k < n; ++k) A[std::size_t(r) * n + k] -= f * A[std::size_t(c) * n + k];
+            b[r] -= f * b[c];
+        }
+    }
+    for (int c = n - 1; c >= 0; --c) {
+        LD s = b[c];
+        for (int k = c + 1; k < n; ++k) s -= A[std::size_t(c) * n + k] * b[k];
+        b[c] = s / A[std::size_t(c) * n + c];
+    }
+}
+
+/// The wide estimate of ∂²φ/∂x_a∂x_b: among the centrally symmetric stencils on the centre and
+/// the 46 pairs that are exact for every polynomial of degree ≤ 5 (so 4th-order accurate), the
+/// one minimising  Σⱼ wⱼ² + λ Σ_m (Σⱼ wⱼ m(oⱼ) − Σⱼ cⱼ m(oⱼ))²  over the degree-6 monomials m,
+/// where c is the compact formula (its h⁴ truncation term is the sum over m): the first term is
+/// the rounding noise (variance ∝ Σw²), the second keeps the truncation error near the compact
+/// formula's. λ = 0.005 (the sphere's noise and the ellipsoid's truncation both measured in
+/// tests/operators_test.cc and docs/operators.md). Computed once, in long double.
+PairStencil wideStencil(int a, int b, const PairStencil& compact)
+{
+    constexpr LD lambda = 0.005L;
+    const std::vector<Coord>& pairs = widePairs();
+    const int n = 1 + int(pairs.size()); // unknowns: centre, then pairs
+    // Point values of a monomial x^i y^j z^k summed over a pair (even monomials only: odd ones
+    // vanish on a symmetric stencil, and so does the derivative functional for a, b).
+    struct Mono { int i, j, k; };
+    std::vector<Mono> hard, soft;
+    for (int d = 0; d <= 6; d += 2)
+        for (int i = 0; i <= d; ++i)
+            for (int j = 0; j <= d - i; ++j) {
+                const int k = d - i - j;
+                // Every monomial of even degree (x², x y, x³ y z², ...); of odd degree both the
+                // moments of a symmetric stencil and the derivative functional vanish.
+                (d <= 4 ? hard : soft).push_back({i, j, k});
+            }
+    auto row = [&](const Mono& m) {
+        std::vector<LD> r(std::size_t(n), 0);
+        r[0] = (m.i == 0 && m.j == 0 && m.k == 0) ? 1 : 0;
+        for (std::size_t q = 0; q < pairs.size(); ++q)
+            r[q + 1] = 2 * power(pairs[q].x(), m.i) * power(pairs[q].y(), m.j) * power(pairs[q].z(), m.k);
+        return r;
+    };
+    int alpha[3] = {0, 0, 0};
+    ++alpha[a];
+    ++alpha[b];
+    auto target = [&](const Mono& m) -> LD {
+        if (m.i != alpha[0] || m.j != alpha[1] || m.k != alpha[2]) return 0;
+        return a == b ? 2 : 1; // ∂²/∂x² x² = 2, ∂²/∂x∂y xy = 1
+    };
+    // Keep independent hard rows (modified Gram–Schmidt, twice).
+    std::vector<std::vector<LD>> Q, keptRows;
+    std::vector<LD> keptTargets;
+    for (const Mono& m : hard) {
+        std::vector<LD> r = row(m), v = r;
+        LD n0 = 0;
+        for (LD x : v) n0 += x * x;
+        for (int pass = 0; pass < 2; ++pass)
+            for (const auto& q : Q) {
+                LD d = 0;
+                for (int j = 0; j < n; ++j) d += q[std::size_t(j)] * v[std::size_t(j)];
+                for (int j = 0; j < n; ++j) v[std::size_t(j)] -= d * q[std::size_t(j)];
+            }
+        LD nv = 0;
+        for (LD x : v) nv += x * x;
+        if (!(nv > 1e-18L * n0)) continue;
+        nv = std::sqrt(nv);
+        for (LD& x : v) x /= nv;
+        Q.push_back(v);
+        keptRows.push_back(r);
+        keptTargets.push_back(target(m));
+    }
+    // KKT system: [G  Rᵀ; R  0] [w; μ] = [λ Sᵀ t; ℓ], G = diag(metric) + λ SᵀS, where the metric
+    // counts each pair's weight twice (two voxels).
+    const int mh = int(keptRows.size()), N = n + mh;
+    std::vector<LD> A(std::size_t(N) * N, 0), rhs(std::size_t(N), 0);
+    A[0] = 1;
+    for (int j = 1; j < n; ++j) A[std::size_t(j) * N + j] = 2;
+    std::vector<LD> cw(static_cast<std::size_t>(n), 0.0L);
+    cw[0] = compact.centre;
+    for (std::size_t q = 0; q < pairs.size(); ++q) cw[q + 1] = compact.pair[q];
+    for (const Mono& m : soft) {
+        const std::vector<LD> r = row(m);
+        LD t = 0;
+        for (int j = 0; j < n; ++j) t += r[std::size_t(j)] * cw[std::size_t(j)];
+        for (int i = 0; i < n; ++i) {
+            if (r[std::size_t(i)] == 0) continue;
+            for (int j = 0; j < n; ++j) A[std::size_t(i) * N + j] += lambda * r[std::size_t(i)] * r[std::size_t(j)];
+            rhs[std::size_t(i)] += lambda * r[std::size_t(i)] * t;
+        }
+    }
+    for (int c = 0; c < mh; ++c) {
+        for (int j = 0; j < n; ++j) {
+            A[std::size_t(n + c) * N + j] = keptRows[std::size_t(c)][std::size_t(j)];
+            A[std::size_t(j) * N + n + c] = keptRows[std::size_t(c)][std::size_t(j)];
+        }
+        rhs[std::size_t(n + c)] = keptTargets[std::size_t(c)];
+    }
+    solveDense(A, rhs, N);
+    PairStencil w;
+    w.centre = double(rhs[0]);
+    w.pair.resize(pairs.size());
+    for (std::size_t q = 0; q < pairs.size(); ++q) w.pair[q] = double(rhs[q + 1]);
+    return w;
+}
+
+/// Component order of the Hessian stencils: xx, yy, zz, xy, xz, yz.
+constexpr int kCompA[6] = {0, 1, 2, 0, 0, 1};
+constexpr int kCompB[6] = {0, 1, 2, 1, 2, 2};
+
+/// The compact 4th-order Hessian formulas (docs/operators.md) written on the wide pairs.
+PairStencil compactStencil(int a, int b)
+{
+    const std::vector<Coord>& pairs = widePairs();
+    PairStencil w;
+    w.pair.assign(pairs.size(), 0.0);
+    auto add = [&](Coord o, double v) {
+        // Fold o into its pair representative; a symmetric formula gives both members the same weight.
+        const bool positive = o.x() > 0 || (o.x() == 0 && (o.y() > 0 || (o.y() == 0 && o.z() > 0)));
+        if (!positive) o = Coord(-o.x(), -o.y(), -o.z());
+        for (std::size_t q = 0; q < pairs.size(); ++q)
+            if (pairs[q] == o) {
+                w.pair[q] += v;
+                return;
+            }
+        throw std::logic_error("operators: compact offset outside the wide neighbourhood");
+    };
+    auto unit = [](int axis, int t) {
+        Coord c(0, 0, 0);
+        c[axis] = t;
+        return c;
+    };
+    if (a == b) {
+        // (−φ₋₂ + 16φ₋₁ − 30φ₀ + 16φ₁ − φ₂) / 12: each pair weight applies to φ(o) + φ(−o).
+        w.centre = -30.0 / 12.0;
+        add(unit(a, 1), 16.0 / 12.0);
+        add(unit(a, 2), -1.0 / 12.0);
+    } else {
+        // (10·S(1,1) − S(2,1) − S(1,2)) / 24; S(p,q) = φ(p,q) − φ(p,−q) − φ(−p,q) + φ(−p,−q).
+        auto S = [&](int p, int q, double v) {
+            Coord pp = unit(a, p) + unit(b, q), pm = unit(a, p) + unit(b, -q);
+            add(pp, v);  // φ(p,q) and φ(−p,−q)
+            add(pm, -v); // φ(p,−q) and φ(−p,q)
+        };
+        S(1, 1, 10.0 / 24.0);
+        S(2, 1, -1.0 / 24.0);
+        S(1, 2, -1.0 / 24.0);
+    }
+    return w;
+}
+
+struct WideStencils {
+    std::vector<Coord> pairs;
+    /// Per pair, the 6 components (kComp order) of the wide stencil and of wide − compact.
+    std::vector<std::array<double, 6>> wide, diff;
+    std::array<double, 6> wideCentre{}, diffCentre{};
+};
+
+const WideStencils& wideStencils()
+{
+    static const WideStencils s = [] {
+        WideStencils w;
+        w.pairs = widePairs();
+        w.wide.assign(w.pairs.size(), {});
+        w.diff.assign(w.pairs.size(), {});
+        for (int c = 0; c < 6; ++c) {
+            const PairStencil cs = compactStencil(kCompA[c], kCompB[c]);
+            const PairStencil ws = wideStencil(kCompA[c], kCompB[c], cs);
+            w.wideCentre[std::size_t(c)] = ws.centre;
+            w.diffCentre[std::size_t(c)] = ws.centre - cs.centre;
+            for (std::size_t q = 0; q < w.pairs.size(); ++q) {
+                w.wide[q][std::size_t(c)] = ws.pair[q];
+                w.diff[q][std::size_t(c)] = ws.pair[q] - cs.pair[q];
+            }
+        }
+        return w;
+    }();
+    return s;
+}
+
+/// Half an ulp of a normal float (its largest rounding error as the nearest float to a real):
+/// 2^(e − 24) for |v| ∈ [2^e, 2^(e+1)). 0 for 0 and subnormals, whose absolute error (< 2^-150)
+/// is far below anything the operators resolve.
+inline double halfUlp(float v)
+{
+    std::uint32_t bits;
+    std::memcpy(&bits, &v, sizeof bits);
+    bits &= 0x7f800000u; // the power of two 2^e (sign and mantissa cleared)
+    float p;
+    std::memcpy(&p, &bits, sizeof p);
+    return double(p) * 0x1p-24;
+}
+
+/// ∂H/∂hᵢ and ∂K/∂hᵢ for the 6 Hessian components (kComp order; off-diagonal components counted
+/// once, i.e. as the symmetric pair) of Goldman's forms in curvaturesFromDerivatives().
+void curvatureSensitivities(const double g[3], const double h[3][3], double dH[6], double dK[6])
+{
+    const double gx = g[0], gy = g[1], gz = g[2];
+    const double n2 = gx * gx + gy * gy + gz * gz, n = std::sqrt(n2);
+    const double hxx = h[0][0], hyy = h[1][1], hzz = h[2][2], hxy = h[0][1], hxz = h[0][2], hyz = h[1][2];
+    const double a = 1 / (2 * n2 * n);
+    dH[0] = (n2 - gx * gx) * a;
+    dH[1] = (n2 - gy * gy) * a;
+    dH[2] = (n2 - gz * gz) * a;
+    dH[3] = -2 * gx * gy * a;
+    dH[4] = -2 * gx * gz * a;
+    dH[5] = -2 * gy * gz * a;
+    const double q = 1 / (n2 * n2);
+    dK[0] = q * (gy * gy * hzz + gz * gz * hyy - 2 * gy * gz * hyz);
+    dK[1] = q * (gx * gx * hzz + gz * gz * hxx - 2 * gx * gz * hxz);
+    dK[2] = q * (gx * gx * hyy + gy * gy * hxx - 2 * gx * gy * hxy);
+    dK[3] = q * 2 * (-gz * gz * hxy - gx * gy * hzz + gx * gz * hyz + gy * gz * hxz);
+    dK[4] = q * 2 * (-gy * gy * hxz + gx * gy * hyz - gx * gz * hyy + gy * gz * hxy);
+    dK[5] = q * 2 * (-gx * gx * hyz + gx * gy * hxz + gx * gz * hxy - gy * gz * hxx);
+}
+
+/// Weight of the wide estimate given the difference D of the two estimates and the rounding
+/// bound B of that difference: 1 for |D| ≤ B/2, 0 for |D| ≥ B, linear in between.
+inline double wideWeight(double D, double B)
+{
+    const double d = std::abs(D);
+    if (d <= 0.5 * B) return 1;
+    if (d >= B) return 0;
+    return (B - d) / (0.5 * B);
+}
+
 /// An output grid being filled: its tree and its leaves in φ's leaf order.
 struct Slot {
     Operator op;
@@ -288,11 +579,29 @@ openvdb::GridPtrVec run(const FloatGrid& phiIn, const std::vector<Operator>& ops
 
     const int pad = stencilRadius(scheme);
     const std::vector<Coord> support = supportOffsets(scheme);
+    // Central4's rounding filter: the wide neighbourhood and its stencils (only where a curvature
+    // or the Laplacian is asked; the gradient and normal are the compact formulas').
+    const bool filter = scheme == Scheme::Central4 && (wantCurv || wantLap);
+    const WideStencils* wide = filter ? &wideStencils() : nullptr;
+    std::vector<Coord> wideExtra; // wide offsets outside the support
+    if (wide)
+        for (const Coord& o : wide->pairs)
+            for (const Coord& c : {o, Coord(-o.x(), -o.y(), -o.z())})
+                if (std::find(support.begin(), support.end(), c) == support.end()) wideExtra.push_back(c);
+    bool wantH = false, wantK = false;
+    for (Operator op : ops) {
+        wantH = wantH || op == Operator::MeanCurvature || op == Operator::K1 || op == Operator::K2;
+        wantK = wantK || op == Operator::GaussianCurvature || op == Operator::K1 || op == Operator::K2;
+    }
 
     auto body = [&](const tbb::blocked_range<std::size_t>& range) {
         Block block(pad);
         std::vector<int> deltas;
         for (const Coord& c : support) deltas.push_back(block.delta(c));
+        std::vector<int> extraDeltas, pairDeltas;
+        for (const Coord& c : wideExtra) extraDeltas.push_back(block.delta(c));
+        if (wide)
+            for (const Coord& c : wide->pairs) pairDeltas.push_back(block.delta(c));
         FloatGrid::ConstAccessor acc = phi.getConstAccessor();
         // OpenVDB stencils (each holds its own accessor); created only when used.
         std::unique_ptr<openvdb::math::CurvatureStencil<FloatGrid>> curv;
@@ -360,9 +669,49 @@ openvdb::GridPtrVec run(const FloatGrid& phiIn, const std::vector<Operator>& ops
                         hs[pq[0]][pq[1]] = hs[pq[1]][pq[0]] = m;
                     }
                     if (wantGrad) v.grad = map->applyIJT(Vec3d(g[0], g[1], g[2]));
-                    v.lap = (hs[0][0] + hs[1][1] + hs[2][2]) / (h * h);
+                    double lap = hs[0][0] + hs[1][1] + hs[2][2];
                     double Hi = 0, Ki = 0;
-                    if (curvaturesFromDerivatives(g, hs, Hi, Ki)) {
+                    const bool regular = curvaturesFromDerivatives(g, hs, Hi, Ki);
+                    bool wideFits = wide != nullptr;
+                    for (std::size_t q = 0; wideFits && q < extraDeltas.size(); ++q) wideFits = block.on(p + extraDeltas[q]);
+                    if (wideFits) {
+                        // The wide estimate and, per quantity, the rounding bound of its
+                        // difference to the compact one (see wideStencils()).
+                        double dH[6] = {0, 0, 0, 0, 0, 0}, dK[6] = {0, 0, 0, 0, 0, 0};
+                        if (regular) curvatureSensitivities(g, hs, dH, dK);
+                        const float f0 = block.value(p);
+                        const double u0 = halfUlp(f0);
+                        double hw[6], bH = 0, bK = 0, bL = 0;
+                        for (int c = 0; c < 6; ++c) hw[c] = wide->wideCentre[std::size_t(c)] * c0;
+                        auto bound = [&](const std::array<double, 6>& dw, double u) {
+                            const double sH = dH[0] * dw[0] + dH[1] * dw[1] + dH[2] * dw[2] + dH[3] * dw[3]
+                                              + dH[4] * dw[4] + dH[5] * dw[5];
+                            const double sK = dK[0] * dw[0] + dK[1] * dw[1] + dK[2] * dw[2] + dK[3] * dw[3]
+                                              + dK[4] * dw[4] + dK[5] * dw[5];
+                            bH += std::abs(sH) * u;
+                            bK += std::abs(sK) * u;
+                            bL += std::abs(dw[0] + dw[1] + dw[2]) * u;
+                        };
+                        bound(wide->diffCentre, u0);
+                        for (std::size_t q = 0; q < pairDeltas.size(); ++q) {
+                            const float fa = block.value(p + pairDeltas[q]), fb = block.value(p - pairDeltas[q]);
+                            const double e = double(fa) + double(fb);
+                            const std::array<double, 6>& w = wide->wide[q];
+                            for (int c = 0; c < 6; ++c) hw[c] += w[std::size_t(c)] * e;
+                            bound(wide->diff[q], halfUlp(fa) + halfUlp(fb));
+                        }
+                        double hsw[3][3];
+                        for (int c = 0; c < 6; ++c) hsw[kCompA[c]][kCompB[c]] = hsw[kCompB[c]][kCompA[c]] = hw[c];
+                        const double lapW = hw[0] + hw[1] + hw[2];
+                        lap += wideWeight(lapW - lap, bL) * (lapW - lap);
+                        double Hw = 0, Kw = 0;
+                        if (regular && curvaturesFromDerivatives(g, hsw, Hw, Kw)) {
+                            if (wantH) Hi += wideWeight(Hw - Hi, bH) * (Hw - Hi);
+                            if (wantK) Ki += wideWeight(Kw - Ki, bK) * (Kw - Ki);
+                        }
+                    }
+                    v.lap = lap / (h * h);
+                    if (regular) {
                         v.H = Hi / h;
                         v.K = Ki / (h * h);
                     }
