@@ -20,6 +20,7 @@
 #include <tbb/global_control.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <functional>
@@ -214,20 +215,85 @@ INSTANTIATE_TEST_SUITE_P(Operators, OperatorsConvergence,
                          caseName);
 
 // The target: at voxel size R/64 the 4th-order max mean-curvature error within one voxel
-// of the surface is at least 10× below OpenVDB's CurvatureStencil. Met on the ellipsoid (R = its
-// largest semi-axis, 1; smallest radius of curvature 0.36 = 23 voxels). On the unit sphere at
-// R/64 the 4th-order error sits on the float-rounding floor described above (≈ 1e-5, truncation
-// ≈ 7e-8), so the ratio there is about 6 and is reported, not asserted at 10.
+// of the surface is at least 10× below OpenVDB's CurvatureStencil, on the ellipsoid (R = its
+// largest semi-axis, 1; smallest radius of curvature 0.36 = 23 voxels) and on the unit sphere.
+// On the sphere the compact 4th-order formula alone sits on the float-rounding floor described
+// above (1.18e-5, ratio 5.8); Central4's rounding filter (docs/operators.md) takes the wide,
+// lower-noise fit where the two estimates differ by no more than rounding can explain: measured
+// 5.13e-6 (ratio 13.3) on the sphere, 1.86e-5 (ratio 75) on the ellipsoid. K improves likewise
+// on the sphere (2.4e-5 → 1.0e-5) and does not regress on the ellipsoid.
 TEST(OperatorsTarget, Central4TenTimesBelowCurvatureStencilAtR64)
 {
     const Errors e2 = measure(ellipsoid(), 1.0 / 64, Scheme::Central2);
     const Errors e4 = measure(ellipsoid(), 1.0 / 64, Scheme::Central4);
-    std::printf("  ellipsoid h=R/64: max |H error| central2 %.3e, central4 %.3e, ratio %.1f\n", e2.H, e4.H, e2.H / e4.H);
+    std::printf("  ellipsoid h=R/64: max |H error| central2 %.3e, central4 %.3e, ratio %.1f; K central4 %.3e\n", e2.H,
+                e4.H, e2.H / e4.H, e4.K);
     EXPECT_GE(e2.H / e4.H, 10.0);
+    EXPECT_LE(e4.K, 7.5e-5); // compact formula alone: 7.04e-5
     const Errors s2 = measure(sphere(1.0), 1.0 / 64, Scheme::Central2);
     const Errors s4 = measure(sphere(1.0), 1.0 / 64, Scheme::Central4);
-    std::printf("  sphere    h=R/64: max |H error| central2 %.3e, central4 %.3e, ratio %.1f\n", s2.H, s4.H, s2.H / s4.H);
-    EXPECT_LT(s4.H, s2.H);
+    std::printf("  sphere    h=R/64: max |H error| central2 %.3e, central4 %.3e, ratio %.1f; K central4 %.3e\n", s2.H,
+                s4.H, s2.H / s4.H, s4.K);
+    EXPECT_GE(s2.H / s4.H, 10.0);
+    EXPECT_LE(s4.K, 1.5e-5); // compact formula alone: 2.4e-5
+}
+
+// The filter only takes the wide fit where the difference is rounding: on values that carry a
+// larger error than float rounding (here every value perturbed by up to ±1e-4·h, pseudo-randomly, some
+// 400 ulps) it must fall back to the compact formula exactly, voxel for voxel.
+TEST(OperatorsTarget, Central4FilterFallsBackToCompactOnNoisyValues)
+{
+    const double h = 1.0 / 32;
+    const auto phi = levelSet(sphere(1.0), h, 4);
+    auto noisy = phi->deepCopy();
+    for (auto it = noisy->tree().beginValueOn(); it; ++it) {
+        const Coord c = it.getCoord();
+        std::uint32_t k = std::uint32_t(c.x()) * 73856093u ^ std::uint32_t(c.y()) * 19349663u ^ std::uint32_t(c.z()) * 83492791u;
+        k ^= k >> 13;
+        k *= 0x5bd1e995u;
+        k ^= k >> 15;
+        const double r = double(k & 0xffffu) / 65535.0 * 2 - 1; // pseudo-random in [−1, 1]
+        it.setValue(float(*it + r * 1e-4 * h));
+    }
+    lskit::OperatorSettings st;
+    st.scheme = Scheme::Central4;
+    // Reference: the compact formulas evaluated here directly from the same values.
+    const auto H = openvdb::gridPtrCast<FloatGrid>(lskit::computeOperator(*noisy, Operator::MeanCurvature, st));
+    auto acc = noisy->getConstAccessor();
+    std::size_t n = 0, differ = 0;
+    for (auto it = H->cbeginValueOn(); it; ++it) {
+        const Coord c = it.getCoord();
+        auto at = [&](int dx, int dy, int dz) { return double(acc.getValue(c.offsetBy(dx, dy, dz))); };
+        const double c0 = at(0, 0, 0);
+        double g[3], hs[3][3];
+        const Coord e[3] = {Coord(1, 0, 0), Coord(0, 1, 0), Coord(0, 0, 1)};
+        auto v = [&](const Coord& d) { return at(d.x(), d.y(), d.z()); };
+        auto mul = [](const Coord& d, int s) { return Coord(d.x() * s, d.y() * s, d.z() * s); };
+        for (int a = 0; a < 3; ++a) {
+            const double m2 = v(mul(e[a], -2)), m1 = v(mul(e[a], -1)), p1 = v(e[a]), p2 = v(mul(e[a], 2));
+            g[a] = (m2 - 8 * m1 + 8 * p1 - p2) / 12.0;
+            hs[a][a] = (-m2 + 16 * m1 - 30 * c0 + 16 * p1 - p2) / 12.0;
+        }
+        for (int a = 0; a < 3; ++a)
+            for (int b = a + 1; b < 3; ++b) {
+                auto S = [&](int p, int q) {
+                    return v(mul(e[a], p) + mul(e[b], q)) - v(mul(e[a], p) + mul(e[b], -q))
+                           - v(mul(e[a], -p) + mul(e[b], q)) + v(mul(e[a], -p) + mul(e[b], -q));
+                };
+                hs[a][b] = hs[b][a] = (10 * S(1, 1) - S(2, 1) - S(1, 2)) / 24.0;
+            }
+        const double n2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+        double gHg = 0, tr = hs[0][0] + hs[1][1] + hs[2][2];
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b) gHg += g[a] * hs[a][b] * g[b];
+        const double Hc = (n2 * tr - gHg) / (2 * n2 * std::sqrt(n2)) / h;
+        ++n;
+        if (std::abs(double(*it) - Hc) > 1e-6 * std::abs(Hc)) ++differ;
+    }
+    std::printf("  noisy sphere h=1/32: %zu of %zu voxels differ from the compact formula\n", differ, n);
+    EXPECT_GT(n, 10000u);
+    // The wide fit may still win where its difference happens to be tiny; it must be rare.
+    EXPECT_LE(differ, n / 100);
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -432,8 +432,10 @@ PairStencil compactStencil(int a, int b)
 
 struct WideStencils {
     std::vector<Coord> pairs;
-    /// Per pair, the 6 components (kComp order) of the wide stencil and of wide − compact.
-    std::vector<std::array<double, 6>> wide, diff;
+    /// Per component (kComp order) and pair: the wide stencil and wide − compact.
+    std::array<std::vector<double>, 6> wide, diff;
+    /// Per pair: |Σ of the diagonal components of wide − compact| (the Laplacian's).
+    std::vector<double> diffLap;
     std::array<double, 6> wideCentre{}, diffCentre{};
 };
 
@@ -442,18 +444,23 @@ const WideStencils& wideStencils()
     static const WideStencils s = [] {
         WideStencils w;
         w.pairs = widePairs();
-        w.wide.assign(w.pairs.size(), {});
-        w.diff.assign(w.pairs.size(), {});
+        for (int c = 0; c < 6; ++c) {
+            w.wide[std::size_t(c)].assign(w.pairs.size(), 0.0);
+            w.diff[std::size_t(c)].assign(w.pairs.size(), 0.0);
+        }
         for (int c = 0; c < 6; ++c) {
             const PairStencil cs = compactStencil(kCompA[c], kCompB[c]);
             const PairStencil ws = wideStencil(kCompA[c], kCompB[c], cs);
             w.wideCentre[std::size_t(c)] = ws.centre;
             w.diffCentre[std::size_t(c)] = ws.centre - cs.centre;
             for (std::size_t q = 0; q < w.pairs.size(); ++q) {
-                w.wide[q][std::size_t(c)] = ws.pair[q];
-                w.diff[q][std::size_t(c)] = ws.pair[q] - cs.pair[q];
+                w.wide[std::size_t(c)][q] = ws.pair[q];
+                w.diff[std::size_t(c)][q] = ws.pair[q] - cs.pair[q];
             }
         }
+        w.diffLap.resize(w.pairs.size());
+        for (std::size_t q = 0; q < w.pairs.size(); ++q)
+            w.diffLap[q] = std::abs(w.diff[0][q] + w.diff[1][q] + w.diff[2][q]);
         return w;
     }();
     return s;
@@ -599,6 +606,8 @@ openvdb::GridPtrVec run(const FloatGrid& phiIn, const std::vector<Operator>& ops
         std::vector<int> deltas;
         for (const Coord& c : support) deltas.push_back(block.delta(c));
         std::vector<int> extraDeltas, pairDeltas;
+        // Per-pair scratch of the rounding filter: φ(o) + φ(−o), their rounding bound, a sum.
+        std::vector<double> pe(wide ? wide->pairs.size() : 0), pu(pe.size()), ps(pe.size());
         for (const Coord& c : wideExtra) extraDeltas.push_back(block.delta(c));
         if (wide)
             for (const Coord& c : wide->pairs) pairDeltas.push_back(block.delta(c));
@@ -679,31 +688,44 @@ openvdb::GridPtrVec run(const FloatGrid& phiIn, const std::vector<Operator>& ops
                         // difference to the compact one (see wideStencils()).
                         double dH[6] = {0, 0, 0, 0, 0, 0}, dK[6] = {0, 0, 0, 0, 0, 0};
                         if (regular) curvatureSensitivities(g, hs, dH, dK);
-                        const float f0 = block.value(p);
-                        const double u0 = halfUlp(f0);
-                        double hw[6], bH = 0, bK = 0, bL = 0;
-                        for (int c = 0; c < 6; ++c) hw[c] = wide->wideCentre[std::size_t(c)] * c0;
-                        auto bound = [&](const std::array<double, 6>& dw, double u) {
-                            const double sH = dH[0] * dw[0] + dH[1] * dw[1] + dH[2] * dw[2] + dH[3] * dw[3]
-                                              + dH[4] * dw[4] + dH[5] * dw[5];
-                            const double sK = dK[0] * dw[0] + dK[1] * dw[1] + dK[2] * dw[2] + dK[3] * dw[3]
-                                              + dK[4] * dw[4] + dK[5] * dw[5];
-                            bH += std::abs(sH) * u;
-                            bK += std::abs(sK) * u;
-                            bL += std::abs(dw[0] + dw[1] + dw[2]) * u;
-                        };
-                        bound(wide->diffCentre, u0);
-                        for (std::size_t q = 0; q < pairDeltas.size(); ++q) {
+                        const std::size_t np = pairDeltas.size();
+                        for (std::size_t q = 0; q < np; ++q) {
                             const float fa = block.value(p + pairDeltas[q]), fb = block.value(p - pairDeltas[q]);
-                            const double e = double(fa) + double(fb);
-                            const std::array<double, 6>& w = wide->wide[q];
-                            for (int c = 0; c < 6; ++c) hw[c] += w[std::size_t(c)] * e;
-                            bound(wide->diff[q], halfUlp(fa) + halfUlp(fb));
+                            pe[q] = double(fa) + double(fb);
+                            pu[q] = halfUlp(fa) + halfUlp(fb);
+                        }
+                        const double u0 = halfUlp(block.value(p));
+                        double hw[6];
+                        for (int c = 0; c < 6; ++c) {
+                            const double* w = wide->wide[std::size_t(c)].data();
+                            double s = wide->wideCentre[std::size_t(c)] * c0;
+                            for (std::size_t q = 0; q < np; ++q) s += w[q] * pe[q];
+                            hw[c] = s;
+                        }
+                        // Rounding bound of (wide − compact) for the quantity with sensitivities d.
+                        auto bound = [&](const double d[6]) {
+                            double s0 = 0;
+                            for (int c = 0; c < 6; ++c) s0 += d[c] * wide->diffCentre[std::size_t(c)];
+                            for (std::size_t q = 0; q < np; ++q) ps[q] = 0;
+                            for (int c = 0; c < 6; ++c) {
+                                const double* dw = wide->diff[std::size_t(c)].data();
+                                const double dc = d[c];
+                                for (std::size_t q = 0; q < np; ++q) ps[q] += dc * dw[q];
+                            }
+                            double b = std::abs(s0) * u0;
+                            for (std::size_t q = 0; q < np; ++q) b += std::abs(ps[q]) * pu[q];
+                            return b;
+                        };
+                        const double bH = wantH ? bound(dH) : 0, bK = wantK ? bound(dK) : 0;
+                        double bL = 0;
+                        if (wantLap) {
+                            bL = std::abs(wide->diffCentre[0] + wide->diffCentre[1] + wide->diffCentre[2]) * u0;
+                            for (std::size_t q = 0; q < np; ++q) bL += wide->diffLap[q] * pu[q];
                         }
                         double hsw[3][3];
                         for (int c = 0; c < 6; ++c) hsw[kCompA[c]][kCompB[c]] = hsw[kCompB[c]][kCompA[c]] = hw[c];
                         const double lapW = hw[0] + hw[1] + hw[2];
-                        lap += wideWeight(lapW - lap, bL) * (lapW - lap);
+                        if (wantLap) lap += wideWeight(lapW - lap, bL) * (lapW - lap);
                         double Hw = 0, Kw = 0;
                         if (regular && curvaturesFromDerivatives(g, hsw, Hw, Kw)) {
                             if (wantH) Hi += wideWeight(Hw - Hi, bH) * (Hw - Hi);
