@@ -200,12 +200,13 @@ TEST_P(OperatorsConvergence, ObservedOrderAndFinestErrors)
 // Levels. The 2nd-order cases run R/h = 8 … 64. The 4th-order ones stop where their truncation
 // error meets the noise of φ's float storage: each stored distance is rounded by up to
 // 2⁻²⁴·|φ| ≤ 2⁻²⁴·3h, and second differences amplify that by Σ|wᵢ|/h² (16/3 for the 5-point
-// formula), so H carries a floor of order 10⁻⁷/h (≈ 1e-5 at h = 1/64, measured: 1.2e-5 on the
-// unit sphere), while the 4th-order truncation error of H on the unit sphere is ≈ 2e-5 at
-// h = 1/16 and 16× smaller per halving. Past R/h = 16 (sphere) or 32 (ellipsoid, whose
-// truncation constants are larger) the observed "order" would measure float rounding, not the
-// stencil, so those levels are left out. The finest-level bounds are the measured errors with a
-// margin of about 1.5× (regression bounds; the analytic values they are checked against are exact).
+// formula), so H carries a floor of order 10⁻⁷/h (the compact formula alone: 1.2e-5 at h = 1/64
+// on the unit sphere; with Central4's rounding filter 5.1e-6), while the 4th-order truncation
+// error of H on the unit sphere is ≈ 2e-5 at h = 1/16 and 16× smaller per halving. Past R/h = 16
+// (sphere) or 32 (ellipsoid, whose truncation constants are larger) the observed "order" would
+// measure float rounding, not the stencil, so those levels are left out. The finest-level bounds
+// are the measured errors with a margin of about 1.5× (regression bounds; the analytic values
+// they are checked against are exact).
 INSTANTIATE_TEST_SUITE_P(Operators, OperatorsConvergence,
                          ::testing::Values(
                              ConvergenceCase{"sphere", Scheme::Central2, {8, 16, 32, 64}, 1.8, 1e-4, 2e-4, 5e-5},

@@ -15,7 +15,11 @@
 // Order 2 uses OpenVDB's stencils (math::GradStencil / CurvatureStencil, and math::WenoStencil
 // for the upwind gradient); order 4 uses wider 4th-order central differences of φ (5 points per
 // axis for first and second derivatives, and the matching mixed derivatives), evaluated in double
-// from φ's float values, then the closed-form H and K of quadric.h (Goldman 2005). Principal
+// from φ's float values, then the closed-form H and K of quadric.h (Goldman 2005). For H, K and
+// the Laplacian, order 4 also has a rounding filter: a wider 4th-order fit of the Hessian (all
+// voxels with |offset|² ≤ 8) with about half the float-rounding noise replaces the compact
+// formula's value wherever the two differ by no more than the rounding of the stored values can
+// explain (docs/operators.md, "Stencils"); it never changes which voxels are active. Principal
 // curvatures clamp H² − K at zero, so umbilic points (spheres) give k1 = k2 = H, never NaN.
 #pragma once
 
@@ -43,7 +47,8 @@ enum class Scheme {
     Central2,  ///< 2nd-order central differences (OpenVDB's GradStencil / CurvatureStencil)
     Weno5,     ///< 5th-order WENO upwind gradient (math::WenoStencil); gradient and normal only,
                ///< curvatures fall back to Central2
-    Central4,  ///< 4th-order central differences on a radius-2 stencil (lskit's own)
+    Central4,  ///< 4th-order central differences on a radius-2 stencil (lskit's own), with a
+               ///< rounding filter for H, K and the Laplacian (see above)
 };
 
 /// The grid name of an operator ("mean_curvature", ...).
@@ -68,7 +73,9 @@ std::vector<Operator> allOperators();
 ///   * Weno5: ±1, ±2, ±3 on each axis (WenoStencil) and the 12 edge neighbours (its Laplacian
 ///     and curvatures are Central2's);
 ///   * Central4: ±1, ±2 on each axis and, in each of the three coordinate planes, the offsets
-///     (±1, ±1), (±2, ±1), (±1, ±2) of the 4th-order mixed derivatives (48 offsets in all).
+///     (±1, ±1), (±2, ±1), (±1, ±2) of the 4th-order mixed derivatives (48 offsets in all). Its
+///     rounding filter also reads (±2, ±2, 0), (±2, ±1, ±1), (±1, ±1, ±1) and permutations, but
+///     only where they are active; elsewhere the voxel keeps the compact formula's value.
 /// A voxel at distance d from the surface therefore keeps its values when d + reach < band, with
 /// reach √2 voxels for Central2 and √5 for Central4 along the worst direction: with the default
 /// band of 3 voxels Central2 covers every voxel within one voxel of the surface, Central4 needs a
