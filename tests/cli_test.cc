@@ -445,6 +445,7 @@ int interruptBuild(const std::string& scene, const std::string& out, int sig, in
         ::execl(LSKIT_CLI, LSKIT_CLI, "build", scene.c_str(), "-o", out.c_str(), static_cast<char*>(nullptr));
         ::_exit(127);
     }
+    lskit_test::waitForSignalHandler(pid, sig);
     ::usleep(useconds_t(delayMs) * 1000);
     ::kill(pid, sig);
     int status = 0;

@@ -171,6 +171,7 @@ Interrupted interrupt(const std::vector<std::string>& args, int sig, int delayMs
         ::execv(LSKIT_CLI, argv.data());
         ::_exit(127);
     }
+    lskit_test::waitForSignalHandler(pid, sig);
     const auto start = std::chrono::steady_clock::now();
     if (ready) {
         while (!ready() && std::chrono::steady_clock::now() - start < std::chrono::seconds(120))

@@ -2,6 +2,8 @@
 // the built command line and capturing its output.
 #pragma once
 
+#include <thread>
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -161,5 +163,23 @@ inline std::string describe(const RunResult& r)
 
 /// True when `s` contains `part`.
 inline bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+
+/// Waits (up to 5 s) until process `pid` has installed a handler for signal `sig` (bit sig−1 of
+/// SigCgt in /proc/PID/status). On a loaded machine, loading the shared libraries alone can take
+/// longer than a test's delay, and a signal before the handler exists kills the process instead
+/// of testing lskit's handling of it. Returns false when the handler never appeared.
+inline bool waitForSignalHandler(int pid, int sig)
+{
+    for (int i = 0; i < 1000; ++i) {
+        std::ifstream st("/proc/" + std::to_string(pid) + "/status");
+        std::string line;
+        while (std::getline(st, line))
+            if (line.rfind("SigCgt:", 0) == 0 && ((std::stoull(line.substr(7), nullptr, 16) >> (sig - 1)) & 1u))
+                return true;
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    return false;
+}
 
 } // namespace lskit_test
