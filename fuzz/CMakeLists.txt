@@ -5,7 +5,7 @@
 set(_src ${PROJECT_SOURCE_DIR}/lib/src)
 set(LSKIT_FUZZ_SCENE_SOURCES ${_src}/scene.cpp ${_src}/shape.cpp ${_src}/primitives.cpp ${_src}/quadric.cpp
     ${_src}/transform.cpp ${_src}/error.cpp ${_src}/estimate.cpp)
-set(LSKIT_FUZZ_VDB_SOURCES ${_src}/vdb_io.cpp ${_src}/error.cpp)
+set(LSKIT_FUZZ_VDB_SOURCES ${_src}/vdb_io.cpp ${_src}/vdb_validate.cpp ${_src}/error.cpp)
 foreach(name scene vdb)
   string(TOUPPER ${name} upper)
   add_executable(${name}_fuzzer ${name}_fuzzer.cpp ${LSKIT_FUZZ_${upper}_SOURCES})

@@ -26,6 +26,7 @@
 #include <vector>
 
 #include <fcntl.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -576,16 +577,74 @@ TEST(FuzzRegression, SingularTrsScaleIsASceneErrorWithItsPointer)
     }
 }
 
-TEST(FuzzRegression, VdbWithAHugeMetadataLengthFailsCleanlyUnderAMemoryLimit)
+/// Runs `argv` (argv[0] a path) directly, stderr to a file, and measures that child alone: its
+/// exit code, wall time and peak resident memory (wait4's rusage, so other children of the test
+/// process do not count).
+struct Measured {
+    int exitCode = -1;
+    double seconds = 0;
+    long maxRssKiB = 0;
+    std::string err;
+};
+
+Measured runMeasured(const std::vector<std::string>& argv)
 {
-    // Found by vdb_fuzzer: a corrupted length in a grid's metadata makes OpenVDB's reader
-    // allocate and copy gigabytes (MetaMap::readMeta) before it notices. lskit cannot see inside
-    // io::File; with the address space bounded the allocation fails and lskit reports the file
-    // as corrupt (exit 2) instead of crashing. See docs/fuzzing.md.
+    lskit_test::TempDir scratch;
+    const std::string errPath = (scratch / "stderr.txt").string();
+    std::vector<char*> args;
+    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    const auto t0 = std::chrono::steady_clock::now();
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+        const int fd = ::open(errPath.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+        const int null = ::open("/dev/null", O_RDWR);
+        if (fd < 0 || null < 0) ::_exit(127);
+        ::dup2(null, 0);
+        ::dup2(null, 1);
+        ::dup2(fd, 2);
+        ::execv(args[0], args.data());
+        ::_exit(127);
+    }
+    Measured m;
+    if (pid < 0) return m;
+    int status = 0;
+    struct rusage ru {};
+    if (::wait4(pid, &status, 0, &ru) != pid) return m;
+    m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    m.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    m.maxRssKiB = ru.ru_maxrss;
+    m.err = lskit_test::readFile(errPath);
+    return m;
+}
+
+TEST(FuzzRegression, VdbWithAHugeMetadataLengthIsRejectedBeforeOpenVdbReadsIt)
+{
+    // Found by vdb_fuzzer: the type-name length of a grid metadata item (at byte 537) was
+    // corrupted to 1,701,603,686. OpenVDB's reader allocated and copied gigabytes before failing
+    // (31.7 s and 5.0 GB peak RSS for `lskit info`). lskit's structural check (vdb_validate.h)
+    // now rejects the length against the file size before OpenVDB sees the file.
     const std::string path = lskit_test::sourcePath("tests/data/fuzz/vdb-metadata-huge-length.vdb").string();
-    const auto r = lskit_test::run("/bin/sh", {"-c", std::string("ulimit -v 2500000; exec ") + LSKIT_CLI + " info '" + path + "'"});
-    EXPECT_EQ(r.exitCode, 2) << describe(r);
-    EXPECT_TRUE(contains(r.err, path + ": cannot read the VDB file")) << describe(r);
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+        lskit::readVdb(path);
+        ADD_FAILURE() << "accepted";
+    } catch (const lskit::BadFileError& e) {
+        EXPECT_EQ(e.path(), path);
+        EXPECT_TRUE(contains(e.what(), path + ": truncated or corrupt VDB file: at byte 537: the type name of item"))
+            << e.what();
+        EXPECT_TRUE(contains(e.what(), "is 1701603686 bytes long, but only 10322 bytes remain in the file")) << e.what();
+    }
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
+
+    // The command line: exit 2 with that message, well under a second, and with no more memory
+    // than the process needs anyway (the old path peaked at 5.0 GB; the bound is 1/25 of that).
+    const Measured m = runMeasured({LSKIT_CLI, "info", path});
+    EXPECT_EQ(m.exitCode, 2) << m.err;
+    EXPECT_TRUE(contains(m.err, path + ": truncated or corrupt VDB file: at byte 537")) << m.err;
+    EXPECT_LT(m.seconds, 1.0) << m.err;
+    EXPECT_GT(m.maxRssKiB, 0);
+    EXPECT_LT(m.maxRssKiB, 200 * 1024) << "peak RSS in KiB";
 }
 
 } // namespace

@@ -1,6 +1,7 @@
 #include "lskit/vdb_io.h"
 
 #include "lskit/error.h"
+#include "lskit/vdb_validate.h"
 
 #include <openvdb/io/File.h>
 #include <openvdb/io/Stream.h>
@@ -98,6 +99,9 @@ VdbContents readVdb(const std::string& path)
     if (S_ISDIR(st.st_mode)) throw InputFileError(path, "is a directory, not a .vdb file");
     if (::access(path.c_str(), R_OK) != 0)
         throw InputFileError(path, std::string("cannot read: ") + std::strerror(errno));
+    // OpenVDB trusts the file's length fields (a corrupted one makes it allocate gigabytes before
+    // it fails): check them against the file size first. Throws BadFileError with the offset.
+    validateVdbLayout(path);
     VdbContents out;
     try {
         openvdb::io::File file(path);
