@@ -4,7 +4,10 @@
 # system library and is not instrumented.
 set(_src ${PROJECT_SOURCE_DIR}/lib/src)
 set(LSKIT_FUZZ_SCENE_SOURCES ${_src}/scene.cpp ${_src}/shape.cpp ${_src}/primitives.cpp ${_src}/quadric.cpp
-    ${_src}/transform.cpp ${_src}/error.cpp ${_src}/estimate.cpp)
+    ${_src}/transform.cpp ${_src}/error.cpp ${_src}/estimate.cpp
+    # mesh nodes (a scene can name a mesh file): the mesh code, and what it uses (vdb_io, rasterize)
+    ${_src}/mesh.cpp ${_src}/mesh_io.cpp ${_src}/mesh_solid.cpp ${_src}/vdb_io.cpp ${_src}/vdb_validate.cpp
+    ${_src}/rasterize.cpp ${_src}/colormap.cpp)
 set(LSKIT_FUZZ_VDB_SOURCES ${_src}/vdb_io.cpp ${_src}/vdb_validate.cpp ${_src}/error.cpp)
 foreach(name scene vdb)
   string(TOUPPER ${name} upper)

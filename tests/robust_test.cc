@@ -647,4 +647,32 @@ TEST(FuzzRegression, VdbWithAHugeMetadataLengthIsRejectedBeforeOpenVdbReadsIt)
     EXPECT_LT(m.maxRssKiB, 200 * 1024) << "peak RSS in KiB";
 }
 
+TEST(FuzzRegression, VdbRootNodeCountsBeyondTheFileAreRejectedAtOnce)
+{
+    // Found by vdb_fuzzer (a timeout): the root node of a truncated file claimed 577,073,249 tiles
+    // and 175,841,338 children. OpenVDB looped over them reading from the failed stream: 40 s for
+    // `lskit info` before it failed. Now the counts are checked against the bytes left.
+    const std::string path = lskit_test::sourcePath("tests/data/fuzz/vdb-root-huge-tile-count.vdb").string();
+    const Measured m = runMeasured({LSKIT_CLI, "info", path});
+    EXPECT_EQ(m.exitCode, 2) << m.err;
+    EXPECT_TRUE(contains(m.err, path + ": truncated or corrupt VDB file: at byte 1075: the root node of grid "
+                                       "\"spheres_union\" claims 577073249 tiles and 175841338 child nodes"))
+        << m.err;
+    EXPECT_LT(m.seconds, 1.0) << m.err;
+}
+
+TEST(FuzzRegression, VdbLeafBufferWithAHugeCompressedSizeIsABadFile)
+{
+    // Found by vdb_fuzzer (ASan: allocation-size-too-big in OpenVDB's io::bloscFromStream): a
+    // node's compressed block size read as 1.4e14 bytes. The file is also truncated, which the
+    // root node check now reports first; a complete file with such a block is read by OpenVDB
+    // (operator new fails with bad_alloc, reported as a corrupt file). See docs/fuzzing.md.
+    const std::string path = lskit_test::sourcePath("tests/data/fuzz/vdb-leaf-blosc-huge-size.vdb").string();
+    const Measured m = runMeasured({LSKIT_CLI, "info", path});
+    EXPECT_EQ(m.exitCode, 2) << m.err;
+    EXPECT_TRUE(contains(m.err, path + ": truncated or corrupt VDB file: at byte ")) << m.err;
+    EXPECT_LT(m.seconds, 1.0) << m.err;
+    EXPECT_LT(m.maxRssKiB, 200 * 1024) << "peak RSS in KiB";
+}
+
 } // namespace

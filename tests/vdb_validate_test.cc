@@ -132,21 +132,41 @@ TEST(VdbValidate, ValidFilesOfBothLayoutsPassAndRead)
 
 TEST(VdbValidate, EveryCutInsideTheCheckedPartIsRejected)
 {
-    // The check covers the header, metadata, descriptor and the grid up to its transform's type
-    // name: a file cut anywhere in that part must be rejected by the check itself.
+    // The check covers the header, the metadata, the descriptor, the grid's transform and the
+    // root node's counts: a file cut anywhere in that part must be rejected by the check itself.
     const std::string bytes = streamBytes({sphere("a")}, fileMetadata());
-    const std::size_t mapName = bytes.find("Map", stringField(bytes, "lskit_probe"));
-    ASSERT_NE(mapName, std::string::npos);
-    for (std::size_t cut = 0; cut < mapName + 3; ++cut) {
+    const std::size_t mapName = stringField(bytes, "UniformScaleMap", stringField(bytes, "lskit_probe"));
+    // map name, map (5 Vec3d), buffer count, background (float), tile and child counts
+    const std::size_t checkedEnd = mapName + 4 + 15 + 120 + 4 + 4 + 8;
+    ASSERT_EQ(get<std::uint32_t>(bytes, checkedEnd - 8), 0u) << "tiles";
+    ASSERT_GT(get<std::uint32_t>(bytes, checkedEnd - 4), 0u) << "children";
+    for (std::size_t cut = 0; cut < checkedEnd; ++cut) {
         SCOPED_TRACE("cut at " + std::to_string(cut));
         const std::string message = rejection(bytes.substr(0, cut));
         EXPECT_TRUE(contains(message, "not a VDB file") || contains(message, "truncated or corrupt VDB file: at byte "))
             << message;
     }
+    // Cut after the counts, the children do not fit.
+    EXPECT_TRUE(contains(rejection(bytes.substr(0, checkedEnd)), atByte(checkedEnd - 8) + "the root node of grid \"a\" claims 0 tiles and "));
     TempDir dir;
-    lskit_test::writeFile(dir / "whole.vdb", bytes.substr(0, mapName + 3));
-    // One byte more than the map's name: the check passes (the tree is OpenVDB's to read).
+    lskit_test::writeFile(dir / "whole.vdb", bytes);
     EXPECT_NO_THROW(lskit::validateVdbLayout((dir / "whole.vdb").string()));
+}
+
+TEST(VdbValidate, RootNodeCountsMustFitInTheFile)
+{
+    // OpenVDB loops over the root's tile and child counts without checking the stream (a fuzzed
+    // count of 5.8e8 tiles took 40 s); each tile needs 12 + 4 + 1 bytes, each child at least its
+    // origin and two 32^3-bit masks.
+    std::string bytes = streamBytes({sphere("a")});
+    const std::size_t counts = stringField(bytes, "UniformScaleMap") + 4 + 15 + 120 + 4 + 4;
+    const auto children = get<std::uint32_t>(bytes, counts + 4);
+    put<std::uint32_t>(bytes, counts, 1000000u);
+    const std::string m = rejection(bytes);
+    EXPECT_TRUE(contains(m, atByte(counts) + "the root node of grid \"a\" claims 1000000 tiles and " + std::to_string(children)
+                                + " child nodes, which need at least " + std::to_string(1000000 * 17 + children * (12 + 8192))
+                                + " bytes"))
+        << m;
 }
 
 TEST(VdbValidate, HugeStringLengthsAreRejectedAtTheirOffset)
@@ -219,6 +239,10 @@ TEST(VdbValidate, HeaderFields)
         std::string bad = bytes;
         put<std::uint32_t>(bad, 8, openvdb::OPENVDB_FILE_VERSION + 1);
         EXPECT_TRUE(contains(rejection(bad), atByte(8) + "file format version 225 is newer than"));
+        put<std::uint32_t>(bad, 8, 220);
+        EXPECT_TRUE(contains(rejection(bad), atByte(8) + "file format version 220 is older than 221"));
+        put<std::uint32_t>(bad, 8, 1);
+        EXPECT_TRUE(contains(rejection(bad), atByte(8) + "file format version 1 is older than 221"));
     }
     {
         std::string bad = bytes;

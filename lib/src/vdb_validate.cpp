@@ -22,14 +22,11 @@ namespace {
 
 // Layout facts of the VDB format as OpenVDB 10 reads it (io::Archive::readHeader, io::File::open,
 // GridDescriptor::read, MetaMap::readMeta, Metadata::read; see docs/fuzzing.md).
-constexpr std::uint32_t kVersionLibraryVersion = 211;    // library major/minor stored from here on
-constexpr std::uint32_t kVersionGridOffsetsFlag = 212;   // "has grid offsets" byte from here on
-constexpr std::uint32_t kVersionInstancing = openvdb::OPENVDB_FILE_VERSION_GRID_INSTANCING;
-constexpr std::uint32_t kVersionAsciiUuid = openvdb::OPENVDB_FILE_VERSION_BOOST_UUID;
-constexpr std::uint32_t kVersionFileCompressionByte = openvdb::OPENVDB_FILE_VERSION_SELECTIVE_COMPRESSION;
-constexpr std::uint32_t kVersionGridCompression = openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION;
+/// Older formats (before OpenVDB 1.0) stored the header, the transforms and the root node
+/// differently; OpenVDB 13 no longer reads them either.
+constexpr std::uint32_t kOldestVersion = openvdb::OPENVDB_FILE_VERSION_FLOAT_FRUSTUM_BBOX; // 221
+constexpr std::uint32_t kVersionGridCompression = openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION; // 222
 constexpr std::size_t kAsciiUuidBytes = 36;              // 8-4-4-4-12 hexadecimal digits
-constexpr std::size_t kBinaryUuidBytes = 16;
 constexpr std::size_t kBloscHeaderBytes = 16;
 constexpr std::uint64_t kBloscPadBytes = 128; // openvdb::compression::BLOSC_PAD_BYTES
 /// The smallest metadata item: three empty length fields (name, type, value size).
@@ -228,13 +225,76 @@ void checkMetaMap(Reader& r, const std::string& owner)
     }
 }
 
-/// What io::Archive::readGrid reads before the tree: the compression flags (from version 222),
-/// the grid's metadata and the type name of its transform's map.
-void checkGridHeader(Reader& r, std::uint32_t version, const std::string& label)
+/// The bytes a map of type `type` reads after its type name (math/Maps.h, `read`), or 0 for a
+/// type this check does not know (OpenVDB then throws, or the check stops following the grid).
+std::uint64_t mapBodyBytes(const std::string& type)
+{
+    constexpr std::uint64_t vec3d = 3 * sizeof(double), mat4d = 16 * sizeof(double);
+    if (type == "AffineMap" || type == "UnitaryMap") return mat4d;
+    if (type == "ScaleMap" || type == "UniformScaleMap") return 5 * vec3d;
+    if (type == "ScaleTranslateMap" || type == "UniformScaleTranslateMap") return 6 * vec3d;
+    if (type == "TranslationMap") return vec3d;
+    return 0;
+}
+
+/// The size of one value of the grid type `gridType` (e.g. "Tree_float_5_4_3"), as the root node
+/// reads its background and tiles; 0 when it cannot be told (an unregistered or exotic type).
+std::uint64_t valueBytes(std::string gridType)
+{
+    const std::string half = "_HalfFloat"; // io::HALF_FLOAT_TYPENAME_SUFFIX: tiles stay full size
+    if (gridType.size() > half.size() && gridType.compare(gridType.size() - half.size(), half.size(), half) == 0)
+        gridType.resize(gridType.size() - half.size());
+    if (!openvdb::GridBase::isRegistered(gridType)) return 0;
+    const std::string valueType = openvdb::GridBase::createGrid(gridType)->valueType();
+    if (valueType == openvdb::StringMetadata::staticTypeName() || !openvdb::Metadata::isRegisteredType(valueType))
+        return 0;
+    return openvdb::Metadata::createMetadata(valueType)->size();
+}
+
+/// The bytes of the two masks of a root child, from the first node size in the grid type name
+/// ("Tree_float_5_4_3": 2 x 32^3 bits); 0 when the name does not say.
+std::uint64_t rootChildMaskBytes(const std::string& gridType)
+{
+    const std::size_t first = gridType.find('_', std::string("Tree_").size());
+    if (gridType.rfind("Tree_", 0) != 0 || first == std::string::npos || first + 1 >= gridType.size()) return 0;
+    const char c = gridType[first + 1];
+    if (c < '1' || c > '9' || (first + 2 < gridType.size() && gridType[first + 2] != '_')) return 0;
+    const unsigned log2Dim = unsigned(c - '0');
+    return 2 * ((std::uint64_t(1) << (3 * log2Dim)) / 8);
+}
+
+/// What io::Archive::readGrid reads before the tree (the compression flags, the grid's
+/// metadata, its transform), then the start of the tree: the buffer count and the root node's
+/// background and tile and child counts, which OpenVDB loops over (and allocates a node per
+/// child) without checking the stream. Each tile takes an origin, a value and an active flag;
+/// each child at least an origin and its two node masks.
+void checkGrid(Reader& r, std::uint32_t version, const std::string& label, const std::string& gridType,
+               bool isInstance)
 {
     if (version >= kVersionGridCompression) r.skip(4, "the compression flags of " + label);
     checkMetaMap(r, "the metadata of " + label);
-    r.string("the transform type name of " + label, 256);
+    std::string map = r.string("the transform type name of " + label, 256);
+    while (map == "NonlinearFrustumMap") { // a bounding box, taper and depth, then a second map
+        r.skip(6 * sizeof(double) + 2 * sizeof(double), "the frustum of " + label);
+        map = r.string("the frustum's second map type name of " + label, 256);
+    }
+    const std::uint64_t mapBytes = mapBodyBytes(map);
+    if (mapBytes == 0) return; // OpenVDB refuses an unregistered map; anything else is not followed
+    r.skip(mapBytes, "the transform (" + printable(map) + ") of " + label);
+    if (isInstance) return; // an instance has no tree of its own
+    const std::uint64_t valueSize = valueBytes(gridType);
+    if (valueSize == 0) return;
+    r.skip(4, "the buffer count of " + label);
+    r.skip(valueSize, "the background value of " + label);
+    const std::uint64_t countsAt = r.pos();
+    const std::uint64_t tiles = r.get<std::uint32_t>("the root tile count of " + label);
+    const std::uint64_t children = r.get<std::uint32_t>("the root child count of " + label);
+    const std::uint64_t atLeast =
+        tiles * (12 + valueSize + 1) + children * (12 + rootChildMaskBytes(gridType));
+    if (atLeast > r.remaining())
+        r.fail(countsAt, "the root node of " + label + " claims " + std::to_string(tiles) + " tiles and "
+                             + std::to_string(children) + " child nodes, which need at least " + std::to_string(atLeast)
+                             + " bytes, " + r.onlyRemain());
 }
 
 } // namespace
@@ -248,22 +308,18 @@ void validateVdbLayout(std::istream& in, std::uint64_t size, const std::string& 
     if (size < 8) throw BadFileError(path, "not a VDB file");
     if (r.get<std::int64_t>("the magic number") != std::int64_t(openvdb::OPENVDB_MAGIC))
         throw BadFileError(path, "not a VDB file");
-    std::uint64_t version = r.get<std::uint32_t>("the file format version");
-    if (version < kVersionLibraryVersion) {
-        // Before 211 the version was stored as major, minor, patch.
-        const std::uint64_t minor = r.get<std::uint32_t>("the file format minor version");
-        const std::uint64_t patch = r.get<std::uint32_t>("the file format patch version");
-        version = 100 * version + 10 * minor + patch;
-    }
+    const std::uint32_t version = r.get<std::uint32_t>("the file format version");
+    if (version < kOldestVersion)
+        r.fail(8, "file format version " + std::to_string(version) + " is older than " + std::to_string(kOldestVersion)
+                      + ", the oldest lskit reads (OpenVDB 1.0, 2012; OpenVDB itself dropped them in version 13)");
     if (version > openvdb::OPENVDB_FILE_VERSION)
         r.fail(8, "file format version " + std::to_string(version) + " is newer than this OpenVDB reads (up to "
                       + std::to_string(openvdb::OPENVDB_FILE_VERSION) + ")");
-    const auto v = std::uint32_t(version);
-    if (v >= kVersionLibraryVersion) r.skip(8, "the library version");
-    bool hasGridOffsets = true;
-    if (v >= kVersionGridOffsetsFlag) hasGridOffsets = r.get<char>("the grid offsets flag") != 0;
-    if (v >= kVersionFileCompressionByte && v < kVersionGridCompression) r.skip(1, "the compression flag");
-    if (v >= kVersionAsciiUuid) {
+    const std::uint32_t v = version;
+    r.skip(8, "the library version");
+    const bool hasGridOffsets = r.get<char>("the grid offsets flag") != 0;
+    if (v < kVersionGridCompression) r.skip(1, "the compression flag");
+    {
         // Read by boost's uuid extractor, which skips white space and stops at a bad digit: only
         // the canonical form keeps OpenVDB's reading position where this check expects it.
         const std::uint64_t at = r.pos();
@@ -276,8 +332,6 @@ void validateVdbLayout(std::istream& in, std::uint64_t size, const std::string& 
             if (hyphen ? c != '-' : !hex)
                 r.fail(at + i, "the file's UUID is not 36 hexadecimal digits and hyphens (8-4-4-4-12)");
         }
-    } else {
-        r.skip(kBinaryUuidBytes, "the file's UUID");
     }
 
     // File metadata, then the grid descriptors (io::File::open).
@@ -285,7 +339,7 @@ void validateVdbLayout(std::istream& in, std::uint64_t size, const std::string& 
     const std::uint64_t countAt = r.pos();
     const std::int32_t gridCount = r.get<std::int32_t>("the grid count");
     // A descriptor has at least its empty name and type (and instance parent) and three offsets.
-    const std::uint64_t minDescriptor = (v >= kVersionInstancing ? 12 : 8) + 24;
+    const std::uint64_t minDescriptor = 12 + 24;
     if (gridCount < 0) r.fail(countAt, "a negative grid count (" + std::to_string(gridCount) + ")");
     if (std::uint64_t(gridCount) * minDescriptor > r.remaining())
         r.fail(countAt, "the file claims " + std::to_string(gridCount) + " grids, whose descriptors need at least "
@@ -294,8 +348,8 @@ void validateVdbLayout(std::istream& in, std::uint64_t size, const std::string& 
         std::string label = "grid " + std::to_string(i + 1);
         const std::string name = r.string("the name of " + label);
         label = "grid \"" + printable(name) + "\"";
-        r.string("the type name of " + label, 256);
-        if (v >= kVersionInstancing) r.string("the instance parent name of " + label);
+        const std::string gridType = r.string("the type name of " + label, 256);
+        const bool isInstance = !r.string("the instance parent name of " + label).empty();
         const std::uint64_t offsetsAt = r.pos();
         const std::int64_t gridPos = r.get<std::int64_t>("the start offset of " + label);
         const std::int64_t blockPos = r.get<std::int64_t>("the data offset of " + label);
@@ -304,7 +358,7 @@ void validateVdbLayout(std::istream& in, std::uint64_t size, const std::string& 
             // A stream (io::Stream, which lskit writes): the grid follows its descriptor, and the
             // next descriptor follows the grid's tree, which is not decoded here. So only the
             // first grid is checked; OpenVDB reads the others.
-            checkGridHeader(r, v, label);
+            checkGrid(r, v, label, gridType, isInstance);
             break;
         }
         const std::uint64_t descriptorEnd = r.pos();
@@ -323,7 +377,7 @@ void validateVdbLayout(std::istream& in, std::uint64_t size, const std::string& 
         const std::uint64_t headerLimit = std::uint64_t(blockPos != 0 ? blockPos : endPos);
         r.moveTo(std::uint64_t(gridPos), headerLimit,
                  label + " (bytes " + offset(gridPos) + "-" + std::to_string(headerLimit) + " before its data)");
-        checkGridHeader(r, v, label);
+        checkGrid(r, v, label, gridType, isInstance);
         r.moveTo(std::uint64_t(endPos), size, "the file"); // the next descriptor (GridDescriptor::seekToEnd)
     }
 }
