@@ -4,9 +4,9 @@
 // makes it allocate and copy gigabytes before it notices that the file is too short (a 10 KB
 // file found by the fuzzer took 30 s and 5 GB). readVdb therefore walks the parts of the layout
 // that can be checked without decoding a tree — the header, the file metadata, the grid
-// descriptors with their offsets, and each grid's compression flags, metadata and transform type
-// name — and checks every count, length and offset against the file size. See docs/fuzzing.md
-// for the rules.
+// descriptors with their offsets, and each grid's compression flags, metadata, transform and the
+// root node's tile and child counts — and checks every count, length and offset against the file
+// size. See docs/fuzzing.md for the rules and for what is left to OpenVDB.
 #pragma once
 
 #include <cstdint>
