@@ -753,8 +753,9 @@ waited {MACHINE['waited_for_quiet_s']:.0f} s in all for other processes to go id
 - vdb_tool's `-for` loop cannot draw random numbers (its `-eval` language has no random function), so task 6 feeds
   vdb_tool a `-config` file with one explicit `-sphere … ` + `-union rebuild=0` per sphere: the same spheres, written
   with the same 6 decimals, as the children of lskit's union node.
-- Tasks 3 and 4: lskit has no `mesh` / `analyze` verb yet. The harness checks the top-level help for the verb and
-  `lskit VERB --help`'s exit code (the exit code alone is not enough: CLI11 exits 0 for `lskit anything --help`).
+- Tasks 3 and 4 read the same .vdb of the sphere. Row 3 compares like with like: `lskit mesh --no-normals` writes
+  positions and faces, as vdb_tool does (binary PLY both); row 3b is lskit's default, which adds per-vertex gradient
+  normals (40 % more bytes). Row 4: `lskit analyze` writes the level set and the curvature grid, vdb_tool only its curvature grid.
 
 ## Commands
 
