@@ -16,7 +16,6 @@
 
 #include <openvdb/openvdb.h>
 
-#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -139,14 +138,10 @@ PreparedOutputs prepareOutputs(const OutputOptions& o)
         p.render.height = size[1];
         p.render.view = parseView(o.previewView);
         p.render.interrupted = interruptRequested;
-        if (o.previewColor != "normal" && o.previewColor != "none" && !canComputePreviewGrid(o.previewColor)) {
-            const bool asked = std::find_if(p.ops.begin(), p.ops.end(), [&](Operator op) {
-                                   return o.previewColor == operatorName(op);
-                               }) != p.ops.end();
-            if (!asked)
-                throw InputError("--preview-color \"" + o.previewColor +
-                                 "\": expected normal, none or a derived grid name (mean_curvature, ...)");
-        }
+        // Every operator name can be computed for the preview, asked for in --grids or not.
+        if (o.previewColor != "normal" && o.previewColor != "none" && !canComputePreviewGrid(o.previewColor))
+            throw InputError("--preview-color \"" + o.previewColor +
+                             "\": expected normal, none or a derived grid name (mean_curvature, ...)");
     }
     return p;
 }
@@ -228,7 +223,9 @@ int runBuild(const BuildOptions& o, const Common& c)
         RenderSettings rs = prepared.render;
         if (bar.enabled()) rs.progress = [&bar](double f) { bar.update(f, "render"); };
         writePreview(o.outputs.preview, grids, req, rs, o.output, &computed);
-        notes.push_back("preview " + o.outputs.preview);
+        std::string note = "preview " + o.outputs.preview;
+        for (const std::string& name : computed) note += " (computed \"" + name + "\" for it, not written to the .vdb)";
+        notes.push_back(note);
     }
     bar.clear();
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
