@@ -24,6 +24,8 @@
 #include <string>
 #include <vector>
 
+#include "test_random.h"
+
 namespace {
 
 using glm::dmat3;
@@ -32,45 +34,13 @@ using glm::dvec3;
 using lskit::Field;
 using lskit::Quadric;
 
-struct Rng {
-    std::mt19937_64 eng;
-    explicit Rng(std::uint64_t seed) : eng(seed) {}
-    double uni() { return double(eng() >> 11) * 0x1.0p-53; }
-    double uni(double a, double b) { return a + (b - a) * uni(); }
-    dvec3 box(double h) { return dvec3(uni(-h, h), uni(-h, h), uni(-h, h)); }
-    dvec3 unit()
-    {
-        for (;;) {
-            const dvec3 v = box(1.0);
-            const double l = glm::length(v);
-            if (l > 0.1 && l <= 1.0) return v / l;
-        }
-    }
-};
+using lskit_test::Rng;
 
 /// A random affine map world = A·local + T: rotation · diag(0.6…1.6) · shear, translation in [−1, 1]³.
 dmat4 randomAffine(std::uint64_t seed)
 {
     Rng r(seed);
-    // rotation from a random unit quaternion
-    double q[4];
-    for (;;) {
-        double n = 0;
-        for (double& c : q) {
-            c = r.uni(-1, 1);
-            n += c * c;
-        }
-        if (n > 0.01 && n <= 1) {
-            n = std::sqrt(n);
-            for (double& c : q) c /= n;
-            break;
-        }
-    }
-    const double w = q[0], x = q[1], y = q[2], z = q[3];
-    dmat3 R;
-    R[0] = dvec3(1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y));
-    R[1] = dvec3(2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x));
-    R[2] = dvec3(2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y));
+    const dmat3 R = lskit_test::randomRotation(r);
     dmat3 S(1.0);
     for (int i = 0; i < 3; ++i) S[i][i] = r.uni(0.6, 1.6);
     dmat3 Sh(1.0);

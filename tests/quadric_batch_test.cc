@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "test_random.h"
+
 namespace {
 
 using glm::dmat3;
@@ -21,12 +23,7 @@ using glm::dmat4;
 using glm::dvec3;
 using lskit::Quadric;
 
-struct Rng {
-    std::mt19937_64 eng;
-    explicit Rng(std::uint64_t seed) : eng(seed) {}
-    double uni() { return double(eng() >> 11) * 0x1.0p-53; }
-    double uni(double a, double b) { return a + (b - a) * uni(); }
-};
+using lskit_test::Rng;
 
 struct Named {
     std::string name;

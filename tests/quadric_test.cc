@@ -24,6 +24,8 @@
 #include <string>
 #include <vector>
 
+#include "test_random.h"
+
 namespace {
 
 using glm::dmat3;
@@ -37,21 +39,7 @@ constexpr double kPi = 3.14159265358979323846;
 
 // Deterministic uniform numbers: mt19937_64's output sequence is fixed by the standard, the
 // standard distributions are not, so we convert the raw bits ourselves.
-struct Rng {
-    std::mt19937_64 eng;
-    explicit Rng(std::uint64_t seed) : eng(seed) {}
-    double uni() { return double(eng() >> 11) * 0x1.0p-53; }
-    double uni(double a, double b) { return a + (b - a) * uni(); }
-    dvec3 box(double h) { return dvec3(uni(-h, h), uni(-h, h), uni(-h, h)); }
-    dvec3 unit()
-    {
-        for (;;) {
-            const dvec3 v = box(1.0);
-            const double l = glm::length(v);
-            if (l > 0.1 && l <= 1.0) return v / l;
-        }
-    }
-};
+using lskit_test::Rng;
 
 // ---------------------------------------------------------------------------------------------
 // Affine transforms (world = A·local + T).
@@ -77,28 +65,7 @@ struct Affine {
     double invNorm() const { return frob(glm::inverse(A)); }    // ≥ 1 / the smallest singular value
 };
 
-dmat3 randomRotation(Rng& r)
-{
-    double q[4];
-    for (;;) {
-        double n = 0.0;
-        for (double& c : q) {
-            c = r.uni(-1.0, 1.0);
-            n += c * c;
-        }
-        if (n > 0.01 && n <= 1.0) {
-            n = std::sqrt(n);
-            for (double& c : q) c /= n;
-            break;
-        }
-    }
-    const double w = q[0], x = q[1], y = q[2], z = q[3];
-    dmat3 R;
-    R[0] = dvec3(1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y));
-    R[1] = dvec3(2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x));
-    R[2] = dvec3(2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y));
-    return R;
-}
+using lskit_test::randomRotation;
 
 // kind 0: identity; 1: rotation + translation; 2: + non-uniform scale; 3: + shear.
 Affine randomAffine(int kind, std::uint64_t seed)
