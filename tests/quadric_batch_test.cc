@@ -3,12 +3,16 @@
 // certainly outside the band (with the right sign), and handle every degenerate case the scalar
 // solver handles (it hands those lanes back to it): symmetry planes, medial axes, the cone's apex,
 // points on the surface, zero eigenvalues (paraboloids, cylinders, planes), non-finite input.
+// The same for Quadric::bandDistancesBlock(), the rasterizer's whole-leaf evaluator. ctest also
+// runs these tests with LSKIT_SIMD=avx2 and LSKIT_SIMD=base, so every compiled variant is tested.
 #include "lskit/quadric.h"
 
+#include <glm/gtc/matrix_transform.hpp>
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <limits>
 #include <random>
 #include <string>
@@ -197,4 +201,141 @@ TEST(QuadricBatch, AnyCountAndRowsOfVoxels)
         }
     }
     e.bandDistances(nullptr, 0, band, nullptr); // nothing to do, nothing touched
+}
+
+namespace {
+
+/// The 8³ lattice block of Quadric::bandDistancesBlock() at corner index o, spacing h: the
+/// world point of slot n, formed as the rasterizer forms voxel centres.
+dvec3 blockPoint(const glm::ivec3& o, double h, int n)
+{
+    return dvec3(double(o.x + (n >> 6)) * h, double(o.y + ((n >> 3) & 7)) * h, double(o.z + (n & 7)) * h);
+}
+
+/// Corners of blocks around the surface of q at spacing h: blocks that straddle it, and blocks
+/// a few voxels to either side of it (whole rows culled, partly culled, none).
+std::vector<glm::ivec3> blockCorners(const Quadric& q, double h, Rng& r)
+{
+    std::vector<glm::ivec3> corners;
+    for (int i = 0; i < 40; ++i) {
+        const dvec3 p(r.uni(-1.2, 1.2), r.uni(-1.2, 1.2), r.uni(-1.2, 1.2));
+        const Quadric::ClosestPoint cp = q.closestPoint(p);
+        const dvec3 n = q.normal(cp.point);
+        for (double off : {0.0, 6.0, -9.0}) {
+            const dvec3 c = cp.point + off * h * n;
+            corners.push_back(glm::ivec3(int(std::floor(c.x / h)) - 4, int(std::floor(c.y / h)) - 4,
+                                         int(std::floor(c.z / h)) - 4));
+        }
+    }
+    corners.push_back(glm::ivec3(-4, -4, -4)); // around the origin: centre, apex, vertex, saddle
+    return corners;
+}
+
+} // namespace
+
+TEST(QuadricBatch, BlockMatchesSignedDistanceWithoutBand)
+{
+    const double inf = std::numeric_limits<double>::infinity();
+    int failures = 0;
+    std::size_t checked = 0;
+    for (const Named& pr : presets()) {
+        for (int kind = 0; kind < 4; kind += 3) {
+            Rng r(4000 + kind + 13 * pr.name.size());
+            const Quadric q = kind == 0 ? pr.q : pr.q.transformed(randomAffine(kind, r));
+            for (double h : {1.0 / 512, 1.0 / 40}) {
+                for (const glm::ivec3& o : blockCorners(q, h, r)) {
+                    double out[512];
+                    q.bandDistancesBlock(o, h, inf, out);
+                    for (int n = 0; n < 512; ++n, ++checked) {
+                        const dvec3 p = blockPoint(o, h, n);
+                        const double ref = q.signedDistance(p);
+                        if (!sameDistance(out[n], ref) && ++failures <= 10)
+                            ADD_FAILURE() << pr.name << " kind " << kind << " h " << h << " slot " << n << " p=("
+                                          << p.x << ", " << p.y << ", " << p.z << ") block " << out[n] << " scalar "
+                                          << ref;
+                    }
+                }
+            }
+        }
+    }
+    EXPECT_EQ(failures, 0);
+    EXPECT_GT(checked, 1000000u);
+}
+
+TEST(QuadricBatch, BlockCullsOnlyPointsOutsideTheBand)
+{
+    // Every slot is either signedDistance() or, only where |signedDistance| ≥ band, a value with
+    // |v| ≥ band and f's sign; the blocks are placed so that whole rows, parts of rows and no
+    // points are culled.
+    int failures = 0;
+    std::size_t culled = 0, exact = 0;
+    for (const Named& pr : presets()) {
+        for (int kind = 0; kind < 4; ++kind) {
+            Rng r(9000 + kind + 7 * pr.name.size());
+            const Quadric q = kind == 0 ? pr.q : pr.q.transformed(randomAffine(kind, r));
+            for (double h : {1.0 / 512, 1.0 / 64}) {
+                for (double bandVoxels : {1.0, 3.0, 4.5}) {
+                    const double band = bandVoxels * h;
+                    for (const glm::ivec3& o : blockCorners(q, h, r)) {
+                        double out[512];
+                        q.bandDistancesBlock(o, h, band, out);
+                        for (int n = 0; n < 512; ++n) {
+                            const dvec3 p = blockPoint(o, h, n);
+                            const double ref = q.signedDistance(p);
+                            bool ok;
+                            if (sameDistance(out[n], ref)) {
+                                ok = true;
+                                ++exact;
+                            } else {
+                                ok = std::abs(ref) >= band && std::abs(out[n]) >= band && (out[n] < 0) == (ref < 0);
+                                ++culled;
+                            }
+                            if (!ok && ++failures <= 10)
+                                ADD_FAILURE() << pr.name << " kind " << kind << " h " << h << " band " << band
+                                              << " slot " << n << " block " << out[n] << " scalar " << ref;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    EXPECT_EQ(failures, 0);
+    EXPECT_GT(culled, 100000u);
+    EXPECT_GT(exact, 100000u);
+}
+
+TEST(QuadricBatch, BlockFarFromTheOrigin)
+{
+    // Index coordinates near the rasterizer's limit (2^29 voxels): the margin for the rounding of
+    // the points' coordinates in the row test must hold there too.
+    const double h = 1.0 / 512;
+    const dvec3 c(1e5, -2e5, 3e5); // world centre, about 2^27 voxels out
+    const Quadric q = Quadric::ellipsoid(1.0, 0.7, 0.4).transformed(glm::translate(dmat4(1.0), c));
+    Rng r(55);
+    int failures = 0;
+    for (const glm::ivec3& o : blockCorners(q, h, r)) {
+        double out[512];
+        q.bandDistancesBlock(o, h, 3 * h, out);
+        for (int n = 0; n < 512; ++n) {
+            const double ref = q.signedDistance(blockPoint(o, h, n));
+            const bool ok = sameDistance(out[n], ref) ||
+                            (std::abs(ref) >= 3 * h && std::abs(out[n]) >= 3 * h && (out[n] < 0) == (ref < 0));
+            if (!ok && ++failures <= 5) ADD_FAILURE() << "slot " << n << " block " << out[n] << " scalar " << ref;
+        }
+    }
+    EXPECT_EQ(failures, 0);
+}
+
+TEST(QuadricBatch, ReportsItsInstructionSet)
+{
+    const std::string isa = Quadric::batchInstructionSet();
+    EXPECT_TRUE(isa == "avx512" || isa == "avx2" || isa == "base") << isa;
+    if (const char* env = std::getenv("LSKIT_SIMD")) {
+        if (std::string(env) == "base") {
+            EXPECT_EQ(isa, "base");
+        }
+        if (std::string(env) == "avx2") {
+            EXPECT_NE(isa, "avx512");
+        }
+    }
 }

@@ -223,3 +223,82 @@ TEST(Rasterize, EllipsoidExactDistance)
 }
 
 } // namespace
+
+namespace {
+
+struct QuadricCase {
+    std::string name;
+    lskit::Quadric q;
+};
+void PrintTo(const QuadricCase& c, std::ostream* os) { *os << c.name; }
+
+std::vector<QuadricCase> quadricCases()
+{
+    using lskit::Quadric;
+    const glm::dmat4 M = Affine::fromTRS({0.07, -0.11, 0.05}, {25, -40, 70}, {1.0, 0.8, 1.3}).matrix();
+    std::vector<QuadricCase> out;
+    auto add = [&](const std::string& n, const Quadric& q) {
+        out.push_back({n, q});
+        out.push_back({n + "_transformed", q.transformed(M)});
+    };
+    add("ellipsoid", Quadric::ellipsoid(0.9, 0.6, 0.35));
+    add("elliptic_cylinder", Quadric::ellipticCylinder(0.5, 0.3));
+    add("elliptic_cone", Quadric::ellipticCone(0.6, 0.4, 0.8));
+    add("elliptic_paraboloid", Quadric::ellipticParaboloid(0.5, 0.7));
+    add("hyperbolic_paraboloid", Quadric::hyperbolicParaboloid(0.6, 0.8));
+    add("hyperboloid_1", Quadric::hyperboloid(0.4, 0.5, 0.6, 1));
+    add("hyperboloid_2", Quadric::hyperboloid(0.4, 0.5, 0.6, 2));
+    add("plane", Quadric::plane({0.3, -0.4, 0.85}, 0.1));
+    return out;
+}
+
+class RasterizeQuadric : public ::testing::TestWithParam<QuadricCase> {};
+
+} // namespace
+
+// Every voxel of the domain (and a margin around it): active exactly where the float of the
+// exact distance is inside the band, with that float as its value (the rasterizer's batched
+// kernels compute the same double as Quadric::signedDistance()), and ±background with the
+// distance's sign elsewhere in the domain. ctest runs this on every SIMD variant.
+TEST_P(RasterizeQuadric, ExactValuesAndActiveSet)
+{
+    const lskit::Quadric& q = GetParam().q;
+    RasterSettings s;
+    s.voxelSize = 1.0 / 32;
+    s.halfWidth = 3;
+    s.domain = lskit::Bounds{glm::dvec3(-1.1, -0.9, -1.0), glm::dvec3(1.0, 1.05, 0.95)};
+    const auto grid = lskit::rasterize({q, Affine()}, s);
+    ASSERT_GT(grid->activeVoxelCount(), 0u);
+    const float bg = grid->background();
+    const double vs = s.voxelSize;
+    openvdb::Coord lo, hi;
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = int(std::ceil(s.domain.min[a] / vs - 1e-9));
+        hi[a] = int(std::floor(s.domain.max[a] / vs + 1e-9));
+    }
+    auto acc = grid->getConstAccessor();
+    std::size_t expectedActive = 0, wrongActive = 0, wrongValue = 0, wrongSign = 0;
+    for (int x = lo.x() - 2; x <= hi.x() + 2; ++x)
+        for (int y = lo.y() - 2; y <= hi.y() + 2; ++y)
+            for (int z = lo.z() - 2; z <= hi.z() + 2; ++z) {
+                const openvdb::Coord ijk(x, y, z);
+                const bool inDomain = x >= lo.x() && x <= hi.x() && y >= lo.y() && y <= hi.y() && z >= lo.z() &&
+                                      z <= hi.z();
+                const double d = q.signedDistance(glm::dvec3(double(x) * vs, double(y) * vs, double(z) * vs));
+                const float v = acc.getValue(ijk);
+                const bool shouldBeActive = inDomain && std::abs(float(d)) < bg;
+                expectedActive += shouldBeActive;
+                if (acc.isValueOn(ijk) != shouldBeActive && ++wrongActive <= 5)
+                    ADD_FAILURE() << ijk << " active " << acc.isValueOn(ijk) << " d " << d;
+                if (shouldBeActive && v != float(d) && ++wrongValue <= 5)
+                    ADD_FAILURE() << ijk << " value " << v << " exact " << float(d);
+                if (inDomain && !shouldBeActive && (std::abs(v) != bg || std::signbit(v) != std::signbit(d)) &&
+                    ++wrongSign <= 5)
+                    ADD_FAILURE() << ijk << " inactive value " << v << " d " << d;
+            }
+    EXPECT_EQ(wrongActive + wrongValue + wrongSign, 0u);
+    EXPECT_EQ(grid->activeVoxelCount(), expectedActive);
+}
+
+INSTANTIATE_TEST_SUITE_P(Presets, RasterizeQuadric, ::testing::ValuesIn(quadricCases()),
+                         [](const auto& info) { return info.param.name; });

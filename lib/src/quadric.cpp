@@ -48,9 +48,13 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <string>
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
 
 namespace lskit {
 
@@ -859,211 +863,115 @@ double Quadric::signedDistance(const glm::dvec3& p, double& tHint) const
 }
 
 // -------------------------------------------------------------------------------------------------
-// Batched distances: the fast path of solve(), four queries at a time
+// Batched distances: the fast path of solve(), W queries at a time
 //
-// The same operations as signedDistance() (frame change, f, the two Householder steps from t = 0
-// and their acceptance tests), written on GCC vector types of four doubles: one AVX2 register (the
-// variant is chosen when the program loads, by target_clones; wider GCC vectors than the target's
-// registers get their comparisons and selects lowered lane by lane, so four it is). The arithmetic is that of solve() operation by
-// operation (no contraction: the library is built with -ffp-contract=off), so an accepted lane
-// gives the same double as the scalar call. Lanes that the scalar fast path would not accept are
-// reported back and recomputed by signedDistance().
+// The kernels are in quadric_batch.inc, compiled three times: for AVX-512 (eight doubles to a
+// register), AVX2 (four) and the baseline (two: SSE2 on x86-64). The instruction
+// set is chosen once, when the program loads. With -ffp-contract=off every variant computes the
+// same doubles as the scalar solve().
 
 namespace {
-
-using V4 = double __attribute__((vector_size(32))); // one AVX2 register
 
 struct BatchFrame {
     double o[3], e[3][3], lam[3], b[3], gam;
     double lmax; // max |λᵢ|: |f(p + δ) − f(p) − ∇f(p)·δ| = |δᵀQ₃ₓ₃δ| ≤ lmax |δ|²
 };
 
-// (Macros, not functions: a function returning a vector type would have an ABI that differs
-// between the clones.)
-#define LSKIT_SPLAT(v) (V4{} + (v))
-#define LSKIT_VABS(v) ((v) < 0.0 ? -(v) : (v))
-#define LSKIT_VMAX(a, b) ((a) < (b) ? (b) : (a)) // std::max's rule
+#if defined(__x86_64__) && defined(__GNUC__)
+#define LSKIT_BATCH_DISPATCH 1
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512dq,avx512vl")
+namespace batch_avx512 {
+constexpr int W = 8;
+#define LSKIT_BATCH_AVX512 1 // the kernels may use AVX-512 intrinsics (lane compression)
+#include "quadric_batch.inc"
+#undef LSKIT_BATCH_AVX512
+} // namespace batch_avx512
+#pragma GCC pop_options
+#pragma GCC push_options
+#pragma GCC target("avx2")
+namespace batch_avx2 {
+constexpr int W = 4;
+#include "quadric_batch.inc"
+} // namespace batch_avx2
+#pragma GCC pop_options
+#endif
 
-/// The four points (x[k], y[k], z[k]) in the canonical frame, and f there with its rounding
-/// scale, exactly as solve() computes them.
-#define LSKIT_FRAME_AND_F                                                                                        \
-    V4 q[3];                                                                                                     \
-    {                                                                                                            \
-        V4 d[3];                                                                                                 \
-        std::memcpy(&d[0], x, sizeof(V4));                                                                       \
-        std::memcpy(&d[1], y, sizeof(V4));                                                                       \
-        std::memcpy(&d[2], zc, sizeof(V4));                                                                      \
-        for (int a = 0; a < 3; ++a) d[a] -= F.o[a];                                                              \
-        for (int i = 0; i < 3; ++i)                                                                              \
-            q[i] = (LSKIT_SPLAT(F.e[i][0]) * d[0] + LSKIT_SPLAT(F.e[i][1]) * d[1]) + LSKIT_SPLAT(F.e[i][2]) * d[2]; \
-    }                                                                                                            \
-    V4 g0 = LSKIT_SPLAT(F.gam);                                                                                  \
-    for (int i = 0; i < 3; ++i) g0 += (LSKIT_SPLAT(F.lam[i]) * q[i] + 2.0 * F.b[i]) * q[i];                      \
-    const V4 G0 = LSKIT_VABS(g0);
-#define LSKIT_MAG0                                                                                               \
-    V4 mag0 = LSKIT_SPLAT(std::abs(F.gam));                                                                      \
-    for (int i = 0; i < 3; ++i)                                                                                  \
-        mag0 += LSKIT_SPLAT(std::abs(F.lam[i])) * q[i] * q[i] + 2.0 * LSKIT_VABS(LSKIT_SPLAT(F.b[i]) * q[i]);
+namespace batch_base {
+constexpr int W = 2; // one SSE2 register
+#include "quadric_batch.inc"
+} // namespace batch_base
 
-/// The band test of bandDistances() for the four points (x[k], y[k], z[k]): out[k] = ±2·band
-/// (the sign of f) when the point is certainly farther than band from the surface, else NaN.
-/// band > 0 (may be +∞).
-__attribute__((target_clones("avx2", "default")))
-void band4(const BatchFrame& F, const double* x, const double* y, const double* zc, double band, double* out)
+/// The instruction set the batched kernels use: 2 = AVX-512, 1 = AVX2, 0 = baseline. The
+/// environment variable LSKIT_SIMD (avx512, avx2 or base) lowers it, for testing every variant
+/// on one machine; it never raises it above what the processor has.
+int batchIsa()
 {
-    LSKIT_FRAME_AND_F
-    V4 gh2 = V4{}, qq = V4{}, bq = V4{};
-    for (int i = 0; i < 3; ++i) {
-        const V4 gh = LSKIT_SPLAT(F.lam[i]) * q[i] + F.b[i]; // ½∇f in the frame
-        gh2 += gh * gh;
-        qq += q[i] * q[i];
-        bq += F.b[i] * q[i];
-    }
-    // The rounding error of f is below 4ε·mag0 (see solve()); mag0 ≤ |γ| + lmax|q|² + 2Σ|bᵢqᵢ|,
-    // and b has at most one non-zero component, so 8ε(|γ| + lmax|q|² + 2|b·q|) bounds it with room
-    // to spare for the rounding of the bound itself.
-    const V4 err = 8.0 * kEps * ((std::abs(F.gam) + F.lmax * qq) + 2.0 * LSKIT_VABS(bq));
-    // Reject when |f| − rounding > (r|∇f| + r²·lmax)(1 + 1e-9), squared (no root):
-    // Y = |f| − rounding − r²·lmax(1 + 1e-9) > 0 and Y² > r²(1 + 1e-9)²|∇f|², |∇f|² = 4·gh2.
-    const double m = 1.0 + 1e-9;
-    const V4 Y = (G0 - err) - band * band * F.lmax * m;
-    const auto far = (Y > 0.0) & (Y * Y > (4.0 * band * band * m * m) * gh2);
-    const V4 res = far ? (g0 > 0.0 ? LSKIT_SPLAT(2.0 * band) : LSKIT_SPLAT(-2.0 * band)) : LSKIT_SPLAT(kNaN);
-    std::memcpy(out, &res, sizeof(V4));
+    static const int isa = [] {
+        int best = 0;
+#ifdef LSKIT_BATCH_DISPATCH
+        __builtin_cpu_init();
+        if (__builtin_cpu_supports("avx2")) best = 1;
+        if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+            __builtin_cpu_supports("avx512vl"))
+            best = 2;
+#endif
+        if (const char* env = std::getenv("LSKIT_SIMD")) {
+            const int asked = !std::strcmp(env, "avx512") ? 2 : !std::strcmp(env, "avx2") ? 1 : 0;
+            best = std::min(best, asked);
+        }
+        return best;
+    }();
+    return isa;
 }
 
-/// Writes out[0..4) for the four points (x[k], y[k], z[k]): signedDistance(), or NaN for a lane
-/// that the caller must recompute with signedDistance() (the scalar fast path would not accept it
-/// either: on the surface, not finite, far away, near a medial axis).
-__attribute__((target_clones("avx2", "default")))
-void solve4(const BatchFrame& F, const double* x, const double* y, const double* zc, double* out)
-{
-    LSKIT_FRAME_AND_F
-    LSKIT_MAG0
-    const auto redo = ~(G0 > 4.0 * kEps * mag0); // on the surface or not finite: the scalar path decides
-    const V4 sigma = g0 > 0.0 ? LSKIT_SPLAT(1.0) : LSKIT_SPLAT(-1.0);
-    V4 Sl[3], Sb[3];
-    for (int i = 0; i < 3; ++i) {
-        Sl[i] = sigma * F.lam[i];
-        Sb[i] = sigma * F.b[i];
-    }
-    const V4 Sgam = sigma * F.gam;
-    V4 gt = V4{}, gtt = V4{}, gttt = V4{};
-    for (int i = 0; i < 3; ++i) {
-        const V4 w = Sl[i] * q[i] + Sb[i], w2 = w * w;
-        gt += w2;
-        gtt += Sl[i] * w2;
-        gttt += Sl[i] * Sl[i] * w2;
-    }
-    gt *= -2.0;
-    gtt *= 6.0;
-    gttt *= -24.0;
-    const V4 gt2 = gt * gt, gt3 = gt2 * gt, a2 = G0 * gtt, a3 = G0 * G0 * gttt;
-    const V4 Dn = -6.0 * gt3 + 6.0 * a2 * gt - a3, N = 3.0 * G0 * (2.0 * gt2 - a2);
-    auto ok = (LSKIT_VABS(a2) <= gt2) & (LSKIT_VABS(a3) <= -gt3) & (-Dn * gt > 0.5 * gt2 * gt2);
-    V4 id[3], z[3], u[3];
-    for (int i = 0; i < 3; ++i) {
-        const V4 dD = Dn + N * Sl[i];
-        ok &= dD >= 0.25 * Dn;
-        id[i] = Dn / dD;
-    }
-    const V4 t1 = N / Dn;
-    V4 g = Sgam, nl = V4{};
-    gt = gtt = gttt = V4{};
-    for (int i = 0; i < 3; ++i) {
-        z[i] = (q[i] - t1 * Sb[i]) * id[i];
-        const V4 lz = Sl[i] * z[i], w = lz + Sb[i], w2 = w * w * id[i];
-        u[i] = Sl[i] * id[i];
-        g += (lz + 2.0 * Sb[i]) * z[i];
-        gt += w2;
-        gtt += u[i] * w2;
-        gttt += u[i] * u[i] * w2;
-        nl = LSKIT_VMAX(nl, LSKIT_VABS(u[i]));
-    }
-    gt *= -2.0;
-    gtt *= 6.0;
-    gttt *= -24.0;
-    const V4 h2 = gt * gt, h3 = h2 * gt, b2 = g * gtt, b3 = g * g * gttt;
-    const V4 D2 = -6.0 * h3 + 6.0 * b2 * gt - b3, N2 = 3.0 * g * (2.0 * h2 - b2);
-    ok &= (LSKIT_VABS(b2) <= h2) & (LSKIT_VABS(b3) <= -h3) & (-D2 * gt > 0.5 * h2 * h2) &
-          (LSKIT_VABS(N2) * nl <= kStopOrder3 * D2);
-    const V4 dt = N2 / D2;
-    V4 s2 = V4{};
-    for (int i = 0; i < 3; ++i) {
-        const V4 v = dt * u[i];
-        z[i] = z[i] * (1.0 - v * (1.0 - v * (1.0 - v))) - dt * Sb[i];
-        const V4 dq = q[i] - z[i];
-        s2 = i == 0 ? dq * dq : s2 + dq * dq;
-    }
-    const V4 res = (ok & ~redo) ? s2 : LSKIT_SPLAT(kNaN), sg = sigma;
-    double r[4], sgn[4];
-    std::memcpy(r, &res, sizeof r);
-    std::memcpy(sgn, &sg, sizeof sgn);
-    for (int k = 0; k < 4; ++k) out[k] = sgn[k] * std::sqrt(r[k]); // (vectorised: vsqrtpd)
-}
-
-#undef LSKIT_FRAME_AND_F
-#undef LSKIT_MAG0
-#undef LSKIT_SPLAT
-#undef LSKIT_VABS
-#undef LSKIT_VMAX
-
-} // namespace
-
-void Quadric::bandDistances(const glm::dvec3* p, std::size_t n, double band, double* out) const
+/// The kernels' view of a quadric: its canonical frame and form.
+BatchFrame frameOf(const glm::dvec3& origin, const glm::dvec3 axis[3], const double lam[3], const double b[3],
+                   double gam)
 {
     BatchFrame F;
     F.lmax = 0.0;
     for (int i = 0; i < 3; ++i) {
-        F.o[i] = mO[i];
-        for (int j = 0; j < 3; ++j) F.e[i][j] = mAxis[i][j];
-        F.lam[i] = mLam[i];
-        F.b[i] = mB[i];
-        F.lmax = std::max(F.lmax, std::abs(mLam[i]));
+        F.o[i] = origin[i];
+        for (int j = 0; j < 3; ++j) F.e[i][j] = axis[i][j];
+        F.lam[i] = lam[i];
+        F.b[i] = b[i];
+        F.lmax = std::max(F.lmax, std::abs(lam[i]));
     }
-    F.gam = mGam;
-    const bool cull = band > 0.0 && band < kInf; // (NaN or ≤ 0: no culling rather than wrong culling)
-    // Chunks of 64 points: the band test on all of them, then the exact solve on the survivors only,
-    // packed four to a batch (near a surface about half of a leaf octant's voxels survive).
-    constexpr std::size_t C = 64;
-    alignas(64) double x[C], y[C], z[C], o[C];
-    std::uint32_t idx[C];
-    for (std::size_t k0 = 0; k0 < n; k0 += C) {
-        const std::size_t m = std::min(C, n - k0);
-        const std::size_t padded = (m + 3) & ~std::size_t(3);
-        for (std::size_t l = 0; l < padded; ++l) { // a short tail is padded with its last point
-            const glm::dvec3& v = p[k0 + std::min(l, m - 1)];
-            x[l] = v.x;
-            y[l] = v.y;
-            z[l] = v.z;
-        }
-        std::size_t live = 0;
-        if (cull) {
-            for (std::size_t l = 0; l < padded; l += 4) band4(F, x + l, y + l, z + l, band, o + l);
-            for (std::size_t l = 0; l < m; ++l) {
-                out[k0 + l] = o[l];
-                if (std::isnan(o[l])) {
-                    idx[live] = std::uint32_t(l);
-                    x[live] = x[l]; // (live ≤ l: packing in place is safe)
-                    y[live] = y[l];
-                    z[live] = z[l];
-                    ++live;
-                }
-            }
-        } else {
-            for (std::size_t l = 0; l < m; ++l) idx[l] = std::uint32_t(l);
-            live = m;
-        }
-        for (std::size_t l = live; l < ((live + 3) & ~std::size_t(3)); ++l) { // pad with a live point
-            x[l] = x[0];
-            y[l] = y[0];
-            z[l] = z[0];
-        }
-        for (std::size_t l = 0; l < live; l += 4) solve4(F, x + l, y + l, z + l, o + l);
-        for (std::size_t l = 0; l < live; ++l) {
-            const std::size_t k = k0 + idx[l];
-            out[k] = std::isnan(o[l]) ? signedDistance(p[k]) : o[l];
-        }
+    F.gam = gam;
+    return F;
+}
+
+} // namespace
+
+const char* Quadric::batchInstructionSet()
+{
+    static const char* const names[] = {"base", "avx2", "avx512"};
+    return names[batchIsa()];
+}
+
+void Quadric::bandDistances(const glm::dvec3* p, std::size_t n, double band, double* out) const
+{
+    const BatchFrame F = frameOf(mO, mAxis, mLam, mB, mGam);
+    switch (batchIsa()) {
+#ifdef LSKIT_BATCH_DISPATCH
+    case 2: return batch_avx512::pointsKernel(*this, F, p, n, band, out);
+    case 1: return batch_avx2::pointsKernel(*this, F, p, n, band, out);
+#endif
+    default: return batch_base::pointsKernel(*this, F, p, n, band, out);
+    }
+}
+
+void Quadric::bandDistancesBlock(const glm::ivec3& origin, double h, double band, double* out) const
+{
+    const BatchFrame F = frameOf(mO, mAxis, mLam, mB, mGam);
+    const int o[3] = {origin.x, origin.y, origin.z};
+    switch (batchIsa()) {
+#ifdef LSKIT_BATCH_DISPATCH
+    case 2: return batch_avx512::blockKernel(*this, F, o, h, band, out);
+    case 1: return batch_avx2::blockKernel(*this, F, o, h, band, out);
+#endif
+    default: return batch_base::blockKernel(*this, F, o, h, band, out);
     }
 }
 

@@ -53,10 +53,15 @@ struct QuadricDistance {
         return q.signedDistance(p);
     }
     /// The same per point (with the tighter, still conservative, bound of
-    /// Quadric::bandDistances()), eight points at a time in SIMD.
+    /// Quadric::bandDistances()), several points at a time in SIMD.
     void bandDistances(const glm::dvec3* p, std::size_t n, double band, double* out) const
     {
         q.bandDistances(p, n, band, out);
+    }
+    /// The same for the 512 voxels of the leaf at `origin` (Quadric::bandDistancesBlock()).
+    void bandDistancesBlock(const openvdb::Coord& origin, double h, double band, double* out) const
+    {
+        q.bandDistancesBlock(glm::ivec3(origin.x(), origin.y(), origin.z()), h, band, out);
     }
 };
 

@@ -77,6 +77,17 @@ struct HasBandBatch<F, std::void_t<decltype(std::declval<const F&>().bandDistanc
                            static_cast<const glm::dvec3*>(nullptr), std::size_t(0), 0.0, static_cast<double*>(nullptr)))>>
     : std::true_type {};
 
+/// True when the function has `bandDistancesBlock(const Coord& origin, double h, double band,
+/// double* out)`: voxelValue()'s contract for the 512 voxels of the leaf at `origin`, in the
+/// leaf's order; the rasterizer then hands it whole leaves and does no culling of its own below
+/// the leaf.
+template<class F, class = void>
+struct HasBandBlock : std::false_type {};
+template<class F>
+struct HasBandBlock<F, std::void_t<decltype(std::declval<const F&>().bandDistancesBlock(
+                           std::declval<const Coord&>(), 0.0, 0.0, static_cast<double*>(nullptr)))>>
+    : std::true_type {};
+
 template<class Fn>
 class SparseRasterizer {
 public:
@@ -266,14 +277,12 @@ private:
         return bits;
     }
 
-    /// Fills the leaf at `origin`; returns null when none of its voxels is active.
-    /// The leaf's eight 4³ octants are culled like nodes first (a distance at the octant's centre
-    /// farther than its half-diagonal plus the band means no voxel of it is in the band), which
-    /// skips about a third of the evaluations near a surface. Then the distances of the remaining
-    /// voxels, then the band test, writing the value mask a 64-bit word at a time.
-    LeafT* buildLeaf(const Coord& o) const
+    /// The values of the leaf at `o` into v, octant by octant: a 4³ octant whose centre is
+    /// farther from the surface than its half-diagonal plus the band is filled with ±background
+    /// without evaluating its voxels (about a third of the evaluations near a surface). Returns
+    /// false when every octant was skipped that way.
+    bool fillOctants(const Coord& o, float* v) const
     {
-        alignas(64) float v[LeafT::SIZE]; // hot in cache; copied into a leaf only if one is needed
         bool anyNear = false;
         for (int sx = 0; sx < 8; sx += 4)
             for (int sy = 0; sy < 8; sy += 4)
@@ -314,6 +323,24 @@ private:
                         }
                     }
                 }
+        return anyNear;
+    }
+
+    /// Fills the leaf at `origin`; returns null when none of its voxels is active. The values come
+    /// from the function's whole-leaf evaluator when it has one (HasBandBlock), else from
+    /// fillOctants(); then the band test writes the value mask a 64-bit word at a time.
+    LeafT* buildLeaf(const Coord& o) const
+    {
+        alignas(64) float v[LeafT::SIZE]; // hot in cache; copied into a leaf only if one is needed
+        bool anyNear = false;
+        if constexpr (HasBandBlock<Fn>::value) {
+            alignas(64) double out[LeafT::SIZE];
+            mFn.bandDistancesBlock(o, mVs, mBand, out);
+            for (int n = 0; n < int(LeafT::SIZE); ++n) v[n] = float(out[n]);
+            anyNear = true;
+        } else {
+            anyNear = fillOctants(o, v);
+        }
         if (!anyNear) return nullptr;
         const bool whole = mBox.isInside(CoordBBox(o, o.offsetBy(7)));
         std::uint64_t words[LeafT::SIZE / 64];

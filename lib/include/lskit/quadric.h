@@ -166,11 +166,23 @@ public:
     /// be ±2·band with the sign of f(p[k]): a point is skipped that way when the conservative bound
     /// |f(p)| > r|∇f(p)| + r²·max|λᵢ(Q₃ₓ₃)| (r = band; the exact change of f within distance r)
     /// proves that no surface point is within r. band = +∞ gives signedDistance() for every point.
-    /// Eight points at a time are evaluated in SIMD (the common near-surface case: two
-    /// Householder steps from t = 0, see quadric.cpp); the rare points that need the general
-    /// iteration (far away, near a medial axis or a singular gradient, on the surface) fall back to
-    /// signedDistance(). Allocation-free and thread-safe like every query. p and out may not alias.
+    /// Several points at a time are evaluated in SIMD (eight with AVX-512, four with AVX2, two
+    /// otherwise; the common near-surface case: two Householder steps from t = 0, see quadric.cpp);
+    /// the rare points that need the general iteration (far away, near a medial axis or a singular
+    /// gradient, on the surface) fall back to signedDistance(). Allocation-free and thread-safe
+    /// like every query. p and out may not alias.
     void bandDistances(const glm::dvec3* p, std::size_t n, double band, double* out) const;
+    /// bandDistances() on the 8×8×8 lattice block with corner index `origin` and spacing h (world
+    /// units): out[(i << 6) | (j << 3) | k] for the point (double(origin.x + i)·h,
+    /// double(origin.y + j)·h, double(origin.z + k)·h), i, j, k ∈ [0, 8) — a leaf of the
+    /// rasterizer's grid, in OpenVDB's leaf order. The same contract per point, with one more way
+    /// to be skipped: a whole row along z whose midpoint has no surface point within
+    /// band + 3.5h (the bound above) gets ±2·band. No point coordinates are stored or copied,
+    /// which is what makes it several times cheaper per voxel than bandDistances().
+    void bandDistancesBlock(const glm::ivec3& origin, double h, double band, double* out) const;
+    /// The instruction set of the batched evaluators on this processor: "avx512", "avx2" or
+    /// "base". The environment variable LSKIT_SIMD (same names), read once, can lower it.
+    static const char* batchInstructionSet();
 
     // ---------------------------------------------------------------------------------------------
     // Extent.
