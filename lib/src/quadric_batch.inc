@@ -25,6 +25,117 @@ inline V load(const double* p)
     return v;
 }
 inline void store(double* p, V v) { std::memcpy(p, &v, sizeof v); }
+inline V select(decltype(V{} < V{}) m, V a, V b) { return m ? a : b; }
+
+/// U registers of W lanes each, processed as one: U independent chains of the same operations,
+/// so that the processor overlaps their latencies (the solve is a long chain of dependent
+/// divisions). GCC would lower a single vector type wider than the registers lane by lane for
+/// comparisons and selects, hence the explicit array. Element-wise operators only.
+template<int U>
+struct Pack {
+    V v[U];
+};
+template<int U>
+struct PackMask {
+    decltype(V{} < V{}) m[U];
+};
+#define LSKIT_PACK_BINARY(OP)                                                                      \
+    template<int U>                                                                                \
+    inline Pack<U> operator OP(const Pack<U>& a, const Pack<U>& b)                                 \
+    {                                                                                              \
+        Pack<U> r;                                                                                 \
+        for (int u = 0; u < U; ++u) r.v[u] = a.v[u] OP b.v[u];                                     \
+        return r;                                                                                  \
+    }                                                                                              \
+    template<int U>                                                                                \
+    inline Pack<U> operator OP(const Pack<U>& a, double b)                                         \
+    {                                                                                              \
+        Pack<U> r;                                                                                 \
+        for (int u = 0; u < U; ++u) r.v[u] = a.v[u] OP b;                                          \
+        return r;                                                                                  \
+    }                                                                                              \
+    template<int U>                                                                                \
+    inline Pack<U> operator OP(double a, const Pack<U>& b)                                         \
+    {                                                                                              \
+        Pack<U> r;                                                                                 \
+        for (int u = 0; u < U; ++u) r.v[u] = a OP b.v[u];                                          \
+        return r;                                                                                  \
+    }                                                                                              \
+    template<int U>                                                                                \
+    inline Pack<U>& operator OP##=(Pack<U>& a, const Pack<U>& b) { return a = a OP b; }            \
+    template<int U>                                                                                \
+    inline Pack<U>& operator OP##=(Pack<U>& a, double b) { return a = a OP b; }
+LSKIT_PACK_BINARY(+)
+LSKIT_PACK_BINARY(-)
+LSKIT_PACK_BINARY(*)
+LSKIT_PACK_BINARY(/)
+#undef LSKIT_PACK_BINARY
+#define LSKIT_PACK_COMPARE(OP)                                                                     \
+    template<int U>                                                                                \
+    inline PackMask<U> operator OP(const Pack<U>& a, const Pack<U>& b)                             \
+    {                                                                                              \
+        PackMask<U> r;                                                                             \
+        for (int u = 0; u < U; ++u) r.m[u] = a.v[u] OP b.v[u];                                     \
+        return r;                                                                                  \
+    }                                                                                              \
+    template<int U>                                                                                \
+    inline PackMask<U> operator OP(const Pack<U>& a, double b)                                     \
+    {                                                                                              \
+        PackMask<U> r;                                                                             \
+        for (int u = 0; u < U; ++u) r.m[u] = a.v[u] OP b;                                          \
+        return r;                                                                                  \
+    }
+LSKIT_PACK_COMPARE(<)
+LSKIT_PACK_COMPARE(<=)
+LSKIT_PACK_COMPARE(>)
+LSKIT_PACK_COMPARE(>=)
+#undef LSKIT_PACK_COMPARE
+template<int U>
+inline Pack<U> operator-(const Pack<U>& a)
+{
+    Pack<U> r;
+    for (int u = 0; u < U; ++u) r.v[u] = -a.v[u];
+    return r;
+}
+template<int U>
+inline PackMask<U> operator&(const PackMask<U>& a, const PackMask<U>& b)
+{
+    PackMask<U> r;
+    for (int u = 0; u < U; ++u) r.m[u] = a.m[u] & b.m[u];
+    return r;
+}
+template<int U>
+inline PackMask<U>& operator&=(PackMask<U>& a, const PackMask<U>& b) { return a = a & b; }
+template<int U>
+inline PackMask<U> operator~(const PackMask<U>& a)
+{
+    PackMask<U> r;
+    for (int u = 0; u < U; ++u) r.m[u] = ~a.m[u];
+    return r;
+}
+template<int U>
+inline Pack<U> select(const PackMask<U>& m, const Pack<U>& a, const Pack<U>& b)
+{
+    Pack<U> r;
+    for (int u = 0; u < U; ++u) r.v[u] = m.m[u] ? a.v[u] : b.v[u];
+    return r;
+}
+template<int U>
+inline Pack<U> vabs(const Pack<U>& a) { return select(a < 0.0, -a, a); }
+template<int U>
+inline Pack<U> vmax(const Pack<U>& a, const Pack<U>& b) { return select(a < b, b, a); }
+template<int U>
+inline void store(double* p, const Pack<U>& a)
+{
+    for (int u = 0; u < U; ++u) store(p + u * W, a.v[u]);
+}
+
+/// splat() for V and Pack.
+template<class T>
+inline T fill(double v)
+{
+    return T{} + v;
+}
 
 /// The points' coordinates d = p − o in the canonical frame, q = R d, as solve()'s callers
 /// compute them: qᵢ = (eᵢ₀d₀ + eᵢ₁d₁) + eᵢ₂d₂ (glm::dot's order).
@@ -34,10 +145,11 @@ inline void toFrame(const BatchFrame& F, V d0, V d1, V d2, V q[3])
 }
 
 /// f at the points, as solve() computes it.
-inline V fValue(const BatchFrame& F, const V q[3])
+template<class T>
+inline T fValue(const BatchFrame& F, const T q[3])
 {
-    V g0 = splat(F.gam);
-    for (int i = 0; i < 3; ++i) g0 += (splat(F.lam[i]) * q[i] + 2.0 * F.b[i]) * q[i];
+    T g0 = fill<T>(F.gam);
+    for (int i = 0; i < 3; ++i) g0 += (F.lam[i] * q[i] + 2.0 * F.b[i]) * q[i];
     return g0;
 }
 
@@ -72,22 +184,23 @@ inline V bandTest(const BatchFrame& F, const V q[3], double band)
 /// must recompute with signedDistance() (the scalar fast path would not accept it either: on the
 /// surface, not finite, far away, near a medial axis). The fast path of solve(): two Householder
 /// steps from t = 0 with its acceptance tests.
-inline void solveLanes(const BatchFrame& F, const V q[3], double* out)
+template<class T>
+inline void solveLanes(const BatchFrame& F, const T q[3], double* out)
 {
-    const V g0 = fValue(F, q), G0 = vabs(g0);
-    V mag0 = splat(std::abs(F.gam));
-    for (int i = 0; i < 3; ++i) mag0 += splat(std::abs(F.lam[i])) * q[i] * q[i] + 2.0 * vabs(splat(F.b[i]) * q[i]);
+    const T g0 = fValue(F, q), G0 = vabs(g0);
+    T mag0 = fill<T>(std::abs(F.gam));
+    for (int i = 0; i < 3; ++i) mag0 += std::abs(F.lam[i]) * q[i] * q[i] + 2.0 * vabs(F.b[i] * q[i]);
     const auto redo = ~(G0 > 4.0 * kEps * mag0); // on the surface or not finite: the scalar path decides
-    const V sigma = g0 > 0.0 ? splat(1.0) : splat(-1.0);
-    V Sl[3], Sb[3];
+    const T sigma = select(g0 > 0.0, fill<T>(1.0), fill<T>(-1.0));
+    T Sl[3], Sb[3];
     for (int i = 0; i < 3; ++i) {
         Sl[i] = sigma * F.lam[i];
         Sb[i] = sigma * F.b[i];
     }
-    const V Sgam = sigma * F.gam;
-    V gt = V{}, gtt = V{}, gttt = V{};
+    const T Sgam = sigma * F.gam;
+    T gt = T{}, gtt = T{}, gttt = T{};
     for (int i = 0; i < 3; ++i) {
-        const V w = Sl[i] * q[i] + Sb[i], w2 = w * w;
+        const T w = Sl[i] * q[i] + Sb[i], w2 = w * w;
         gt += w2;
         gtt += Sl[i] * w2;
         gttt += Sl[i] * Sl[i] * w2;
@@ -95,21 +208,21 @@ inline void solveLanes(const BatchFrame& F, const V q[3], double* out)
     gt *= -2.0;
     gtt *= 6.0;
     gttt *= -24.0;
-    const V gt2 = gt * gt, gt3 = gt2 * gt, a2 = G0 * gtt, a3 = G0 * G0 * gttt;
-    const V Dn = -6.0 * gt3 + 6.0 * a2 * gt - a3, N = 3.0 * G0 * (2.0 * gt2 - a2);
+    const T gt2 = gt * gt, gt3 = gt2 * gt, a2 = G0 * gtt, a3 = G0 * G0 * gttt;
+    const T Dn = -6.0 * gt3 + 6.0 * a2 * gt - a3, N = 3.0 * G0 * (2.0 * gt2 - a2);
     auto ok = (vabs(a2) <= gt2) & (vabs(a3) <= -gt3) & (-Dn * gt > 0.5 * gt2 * gt2);
-    V id[3], z[3], u[3];
+    T id[3], z[3], u[3];
     for (int i = 0; i < 3; ++i) {
-        const V dD = Dn + N * Sl[i];
+        const T dD = Dn + N * Sl[i];
         ok &= dD >= 0.25 * Dn;
         id[i] = Dn / dD;
     }
-    const V t1 = N / Dn;
-    V g = Sgam, nl = V{};
-    gt = gtt = gttt = V{};
+    const T t1 = N / Dn;
+    T g = Sgam, nl = T{};
+    gt = gtt = gttt = T{};
     for (int i = 0; i < 3; ++i) {
         z[i] = (q[i] - t1 * Sb[i]) * id[i];
-        const V lz = Sl[i] * z[i], w = lz + Sb[i], w2 = w * w * id[i];
+        const T lz = Sl[i] * z[i], w = lz + Sb[i], w2 = w * w * id[i];
         u[i] = Sl[i] * id[i];
         g += (lz + 2.0 * Sb[i]) * z[i];
         gt += w2;
@@ -120,27 +233,31 @@ inline void solveLanes(const BatchFrame& F, const V q[3], double* out)
     gt *= -2.0;
     gtt *= 6.0;
     gttt *= -24.0;
-    const V h2 = gt * gt, h3 = h2 * gt, b2 = g * gtt, b3 = g * g * gttt;
-    const V D2 = -6.0 * h3 + 6.0 * b2 * gt - b3, N2 = 3.0 * g * (2.0 * h2 - b2);
+    const T h2 = gt * gt, h3 = h2 * gt, b2 = g * gtt, b3 = g * g * gttt;
+    const T D2 = -6.0 * h3 + 6.0 * b2 * gt - b3, N2 = 3.0 * g * (2.0 * h2 - b2);
     ok &= (vabs(b2) <= h2) & (vabs(b3) <= -h3) & (-D2 * gt > 0.5 * h2 * h2) & (vabs(N2) * nl <= kStopOrder3 * D2);
-    const V dt = N2 / D2;
-    V s2 = V{};
+    const T dt = N2 / D2;
+    T s2 = T{};
     for (int i = 0; i < 3; ++i) {
-        const V v = dt * u[i];
+        const T v = dt * u[i];
         z[i] = z[i] * (1.0 - v * (1.0 - v * (1.0 - v))) - dt * Sb[i];
-        const V dq = q[i] - z[i];
+        const T dq = q[i] - z[i];
         s2 = i == 0 ? dq * dq : s2 + dq * dq;
     }
-    const V res = (ok & ~redo) ? s2 : splat(kNaN);
-    double r[W], sg[W];
+    const T res = select(ok & ~redo, s2, fill<T>(kNaN));
+    constexpr int L = int(sizeof(T) / sizeof(double));
+    double r[L], sg[L];
     store(r, res);
     store(sg, sigma);
-    for (int k = 0; k < W; ++k) out[k] = sg[k] * std::sqrt(r[k]); // (vectorised: vsqrtpd)
+    for (int k = 0; k < L; ++k) out[k] = sg[k] * std::sqrt(r[k]); // (vectorised: vsqrtpd)
 }
+
+/// Registers of W lanes that one call of the solve processes together (see Pack).
+constexpr int kSolveRegisters = 2;
 
 /// Lanes still to solve, in the frame: coordinates and the output slot of each.
 struct Survivors {
-    static constexpr int kCap = 512 + W; // a block's points, plus room for a whole vector store
+    static constexpr int kCap = 512 + kSolveRegisters * W; // a block, plus padding to a whole call
     alignas(64) double q[3][kCap];
     alignas(64) std::int32_t slot[kCap];
     int n = 0;
@@ -177,14 +294,16 @@ struct Survivors {
     void solve(const Quadric& Q, const BatchFrame& F, double* out, const PointOf& point)
     {
         if (n == 0) return;
-        for (int l = n; l < ((n + W - 1) / W) * W; ++l) // pad with a live lane
+        constexpr int B = kSolveRegisters * W; // lanes per call
+        for (int l = n; l < ((n + B - 1) / B) * B; ++l) // pad with a live lane
             for (int i = 0; i < 3; ++i) q[i][l] = q[i][0];
-        for (int l = 0; l < n; l += W) {
-            V qv[3];
-            for (int i = 0; i < 3; ++i) qv[i] = load(q[i] + l);
-            double d[W];
+        for (int l = 0; l < n; l += B) {
+            Pack<kSolveRegisters> qv[3];
+            for (int i = 0; i < 3; ++i)
+                for (int u = 0; u < kSolveRegisters; ++u) qv[i].v[u] = load(q[i] + l + u * W);
+            double d[B];
             solveLanes(F, qv, d);
-            const int m = std::min(W, n - l);
+            const int m = std::min(B, n - l);
             for (int k = 0; k < m; ++k) {
                 const int s = slot[l + k];
                 out[s] = std::isnan(d[k]) ? Q.signedDistance(point(s)) : d[k];
