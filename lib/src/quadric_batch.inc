@@ -315,9 +315,10 @@ struct Survivors {
 
 /// Quadric::bandDistances() on this instruction set: chunks of 64 points, the band test on all
 /// of them, then the exact solve on the survivors only, packed W to a batch.
-inline void pointsKernel(const Quadric& Q, const BatchFrame& F, const glm::dvec3* p, std::size_t n, double band,
+inline void pointsKernel(const Quadric& Q, const BatchFrame& frame, const glm::dvec3* p, std::size_t n, double band,
                          double* out)
 {
+    const BatchFrame F = frame; // (see blockKernel)
     const bool cull = band > 0.0 && band < kInf; // (NaN or ≤ 0: no culling rather than wrong culling)
     constexpr std::size_t C = 64;
     Survivors live;
@@ -346,8 +347,11 @@ inline void pointsKernel(const Quadric& Q, const BatchFrame& F, const glm::dvec3
 /// whole first (the band test at the row's midpoint with the band grown by the half-length of the
 /// row, 3.5·h, and a margin for the rounding of the points' coordinates); the points of the rows
 /// that remain get their own band test, and the survivors are solved W at a time.
-inline void blockKernel(const Quadric& Q, const BatchFrame& F, const int o[3], double h, double band, double* out)
+inline void blockKernel(const Quadric& Q, const BatchFrame& frame, const int o[3], double h, double band,
+                        double* out)
 {
+    // A local copy: stores to out cannot alias it, so its constants stay in registers.
+    const BatchFrame F = frame;
     const bool cull = band > 0.0 && band < kInf;
     double dz[8];
     for (int k = 0; k < 8; ++k) dz[k] = double(o[2] + k) * h - F.o[2];
