@@ -576,8 +576,15 @@ if opt["profile"] and missed6:
 if "ellipsoid_s" in bs:
     add_row("7", f"ellipsoid (1, 0.7, 0.4), voxel 1/{n1}, exact quadric distance, in-process", {"ok": True, "median_s": bs["ellipsoid_s"]},
             voxels=(bs.get("ellipsoid_voxels"), None),
-            note=f"{bs['ellipsoid_voxels'] / bs['ellipsoid_s'] / 1e6:.1f} M voxels/s "
-                 f"({bs['ns_per_voxel']['lskit_ellipsoid']:.1f} ns/voxel, sphere {bs['ns_per_voxel']['lskit_sphere']:.1f}); bench_sphere")
+            note=f"{bs['ellipsoid_voxels'] / bs['ellipsoid_s'] / 1e6:.1f} M voxels/s; SIMD {bs.get('quadric_simd', '?')}; bench_sphere")
+    # Issue 3's targets are per active voxel: against lskit's sphere and against createLevelSetSphere.
+    ns = bs["ns_per_voxel"]
+    for no, anchor_name, key, target in (("7a", "lskit sphere, per voxel", "lskit_sphere", 2.0),
+                                         ("7b", "createLevelSetSphere, per voxel", "openvdb_sphere", 1.0)):
+        add_row(no, f"ellipsoid (1, 0.7, 0.4) at 1/{n1}: time per active voxel", {"ok": True, "median_s": ns["lskit_ellipsoid"] * 1e-9},
+                anchor_name, {"ok": True, "median_s": ns[key] * 1e-9}, target,
+                lskit_text=f"{ns['lskit_ellipsoid']:.1f} ns", anchor_text=f"{ns[key]:.1f} ns",
+                note="the same bench_sphere run", short=f"ellipsoid per voxel vs {anchor_name.split(',')[0]}")
 gallery = os.path.join(ROOT, "data", "scenes", "quadric_gallery.json")
 busy = wait_quiet()
 log(f"7. quadric gallery in-process: bench_scene {gallery} {R} --json")

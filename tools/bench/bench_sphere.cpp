@@ -86,8 +86,9 @@ int main(int argc, char** argv)
         std::printf("{\"voxel_size\": \"1/%d\", \"repeats\": %d, \"lskit_s\": %.4f, \"openvdb_s\": %.4f, "
                     "\"ratio\": %.3f, \"lskit_voxels\": %.0f, \"openvdb_voxels\": %.0f, \"max_diff_voxels\": %.2e, "
                     "\"ellipsoid_s\": %.4f, \"ellipsoid_voxels\": %.0f, \"ns_per_voxel\": {\"lskit_sphere\": %.2f, "
-                    "\"openvdb_sphere\": %.2f, \"lskit_ellipsoid\": %.2f}}\n",
-                    n, repeats, a, b, a / b, na, nb, maxDiff / vs, e, ne, nsOurs, nsRef, nsEll);
+                    "\"openvdb_sphere\": %.2f, \"lskit_ellipsoid\": %.2f}, \"quadric_simd\": \"%s\"}\n",
+                    n, repeats, a, b, a / b, na, nb, maxDiff / vs, e, ne, nsOurs, nsRef, nsEll,
+                    lskit::Quadric::batchInstructionSet());
         return 0;
     }
     std::printf("sphere r=1, voxel size 1/%d, band ±3 voxels, median of %d runs\n", n, repeats);
@@ -95,7 +96,7 @@ int main(int argc, char** argv)
     std::printf("  tools::createLevelSetSphere   %8.3f s  %10.0f active voxels  %6.2f ns/voxel\n", b, nb, nsRef);
     std::printf("  ratio lskit/OpenVDB %.3f (%.1fx faster); voxel counts differ by %.4f %%; max |diff| %.2e voxel\n",
                 a / b, b / a, 100.0 * (na - nb) / nb, maxDiff / vs);
-    std::printf("ellipsoid (1, 0.7, 0.4), exact quadric distance\n");
+    std::printf("ellipsoid (1, 0.7, 0.4), exact quadric distance (SIMD: %s)\n", lskit::Quadric::batchInstructionSet());
     std::printf("  lskit::rasterize              %8.3f s  %10.0f active voxels  %6.2f ns/voxel (%.2fx the sphere's)\n",
                 e, ne, nsEll, nsEll / nsOurs);
     return 0;
