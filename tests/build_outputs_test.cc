@@ -106,9 +106,14 @@ TEST(BuildOutputs, OrderFourOnANarrowBandSaysSo)
     const auto r = runCli({"build", (dir / "s.json").string(), "-o", (dir / "s.vdb").string(), "--grids",
                            "mean_curvature", "--order", "4"});
     ASSERT_EQ(r.exitCode, 0) << describe(r);
-    EXPECT_TRUE(contains(r.out, "order 4 needs 4")) << r.out;
+    EXPECT_TRUE(contains(r.out, "build with --half-width 4")) << r.out;
     const auto r4 = runCli({"build", (dir / "s.json").string(), "-o", (dir / "s.vdb").string(), "--grids",
                             "mean_curvature", "--order", "4", "--half-width", "4"});
     ASSERT_EQ(r4.exitCode, 0) << describe(r4);
-    EXPECT_FALSE(contains(r4.out, "order 4 needs 4")) << r4.out;
+    EXPECT_FALSE(contains(r4.out, "--half-width")) << r4.out;
+    // Order 2 needs no more than the default band of 3.
+    const auto r2 = runCli({"build", (dir / "s.json").string(), "-o", (dir / "s.vdb").string(), "--grids",
+                            "mean_curvature"});
+    ASSERT_EQ(r2.exitCode, 0) << describe(r2);
+    EXPECT_FALSE(contains(r2.out, "--half-width")) << r2.out;
 }

@@ -613,6 +613,38 @@ TEST(OperatorsNames, RoundTripAndLists)
     EXPECT_EQ(lskit::stencilRadius(Scheme::Central2), 1);
     EXPECT_EQ(lskit::stencilRadius(Scheme::Weno5), 3);
     EXPECT_EQ(lskit::stencilRadius(Scheme::Central4), 2);
+    EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Central2), 3);
+    EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Central4), 4);
+    EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Weno5), 4);
+}
+
+// fullCoverageHalfWidth() is what it says: with that band every voxel closer than one voxel to
+// the surface of a sphere gets a derived value, and with one voxel less some do not.
+TEST(OperatorsTopology, FullCoverageHalfWidthIsTight)
+{
+    for (Scheme scheme : {Scheme::Central2, Scheme::Central4, Scheme::Weno5}) {
+        const int need = lskit::fullCoverageHalfWidth(scheme);
+        for (int band : {need - 1, need}) {
+            lskit::RasterSettings rs;
+            rs.voxelSize = 1.0 / 40;
+            rs.halfWidth = band;
+            const auto phi = lskit::rasterize({lskit::Sphere(0.5), lskit::Affine()}, rs);
+            lskit::OperatorSettings os;
+            os.scheme = scheme;
+            const auto g = openvdb::gridConstPtrCast<Vec3fGrid>(lskit::computeOperator(*phi, Operator::Gradient, os));
+            ASSERT_TRUE(g);
+            const auto acc = g->getConstAccessor();
+            std::size_t near = 0, missing = 0;
+            for (auto it = phi->cbeginValueOn(); it; ++it) {
+                if (std::abs(*it) >= rs.voxelSize) continue;
+                ++near;
+                missing += !acc.isValueOn(it.getCoord()) ? 1 : 0;
+            }
+            ASSERT_GT(near, 1000u);
+            if (band == need) EXPECT_EQ(missing, 0u) << "scheme " << int(scheme) << " band " << band;
+            else EXPECT_GT(missing, 0u) << "scheme " << int(scheme) << " band " << band;
+        }
+    }
 }
 
 TEST(OperatorsNames, BadNamesThrowInputErrorNamingTheWord)

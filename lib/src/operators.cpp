@@ -866,6 +866,18 @@ int stencilRadius(Scheme scheme)
     return 1;
 }
 
+double stencilReach(Scheme scheme)
+{
+    switch (scheme) {
+    case Scheme::Central2: return std::sqrt(2.0);
+    case Scheme::Weno5: return 3.0;
+    case Scheme::Central4: return std::sqrt(5.0);
+    }
+    return std::sqrt(2.0);
+}
+
+int fullCoverageHalfWidth(Scheme scheme) { return int(std::ceil(1.0 + stencilReach(scheme) - 1e-12)); }
+
 openvdb::GridBase::Ptr computeOperator(const openvdb::FloatGrid& phi, Operator op, const OperatorSettings& settings)
 {
     return run(phi, {op}, settings).at(0);

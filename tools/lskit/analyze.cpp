@@ -69,10 +69,8 @@ int runAnalyze(const AnalyzeOptions& o, const Common& c)
             std::cout << "  " << (rep ? "replaced" : "added") << " \"" << g->getName() << "\" (" << g->valueType()
                       << "): " << g->activeVoxelCount() << " active voxels\n";
         }
-        const double band = phi->background() / phi->voxelSize()[0];
-        if (scheme == Scheme::Central4 && band < 4)
-            std::cout << "  note: the band is " << band << " voxels; order 4 reaches sqrt(5) voxels, so some voxels "
-                      << "within one voxel of the surface get no value (build with --half-width 4)\n";
+        const std::string note = bandCoverageNote(scheme, phi->background() / phi->voxelSize()[0]);
+        if (!note.empty()) std::cout << "  " << note << "\n";
         std::cout << "  " << contents.grids.size() << " grid(s) in the file; " << total << " s\n";
     }
     return 0;

@@ -180,11 +180,8 @@ int runBuild(const BuildOptions& o, const Common& c)
         os.interrupted = interruptRequested;
         if (bar.enabled()) bar.update(0, "derive");
         addDerivedGrids(grids, computeOperators(*grid, prepared.ops, os), grid->getName());
-        const double band = grid->background() / grid->voxelSize()[0];
-        if (os.scheme == Scheme::Central4 && band < 4)
-            notes.push_back("note: the band is " + std::to_string(int(band)) +
-                            " voxels; order 4 needs 4 for values at every voxel within one voxel of the surface "
-                            "(use --half-width 4)");
+        const std::string note = bandCoverageNote(os.scheme, grid->background() / grid->voxelSize()[0]);
+        if (!note.empty()) notes.push_back(note);
     }
     // --- file options (file conventions, issue 5; write speed, issue 7) ---
     VdbWriteOptions wo;

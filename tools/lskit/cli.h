@@ -12,6 +12,7 @@
 
 namespace lskit {
 struct VdbContents;
+enum class Scheme;
 }
 
 namespace lskit::cli {
@@ -50,5 +51,9 @@ openvdb::FloatGrid::Ptr floatGrid(const VdbContents& c, const std::string& name,
 
 /// Human-readable byte count ("12.3 MiB").
 std::string formatBytes(double bytes);
+
+/// "" when a band of `bandVoxels` lets `scheme` give a value at every voxel within one voxel of
+/// the surface (lskit::fullCoverageHalfWidth), else a note saying so and what --half-width to use.
+std::string bandCoverageNote(Scheme scheme, double bandVoxels);
 
 } // namespace lskit::cli

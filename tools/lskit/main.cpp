@@ -4,16 +4,19 @@
 
 #include "lskit/build.h"
 #include "lskit/error.h"
+#include "lskit/operators.h"
 
 #include <openvdb/openvdb.h>
 #include <tbb/global_control.h>
 
 #include <csignal>
 #include <cstdio>
+#include <iomanip>
 #include <iostream>
 #include <map>
 #include <memory>
 #include <mutex>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <chrono>
@@ -35,6 +38,17 @@ void setPendingTempFile(const std::string& path)
 {
     std::lock_guard<std::mutex> lock(gTempMutex);
     gTempFile = path;
+}
+
+std::string bandCoverageNote(Scheme scheme, double bandVoxels)
+{
+    const int need = fullCoverageHalfWidth(scheme);
+    if (bandVoxels >= need) return "";
+    std::ostringstream o;
+    o << "note: the band is " << bandVoxels << " voxels and the stencil reaches " << std::setprecision(3)
+      << stencilReach(scheme) << ", so some voxels within one voxel of the surface get no derived value "
+      << "(build with --half-width " << need << ")";
+    return o.str();
 }
 
 std::string formatBytes(double b)

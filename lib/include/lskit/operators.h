@@ -77,10 +77,20 @@ std::vector<Operator> allOperators();
 ///     rounding filter also reads (±2, ±2, 0), (±2, ±1, ±1), (±1, ±1, ±1) and permutations, but
 ///     only where they are active; elsewhere the voxel keeps the compact formula's value.
 /// A voxel at distance d from the surface therefore keeps its values when d + reach < band, with
-/// reach √2 voxels for Central2 and √5 for Central4 along the worst direction: with the default
-/// band of 3 voxels Central2 covers every voxel within one voxel of the surface, Central4 needs a
-/// band of 4 for that. Inactive output voxels hold 0, the background of every derived grid.
+/// reach √2 voxels for Central2, √5 for Central4 and 3 for Weno5 along the worst direction: with
+/// the default band of 3 voxels Central2 covers every voxel within one voxel of the surface;
+/// Central4 and Weno5 need a band of 4 for that (fullCoverageHalfWidth). Inactive output voxels
+/// hold 0, the background of every derived grid.
 int stencilRadius(Scheme scheme);
+/// How far, in voxels, the support of `scheme` reaches from its centre along the worst direction:
+/// √2 (Central2: the edge neighbours), √5 (Central4: the (±2, ±1) offsets), 3 (Weno5: ±3 on an
+/// axis).
+double stencilReach(Scheme scheme);
+/// The smallest whole half width of φ's band (voxels) with which `scheme` gives a value at every
+/// voxel closer than one voxel to the surface: such a voxel's support lies within
+/// 1 + stencilReach(scheme) of the surface, strictly, so B = ⌈1 + reach⌉ is enough: 3 for Central2,
+/// 4 for Central4 and Weno5. With a narrower band the derived grids have holes next to the surface.
+int fullCoverageHalfWidth(Scheme scheme);
 
 struct OperatorSettings {
     Scheme scheme = Scheme::Central2;
