@@ -431,28 +431,6 @@ TEST(Cli, InfoWithoutFileIsUsageError)
 
 namespace {
 
-/// Starts `lskit build` on a large sphere, sends `sig` after `delayMs`, and returns the exit code,
-/// or -signal when the process was killed by the signal instead of handling it (a killed process
-/// would look like 128 + signal to a shell, the same codes lskit uses, so tell them apart here).
-int interruptBuild(const std::string& scene, const std::string& out, int sig, int delayMs)
-{
-    const pid_t pid = fork();
-    if (pid == 0) {
-        const int devnull = ::open("/dev/null", O_RDWR);
-        ::dup2(devnull, 0);
-        ::dup2(devnull, 1);
-        ::dup2(devnull, 2);
-        ::execl(LSKIT_CLI, LSKIT_CLI, "build", scene.c_str(), "-o", out.c_str(), static_cast<char*>(nullptr));
-        ::_exit(127);
-    }
-    lskit_test::waitForSignalHandler(pid, sig);
-    ::usleep(useconds_t(delayMs) * 1000);
-    ::kill(pid, sig);
-    int status = 0;
-    ::waitpid(pid, &status, 0);
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-}
-
 // Ctrl-C / SIGTERM during a long build: distinct exit code, the existing output untouched, no
 // temporary file left behind.
 TEST(CliInterrupt, SignalStopsBuildAndKeepsExistingOutput)
@@ -464,7 +442,7 @@ TEST(CliInterrupt, SignalStopsBuildAndKeepsExistingOutput)
         std::ofstream(out) << "previous content";
     }
     for (const auto& [sig, code] : {std::pair<int, int>{SIGINT, 130}, {SIGTERM, 143}}) {
-        EXPECT_EQ(interruptBuild(scene, out, sig, 150), code) << "signal " << sig;
+        EXPECT_EQ(lskit_test::interrupt({"build", scene, "-o", out}, sig, 150).code, code) << "signal " << sig;
         EXPECT_EQ(lskit_test::readFile(out), "previous content");
         std::size_t files = 0;
         for (const auto& e : std::filesystem::directory_iterator(dir.path())) (void)e, ++files;

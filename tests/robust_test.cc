@@ -150,44 +150,8 @@ TEST(Limits, OutputIsRequiredExceptForDryRun)
 // ------------------------------------------------------------------------------------------------
 // Interruption in every long step.
 
-struct Interrupted {
-    int code = -1;          ///< exit code, or −signal when killed by the signal
-    double afterSignal = 0; ///< seconds from the signal to the exit
-};
-
-/// Runs `lskit args...`, waits until `ready()` is true (or `delayMs` has passed when it is null),
-/// sends `sig`, and times the exit.
-Interrupted interrupt(const std::vector<std::string>& args, int sig, int delayMs,
-                      const std::function<bool()>& ready = nullptr)
-{
-    const pid_t pid = fork();
-    if (pid == 0) {
-        const int devnull = ::open("/dev/null", O_RDWR);
-        ::dup2(devnull, 0);
-        ::dup2(devnull, 1);
-        ::dup2(devnull, 2);
-        std::vector<char*> argv{const_cast<char*>(LSKIT_CLI)};
-        for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-        argv.push_back(nullptr);
-        ::execv(LSKIT_CLI, argv.data());
-        ::_exit(127);
-    }
-    lskit_test::waitForSignalHandler(pid, sig);
-    const auto start = std::chrono::steady_clock::now();
-    if (ready) {
-        while (!ready() && std::chrono::steady_clock::now() - start < std::chrono::seconds(120))
-            std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(delayMs));
-    ::kill(pid, sig);
-    const auto sent = std::chrono::steady_clock::now();
-    int status = 0;
-    ::waitpid(pid, &status, 0);
-    Interrupted r;
-    r.afterSignal = std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-    return r;
-}
+using lskit_test::Interrupted;
+using lskit_test::interrupt;
 
 bool hasTempFile(const fs::path& dir)
 {

@@ -10,6 +10,7 @@
 #include <atomic>
 #include <cctype>
 #include <chrono>
+#include <functional>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -21,6 +22,7 @@
 #include <system_error>
 #include <vector>
 
+#include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -180,6 +182,46 @@ inline bool waitForSignalHandler(int pid, int sig)
         std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
     return false;
+}
+
+struct Interrupted {
+    int code = -1;          ///< exit code, or −signal when killed by the signal
+    double afterSignal = 0; ///< seconds from the signal to the exit
+};
+
+/// Runs `lskit args...` (stdin, stdout and stderr on /dev/null) once its signal handlers are
+/// installed, waits until `ready()` is true (or `delayMs` has passed when it is null),
+/// sends `sig`, and times the exit.
+inline Interrupted interrupt(const std::vector<std::string>& args, int sig, int delayMs,
+                             const std::function<bool()>& ready = nullptr)
+{
+    const pid_t pid = fork();
+    if (pid == 0) {
+        const int devnull = ::open("/dev/null", O_RDWR);
+        ::dup2(devnull, 0);
+        ::dup2(devnull, 1);
+        ::dup2(devnull, 2);
+        std::vector<char*> argv{const_cast<char*>(LSKIT_CLI)};
+        for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+        argv.push_back(nullptr);
+        ::execv(LSKIT_CLI, argv.data());
+        ::_exit(127);
+    }
+    lskit_test::waitForSignalHandler(pid, sig);
+    const auto start = std::chrono::steady_clock::now();
+    if (ready) {
+        while (!ready() && std::chrono::steady_clock::now() - start < std::chrono::seconds(120))
+            std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(delayMs));
+    ::kill(pid, sig);
+    const auto sent = std::chrono::steady_clock::now();
+    int status = 0;
+    ::waitpid(pid, &status, 0);
+    Interrupted r;
+    r.afterSignal = std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+    return r;
 }
 
 } // namespace lskit_test
