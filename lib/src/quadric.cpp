@@ -879,22 +879,40 @@ struct BatchFrame {
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #define LSKIT_BATCH_DISPATCH 1
+// Every function of a variant is compiled for its instruction set: GCC's target pragma, or
+// clang's attribute pragma (clang ignores the former; the fuzzers are built with clang).
+#if defined(__clang__)
+#pragma clang attribute push(__attribute__((target("avx512f,avx512dq,avx512vl"))), apply_to = function)
+#else
 #pragma GCC push_options
 #pragma GCC target("avx512f,avx512dq,avx512vl")
+#endif
 namespace batch_avx512 {
 constexpr int W = 8;
 #define LSKIT_BATCH_AVX512 1 // the kernels may use AVX-512 intrinsics (lane compression)
 #include "quadric_batch.inc"
 #undef LSKIT_BATCH_AVX512
 } // namespace batch_avx512
+#if defined(__clang__)
+#pragma clang attribute pop
+#else
 #pragma GCC pop_options
+#endif
+#if defined(__clang__)
+#pragma clang attribute push(__attribute__((target("avx2"))), apply_to = function)
+#else
 #pragma GCC push_options
 #pragma GCC target("avx2")
+#endif
 namespace batch_avx2 {
 constexpr int W = 4;
 #include "quadric_batch.inc"
 } // namespace batch_avx2
+#if defined(__clang__)
+#pragma clang attribute pop
+#else
 #pragma GCC pop_options
+#endif
 #endif
 
 namespace batch_base {
