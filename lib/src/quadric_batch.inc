@@ -364,28 +364,26 @@ inline void blockKernel(const Quadric& Q, const BatchFrame& frame, const int o[3
     Survivors live;
     for (int i = 0; i < 8; ++i) {
         const double dx = double(o[0] + i) * h - F.o[0];
-        std::uint8_t rowNear[8];
-        double rowSign[8];
+        // rowTest[j]: NaN when row (i, j) may reach into the band, else ±2·rowBand with f's sign.
+        alignas(64) double rowTest[8];
         if (cull) {
             for (int j0 = 0; j0 < 8; j0 += W) {
                 double y[W];
                 for (int k = 0; k < W; ++k) y[k] = double(o[1] + j0 + k) * h - F.o[1];
                 V qv[3];
                 toFrame(F, splat(dx), load(y), splat(zMid), qv);
-                double r[W];
-                store(r, bandTest(F, qv, rowBand));
-                for (int k = 0; k < W; ++k) {
-                    rowNear[j0 + k] = std::isnan(r[k]);
-                    rowSign[j0 + k] = r[k] < 0 ? -2.0 * band : 2.0 * band;
-                }
+                store(rowTest + j0, bandTest(F, qv, rowBand));
             }
         } else {
-            for (int j = 0; j < 8; ++j) rowNear[j] = 1;
+            for (int j = 0; j < 8; ++j) rowTest[j] = kNaN;
         }
         for (int j = 0; j < 8; ++j) {
             const int row = (i << 6) | (j << 3);
-            if (!rowNear[j]) { // no surface point within band + 3.5h of the midpoint: f has one sign on the row
-                for (int k = 0; k < 8; ++k) out[row + k] = rowSign[j];
+            if (!std::isnan(rowTest[j])) {
+                // No surface point within band + 3.5h of the midpoint: every point of the row is
+                // farther than band from the surface, and f has one sign on the row.
+                const V v = splat(std::copysign(2.0 * band, rowTest[j]));
+                for (int k0 = 0; k0 < 8; k0 += W) store(out + row + k0, v);
                 continue;
             }
             const double dy = double(o[1] + j) * h - F.o[1];
