@@ -606,6 +606,14 @@ Measured runMeasured(const std::vector<std::string>& argv)
     return m;
 }
 
+/// Peak RSS of `lskit --version`: what the process costs before it reads anything (the libraries,
+/// and under a sanitizer its shadow memory), measured once.
+long baselineRssKiB()
+{
+    static const long base = runMeasured({LSKIT_CLI, "--version"}).maxRssKiB;
+    return base;
+}
+
 TEST(FuzzRegression, VdbWithAHugeMetadataLengthIsRejectedBeforeOpenVdbReadsIt)
 {
     // Found by vdb_fuzzer: the type-name length of a grid metadata item (at byte 537) was
@@ -626,13 +634,14 @@ TEST(FuzzRegression, VdbWithAHugeMetadataLengthIsRejectedBeforeOpenVdbReadsIt)
     EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
 
     // The command line: exit 2 with that message, well under a second, and with no more memory
-    // than the process needs anyway (the old path peaked at 5.0 GB; the bound is 1/25 of that).
+    // than the process needs anyway: at most 150 MiB above `lskit --version` (about 35 MiB in a
+    // release build, several times that under AddressSanitizer); the old path peaked at 5.0 GB.
     const Measured m = runMeasured({LSKIT_CLI, "info", path});
     EXPECT_EQ(m.exitCode, 2) << m.err;
     EXPECT_TRUE(contains(m.err, path + ": truncated or corrupt VDB file: at byte 537")) << m.err;
     EXPECT_LT(m.seconds, 1.0) << m.err;
     EXPECT_GT(m.maxRssKiB, 0);
-    EXPECT_LT(m.maxRssKiB, 200 * 1024) << "peak RSS in KiB";
+    EXPECT_LT(m.maxRssKiB, baselineRssKiB() + 150 * 1024) << "peak RSS in KiB";
 }
 
 TEST(FuzzRegression, VdbRootNodeCountsBeyondTheFileAreRejectedAtOnce)
@@ -660,7 +669,7 @@ TEST(FuzzRegression, VdbLeafBufferWithAHugeCompressedSizeIsABadFile)
     EXPECT_EQ(m.exitCode, 2) << m.err;
     EXPECT_TRUE(contains(m.err, path + ": truncated or corrupt VDB file: at byte ")) << m.err;
     EXPECT_LT(m.seconds, 1.0) << m.err;
-    EXPECT_LT(m.maxRssKiB, 200 * 1024) << "peak RSS in KiB";
+    EXPECT_LT(m.maxRssKiB, baselineRssKiB() + 150 * 1024) << "peak RSS in KiB";
 }
 
 } // namespace
