@@ -288,3 +288,33 @@ TEST(VdbWrite, CliBuildCodecHalfAndFog)
     EXPECT_EQ(r.exitCode, 2) << lskit_test::describe(r);
 }
 #endif
+
+// The write progress follows the bytes actually written for every codec and for half floats: it
+// rises monotonically to 1, is not stuck at its 0.99 cap for more than a fifth of the reports
+// (the estimate is not far too small) and has reached at least 0.6 by the last report before the
+// end (not far too large). A sphere of radius 0.5 at 1/512 gives 14–60 MB files: a report per MiB.
+TEST(VdbWrite, ProgressTracksTheBytesForEveryCodecAndHalf)
+{
+    const auto grid = sphereGrid(1.0 / 512);
+    TempDir dir;
+    for (VdbCodec codec : kCodecs) {
+        for (bool half : {false, true}) {
+            std::vector<double> p;
+            lskit::WriteHooks hooks;
+            hooks.progress = [&](double f) { p.push_back(f); };
+            lskit::VdbWriteOptions wo;
+            wo.codec = codec;
+            wo.half = half;
+            const std::string path = (dir / "p.vdb").string();
+            lskit::writeVdb(path, {grid}, openvdb::MetaMap(), wo, hooks);
+            const std::string what = std::string(lskit::vdbCodecName(codec)) + (half ? " half" : "");
+            ASSERT_GE(p.size(), 6u) << what;
+            EXPECT_EQ(p.front(), 0.0) << what;
+            EXPECT_EQ(p.back(), 1.0) << what;
+            for (std::size_t i = 1; i < p.size(); ++i) EXPECT_LE(p[i - 1], p[i]) << what << " report " << i;
+            const std::size_t capped = std::count(p.begin(), p.end(), 0.99);
+            EXPECT_LE(double(capped), 0.2 * double(p.size())) << what << ": " << capped << " of " << p.size();
+            EXPECT_GE(p[p.size() - 2], 0.6) << what;
+        }
+    }
+}

@@ -195,15 +195,35 @@ private:
     std::uint64_t mWritten = 0, mNextPoll = 0;
 };
 
-/// About the bytes the writer will produce: per leaf, the value mask and the active values
-/// compressed (measured: about 4.5 bytes a voxel for narrow bands with blosc).
-double expectedFileBytes(const openvdb::GridCPtrVec& grids)
+/// About the bytes the writer will produce, for the progress bar. Per leaf: its value mask and
+/// header (~80 bytes; ~146 with the selection mask that the active-value codecs add where a leaf
+/// has both inside and outside values) and its values: all 512 with codec none, the active ones
+/// otherwise, times what blosc saves. Fitted to the r = 1 sphere at 1/256 (4.94 M active voxels
+/// in about 28.4 k leaves, float): 60.4 MB none, 23.9 MB active, 22.5 MB blosc; with --half 32.0,
+/// 14.0 and 14.3 MB. (OpenVDB never zips level sets or fog volumes, so zip writes them as
+/// active; other grids are taken to zip to about blosc's size.)
+double expectedFileBytes(const openvdb::GridCPtrVec& grids, VdbCodec codec, bool half)
 {
     double b = 1024;
-    for (const auto& g : grids) b += 4.5 * double(g->activeVoxelCount()) + 1024;
+    for (const auto& g : grids) {
+        if (!g) continue;
+        double valueBytes = 4;
+        if (g->isType<openvdb::Vec3fGrid>() || g->isType<openvdb::Vec3SGrid>()) valueBytes = 12;
+        else if (g->isType<openvdb::DoubleGrid>()) valueBytes = 8;
+        if (half && valueBytes != 8) valueBytes /= 2;
+        const double leaves = double(g->baseTree().leafCount()), active = double(g->activeVoxelCount());
+        const bool zipSkipped = g->getGridClass() == openvdb::GRID_LEVEL_SET || g->getGridClass() == openvdb::GRID_FOG_VOLUME;
+        double values = active * valueBytes, perLeaf = 146;
+        if (codec == VdbCodec::None) {
+            values = leaves * 512 * valueBytes;
+            perLeaf = 80;
+        } else if (codec == VdbCodec::Blosc || (codec == VdbCodec::Zip && !zipSkipped)) {
+            values *= half ? 1.03 : 0.93;
+        }
+        b += 1024 + perLeaf * leaves + values;
+    }
     return b;
 }
-
 } // namespace
 
 VdbCodec parseVdbCodec(const std::string& word)
@@ -404,7 +424,7 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
         // Through our own stream: io::File does not check the stream after writing, so a full disk
         // would go unnoticed.
         if (hooks.tempFile) hooks.tempFile(tmp);
-        HookedFileBuf buf(hooks, expectedFileBytes(grids));
+        HookedFileBuf buf(hooks, expectedFileBytes(grids, options.codec, options.half));
         if (!buf.open(tmp, std::ios::out | std::ios::binary | std::ios::trunc))
             throw IoError(path, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));
         std::ostream os(&buf);

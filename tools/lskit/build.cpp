@@ -261,8 +261,9 @@ Action addBuild(CLI::App& app, Common& common)
     sub->add_option("--threads", common.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 4096));
     // --- file options (file conventions, issue 5; write speed, issue 7) ---
     sub->add_option("--codec", o->codec,
-                    "File codec: blosc (default, OpenVDB's), zip, active (active values only, uncompressed: "
-                    "fastest to write) or none")
+                    "File codec: blosc (default, OpenVDB's), zip (OpenVDB never zips level sets or fog volumes: "
+                    "they are written as with active), active (active values only, uncompressed: fastest to "
+                    "write) or none")
         ->check(CLI::IsMember({"blosc", "zip", "active", "none"}));
     sub->add_flag("--half", o->half, "Store voxel values as 16-bit half floats (about 2^-11 relative error)");
     sub->add_flag("--fog", o->fog,
