@@ -875,6 +875,7 @@ namespace {
 struct BatchFrame {
     double o[3], e[3][3], lam[3], b[3], gam;
     double lmax; // max |λᵢ|: |f(p + δ) − f(p) − ∇f(p)·δ| = |δᵀQ₃ₓ₃δ| ≤ lmax |δ|²
+    bool linear; // some bᵢ ≠ 0 (paraboloids, planes): the solve keeps its terms in b
 };
 
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -956,6 +957,7 @@ BatchFrame frameOf(const glm::dvec3& origin, const glm::dvec3 axis[3], const dou
         F.b[i] = b[i];
         F.lmax = std::max(F.lmax, std::abs(lam[i]));
     }
+    F.linear = b[0] != 0.0 || b[1] != 0.0 || b[2] != 0.0;
     F.gam = gam;
     return F;
 }

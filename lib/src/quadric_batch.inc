@@ -183,13 +183,18 @@ inline V bandTest(const BatchFrame& F, const V q[3], double band)
 /// signedDistance() of the points with frame coordinates q, or NaN for a lane that the caller
 /// must recompute with signedDistance() (the scalar fast path would not accept it either: on the
 /// surface, not finite, far away, near a medial axis). The fast path of solve(): two Householder
-/// steps from t = 0 with its acceptance tests.
-template<class T>
+/// steps from t = 0 with its acceptance tests. Linear = false is for quadrics without a linear
+/// term (b = 0: ellipsoids, hyperboloids, cones, cylinders), where every term in b is an exact zero
+/// and is left out: the same doubles, fewer operations.
+template<bool Linear, class T>
 inline void solveLanes(const BatchFrame& F, const T q[3], double* out)
 {
     const T g0 = fValue(F, q), G0 = vabs(g0);
     T mag0 = fill<T>(std::abs(F.gam));
-    for (int i = 0; i < 3; ++i) mag0 += std::abs(F.lam[i]) * q[i] * q[i] + 2.0 * vabs(F.b[i] * q[i]);
+    for (int i = 0; i < 3; ++i) {
+        mag0 += std::abs(F.lam[i]) * q[i] * q[i];
+        if constexpr (Linear) mag0 += 2.0 * vabs(F.b[i] * q[i]);
+    }
     const auto redo = ~(G0 > 4.0 * kEps * mag0); // on the surface or not finite: the scalar path decides
     const T sigma = select(g0 > 0.0, fill<T>(1.0), fill<T>(-1.0));
     T Sl[3], Sb[3];
@@ -200,7 +205,9 @@ inline void solveLanes(const BatchFrame& F, const T q[3], double* out)
     const T Sgam = sigma * F.gam;
     T gt = T{}, gtt = T{}, gttt = T{};
     for (int i = 0; i < 3; ++i) {
-        const T w = Sl[i] * q[i] + Sb[i], w2 = w * w;
+        T w = Sl[i] * q[i];
+        if constexpr (Linear) w += Sb[i];
+        const T w2 = w * w;
         gt += w2;
         gtt += Sl[i] * w2;
         gttt += Sl[i] * Sl[i] * w2;
@@ -221,10 +228,10 @@ inline void solveLanes(const BatchFrame& F, const T q[3], double* out)
     T g = Sgam, nl = T{};
     gt = gtt = gttt = T{};
     for (int i = 0; i < 3; ++i) {
-        z[i] = (q[i] - t1 * Sb[i]) * id[i];
-        const T lz = Sl[i] * z[i], w = lz + Sb[i], w2 = w * w * id[i];
+        z[i] = Linear ? (q[i] - t1 * Sb[i]) * id[i] : q[i] * id[i];
+        const T lz = Sl[i] * z[i], w = Linear ? lz + Sb[i] : lz, w2 = w * w * id[i];
         u[i] = Sl[i] * id[i];
-        g += (lz + 2.0 * Sb[i]) * z[i];
+        g += (Linear ? lz + 2.0 * Sb[i] : lz) * z[i];
         gt += w2;
         gtt += u[i] * w2;
         gttt += u[i] * u[i] * w2;
@@ -240,7 +247,8 @@ inline void solveLanes(const BatchFrame& F, const T q[3], double* out)
     T s2 = T{};
     for (int i = 0; i < 3; ++i) {
         const T v = dt * u[i];
-        z[i] = z[i] * (1.0 - v * (1.0 - v * (1.0 - v))) - dt * Sb[i];
+        z[i] = z[i] * (1.0 - v * (1.0 - v * (1.0 - v)));
+        if constexpr (Linear) z[i] -= dt * Sb[i];
         const T dq = q[i] - z[i];
         s2 = i == 0 ? dq * dq : s2 + dq * dq;
     }
@@ -302,7 +310,8 @@ struct Survivors {
             for (int i = 0; i < 3; ++i)
                 for (int u = 0; u < kSolveRegisters; ++u) qv[i].v[u] = load(q[i] + l + u * W);
             double d[B];
-            solveLanes(F, qv, d);
+            if (F.linear) solveLanes<true>(F, qv, d);
+            else solveLanes<false>(F, qv, d);
             const int m = std::min(B, n - l);
             for (int k = 0; k < m; ++k) {
                 const int s = slot[l + k];
