@@ -116,6 +116,12 @@ bool sameDistance(double a, double b)
     return std::abs(a - b) <= 1e-13 * std::max(1.0, std::abs(b));
 }
 
+/// A culled value is allowed only outside the band, with |value| ≥ band and f's sign.
+bool culledCorrectly(double value, double ref, double band)
+{
+    return std::abs(ref) >= band && std::abs(value) >= band && (value < 0) == (ref < 0);
+}
+
 } // namespace
 
 TEST(QuadricBatch, MatchesSignedDistanceEverywhereWithoutBand)
@@ -164,8 +170,7 @@ TEST(QuadricBatch, BandCullsOnlyPointsOutsideTheBand)
                         ok = true;
                         ++exact;
                     } else {
-                        // Culled: only allowed outside the band, with |value| ≥ band and f's sign.
-                        ok = std::abs(ref) >= band && std::abs(out[i]) >= band && (out[i] < 0) == (ref < 0);
+                        ok = culledCorrectly(out[i], ref, band);
                         ++culled;
                     }
                     if (!ok && ++failures <= 10)
@@ -197,7 +202,7 @@ TEST(QuadricBatch, AnyCountAndRowsOfVoxels)
         for (std::size_t i = 0; i < n; ++i) {
             const double ref = e.signedDistance(pts[i]);
             if (std::abs(ref) < band) EXPECT_TRUE(sameDistance(out[i], ref)) << "n=" << n << " i=" << i;
-            else EXPECT_TRUE(std::abs(out[i]) >= band && (out[i] < 0) == (ref < 0)) << "n=" << n << " i=" << i;
+            else EXPECT_TRUE(culledCorrectly(out[i], ref, band)) << "n=" << n << " i=" << i;
         }
     }
     e.bandDistances(nullptr, 0, band, nullptr); // nothing to do, nothing touched
@@ -287,7 +292,7 @@ TEST(QuadricBatch, BlockCullsOnlyPointsOutsideTheBand)
                                 ok = true;
                                 ++exact;
                             } else {
-                                ok = std::abs(ref) >= band && std::abs(out[n]) >= band && (out[n] < 0) == (ref < 0);
+                                ok = culledCorrectly(out[n], ref, band);
                                 ++culled;
                             }
                             if (!ok && ++failures <= 10)
@@ -318,8 +323,7 @@ TEST(QuadricBatch, BlockFarFromTheOrigin)
         q.bandDistancesBlock(o, h, 3 * h, out);
         for (int n = 0; n < 512; ++n) {
             const double ref = q.signedDistance(blockPoint(o, h, n));
-            const bool ok = sameDistance(out[n], ref) ||
-                            (std::abs(ref) >= 3 * h && std::abs(out[n]) >= 3 * h && (out[n] < 0) == (ref < 0));
+            const bool ok = sameDistance(out[n], ref) || culledCorrectly(out[n], ref, 3 * h);
             if (!ok && ++failures <= 5) ADD_FAILURE() << "slot " << n << " block " << out[n] << " scalar " << ref;
         }
     }

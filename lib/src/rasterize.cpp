@@ -52,13 +52,8 @@ struct QuadricDistance {
         if (std::abs(f) > reach * (1 + 1e-9)) return std::copysign(2 * band, f);
         return q.signedDistance(p);
     }
-    /// The same per point (with the tighter, still conservative, bound of
-    /// Quadric::bandDistances()), several points at a time in SIMD.
-    void bandDistances(const glm::dvec3* p, std::size_t n, double band, double* out) const
-    {
-        q.bandDistances(p, n, band, out);
-    }
-    /// The same for the 512 voxels of the leaf at `origin` (Quadric::bandDistancesBlock()).
+    /// The same (with the tighter, still conservative, bounds of Quadric::bandDistancesBlock())
+    /// for the 512 voxels of the leaf at `origin`, in SIMD.
     void bandDistancesBlock(const openvdb::Coord& origin, double h, double band, double* out) const
     {
         q.bandDistancesBlock(glm::ivec3(origin.x(), origin.y(), origin.z()), h, band, out);

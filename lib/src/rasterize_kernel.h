@@ -67,16 +67,6 @@ double voxelValue(const F& f, const glm::dvec3& p, double, long)
     return f(p);
 }
 
-/// True when the function has a batched `bandDistances(const glm::dvec3* p, std::size_t n,
-/// double band, double* out)` with voxelValue()'s contract for each point; the rasterizer then
-/// hands it the voxels of a leaf octant at a time.
-template<class F, class = void>
-struct HasBandBatch : std::false_type {};
-template<class F>
-struct HasBandBatch<F, std::void_t<decltype(std::declval<const F&>().bandDistances(
-                           static_cast<const glm::dvec3*>(nullptr), std::size_t(0), 0.0, static_cast<double*>(nullptr)))>>
-    : std::true_type {};
-
 /// True when the function has `bandDistancesBlock(const Coord& origin, double h, double band,
 /// double* out)`: voxelValue()'s contract for the 512 voxels of the leaf at `origin`, in the
 /// leaf's order; the rasterizer then hands it whole leaves and does no culling of its own below
@@ -297,22 +287,6 @@ private:
                         continue;
                     }
                     anyNear = true;
-                    if constexpr (HasBandBatch<Fn>::value) {
-                        glm::dvec3 pts[64];
-                        double out[64];
-                        int k = 0;
-                        for (int x = sx; x < sx + 4; ++x)
-                            for (int y = sy; y < sy + 4; ++y)
-                                for (int z = sz; z < sz + 4; ++z, ++k)
-                                    pts[k] = glm::dvec3(double(o.x() + x) * mVs, double(o.y() + y) * mVs,
-                                                        double(o.z() + z) * mVs);
-                        mFn.bandDistances(pts, 64, mBand, out);
-                        k = 0;
-                        for (int x = sx; x < sx + 4; ++x)
-                            for (int y = sy; y < sy + 4; ++y)
-                                for (int z = sz; z < sz + 4; ++z, ++k) v[(x << 6) | (y << 3) | z] = float(out[k]);
-                        continue;
-                    }
                     for (int x = sx; x < sx + 4; ++x) {
                         const double px = double(o.x() + x) * mVs;
                         for (int y = sy; y < sy + 4; ++y) {

@@ -160,7 +160,7 @@ public:
     /// interval, NaN) is ignored; a poor one costs iterations, never accuracy.
     double signedDistance(const glm::dvec3& p, double& tHint) const;
     /// Batched, band-limited signed distances of the n points p[0..n) (world units), for per-voxel
-    /// use (the rasterizer passes the voxels of a leaf octant). Where |signedDistance(p[k])| < band,
+    /// use on arbitrary points (the rasterizer uses bandDistancesBlock() below). Where |signedDistance(p[k])| < band,
     /// out[k] is signedDistance(p[k]) (the same arithmetic, so the same double up to the last bit
     /// on any one build; it is tested to agree within 1e-13 relative). Elsewhere out[k] may instead
     /// be ±2·band with the sign of f(p[k]): a point is skipped that way when the conservative bound
