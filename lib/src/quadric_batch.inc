@@ -15,7 +15,12 @@
 
 using V = double __attribute__((vector_size(8 * W)));
 
-inline V splat(double v) { return V{} + v; }
+/// v in every lane, of a V or (splat<Pack<U>>) a Pack.
+template<class T = V>
+inline T splat(double v)
+{
+    return T{} + v;
+}
 inline V vabs(V v) { return v < 0.0 ? -v : v; }
 inline V vmax(V a, V b) { return a < b ? b : a; } // std::max's rule
 inline V load(const double* p)
@@ -130,13 +135,6 @@ inline void store(double* p, const Pack<U>& a)
     for (int u = 0; u < U; ++u) store(p + u * W, a.v[u]);
 }
 
-/// splat() for V and Pack.
-template<class T>
-inline T fill(double v)
-{
-    return T{} + v;
-}
-
 /// The points' coordinates d = p − o in the canonical frame, q = R d, as solve()'s callers
 /// compute them: qᵢ = (eᵢ₀d₀ + eᵢ₁d₁) + eᵢ₂d₂ (glm::dot's order).
 inline void toFrame(const BatchFrame& F, V d0, V d1, V d2, V q[3])
@@ -148,7 +146,7 @@ inline void toFrame(const BatchFrame& F, V d0, V d1, V d2, V q[3])
 template<class T>
 inline T fValue(const BatchFrame& F, const T q[3])
 {
-    T g0 = fill<T>(F.gam);
+    T g0 = splat<T>(F.gam);
     for (int i = 0; i < 3; ++i) g0 += (F.lam[i] * q[i] + 2.0 * F.b[i]) * q[i];
     return g0;
 }
@@ -190,13 +188,13 @@ template<bool Linear, class T>
 inline void solveLanes(const BatchFrame& F, const T q[3], double* out)
 {
     const T g0 = fValue(F, q), G0 = vabs(g0);
-    T mag0 = fill<T>(std::abs(F.gam));
+    T mag0 = splat<T>(std::abs(F.gam));
     for (int i = 0; i < 3; ++i) {
         mag0 += std::abs(F.lam[i]) * q[i] * q[i];
         if constexpr (Linear) mag0 += 2.0 * vabs(F.b[i] * q[i]);
     }
     const auto redo = ~(G0 > 4.0 * kEps * mag0); // on the surface or not finite: the scalar path decides
-    const T sigma = select(g0 > 0.0, fill<T>(1.0), fill<T>(-1.0));
+    const T sigma = select(g0 > 0.0, splat<T>(1.0), splat<T>(-1.0));
     T Sl[3], Sb[3];
     for (int i = 0; i < 3; ++i) {
         Sl[i] = sigma * F.lam[i];
@@ -252,7 +250,7 @@ inline void solveLanes(const BatchFrame& F, const T q[3], double* out)
         const T dq = q[i] - z[i];
         s2 = i == 0 ? dq * dq : s2 + dq * dq;
     }
-    const T res = select(ok & ~redo, s2, fill<T>(kNaN));
+    const T res = select(ok & ~redo, s2, splat<T>(kNaN));
     constexpr int L = int(sizeof(T) / sizeof(double));
     double r[L], sg[L];
     store(r, res);
