@@ -3,6 +3,7 @@
 // exception type, a crash, a sanitizer report, a hang — is a bug. See docs/fuzzing.md.
 #include "lskit/error.h"
 #include "lskit/estimate.h"
+#include "lskit/mesh_io.h"
 #include "lskit/scene.h"
 
 #include <cstdint>
@@ -15,7 +16,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const std::string text(reinterpret_cast<const char*>(data), size);
     lskit::Scene scene;
     try {
-        scene = lskit::parseScene(text, "fuzz.json");
+        scene = lskit::parseScene(text, "fuzz.json", [](const std::string& p) { return lskit::readMesh(p); });
     } catch (const lskit::SceneError& e) {
         if (e.file() != "fuzz.json") {
             std::fprintf(stderr, "SceneError without the file name: %s\n", e.what());

@@ -4,6 +4,7 @@
 #include "lskit/build.h"
 #include "lskit/csg.h"
 #include "lskit/error.h"
+#include "lskit/mesh_io.h"
 #include "lskit/quadric.h"
 #include "lskit/redistance.h"
 
@@ -294,7 +295,7 @@ TEST(Build, EveryExampleSceneIsAValidLevelSet)
     std::size_t n = 0;
     for (const auto& entry : std::filesystem::directory_iterator(std::string(LSKIT_SOURCE_DIR) + "/data/scenes")) {
         if (entry.path().extension() != ".json") continue;
-        const lskit::Scene scene = lskit::loadScene(entry.path().string());
+        const lskit::Scene scene = lskit::loadScene(entry.path().string(), [](const std::string& p) { return lskit::readMesh(p); });
         const auto grid = lskit::buildScene(scene);
         EXPECT_GT(grid->activeVoxelCount(), 1000u) << entry.path();
         EXPECT_EQ(grid->getName(), scene.name);

@@ -53,7 +53,7 @@ lskit::Scene meshScene(const TempDir& dir, const std::string& shapeJson, double 
 {
     const std::string path = (dir / "scene.json").string();
     writeFile(path, R"({"lskit": 1, "voxel_size": )" + std::to_string(h) + R"(, "shape": )" + shapeJson + "}");
-    return lskit::loadScene(path);
+    return lskit::loadScene(path, [](const std::string& p) { return lskit::readMesh(p); });
 }
 
 } // namespace
@@ -166,4 +166,46 @@ TEST(MeshSolid, Errors)
     expectError(R"({"type": "mesh", "file": "open.obj", "colour": 1})", "/shape/colour", "unknown key");
     // ...but accepted as an unsigned shell.
     EXPECT_NO_THROW(meshScene(dir, R"({"type": "mesh", "file": "open.obj", "unsigned": true})"));
+}
+
+// lskit::core reads no mesh files: the reader is injected. Without one a mesh node is a SceneError
+// at its "file"; with one, it is called with the path resolved against the scene's directory, and
+// scenes without mesh nodes never need it.
+TEST(MeshSolid, MeshReaderIsInjected)
+{
+    const std::string text = R"({"lskit": 1, "voxel_size": 0.05, "shape": {"type": "union", "children": [
+        {"type": "sphere", "radius": 0.5, "center": [3, 0, 0]}, {"type": "mesh", "file": "part.obj"}]}})";
+    try {
+        lskit::parseScene(text, "dir/scene.json");
+        ADD_FAILURE() << "a mesh node without a mesh reader was accepted";
+    } catch (const lskit::SceneError& e) {
+        EXPECT_EQ(e.pointer(), "/shape/children/1/file") << e.what();
+        EXPECT_NE(std::string(e.what()).find("no mesh reader"), std::string::npos) << e.what();
+        EXPECT_NE(std::string(e.what()).find("dir/part.obj"), std::string::npos) << e.what();
+    }
+    // A reader of our own: a closed tetrahedron, whatever the path.
+    std::vector<std::string> asked;
+    const lskit::MeshReader tetrahedron = [&](const std::string& path) {
+        asked.push_back(path);
+        lskit::Mesh m;
+        m.points = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+        m.triangles = {{0, 2, 1}, {0, 1, 3}, {0, 3, 2}, {1, 2, 3}};
+        return m;
+    };
+    const lskit::Scene s = lskit::parseScene(text, "dir/scene.json", tetrahedron);
+    EXPECT_EQ(asked, std::vector<std::string>{"dir/part.obj"});
+    EXPECT_EQ(s.shape.children.size(), 2u);
+    // A reader error keeps its message and gains the node's pointer.
+    const lskit::MeshReader failing = [](const std::string& path) -> lskit::Mesh {
+        throw lskit::InputFileError(path, "cannot open it");
+    };
+    try {
+        lskit::parseScene(text, "dir/scene.json", failing);
+        ADD_FAILURE() << "a failing mesh reader was not reported";
+    } catch (const lskit::SceneError& e) {
+        EXPECT_EQ(e.pointer(), "/shape/children/1/file") << e.what();
+        EXPECT_NE(std::string(e.what()).find("cannot open it"), std::string::npos) << e.what();
+    }
+    // No mesh node: no reader needed.
+    EXPECT_NO_THROW(lskit::parseScene(R"({"lskit": 1, "voxel_size": 0.05, "shape": {"type": "sphere", "radius": 1}})"));
 }

@@ -3,6 +3,7 @@
 #include "test_util.h"
 
 #include "lskit/error.h"
+#include "lskit/mesh_io.h"
 #include "lskit/scene.h"
 
 #include <gtest/gtest.h>
@@ -916,7 +917,7 @@ TEST(SceneFiles, EveryExampleSceneParses)
         const std::string path = entry.path().string();
         SCOPED_TRACE(path);
         try {
-            const lskit::Scene s = lskit::loadScene(path);
+            const lskit::Scene s = lskit::loadScene(path, [](const std::string& p) { return lskit::readMesh(p); });
             const nlohmann::json j = nlohmann::json::parse(lskit_test::readFile(entry.path()));
             EXPECT_EQ(s.fileName, path);
             EXPECT_EQ(s.text, lskit_test::readFile(entry.path()));

@@ -1,7 +1,6 @@
 #include "lskit/scene.h"
 
 #include "lskit/error.h"
-#include "lskit/mesh_io.h"
 
 #include <nlohmann/json.hpp>
 
@@ -217,7 +216,7 @@ private:
 
 class Parser {
 public:
-    explicit Parser(std::string file) : mFile(std::move(file)) {}
+    Parser(std::string file, const MeshReader& readMesh) : mFile(std::move(file)), mReadMesh(readMesh) {}
 
     /// The scene's voxel size, needed by mesh nodes (their sampled distance field).
     double voxelSize = 0.01;
@@ -455,9 +454,13 @@ public:
             const auto slash = mFile.find_last_of('/');
             if (slash != std::string::npos) path = mFile.substr(0, slash + 1) + path;
         }
+        if (!mReadMesh)
+            fail(child(ptr, "file"), "cannot read the mesh file " + path
+                                         + ": no mesh reader was given to the scene parser (pass lskit::readMesh from "
+                                           "lskit/mesh_io.h, library lskit::io)");
         Mesh m;
         try {
-            m = readMesh(path);
+            m = mReadMesh(path);
         } catch (const Error& e) {
             fail(child(ptr, "file"), std::string("cannot use the mesh: ") + e.what());
         }
@@ -540,6 +543,7 @@ public:
     }
 
     std::string mFile;
+    const MeshReader& mReadMesh;
 };
 
 /// First leaf (depth-first) whose bounds are infinite.
@@ -556,7 +560,7 @@ const Shape* firstUnbounded(const Shape& s)
 
 } // namespace
 
-Scene parseScene(const std::string& text, const std::string& file)
+Scene parseScene(const std::string& text, const std::string& file, const MeshReader& readMesh)
 {
     if (text.find_first_not_of(" \t\r\n") == std::string::npos)
         throw SceneError(file, 1, 1, "the file is empty; expected a JSON object");
@@ -575,7 +579,7 @@ Scene parseScene(const std::string& text, const std::string& file)
         throw SceneError(file, "", cleanMessage(e.what()));
     }
 
-    Parser p(file);
+    Parser p(file, readMesh);
     if (!doc.is_object()) p.fail("", std::string("a scene must be a JSON object, got ") + typeName(doc));
     p.allowKeys(doc, "", {"$schema", "lskit", "voxel_size", "half_width", "name", "domain", "shape"});
 
@@ -618,7 +622,7 @@ Scene parseScene(const std::string& text, const std::string& file)
     return scene;
 }
 
-Scene loadScene(const std::string& path)
+Scene loadScene(const std::string& path, const MeshReader& readMesh)
 {
     struct stat st {};
     if (::stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode))
@@ -628,7 +632,7 @@ Scene loadScene(const std::string& path)
     std::ostringstream ss;
     ss << in.rdbuf();
     if (in.bad()) throw InputFileError(path, "read error");
-    return parseScene(ss.str(), path);
+    return parseScene(ss.str(), path, readMesh);
 }
 
 } // namespace lskit

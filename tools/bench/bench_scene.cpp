@@ -19,6 +19,7 @@
 // repeats = 0 skips the buildScene timing (with --split: only the split is measured, once).
 #include "lskit/build.h"
 #include "lskit/csg.h"
+#include "lskit/mesh_io.h"
 #include "lskit/rasterize.h"
 #include "lskit/scene.h"
 #include "lskit/vdb_io.h"
@@ -152,7 +153,7 @@ int main(int argc, char** argv)
         return 2;
     }
     lskit::initializeOpenVdb();
-    const lskit::Scene scene = lskit::loadScene(path);
+    const lskit::Scene scene = lskit::loadScene(path, [](const std::string& p) { return lskit::readMesh(p); });
 
     lskit::BuildStats stats;
     GridPtr g;

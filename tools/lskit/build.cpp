@@ -164,7 +164,7 @@ int runBuild(const BuildOptions& o, const Common& c)
     if (o.output.empty() && !o.limits.dryRun)
         throw InputError("--output is required (the .vdb file to write), except with --dry-run");
     const PreparedOutputs prepared = prepareOutputs(o.outputs);
-    const Scene scene = loadScene(o.scene);
+    const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
     if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
     BuildStats stats;
     ProgressBar bar(ProgressBar::shouldShow(c.quiet));

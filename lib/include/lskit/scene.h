@@ -8,6 +8,7 @@
 #include "lskit/bounds.h"
 #include "lskit/shape.h"
 
+#include <functional>
 #include <optional>
 #include <string>
 
@@ -34,11 +35,24 @@ struct Scene {
     std::string text;
 };
 
-/// Parses and validates scene JSON `text`; `fileName` is used in messages only.
-/// Throws SceneError.
-Scene parseScene(const std::string& text, const std::string& fileName = "scene.json");
+/// Reads the mesh file that a {"type": "mesh"} node names, given its path (a relative "file" is
+/// resolved against the scene file's directory first). Returns the mesh in the file's own
+/// coordinates (the node's transform is applied afterwards); throws lskit::Error, whose message the
+/// parser wraps in a SceneError at the node's "file".
+///
+/// lskit::core has no file formats, so it reads no mesh files itself: the caller injects the
+/// reader. Programs that link lskit::io pass lskit::readMesh (mesh_io.h), e.g.
+/// `lskit::loadScene(path, [](const std::string& p) { return lskit::readMesh(p); })`; the CLI does.
+/// Without a reader (the default) a scene with a mesh node is a SceneError at its "file"; scenes
+/// without mesh nodes never call it.
+using MeshReader = std::function<Mesh(const std::string& path)>;
+
+/// Parses and validates scene JSON `text`; `fileName` is used in messages only (and to resolve
+/// relative mesh paths). Throws SceneError.
+Scene parseScene(const std::string& text, const std::string& fileName = "scene.json",
+                 const MeshReader& readMesh = {});
 
 /// Reads and parses a scene file. Throws IoError when it cannot be read, SceneError when invalid.
-Scene loadScene(const std::string& path);
+Scene loadScene(const std::string& path, const MeshReader& readMesh = {});
 
 } // namespace lskit
