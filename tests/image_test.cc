@@ -70,3 +70,31 @@ TEST(Image, PngErrors)
     { std::ofstream(bad) << "not a png"; }
     EXPECT_THROW(lskit::readPng(bad), lskit::BadFileError);
 }
+
+// The font comes from fontconfig. With a fontconfig configuration that lists no font directory,
+// a picture with text (a render with a colour bar) fails with the FontError message and exit 1
+// (a missing system resource, not bad input), and writes no picture.
+TEST(Image, NoFontIsAClearError)
+{
+    lskit_test::TempDir dir;
+    const auto scene = dir / "ball.json", vdb = dir / "ball.vdb", png = dir / "ball.png";
+    lskit_test::writeFile(scene, R"({"lskit": 1, "voxel_size": 0.05, "shape": {"type": "sphere", "radius": 1}})");
+    const auto built = lskit_test::runCli({"build", scene.string(), "-o", vdb.string(), "--grids", "mean_curvature", "-q"});
+    ASSERT_EQ(built.exitCode, 0) << lskit_test::describe(built);
+    const auto conf = dir / "fonts.conf", cache = dir / "cache";
+    lskit_test::writeFile(conf, "<?xml version=\"1.0\"?>\n<!DOCTYPE fontconfig SYSTEM \"fonts.dtd\">\n<fontconfig><cachedir>"
+                                    + cache.string() + "</cachedir></fontconfig>\n");
+    const std::vector<std::string> render = {"render", vdb.string(), "-o", png.string(), "--color", "mean_curvature",
+                                             "--size", "120x90", "-q"};
+    std::vector<std::string> args = {"FONTCONFIG_FILE=" + conf.string(), LSKIT_CLI};
+    args.insert(args.end(), render.begin(), render.end());
+    const auto r = lskit_test::run("/usr/bin/env", args);
+    EXPECT_EQ(r.exitCode, 1) << lskit_test::describe(r);
+    EXPECT_TRUE(lskit_test::contains(r.err, "no font for the text of pictures")) << lskit_test::describe(r);
+    EXPECT_TRUE(lskit_test::contains(r.err, "fonts-dejavu-core")) << lskit_test::describe(r);
+    EXPECT_FALSE(std::filesystem::exists(png));
+    // The same command with the system's fontconfig draws the picture.
+    const auto ok = lskit_test::runCli(render);
+    EXPECT_EQ(ok.exitCode, 0) << lskit_test::describe(ok);
+    EXPECT_TRUE(std::filesystem::exists(png));
+}

@@ -1,9 +1,10 @@
-// Image drawing, FreeType text and libpng I/O.
+// Image drawing, FreeType text (font found with fontconfig) and libpng I/O.
 #include "lskit/image.h"
 
 #include "lskit/error.h"
 #include "lskit/vdb_io.h"
 
+#include <fontconfig/fontconfig.h>
 #include <ft2build.h>
 #include FT_FREETYPE_H
 #include <png.h>
@@ -87,24 +88,70 @@ void Image::drawLine(double x0, double y0, double x1, double y1, Rgb8 c, double 
 
 namespace {
 
+/// The font file fontconfig matches for `kFontPattern`, or "" with `why` set.
+constexpr const char* kFontPattern = "DejaVu Sans:style=Book";
+
+std::string matchFontFile(std::string& why)
+{
+    FcConfig* config = FcInitLoadConfigAndFonts();
+    if (!config) {
+        why = "fontconfig could not load its configuration";
+        return {};
+    }
+    std::string file;
+    FcPattern* pattern = FcNameParse(reinterpret_cast<const FcChar8*>(kFontPattern));
+    if (pattern) {
+        FcConfigSubstitute(config, pattern, FcMatchPattern);
+        FcDefaultSubstitute(pattern);
+        FcResult result = FcResultNoMatch;
+        if (FcPattern* match = FcFontMatch(config, pattern, &result)) {
+            FcChar8* f = nullptr;
+            if (FcPatternGetString(match, FC_FILE, 0, &f) == FcResultMatch && f) file = reinterpret_cast<const char*>(f);
+            FcPatternDestroy(match);
+        }
+        FcPatternDestroy(pattern);
+    }
+    FcConfigDestroy(config);
+    if (file.empty()) why = "fontconfig matched no font file (is any font installed?)";
+    return file;
+}
+
 // One FreeType face for the process, guarded by a mutex (FreeType faces are not thread-safe).
+// When no font can be loaded, `error` says why and every use throws FontError.
 struct Font {
     FT_Library library = nullptr;
     FT_Face face = nullptr;
     std::mutex mutex;
+    std::string error;
     Font()
     {
-        if (FT_Init_FreeType(&library)) return;
-        const char* paths[] = {"/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-                               "/usr/share/fonts/TTF/DejaVuSans.ttf"};
-        for (const char* p : paths)
-            if (!FT_New_Face(library, p, 0, &face)) return;
-        face = nullptr;
+        if (FT_Init_FreeType(&library)) {
+            library = nullptr;
+            error = "FreeType could not be initialised";
+            return;
+        }
+        std::string why;
+        const std::string file = matchFontFile(why);
+        if (file.empty()) {
+            error = why;
+            return;
+        }
+        if (FT_New_Face(library, file.c_str(), 0, &face)) {
+            face = nullptr;
+            error = "FreeType cannot load the font file " + file + " that fontconfig matched";
+        }
     }
     ~Font()
     {
         if (face) FT_Done_Face(face);
         if (library) FT_Done_FreeType(library);
+    }
+    FT_Face require() const
+    {
+        if (!face)
+            throw FontError("no font for the text of pictures: " + error + "; looked for \"" + kFontPattern
+                            + "\" (install a font, e.g. Debian's fonts-dejavu-core)");
+        return face;
     }
 };
 
@@ -119,7 +166,7 @@ Font& font()
 bool Image::drawText(int x, int y, const std::string& text, Rgb8 c, int pixelHeight)
 {
     Font& f = font();
-    if (!f.face) return false;
+    f.require();
     std::lock_guard<std::mutex> lock(f.mutex);
     FT_Set_Pixel_Sizes(f.face, 0, FT_UInt(std::max(pixelHeight, 4)));
     int penX = x;
@@ -140,7 +187,7 @@ bool Image::drawText(int x, int y, const std::string& text, Rgb8 c, int pixelHei
 int Image::textWidth(const std::string& text, int pixelHeight) const
 {
     Font& f = font();
-    if (!f.face) return 0;
+    f.require();
     std::lock_guard<std::mutex> lock(f.mutex);
     FT_Set_Pixel_Sizes(f.face, 0, FT_UInt(std::max(pixelHeight, 4)));
     int w = 0;

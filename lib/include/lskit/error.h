@@ -88,6 +88,13 @@ private:
     std::string mPath;
 };
 
+/// No font for the text of pictures and plots: fontconfig matched no font file that FreeType can
+/// load. Something to install on the machine (Debian: fonts-dejavu-core), not bad input: exit 1.
+class FontError : public Error {
+public:
+    using Error::Error;
+};
+
 /// The operation was interrupted (Ctrl-C, SIGTERM) through the interrupt hook.
 class Interrupted : public Error {
 public:

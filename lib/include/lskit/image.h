@@ -2,9 +2,11 @@
 // its PNG writer (libpng; written atomically like every lskit output).
 //
 // Pixel (0, 0) is the top-left corner; x grows to the right, y downwards. Drawing outside the
-// picture is clipped. Text is rendered with FreeType from the DejaVu Sans font of Debian's
-// fonts-dejavu-core package; when the font cannot be loaded, drawText() draws nothing and
-// returns false (a picture without labels is still a picture).
+// picture is clipped. Text is rendered with FreeType in the font fontconfig matches for
+// "DejaVu Sans" (regular weight; on Debian the file of fonts-dejavu-core; elsewhere fontconfig's
+// nearest match), looked up once per process on first use. When fontconfig matches no font that
+// FreeType can load, drawText() and textWidth() throw FontError (a clear message saying what to
+// install) instead of drawing an unlabelled picture.
 #pragma once
 
 #include "lskit/colormap.h"
@@ -37,9 +39,10 @@ public:
     /// An anti-aliased line of the given width in pixels, between real pixel coordinates.
     void drawLine(double x0, double y0, double x1, double y1, Rgb8 c, double width = 1.0);
     /// Draws `text` with its baseline's left end at (x, y), `pixelHeight` pixels tall (em size).
-    /// Returns false when no font is available.
+    /// Returns true (kept for callers of the earlier bool interface). Throws FontError when no font is
+    /// available.
     bool drawText(int x, int y, const std::string& text, Rgb8 c, int pixelHeight = 14);
-    /// Width in pixels drawText() would use (0 without a font).
+    /// Width in pixels drawText() would use. Throws FontError when no font is available.
     int textWidth(const std::string& text, int pixelHeight = 14) const;
 
 private:
