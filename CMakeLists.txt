@@ -1,11 +1,14 @@
 cmake_minimum_required(VERSION 3.18)
-project(lskit VERSION 0.1.0 LANGUAGES CXX)
+project(lskit VERSION 0.2.0 LANGUAGES CXX)
 
 option(LSKIT_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(LSKIT_BUILD_BENCH "Build the benchmark programs" ON)
 option(LSKIT_STRICT "Treat warnings as errors" OFF)
 option(LSKIT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(LSKIT_FUZZ "Build the libFuzzer targets in fuzz/ (clang only; see docs/fuzzing.md)" OFF)
+option(LSKIT_PCH "Precompile the OpenVDB/TBB headers once and reuse them in every lskit target" ON)
+option(LSKIT_UNITY_BUILD "Compile the test and CLI sources in a few batches (unity build): faster fresh builds, slower edits of one test file" ON)
+option(LSKIT_CCACHE "Use ccache as the compiler launcher when it is installed" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -15,6 +18,17 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
+# ccache where it is installed (and no launcher was chosen): repeated builds of unchanged sources
+# are cache hits. PCH compiles are only cached with these sloppiness settings (ccache manual,
+# "Precompiled headers"). CCACHE_DISABLE=1 in the environment turns it off for one build.
+if(LSKIT_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  find_program(LSKIT_CCACHE_PROGRAM ccache)
+  if(LSKIT_CCACHE_PROGRAM)
+    set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env CCACHE_SLOPPINESS=pch_defines,time_macros
+        ${LSKIT_CCACHE_PROGRAM})
+  endif()
+endif()
+
 # OpenVDB's own CMake module, shipped by libopenvdb-dev under the multiarch cmake/OpenVDB folder.
 if(CMAKE_LIBRARY_ARCHITECTURE)
   list(APPEND CMAKE_MODULE_PATH "/usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/OpenVDB")
@@ -22,6 +36,15 @@ endif()
 file(GLOB _lskit_ovdb_modules "/usr/lib/*/cmake/OpenVDB")
 list(APPEND CMAKE_MODULE_PATH ${_lskit_ovdb_modules})
 
+# Imath's CMake package (Debian libimath-dev, found by FindOpenVDB) also exports the Python binding
+# Imath::PyImath_Python3_11, whose library only the separate python3-imath package installs, so
+# importing the targets prints "The imported target Imath::PyImath_Python3_11 references the file
+# ... but this file does not exist" (a STATUS message) on every configure. Harmless: neither lskit
+# nor OpenVDB links PyImath (OpenVDB uses Imath::Imath). lskit_find_imath_quietly() imports Imath
+# first with STATUS messages muted; FindOpenVDB's own find_package(Imath) then finds the targets
+# already defined and checks nothing again. The installed lskitConfig.cmake does the same.
+include(cmake/lskitFindImathQuietly.cmake)
+lskit_find_imath_quietly()
 find_package(OpenVDB REQUIRED COMPONENTS openvdb)
 find_package(TBB REQUIRED)
 find_package(glm REQUIRED)
@@ -29,6 +52,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PNG REQUIRED)
 find_package(Freetype REQUIRED)
+find_package(Fontconfig REQUIRED)
 find_package(Threads REQUIRED)
 
 # Flags for lskit's own targets only.
@@ -49,8 +73,60 @@ if(LSKIT_FUZZ)
   target_compile_options(lskit_flags INTERFACE -fsanitize=fuzzer-no-link)
 endif()
 
+include(GNUInstallDirs)
+
+# One precompiled header for every lskit target: OpenVDB's core and the TBB headers, which most
+# translation units include and which take most of their compile time. It is built once (by the
+# object library lskit_pch, with the same flags as every lskit target) and reused with REUSE_FROM;
+# -Winvalid-pch says so if a target's flags ever stop matching (GCC then reads the headers instead,
+# which is slower but still correct). lskit_use_pch(target) opts a target in.
+if(LSKIT_PCH)
+  file(WRITE ${PROJECT_BINARY_DIR}/lskit_pch.cpp "// The translation unit that builds lskit's shared precompiled header.\n")
+  add_library(lskit_pch OBJECT ${PROJECT_BINARY_DIR}/lskit_pch.cpp)
+  target_link_libraries(lskit_pch PRIVATE OpenVDB::openvdb TBB::tbb glm::glm lskit_flags)
+  target_compile_definitions(lskit_pch PRIVATE GLM_FORCE_CXX17)
+  target_compile_options(lskit_pch PRIVATE -Winvalid-pch)
+  target_precompile_headers(lskit_pch PRIVATE
+    <openvdb/openvdb.h> <openvdb/tools/Prune.h> <openvdb/tools/Interpolation.h> <openvdb/tree/LeafManager.h>
+    <tbb/blocked_range.h> <tbb/parallel_for.h> <tbb/parallel_reduce.h>
+    <algorithm> <cmath> <functional> <memory> <string> <vector>)
+endif()
+function(lskit_use_pch target)
+  if(LSKIT_PCH)
+    target_precompile_headers(${target} REUSE_FROM lskit_pch)
+    target_compile_options(${target} PRIVATE -Winvalid-pch)
+  endif()
+endfunction()
+
 add_subdirectory(lib)
 add_subdirectory(tools)
+
+# Install and export: `cmake --install build --prefix P` puts the headers in P/include/lskit, the
+# three static libraries in P/lib, the lskit program in P/bin and the CMake package in
+# P/lib/cmake/lskit (targets lskit::core, lskit::io, lskit::render and lskit::lskit = all three),
+# so that `find_package(lskit 0.2 CONFIG REQUIRED)` works; plus pkg-config files lskit-core.pc
+# and lskit.pc.
+include(CMakePackageConfigHelpers)
+set(LSKIT_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/lskit)
+install(TARGETS lskit_core lskit_io lskit_render lskit_all EXPORT lskitTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES ${LSKIT_PUBLIC_HEADERS_ABS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/lskit)
+install(TARGETS lskit_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(EXPORT lskitTargets NAMESPACE lskit:: DESTINATION ${LSKIT_CMAKE_DIR})
+configure_package_config_file(cmake/lskitConfig.cmake.in ${PROJECT_BINARY_DIR}/lskitConfig.cmake
+  INSTALL_DESTINATION ${LSKIT_CMAKE_DIR})
+# 0.x: a new minor version may break the API, so 0.2 accepts 0.2.* only.
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/lskitConfigVersion.cmake
+  VERSION ${PROJECT_VERSION} COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/lskitConfig.cmake ${PROJECT_BINARY_DIR}/lskitConfigVersion.cmake
+  cmake/lskitFindImathQuietly.cmake DESTINATION ${LSKIT_CMAKE_DIR})
+file(RELATIVE_PATH LSKIT_PC_TO_PREFIX "/p/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/p")
+foreach(pc lskit-core lskit)
+  configure_file(cmake/${pc}.pc.in ${PROJECT_BINARY_DIR}/${pc}.pc @ONLY)
+  install(FILES ${PROJECT_BINARY_DIR}/${pc}.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+endforeach()
 if(LSKIT_FUZZ)
   add_subdirectory(fuzz)
 endif()

@@ -1,11 +1,114 @@
-file(GLOB LSKIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-file(GLOB LSKIT_HEADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/include/lskit/*.h)
-add_library(lskit STATIC ${LSKIT_SOURCES} ${LSKIT_HEADERS})
-add_library(lskit::lskit ALIAS lskit)
-target_include_directories(lskit PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-  $<INSTALL_INTERFACE:include>)
-target_compile_definitions(lskit PUBLIC GLM_FORCE_CXX17 PRIVATE LSKIT_VERSION="${PROJECT_VERSION}")
-target_link_libraries(lskit
+# The library in three layers, each a static library with an explicit source list. The dependency
+# arrows point one way: lskit::core ← lskit::io ← lskit::render (← the CLI). A lower layer never
+# includes a higher layer's header; where core needs something a higher layer provides (reading a
+# mesh file named by a scene), the caller injects it (scene.h's MeshReader).
+#
+# To add a source file: put it in its layer's list below (alphabetical), its public header (if
+# any) in LSKIT_PUBLIC_HEADERS.
+
+# lskit::core — scenes, shapes, quadrics, rasterizing, CSG, redistancing, build, estimate,
+# operators, mesh extraction. Links OpenVDB, TBB, GLM and nlohmann-json only: no files formats, no
+# pictures. colormap.cpp is here because Mesh carries per-vertex colours (plain arithmetic, no
+# library); the render layer reuses it.
+set(LSKIT_CORE_SOURCES
+  src/accuracy.cpp
+  src/analyze.cpp
+  src/build.cpp
+  src/colormap.cpp
+  src/csg.cpp
+  src/error.cpp
+  src/estimate.cpp
+  src/function_operators.cpp
+  src/mesh.cpp
+  src/mesh_solid.cpp
+  src/operators.cpp
+  src/primitives.cpp
+  src/quadric.cpp
+  src/rasterize.cpp
+  src/redistance.cpp
+  src/scene.cpp
+  src/shape.cpp
+  src/transform.cpp)
+set(LSKIT_CORE_PRIVATE_HEADERS
+  src/quadric_batch.inc
+  src/rasterize_kernel.h)
+
+# lskit::io — reading, validating and writing .vdb files; mesh file formats; atomic writes.
+set(LSKIT_IO_SOURCES
+  src/mesh_io.cpp
+  src/vdb_io.cpp
+  src/vdb_validate.cpp)
+
+# lskit::render — pictures (libpng), text (FreeType, font found with fontconfig), previews,
+# plots, vector glyphs.
+set(LSKIT_RENDER_SOURCES
+  src/glyphs.cpp
+  src/image.cpp
+  src/render.cpp)
+
+# Installed under include/lskit/.
+set(LSKIT_PUBLIC_HEADERS
+  include/lskit/accuracy.h
+  include/lskit/analyze.h
+  include/lskit/bounds.h
+  include/lskit/build.h
+  include/lskit/colormap.h
+  include/lskit/csg.h
+  include/lskit/error.h
+  include/lskit/estimate.h
+  include/lskit/function_operators.h
+  include/lskit/glyphs.h
+  include/lskit/image.h
+  include/lskit/mesh.h
+  include/lskit/mesh_io.h
+  include/lskit/mesh_solid.h
+  include/lskit/operators.h
+  include/lskit/primitives.h
+  include/lskit/quadric.h
+  include/lskit/rasterize.h
+  include/lskit/redistance.h
+  include/lskit/render.h
+  include/lskit/scene.h
+  include/lskit/shape.h
+  include/lskit/transform.h
+  include/lskit/vdb_io.h
+  include/lskit/vdb_validate.h)
+set(LSKIT_PUBLIC_HEADERS ${LSKIT_PUBLIC_HEADERS} PARENT_SCOPE)
+list(TRANSFORM LSKIT_PUBLIC_HEADERS PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/ OUTPUT_VARIABLE _lskit_headers_abs)
+set(LSKIT_PUBLIC_HEADERS_ABS ${_lskit_headers_abs} PARENT_SCOPE)
+
+# lskit_add_layer(NAME SOURCES ...): the static library lskit_NAME, exported as lskit::NAME.
+# lskit_flags is a build-only interface (warnings, sanitizers), not part of the installed targets.
+function(lskit_add_layer name)
+  cmake_parse_arguments(L "" "" "SOURCES" ${ARGN})
+  add_library(lskit_${name} STATIC ${L_SOURCES})
+  add_library(lskit::${name} ALIAS lskit_${name})
+  set_target_properties(lskit_${name} PROPERTIES EXPORT_NAME ${name})
+  target_include_directories(lskit_${name} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_compile_definitions(lskit_${name} PUBLIC GLM_FORCE_CXX17)
+  target_link_libraries(lskit_${name} PRIVATE $<BUILD_INTERFACE:lskit_flags>)
+  lskit_use_pch(lskit_${name})
+endfunction()
+
+lskit_add_layer(core SOURCES ${LSKIT_CORE_SOURCES} ${LSKIT_CORE_PRIVATE_HEADERS})
+target_compile_definitions(lskit_core PRIVATE LSKIT_VERSION="${PROJECT_VERSION}")
+target_link_libraries(lskit_core
   PUBLIC OpenVDB::openvdb TBB::tbb glm::glm
-  PRIVATE nlohmann_json::nlohmann_json PNG::PNG Freetype::Freetype lskit_flags)
+  PRIVATE nlohmann_json::nlohmann_json)
+
+lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES})
+target_link_libraries(lskit_io PUBLIC lskit_core)
+
+lskit_add_layer(render SOURCES ${LSKIT_RENDER_SOURCES})
+target_link_libraries(lskit_render
+  PUBLIC lskit_io
+  PRIVATE PNG::PNG Freetype::Freetype Fontconfig::Fontconfig)
+
+# Everything at once (what the CLI, the benchmarks and the test suite link), for compatibility
+# with the single library of lskit 0.1: lskit::lskit.
+add_library(lskit_all INTERFACE)
+add_library(lskit::lskit ALIAS lskit_all)
+set_target_properties(lskit_all PROPERTIES EXPORT_NAME lskit)
+target_link_libraries(lskit_all INTERFACE lskit_core lskit_io lskit_render)

@@ -3,9 +3,9 @@
 # Used by the README's quick start and by .ci/run. Safe to run again.
 set -euo pipefail
 PACKAGES=(
-  build-essential cmake ninja-build pkg-config
+  build-essential cmake ninja-build pkg-config ccache
   libopenvdb-dev libboost-iostreams-dev libtbb-dev libblosc-dev zlib1g-dev libimath-dev
-  libglm-dev nlohmann-json3-dev libcli11-dev libpng-dev libfreetype-dev fonts-dejavu-core
+  libglm-dev nlohmann-json3-dev libcli11-dev libpng-dev libfreetype-dev libfontconfig-dev fonts-dejavu-core
   libgtest-dev libgmock-dev
   libopenvdb-tools python3-openvdb python3-jsonschema
 )

@@ -5,7 +5,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
+if [ ! -f build/CMakeCache.txt ]; then
+  cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
+fi
+# Only the program (and the library layers it links), not the tests or benchmarks.
 cmake --build build -j "$(nproc)" --target lskit_cli
 mkdir -p out
 ./build/bin/lskit build data/scenes/classic_csg.json -o out/classic_csg.vdb --grids mean_curvature,normal \

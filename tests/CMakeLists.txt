@@ -1,9 +1,60 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
-file(GLOB LSKIT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
-add_executable(lskit_tests ${LSKIT_TEST_SOURCES})
-target_link_libraries(lskit_tests PRIVATE lskit::lskit GTest::gtest GTest::gtest_main
+# One test file per module (alphabetical; add new ones here).
+set(LSKIT_TEST_SOURCES
+  accuracy_test.cc
+  analyze_test.cc
+  build_outputs_test.cc
+  cli_test.cc
+  colormap_test.cc
+  csg_test.cc
+  estimate_test.cc
+  function_operators_test.cc
+  image_test.cc
+  interop_test.cc
+  mesh_cli_test.cc
+  mesh_io_test.cc
+  mesh_solid_test.cc
+  mesh_test.cc
+  operators_test.cc
+  primitives_test.cc
+  quadric_batch_test.cc
+  quadric_test.cc
+  rasterize_test.cc
+  render_test.cc
+  robust_test.cc
+  scene_test.cc
+  transform_test.cc
+  vdb_io_test.cc
+  vdb_validate_test.cc
+  vdb_write_test.cc)
+add_executable(lskit_tests ${LSKIT_TEST_SOURCES} test_random.h test_util.h)
+# The suite covers all three layers and the CLI.
+target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest GTest::gtest_main
   nlohmann_json::nlohmann_json lskit_flags)
+lskit_use_pch(lskit_tests)
+# Every test file includes OpenVDB and instantiates much of it again; compiled in a few batches
+# (unity build) the shared part is compiled once per batch instead of once per file. The files of
+# one batch share one translation unit, so their file-local helpers must not share a name (kPi,
+# sphere(), Case, scenePath(), ... are defined in several files): the groups below keep them
+# apart and have about the same compile time. A file in no group is compiled on its own.
+set(LSKIT_TEST_UNITY_GROUPS
+  "a: cli colormap estimate image operators"
+  "b: interop mesh primitives robust"
+  "c: accuracy analyze quadric rasterize scene"
+  "d: csg mesh_io render vdb_io"
+  "e: build_outputs function_operators mesh_cli mesh_solid quadric_batch transform vdb_validate vdb_write")
+if(LSKIT_UNITY_BUILD)
+  set_target_properties(lskit_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+  foreach(group ${LSKIT_TEST_UNITY_GROUPS})
+    string(REGEX MATCH "^[a-z]+" name "${group}")
+    string(REGEX REPLACE "^[a-z]+: *" "" files "${group}")
+    separate_arguments(files)
+    foreach(f ${files})
+      set_source_files_properties(${f}_test.cc TARGET_DIRECTORY lskit_tests PROPERTIES UNITY_GROUP tests_${name})
+    endforeach()
+  endforeach()
+endif()
 target_compile_definitions(lskit_tests PRIVATE
   LSKIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   LSKIT_CLI="$<TARGET_FILE:lskit_cli>")
@@ -24,3 +75,24 @@ if(LSKIT_SYSTEM_PYTHON)
   add_test(NAME SceneSchema.ExamplesValidate
            COMMAND ${LSKIT_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/data/validate_scenes.py)
 endif()
+
+# The layers: lskit::core links alone. lskit_core_closure links the whole core archive and only
+# core's dependencies (an undefined reference means a core source calls io or render); built on
+# demand by the test, which then checks that none of libpng, FreeType, fontconfig is loaded.
+add_executable(lskit_core_closure EXCLUDE_FROM_ALL core_closure.cpp)
+target_link_libraries(lskit_core_closure PRIVATE
+  -Wl,--whole-archive $<TARGET_FILE:lskit_core> -Wl,--no-whole-archive
+  OpenVDB::openvdb TBB::tbb Threads::Threads)
+add_dependencies(lskit_core_closure lskit_core)
+add_test(NAME Layers.CoreLinksAlone
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DPROGRAM=$<TARGET_FILE:lskit_core_closure>
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/core_closure.cmake)
+set_tests_properties(Layers.CoreLinksAlone PROPERTIES TIMEOUT 600 RESOURCE_LOCK lskit_build_dir)
+
+# An installed lskit used from outside the tree (tests/consumer): install into a fresh prefix,
+# find_package(lskit 0.2 CONFIG REQUIRED), link lskit::core, build a sphere, count its voxels.
+add_test(NAME Install.ConsumerProject
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+          -DWORK_DIR=${PROJECT_BINARY_DIR}/consumer-test -DGENERATOR=${CMAKE_GENERATOR}
+          -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
+set_tests_properties(Install.ConsumerProject PROPERTIES TIMEOUT 900 RESOURCE_LOCK lskit_build_dir)

@@ -1,15 +1,29 @@
-file(GLOB LSKIT_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lskit/*.cpp)
-add_executable(lskit_cli ${LSKIT_CLI_SOURCES})
+# The CLI: one file per verb, on top of the three library layers.
+set(LSKIT_CLI_SOURCES
+  lskit/accuracy.cpp
+  lskit/analyze.cpp
+  lskit/build.cpp
+  lskit/glyphs.cpp
+  lskit/info.cpp
+  lskit/main.cpp
+  lskit/mesh.cpp
+  lskit/progress.cpp
+  lskit/render.cpp)
+add_executable(lskit_cli ${LSKIT_CLI_SOURCES} lskit/cli.h lskit/progress.h)
 set_target_properties(lskit_cli PROPERTIES OUTPUT_NAME lskit RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
-target_link_libraries(lskit_cli PRIVATE lskit::lskit CLI11::CLI11 nlohmann_json::nlohmann_json lskit_flags)
+target_link_libraries(lskit_cli PRIVATE lskit::core lskit::io lskit::render CLI11::CLI11 nlohmann_json::nlohmann_json
+  lskit_flags)
 target_compile_definitions(lskit_cli PRIVATE LSKIT_VERSION="${PROJECT_VERSION}")
+lskit_use_pch(lskit_cli)
+if(LSKIT_UNITY_BUILD)
+  set_target_properties(lskit_cli PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 5)
+endif()
 
 if(LSKIT_BUILD_BENCH)
-  file(GLOB LSKIT_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
-  foreach(src ${LSKIT_BENCH_SOURCES})
-    get_filename_component(name ${src} NAME_WE)
-    add_executable(${name} ${src})
+  foreach(name bench_scene bench_sphere)
+    add_executable(${name} bench/${name}.cpp)
     set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
     target_link_libraries(${name} PRIVATE lskit::lskit lskit_flags)
+    lskit_use_pch(${name})
   endforeach()
 endif()
