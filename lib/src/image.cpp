@@ -2,7 +2,7 @@
 #include "lskit/image.h"
 
 #include "lskit/error.h"
-#include "lskit/vdb_io.h"
+#include "lskit/atomic_file.h"
 
 #include <ft2build.h>
 #include FT_FREETYPE_H

@@ -1,8 +1,9 @@
 #include "lskit/vdb_validate.h"
 
 #include "lskit/error.h"
-#include "lskit/vdb_io.h"
+#include "lskit/openvdb_init.h"
 
+#include <openvdb/Grid.h>
 #include <openvdb/Metadata.h>
 #include <openvdb/io/DelayedLoadMetadata.h>
 #include <openvdb/version.h>

@@ -47,7 +47,7 @@ private:
     std::vector<std::uint8_t> rgb_;
 };
 
-/// Writes `image` as an 8-bit RGB PNG, atomically (see vdb_io.h's writeAtomically). Throws IoError.
+/// Writes `image` as an 8-bit RGB PNG, atomically (atomic_file.h). Throws IoError.
 void writePng(const std::string& path, const Image& image);
 
 /// Reads an 8-bit RGB or RGBA PNG (alpha dropped); for tests and tools. Throws IoError / BadFileError.

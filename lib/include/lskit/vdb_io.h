@@ -1,9 +1,13 @@
 // lskit/vdb_io.h — reading .vdb files and writing them atomically.
 //
-// Writes go to a temporary file beside the target (same directory, so the final rename is
-// atomic), are flushed to disk, and then renamed over the target. On any failure the temporary
-// file is removed and an existing target is left untouched: a reader never sees a partial file.
+// Writes go through writeAtomically() (atomic_file.h): a temporary file beside the target,
+// flushed to disk and renamed over it, so a reader never sees a partial file and an existing
+// target is left untouched on failure. (This header still includes atomic_file.h and
+// openvdb_init.h for the code that found writeAtomically() and initializeOpenVdb() here.)
 #pragma once
+
+#include "lskit/atomic_file.h"
+#include "lskit/openvdb_init.h"
 
 #include <openvdb/openvdb.h>
 
@@ -13,10 +17,6 @@
 #include <vector>
 
 namespace lskit {
-
-/// Calls openvdb::initialize() once (thread-safe; every lskit entry point that touches files
-/// calls it).
-void initializeOpenVdb();
 
 struct VdbContents {
     openvdb::GridPtrVec grids;
@@ -95,9 +95,5 @@ void writeVdbStream(std::ostream& os, const openvdb::GridCPtrVec& grids,
 /// 0; named `name`, class fog volume, same transform and metadata.
 /// The level set is not changed.
 openvdb::FloatGrid::Ptr makeFogVolume(const openvdb::FloatGrid& sdf, const std::string& name = "density");
-
-/// Runs `writer(tempPath)` and renames the temporary file to `path` when it returns normally;
-/// removes the temporary file when it throws (and rethrows). Shared by every lskit output.
-void writeAtomically(const std::string& path, const std::function<void(const std::string&)>& writer);
 
 } // namespace lskit

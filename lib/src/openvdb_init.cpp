@@ -1,0 +1,15 @@
+#include "lskit/openvdb_init.h"
+
+#include <openvdb/openvdb.h>
+
+#include <mutex>
+
+namespace lskit {
+
+void initializeOpenVdb()
+{
+    static std::once_flag once;
+    std::call_once(once, [] { openvdb::initialize(); });
+}
+
+} // namespace lskit
