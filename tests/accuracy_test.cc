@@ -237,7 +237,7 @@ TEST(AccuracyCli, MarkdownByDefault)
     EXPECT_TRUE(lskit_test::contains(r.out, "| sphere | central2 |"));
     EXPECT_TRUE(lskit_test::contains(r.out, "| torus | fd_algebraic |"));
     EXPECT_TRUE(lskit_test::contains(r.out, "| surface | operator | h=0.25 | h=0.125 |"));
-    EXPECT_TRUE(lskit_test::contains(r.out, "central4 vs central2"));
+    EXPECT_TRUE(lskit_test::contains(r.out, "## Summary: max mean-curvature error, central2 / central4 (ratio)"));
 }
 
 TEST(AccuracyCli, CsvParses)

@@ -44,12 +44,12 @@ void setPendingTempFile(const std::string& path);
 
 /// The grid `name` of a file as a FloatGrid (BadFileError listing the grids when there is none, or
 /// naming its type when it is not float). An empty name picks the first float level set (or, when
-/// there is none, the first grid). Defined in mesh.cpp.
+/// there is none, the first grid). Defined in grids.cpp.
 openvdb::FloatGrid::Ptr levelSetGrid(const VdbContents& c, const std::string& name, const std::string& path);
 /// The float grid `name` (required) of a file; errors as levelSetGrid.
 openvdb::FloatGrid::Ptr floatGrid(const VdbContents& c, const std::string& name, const std::string& path);
 
-/// Human-readable byte count ("12.3 MiB").
+/// Human-readable byte count ("12.3 MiB"). Defined in format.cpp, as bandCoverageNote.
 std::string formatBytes(double bytes);
 
 /// "" when a band of `bandVoxels` lets `scheme` give a value at every voxel within one voxel of

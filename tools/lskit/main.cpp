@@ -40,27 +40,6 @@ void setPendingTempFile(const std::string& path)
     gTempFile = path;
 }
 
-std::string bandCoverageNote(Scheme scheme, double bandVoxels)
-{
-    const int need = fullCoverageHalfWidth(scheme);
-    if (bandVoxels >= need) return "";
-    std::ostringstream o;
-    o << "note: the band is " << bandVoxels << " voxels and the stencil reaches " << std::setprecision(3)
-      << stencilReach(scheme) << ", so some voxels within one voxel of the surface get no derived value "
-      << "(build with --half-width " << need << ")";
-    return o.str();
-}
-
-std::string formatBytes(double b)
-{
-    const char* units[] = {"B", "KiB", "MiB", "GiB", "TiB"};
-    int u = 0;
-    while (b >= 1024 && u < 4) { b /= 1024; ++u; }
-    char buf[32];
-    std::snprintf(buf, sizeof buf, u ? "%.1f %s" : "%.0f %s", b, units[u]);
-    return buf;
-}
-
 } // namespace lskit::cli
 
 namespace {

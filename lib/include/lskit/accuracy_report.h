@@ -1,0 +1,53 @@
+// lskit/accuracy_report.h — the accuracy sweep's results (accuracy.h) as text: a Markdown report,
+// CSV and JSON. The functions return strings (or write to a stream); they never print.
+//
+// Markdown: a heading with the version, the steps and the run time; the surfaces; a summary table
+// of the max mean-curvature error of central2 and central4 per surface and voxel size (each cell
+// "central2 / central4 (ratio central2 ÷ central4)"); for the grid operators the sample counts and,
+// per quantity, an L∞ and an RMS table; for the function operators an L∞ table per quantity.
+// Errors are printed as %.2e, observed orders as %.2f in parentheses, "—" where not measured.
+//
+// CSV: header `surface,operator,kind,step,samples,missing,quantity,unit,max,rms,order_max,order_rms`
+// and one row per series, level and quantity (in report order); numbers as %.9g, empty where not
+// measured (NaN). JSON: {creator, seconds, settings{levels, coarsest, voxel_sizes, epsilons,
+// function_samples, surfaces, operators}, series[{surface, description, operator, kind,
+// levels[{step, samples, missing, seconds, errors{<quantity>: {max, rms, order_max, order_rms}}}]}]},
+// null where not measured, indented by 2.
+#pragma once
+
+#include "lskit/accuracy.h"
+
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+namespace lskit {
+
+enum class AccuracyReportFormat { Markdown, Csv, Json };
+
+/// One cell of the summary: the max mean-curvature error (1/length) of central2 and central4 at
+/// one voxel size, and their ratio central2 / central4 (how many times smaller central4's is).
+struct AccuracySummaryCell {
+    double voxelSize;
+    double central2;
+    double central4;
+    double ratio;
+};
+
+/// One row of the summary: a surface for which both central2 and central4 were run.
+struct AccuracySummaryRow {
+    TestSurface surface;
+    std::vector<AccuracySummaryCell> cells; ///< one per voxel size, coarsest first
+};
+
+/// The summary table's values (empty when no surface has both central2 and central4).
+std::vector<AccuracySummaryRow> accuracySummary(const AccuracyReport& report);
+
+void writeAccuracyMarkdown(std::ostream& out, const AccuracyReport& report);
+void writeAccuracyCsv(std::ostream& out, const AccuracyReport& report);
+void writeAccuracyJson(std::ostream& out, const AccuracyReport& report);
+
+/// The report in `format` as one string.
+std::string formatAccuracyReport(const AccuracyReport& report, AccuracyReportFormat format);
+
+} // namespace lskit
