@@ -13,6 +13,8 @@
 
 #include "lskit/error.h"
 
+#include "central4_stencils.h"
+
 #include <openvdb/math/Stencils.h>
 #include <openvdb/tools/Prune.h>
 #include <tbb/blocked_range.h>
@@ -238,161 +240,22 @@ struct PairStencil {
     std::vector<double> pair;
 };
 
-/// The offsets o of the wide neighbourhood, one of each pair ±o: 0 < |o|² ≤ 8 and o
-/// lexicographically positive (46 pairs).
-const std::vector<Coord>& widePairs()
+/// The offsets o of the wide neighbourhood, one of each pair ±o (central4_stencils.h).
+std::vector<Coord> widePairs()
 {
-    static const std::vector<Coord> pairs = [] {
-        std::vector<Coord> out;
-        for (int x = -2; x <= 2; ++x)
-            for (int y = -2; y <= 2; ++y)
-                for (int z = -2; z <= 2; ++z) {
-                    const int r2 = x * x + y * y + z * z;
-                    const bool positive = x > 0 || (x == 0 && (y > 0 || (y == 0 && z > 0)));
-                    if (r2 > 0 && r2 <= 8 && positive) out.emplace_back(x, y, z);
-                }
-        return out;
-    }();
-    return pairs;
-}
-
-using LD = long double;
-
-LD power(LD x, int k)
-{
-    LD r = 1;
-    while (k-- > 0) r *= x;
-    return r;
-}
-
-/// Solves A x = b (n×n, row-major) by Gaussian elimination with partial pivoting, in place.
-void solveDense(std::vector<LD>& A, std::vector<LD>& b, int n)
-{
-    for (int c = 0; c < n; ++c) {
-        int piv = c;
-        for (int r = c + 1; r < n; ++r)
-            if (std::fabs(A[std::size_t(r) * n + c]) > std::fabs(A[std::size_t(piv) * n + c])) piv = r;
-        if (!(std::fabs(A[std::size_t(piv) * n + c]) > 1e-30L)) throw std::logic_error("operators: singular stencil system");
-        if (piv != c) {
-            for (int k = 0; k < n; ++k) std::swap(A[std::size_t(c) * n + k], A[std::size_t(piv) * n + k]);
-            std::swap(b[c], b[piv]);
-        }
-        for (int r = c + 1; r < n; ++r) {
-            const LD f = A[std::size_t(r) * n + c] / A[std::size_t(c) * n + c];
-            if (f == 0) continue;
-            for (int k = c; k < n; ++k) A[std::size_t(r) * n + k] -= f * A[std::size_t(c) * n + k];
-            b[r] -= f * b[c];
-        }
-    }
-    for (int c = n - 1; c >= 0; --c) {
-        LD s = b[c];
-        for (int k = c + 1; k < n; ++k) s -= A[std::size_t(c) * n + k] * b[k];
-        b[c] = s / A[std::size_t(c) * n + c];
-    }
-}
-
-/// The wide estimate of ∂²φ/∂x_a∂x_b: among the centrally symmetric stencils on the centre and
-/// the 46 pairs that are exact for every polynomial of degree ≤ 5 (so 4th-order accurate), the
-/// one minimising  Σⱼ wⱼ² + λ Σ_m (Σⱼ wⱼ m(oⱼ) − Σⱼ cⱼ m(oⱼ))²  over the degree-6 monomials m,
-/// where c is the compact formula (its h⁴ truncation term is the sum over m): the first term is
-/// the rounding noise (variance ∝ Σw²), the second keeps the truncation error near the compact
-/// formula's. λ = 0.005 (the sphere's noise and the ellipsoid's truncation both measured in
-/// tests/operators_test.cc and docs/operators.md). Computed once, in long double.
-PairStencil wideStencil(int a, int b, const PairStencil& compact)
-{
-    constexpr LD lambda = 0.005L;
-    const std::vector<Coord>& pairs = widePairs();
-    const int n = 1 + int(pairs.size()); // unknowns: centre, then pairs
-    // Point values of a monomial x^i y^j z^k summed over a pair (even monomials only: odd ones
-    // vanish on a symmetric stencil, and so does the derivative functional for a, b).
-    struct Mono { int i, j, k; };
-    std::vector<Mono> hard, soft;
-    for (int d = 0; d <= 6; d += 2)
-        for (int i = 0; i <= d; ++i)
-            for (int j = 0; j <= d - i; ++j) {
-                const int k = d - i - j;
-                // Every monomial of even degree (x², x y, x³ y z², ...); of odd degree both the
-                // moments of a symmetric stencil and the derivative functional vanish.
-                (d <= 4 ? hard : soft).push_back({i, j, k});
-            }
-    auto row = [&](const Mono& m) {
-        std::vector<LD> r(std::size_t(n), 0);
-        r[0] = (m.i == 0 && m.j == 0 && m.k == 0) ? 1 : 0;
-        for (std::size_t q = 0; q < pairs.size(); ++q)
-            r[q + 1] = 2 * power(pairs[q].x(), m.i) * power(pairs[q].y(), m.j) * power(pairs[q].z(), m.k);
-        return r;
-    };
-    int alpha[3] = {0, 0, 0};
-    ++alpha[a];
-    ++alpha[b];
-    auto target = [&](const Mono& m) -> LD {
-        if (m.i != alpha[0] || m.j != alpha[1] || m.k != alpha[2]) return 0;
-        return a == b ? 2 : 1; // ∂²/∂x² x² = 2, ∂²/∂x∂y xy = 1
-    };
-    // Keep independent hard rows (modified Gram–Schmidt, twice).
-    std::vector<std::vector<LD>> Q, keptRows;
-    std::vector<LD> keptTargets;
-    for (const Mono& m : hard) {
-        std::vector<LD> r = row(m), v = r;
-        LD n0 = 0;
-        for (LD x : v) n0 += x * x;
-        for (int pass = 0; pass < 2; ++pass)
-            for (const auto& q : Q) {
-                LD d = 0;
-                for (int j = 0; j < n; ++j) d += q[std::size_t(j)] * v[std::size_t(j)];
-                for (int j = 0; j < n; ++j) v[std::size_t(j)] -= d * q[std::size_t(j)];
-            }
-        LD nv = 0;
-        for (LD x : v) nv += x * x;
-        if (!(nv > 1e-18L * n0)) continue;
-        nv = std::sqrt(nv);
-        for (LD& x : v) x /= nv;
-        Q.push_back(v);
-        keptRows.push_back(r);
-        keptTargets.push_back(target(m));
-    }
-    // KKT system: [G  Rᵀ; R  0] [w; μ] = [λ Sᵀ t; ℓ], G = diag(metric) + λ SᵀS, where the metric
-    // counts each pair's weight twice (two voxels).
-    const int mh = int(keptRows.size()), N = n + mh;
-    std::vector<LD> A(std::size_t(N) * N, 0), rhs(std::size_t(N), 0);
-    A[0] = 1;
-    for (int j = 1; j < n; ++j) A[std::size_t(j) * N + j] = 2;
-    std::vector<LD> cw(static_cast<std::size_t>(n), 0.0L);
-    cw[0] = compact.centre;
-    for (std::size_t q = 0; q < pairs.size(); ++q) cw[q + 1] = compact.pair[q];
-    for (const Mono& m : soft) {
-        const std::vector<LD> r = row(m);
-        LD t = 0;
-        for (int j = 0; j < n; ++j) t += r[std::size_t(j)] * cw[std::size_t(j)];
-        for (int i = 0; i < n; ++i) {
-            if (r[std::size_t(i)] == 0) continue;
-            for (int j = 0; j < n; ++j) A[std::size_t(i) * N + j] += lambda * r[std::size_t(i)] * r[std::size_t(j)];
-            rhs[std::size_t(i)] += lambda * r[std::size_t(i)] * t;
-        }
-    }
-    for (int c = 0; c < mh; ++c) {
-        for (int j = 0; j < n; ++j) {
-            A[std::size_t(n + c) * N + j] = keptRows[std::size_t(c)][std::size_t(j)];
-            A[std::size_t(j) * N + n + c] = keptRows[std::size_t(c)][std::size_t(j)];
-        }
-        rhs[std::size_t(n + c)] = keptTargets[std::size_t(c)];
-    }
-    solveDense(A, rhs, N);
-    PairStencil w;
-    w.centre = double(rhs[0]);
-    w.pair.resize(pairs.size());
-    for (std::size_t q = 0; q < pairs.size(); ++q) w.pair[q] = double(rhs[q + 1]);
-    return w;
+    std::vector<Coord> out;
+    for (const auto& p : central4::kWidePairs) out.emplace_back(p[0], p[1], p[2]);
+    return out;
 }
 
 /// Component order of the Hessian stencils: xx, yy, zz, xy, xz, yz.
 constexpr int kCompA[6] = {0, 1, 2, 0, 0, 1};
 constexpr int kCompB[6] = {0, 1, 2, 1, 2, 2};
 
-/// The compact 4th-order Hessian formulas (docs/operators.md) written on the wide pairs.
-PairStencil compactStencil(int a, int b)
+/// The compact 4th-order Hessian formulas (central4_stencils.h) written on the wide pairs.
+PairStencil compactStencil(const std::vector<Coord>& pairs, int a, int b)
 {
-    const std::vector<Coord>& pairs = widePairs();
+    using namespace central4;
     PairStencil w;
     w.pair.assign(pairs.size(), 0.0);
     auto add = [&](Coord o, double v) {
@@ -413,9 +276,9 @@ PairStencil compactStencil(int a, int b)
     };
     if (a == b) {
         // (−φ₋₂ + 16φ₋₁ − 30φ₀ + 16φ₁ − φ₂) / 12: each pair weight applies to φ(o) + φ(−o).
-        w.centre = -30.0 / 12.0;
-        add(unit(a, 1), 16.0 / 12.0);
-        add(unit(a, 2), -1.0 / 12.0);
+        w.centre = kSecondNumerators[2] / kAxisDenominator;
+        add(unit(a, 1), kSecondNumerators[3] / kAxisDenominator);
+        add(unit(a, 2), kSecondNumerators[4] / kAxisDenominator);
     } else {
         // (10·S(1,1) − S(2,1) − S(1,2)) / 24; S(p,q) = φ(p,q) − φ(p,−q) − φ(−p,q) + φ(−p,−q).
         auto S = [&](int p, int q, double v) {
@@ -423,9 +286,9 @@ PairStencil compactStencil(int a, int b)
             add(pp, v);  // φ(p,q) and φ(−p,−q)
             add(pm, -v); // φ(p,−q) and φ(−p,q)
         };
-        S(1, 1, 10.0 / 24.0);
-        S(2, 1, -1.0 / 24.0);
-        S(1, 2, -1.0 / 24.0);
+        S(1, 1, kMixedNumerators[0] / kMixedDenominator);
+        S(2, 1, kMixedNumerators[1] / kMixedDenominator);
+        S(1, 2, kMixedNumerators[2] / kMixedDenominator);
     }
     return w;
 }
@@ -449,13 +312,13 @@ const WideStencils& wideStencils()
             w.diff[std::size_t(c)].assign(w.pairs.size(), 0.0);
         }
         for (int c = 0; c < 6; ++c) {
-            const PairStencil cs = compactStencil(kCompA[c], kCompB[c]);
-            const PairStencil ws = wideStencil(kCompA[c], kCompB[c], cs);
-            w.wideCentre[std::size_t(c)] = ws.centre;
-            w.diffCentre[std::size_t(c)] = ws.centre - cs.centre;
+            const PairStencil cs = compactStencil(w.pairs, kCompA[c], kCompB[c]);
+            const double* ws = central4::kWidePair[c];
+            w.wideCentre[std::size_t(c)] = central4::kWideCentre[c];
+            w.diffCentre[std::size_t(c)] = central4::kWideCentre[c] - cs.centre;
             for (std::size_t q = 0; q < w.pairs.size(); ++q) {
-                w.wide[std::size_t(c)][q] = ws.pair[q];
-                w.diff[std::size_t(c)][q] = ws.pair[q] - cs.pair[q];
+                w.wide[std::size_t(c)][q] = ws[q];
+                w.diff[std::size_t(c)][q] = ws[q] - cs.pair[q];
             }
         }
         w.diffLap.resize(w.pairs.size());
@@ -536,261 +399,317 @@ void checkInput(const FloatGrid& phi)
                          + phi.transform().mapType() + "); operators need cubic voxels");
 }
 
-openvdb::GridPtrVec run(const FloatGrid& phiIn, const std::vector<Operator>& ops, const OperatorSettings& settings)
+/// Narrow-band level sets have no active tiles; if one does, the operators work on a voxelized
+/// copy (kept in `holder`) so that every active value lives in a leaf.
+const FloatGrid& withoutActiveTiles(const FloatGrid& phiIn, FloatGrid::ConstPtr& holder)
 {
-    checkInput(phiIn);
-    if (ops.empty()) return {};
-    // Narrow-band level sets have no active tiles; if one does, work on a voxelized copy so that
-    // every active value lives in a leaf.
-    FloatGrid::ConstPtr holder;
-    const FloatGrid* phiPtr = &phiIn;
-    if (phiIn.tree().hasActiveTiles()) {
-        FloatGrid::Ptr copy = phiIn.deepCopy();
-        copy->tree().voxelizeActiveTiles();
-        holder = copy;
-        phiPtr = copy.get();
-    }
-    const FloatGrid& phi = *phiPtr;
-    const Scheme scheme = settings.scheme;
-    const double h = phi.voxelSize()[0];
-    const openvdb::math::MapBase::ConstPtr map = phi.transform().baseMap();
+    if (!phiIn.tree().hasActiveTiles()) return phiIn;
+    FloatGrid::Ptr copy = phiIn.deepCopy();
+    copy->tree().voxelizeActiveTiles();
+    holder = copy;
+    return *copy;
+}
 
-    bool wantGrad = false, wantLap = false, wantCurv = false;
+/// What the asked operators need computed per voxel.
+struct Needs {
+    bool grad = false, lap = false, curv = false; ///< the gradient, the Laplacian, any curvature
+    bool H = false, K = false;                     ///< mean / Gaussian curvature (k1 and k2 need both)
+};
+
+Needs needsOf(const std::vector<Operator>& ops)
+{
+    Needs n;
     for (Operator op : ops) {
-        wantGrad = wantGrad || isVector(op);
-        wantLap = wantLap || op == Operator::Laplacian;
-        wantCurv = wantCurv || (!isVector(op) && op != Operator::Laplacian);
+        n.grad = n.grad || isVector(op);
+        n.lap = n.lap || op == Operator::Laplacian;
+        n.curv = n.curv || (!isVector(op) && op != Operator::Laplacian);
+        n.H = n.H || op == Operator::MeanCurvature || op == Operator::K1 || op == Operator::K2;
+        n.K = n.K || op == Operator::GaussianCurvature || op == Operator::K1 || op == Operator::K2;
     }
+    return n;
+}
 
-    // Output trees: φ's topology with value 0; voxels are switched off where the stencil does
-    // not fit.
-    std::vector<const FloatLeaf*> phiLeaves;
-    phiLeaves.reserve(phi.tree().leafCount());
-    phi.tree().getNodes(phiLeaves);
+/// Output trees: φ's topology with value 0, one per operator; voxels are switched off where the
+/// stencil does not fit.
+std::vector<Slot> makeSlots(const FloatGrid& phi, const std::vector<Operator>& ops, std::size_t leafCount)
+{
     std::vector<Slot> slots(ops.size());
     for (std::size_t s = 0; s < ops.size(); ++s) {
         Slot& slot = slots[s];
         slot.op = ops[s];
         if (isVector(ops[s])) {
             slot.vtree = std::make_shared<Vec3fTree>(phi.tree(), Vec3f(0.0f), openvdb::TopologyCopy());
-            slot.vleaves.reserve(phiLeaves.size());
+            slot.vleaves.reserve(leafCount);
             slot.vtree->getNodes(slot.vleaves);
-            if (slot.vleaves.size() != phiLeaves.size()) throw std::logic_error("operators: leaf count mismatch");
+            if (slot.vleaves.size() != leafCount) throw std::logic_error("operators: leaf count mismatch");
         } else {
             slot.ftree = std::make_shared<FloatTree>(phi.tree(), 0.0f, openvdb::TopologyCopy());
-            slot.fleaves.reserve(phiLeaves.size());
+            slot.fleaves.reserve(leafCount);
             slot.ftree->getNodes(slot.fleaves);
-            if (slot.fleaves.size() != phiLeaves.size()) throw std::logic_error("operators: leaf count mismatch");
+            if (slot.fleaves.size() != leafCount) throw std::logic_error("operators: leaf count mismatch");
         }
     }
+    return slots;
+}
 
-    const int pad = stencilRadius(scheme);
-    const std::vector<Coord> support = supportOffsets(scheme);
-    // Central4's rounding filter: the wide neighbourhood and its stencils (only where a curvature
-    // or the Laplacian is asked; the gradient and normal are the compact formulas').
-    const bool filter = scheme == Scheme::Central4 && (wantCurv || wantLap);
-    const WideStencils* wide = filter ? &wideStencils() : nullptr;
-    std::vector<Coord> wideExtra; // wide offsets outside the support
-    if (wide)
-        for (const Coord& o : wide->pairs)
-            for (const Coord& c : {o, Coord(-o.x(), -o.y(), -o.z())})
-                if (std::find(support.begin(), support.end(), c) == support.end()) wideExtra.push_back(c);
-    bool wantH = false, wantK = false;
-    for (Operator op : ops) {
-        wantH = wantH || op == Operator::MeanCurvature || op == Operator::K1 || op == Operator::K2;
-        wantK = wantK || op == Operator::GaussianCurvature || op == Operator::K1 || op == Operator::K2;
+/// Stores one voxel's values into every output leaf.
+void storeValues(std::vector<Slot>& slots, std::size_t li, openvdb::Index off, const Values& v)
+{
+    const double disc = std::sqrt(std::max(v.H * v.H - v.K, 0.0));
+    for (Slot& s : slots) {
+        switch (s.op) {
+        case Operator::Gradient: s.vleaves[li]->setValueOnly(off, Vec3f(v.grad)); break;
+        case Operator::Normal: {
+            const double len = v.grad.length();
+            s.vleaves[li]->setValueOnly(off, len > 0 ? Vec3f(v.grad / len) : Vec3f(0.0f));
+            break;
+        }
+        case Operator::Laplacian: s.fleaves[li]->setValueOnly(off, float(v.lap)); break;
+        case Operator::MeanCurvature: s.fleaves[li]->setValueOnly(off, float(v.H)); break;
+        case Operator::GaussianCurvature: s.fleaves[li]->setValueOnly(off, float(v.K)); break;
+        case Operator::K1: s.fleaves[li]->setValueOnly(off, float(v.H + disc)); break;
+        case Operator::K2: s.fleaves[li]->setValueOnly(off, float(v.H - disc)); break;
+        }
+    }
+}
+
+/// What every worker reads: φ, the scheme, what to compute, the support and the rounding filter.
+struct RunContext {
+    const FloatGrid& phi;
+    Scheme scheme;
+    double h; ///< voxel size, world units
+    openvdb::math::MapBase::ConstPtr map;
+    Needs need;
+    int pad;                    ///< stencil radius, voxels
+    std::vector<Coord> support; ///< supportOffsets(scheme)
+    /// Central4's rounding filter: the wide neighbourhood and its stencils (only where a
+    /// curvature or the Laplacian is asked; the gradient and normal are the compact formulas').
+    const WideStencils* wide = nullptr;
+    std::vector<Coord> wideExtra; ///< wide offsets outside the support
+};
+
+/// Evaluates the operators on a range of φ's leaves (one per TBB task: it owns the dense block,
+/// the scratch buffers and OpenVDB's stencils, each with its own accessor).
+class LeafWorker {
+public:
+    LeafWorker(const RunContext& ctx, const std::vector<const FloatLeaf*>& phiLeaves, std::vector<Slot>& slots)
+        : c(ctx), mLeaves(phiLeaves), mSlots(slots), mBlock(ctx.pad), mAcc(ctx.phi.getConstAccessor())
+    {
+        for (const Coord& o : c.support) mDeltas.push_back(mBlock.delta(o));
+        for (const Coord& o : c.wideExtra) mExtraDeltas.push_back(mBlock.delta(o));
+        if (c.wide) {
+            for (const Coord& o : c.wide->pairs) mPairDeltas.push_back(mBlock.delta(o));
+            mPe.resize(c.wide->pairs.size());
+            mPu.resize(mPe.size());
+            mPs.resize(mPe.size());
+        }
+        if (c.scheme == Scheme::Central2) {
+            if (c.need.curv) mCurv = std::make_unique<openvdb::math::CurvatureStencil<FloatGrid>>(c.phi);
+            else mGrad = std::make_unique<openvdb::math::GradStencil<FloatGrid>>(c.phi);
+        } else if (c.scheme == Scheme::Weno5) {
+            if (c.need.curv || c.need.lap) mCurv = std::make_unique<openvdb::math::CurvatureStencil<FloatGrid>>(c.phi);
+            if (c.need.grad) mWeno = std::make_unique<openvdb::math::WenoStencil<FloatGrid>>(c.phi);
+        }
+        const int N = mBlock.n();
+        mStep[0] = N * N;
+        mStep[1] = N;
+        mStep[2] = 1;
     }
 
-    auto body = [&](const tbb::blocked_range<std::size_t>& range) {
-        Block block(pad);
-        std::vector<int> deltas;
-        for (const Coord& c : support) deltas.push_back(block.delta(c));
-        std::vector<int> extraDeltas, pairDeltas;
-        // Per-pair scratch of the rounding filter: φ(o) + φ(−o), their rounding bound, a sum.
-        std::vector<double> pe(wide ? wide->pairs.size() : 0), pu(pe.size()), ps(pe.size());
-        for (const Coord& c : wideExtra) extraDeltas.push_back(block.delta(c));
-        if (wide)
-            for (const Coord& c : wide->pairs) pairDeltas.push_back(block.delta(c));
-        FloatGrid::ConstAccessor acc = phi.getConstAccessor();
-        // OpenVDB stencils (each holds its own accessor); created only when used.
-        std::unique_ptr<openvdb::math::CurvatureStencil<FloatGrid>> curv;
-        std::unique_ptr<openvdb::math::GradStencil<FloatGrid>> grad;
-        std::unique_ptr<openvdb::math::WenoStencil<FloatGrid>> weno;
-        if (scheme == Scheme::Central2) {
-            if (wantCurv) curv = std::make_unique<openvdb::math::CurvatureStencil<FloatGrid>>(phi);
-            else grad = std::make_unique<openvdb::math::GradStencil<FloatGrid>>(phi);
-        } else if (scheme == Scheme::Weno5) {
-            if (wantCurv || wantLap) curv = std::make_unique<openvdb::math::CurvatureStencil<FloatGrid>>(phi);
-            if (wantGrad) weno = std::make_unique<openvdb::math::WenoStencil<FloatGrid>>(phi);
-        }
-        const int N = block.n();
-        const int dx1 = N * N, dy1 = N, dz1 = 1;
+    void operator()(const tbb::blocked_range<std::size_t>& range)
+    {
+        for (std::size_t li = range.begin(); li != range.end(); ++li) leaf(li);
+    }
 
-        for (std::size_t li = range.begin(); li != range.end(); ++li) {
-            const FloatLeaf& leaf = *phiLeaves[li];
-            const Coord origin = leaf.origin();
-            for (const Slot& s : slots) {
-                const Coord o = s.ftree ? s.fleaves[li]->origin() : s.vleaves[li]->origin();
-                if (o != origin) throw std::logic_error("operators: leaf order mismatch");
+private:
+    void leaf(std::size_t li)
+    {
+        const FloatLeaf& leaf = *mLeaves[li];
+        const Coord origin = leaf.origin();
+        for (const Slot& s : mSlots) {
+            const Coord o = s.ftree ? s.fleaves[li]->origin() : s.vleaves[li]->origin();
+            if (o != origin) throw std::logic_error("operators: leaf order mismatch");
+        }
+        mBlock.gather(mAcc, origin);
+        for (auto it = leaf.cbeginValueOn(); it; ++it) {
+            const openvdb::Index off = it.pos();
+            const Coord ijk = it.getCoord();
+            const int p = mBlock.index(ijk.x() - origin.x(), ijk.y() - origin.y(), ijk.z() - origin.z());
+            if (!fits(p)) {
+                for (Slot& s : mSlots) {
+                    if (s.ftree) s.fleaves[li]->setValueOff(off, 0.0f);
+                    else s.vleaves[li]->setValueOff(off, Vec3f(0.0f));
+                }
+                continue;
             }
-            block.gather(acc, origin);
-            for (auto it = leaf.cbeginValueOn(); it; ++it) {
-                const openvdb::Index off = it.pos();
-                const Coord ijk = it.getCoord();
-                const int p = block.index(ijk.x() - origin.x(), ijk.y() - origin.y(), ijk.z() - origin.z());
-                bool fits = true;
-                for (int d : deltas)
-                    if (!block.on(p + d)) {
-                        fits = false;
-                        break;
-                    }
-                if (!fits) {
-                    for (Slot& s : slots) {
-                        if (s.ftree) s.fleaves[li]->setValueOff(off, 0.0f);
-                        else s.vleaves[li]->setValueOff(off, Vec3f(0.0f));
-                    }
-                    continue;
-                }
-
-                Values v;
-                if (scheme == Scheme::Central4) {
-                    auto at = [&](int d) { return double(block.value(p + d)); };
-                    const double c0 = at(0);
-                    const int step[3] = {dx1, dy1, dz1};
-                    double g[3], hs[3][3];
-                    for (int a = 0; a < 3; ++a) {
-                        const int s = step[a];
-                        const double m2 = at(-2 * s), m1 = at(-s), p1 = at(s), p2 = at(2 * s);
-                        g[a] = (m2 - 8 * m1 + 8 * p1 - p2) / 12.0;
-                        hs[a][a] = (-m2 + 16 * m1 - 30 * c0 + 16 * p1 - p2) / 12.0;
-                    }
-                    // Mixed derivatives: with S(a,b) = φ(a,b) − φ(a,−b) − φ(−a,b) + φ(−a,−b) in
-                    // the plane of two axes, (10·S(1,1) − S(2,1) − S(1,2)) / 24 = φ_uv + O(h⁴):
-                    // the h² terms (∝ a³b φ_uuuv + ab³ φ_uvvv) cancel.
-                    const int pairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
-                    for (const auto& pq : pairs) {
-                        const int su = step[pq[0]], sv = step[pq[1]];
-                        auto S = [&](int a, int b) {
-                            return at(a * su + b * sv) - at(a * su - b * sv) - at(-a * su + b * sv)
-                                   + at(-a * su - b * sv);
-                        };
-                        const double m = (10 * S(1, 1) - S(2, 1) - S(1, 2)) / 24.0;
-                        hs[pq[0]][pq[1]] = hs[pq[1]][pq[0]] = m;
-                    }
-                    if (wantGrad) v.grad = map->applyIJT(Vec3d(g[0], g[1], g[2]));
-                    double lap = hs[0][0] + hs[1][1] + hs[2][2];
-                    double Hi = 0, Ki = 0;
-                    const bool regular = curvaturesFromDerivatives(g, hs, Hi, Ki);
-                    bool wideFits = wide != nullptr;
-                    for (std::size_t q = 0; wideFits && q < extraDeltas.size(); ++q) wideFits = block.on(p + extraDeltas[q]);
-                    if (wideFits) {
-                        // The wide estimate and, per quantity, the rounding bound of its
-                        // difference to the compact one (see wideStencils()).
-                        double dH[6] = {0, 0, 0, 0, 0, 0}, dK[6] = {0, 0, 0, 0, 0, 0};
-                        if (regular) curvatureSensitivities(g, hs, dH, dK);
-                        const std::size_t np = pairDeltas.size();
-                        for (std::size_t q = 0; q < np; ++q) {
-                            const float fa = block.value(p + pairDeltas[q]), fb = block.value(p - pairDeltas[q]);
-                            pe[q] = double(fa) + double(fb);
-                            pu[q] = halfUlp(fa) + halfUlp(fb);
-                        }
-                        const double u0 = halfUlp(block.value(p));
-                        double hw[6];
-                        for (int c = 0; c < 6; ++c) {
-                            const double* w = wide->wide[std::size_t(c)].data();
-                            double s = wide->wideCentre[std::size_t(c)] * c0;
-                            for (std::size_t q = 0; q < np; ++q) s += w[q] * pe[q];
-                            hw[c] = s;
-                        }
-                        // Rounding bound of (wide − compact) for the quantity with sensitivities d.
-                        auto bound = [&](const double d[6]) {
-                            double s0 = 0;
-                            for (int c = 0; c < 6; ++c) s0 += d[c] * wide->diffCentre[std::size_t(c)];
-                            for (std::size_t q = 0; q < np; ++q) ps[q] = 0;
-                            for (int c = 0; c < 6; ++c) {
-                                const double* dw = wide->diff[std::size_t(c)].data();
-                                const double dc = d[c];
-                                for (std::size_t q = 0; q < np; ++q) ps[q] += dc * dw[q];
-                            }
-                            double b = std::abs(s0) * u0;
-                            for (std::size_t q = 0; q < np; ++q) b += std::abs(ps[q]) * pu[q];
-                            return b;
-                        };
-                        const double bH = wantH ? bound(dH) : 0, bK = wantK ? bound(dK) : 0;
-                        double bL = 0;
-                        if (wantLap) {
-                            bL = std::abs(wide->diffCentre[0] + wide->diffCentre[1] + wide->diffCentre[2]) * u0;
-                            for (std::size_t q = 0; q < np; ++q) bL += wide->diffLap[q] * pu[q];
-                        }
-                        double hsw[3][3];
-                        for (int c = 0; c < 6; ++c) hsw[kCompA[c]][kCompB[c]] = hsw[kCompB[c]][kCompA[c]] = hw[c];
-                        const double lapW = hw[0] + hw[1] + hw[2];
-                        if (wantLap) lap += wideWeight(lapW - lap, bL) * (lapW - lap);
-                        double Hw = 0, Kw = 0;
-                        if (regular && curvaturesFromDerivatives(g, hsw, Hw, Kw)) {
-                            if (wantH) Hi += wideWeight(Hw - Hi, bH) * (Hw - Hi);
-                            if (wantK) Ki += wideWeight(Kw - Ki, bK) * (Kw - Ki);
-                        }
-                    }
-                    v.lap = lap / (h * h);
-                    if (regular) {
-                        v.H = Hi / h;
-                        v.K = Ki / (h * h);
-                    }
-                } else {
-                    if (curv) {
-                        curv->moveTo(ijk);
-                        if (wantCurv) {
-                            float Hf = 0, Kf = 0;
-                            curv->curvatures(Hf, Kf);
-                            v.H = Hf;
-                            v.K = Kf;
-                        }
-                        v.lap = curv->laplacian();
-                        if (wantGrad && scheme == Scheme::Central2) v.grad = map->applyIJT(Vec3d(curv->gradient()) * h);
-                    } else if (grad) {
-                        grad->moveTo(ijk);
-                        v.lap = grad->laplacian();
-                        v.grad = map->applyIJT(Vec3d(grad->gradient()) * h);
-                    }
-                    if (weno) {
-                        weno->moveTo(ijk);
-                        // Upwind along the characteristics of the distance field, which leave
-                        // the surface: along +∇φ outside (φ > 0), along −∇φ inside.
-                        const Vec3f c = weno->gradient();
-                        const Vec3f dir = weno->getValue(0) > 0.0f ? c : -c;
-                        v.grad = map->applyIJT(Vec3d(weno->gradient(dir)) * h);
-                    }
-                }
-
-                const double disc = std::sqrt(std::max(v.H * v.H - v.K, 0.0));
-                for (Slot& s : slots) {
-                    switch (s.op) {
-                    case Operator::Gradient: s.vleaves[li]->setValueOnly(off, Vec3f(v.grad)); break;
-                    case Operator::Normal: {
-                        const double len = v.grad.length();
-                        s.vleaves[li]->setValueOnly(off, len > 0 ? Vec3f(v.grad / len) : Vec3f(0.0f));
-                        break;
-                    }
-                    case Operator::Laplacian: s.fleaves[li]->setValueOnly(off, float(v.lap)); break;
-                    case Operator::MeanCurvature: s.fleaves[li]->setValueOnly(off, float(v.H)); break;
-                    case Operator::GaussianCurvature: s.fleaves[li]->setValueOnly(off, float(v.K)); break;
-                    case Operator::K1: s.fleaves[li]->setValueOnly(off, float(v.H + disc)); break;
-                    case Operator::K2: s.fleaves[li]->setValueOnly(off, float(v.H - disc)); break;
-                    }
-                }
-            }
+            storeValues(mSlots, li, off, c.scheme == Scheme::Central4 ? central4(p) : openvdbStencils(ijk));
         }
-    };
-
-    // Batches of leaves, so the interrupt hook is polled on the calling thread only.
-    const std::size_t batch = 2048;
-    for (std::size_t b = 0; b < phiLeaves.size(); b += batch) {
-        if (settings.interrupted && settings.interrupted()) throw Interrupted();
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(b, std::min(b + batch, phiLeaves.size()), 8), body);
     }
-    if (settings.interrupted && settings.interrupted()) throw Interrupted();
 
+    /// The topology rule of operators.h: every offset of the scheme's support is active.
+    bool fits(int p) const
+    {
+        for (int d : mDeltas)
+            if (!mBlock.on(p + d)) return false;
+        return true;
+    }
+
+    double at(int p, int d) const { return double(mBlock.value(p + d)); }
+
+    /// Central4: lskit's 4th-order differences of the dense block, in double, then the rounding
+    /// filter where the wide neighbourhood is active.
+    Values central4(int p)
+    {
+        using namespace central4;
+        Values v;
+        const double c0 = at(p, 0);
+        double g[3], hs[3][3];
+        for (int a = 0; a < 3; ++a) {
+            const int s = mStep[a];
+            const double m2 = at(p, -2 * s), m1 = at(p, -s), p1 = at(p, s), p2 = at(p, 2 * s);
+            const double* f = kFirstNumerators;
+            const double* d = kSecondNumerators;
+            g[a] = (f[0] * m2 + f[1] * m1 + f[3] * p1 + f[4] * p2) / kAxisDenominator;
+            hs[a][a] = (d[0] * m2 + d[1] * m1 + d[2] * c0 + d[3] * p1 + d[4] * p2) / kAxisDenominator;
+        }
+        // Mixed derivatives: with S(a,b) = φ(a,b) − φ(a,−b) − φ(−a,b) + φ(−a,−b) in the plane of
+        // two axes, (10·S(1,1) − S(2,1) − S(1,2)) / 24 = φ_uv + O(h⁴): the h² terms
+        // (∝ a³b φ_uuuv + ab³ φ_uvvv) cancel.
+        const int pairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+        for (const auto& pq : pairs) {
+            const int su = mStep[pq[0]], sv = mStep[pq[1]];
+            auto S = [&](int a, int b) {
+                return at(p, a * su + b * sv) - at(p, a * su - b * sv) - at(p, -a * su + b * sv) + at(p, -a * su - b * sv);
+            };
+            const double* m = kMixedNumerators;
+            const double uv = (m[0] * S(1, 1) + m[1] * S(2, 1) + m[2] * S(1, 2)) / kMixedDenominator;
+            hs[pq[0]][pq[1]] = hs[pq[1]][pq[0]] = uv;
+        }
+        if (c.need.grad) v.grad = c.map->applyIJT(Vec3d(g[0], g[1], g[2]));
+        double lap = hs[0][0] + hs[1][1] + hs[2][2];
+        double Hi = 0, Ki = 0;
+        const bool regular = curvaturesFromDerivatives(g, hs, Hi, Ki);
+        if (wideFits(p)) roundingFilter(p, c0, g, hs, regular, lap, Hi, Ki);
+        v.lap = lap / (c.h * c.h);
+        if (regular) {
+            v.H = Hi / c.h;
+            v.K = Ki / (c.h * c.h);
+        }
+        return v;
+    }
+
+    bool wideFits(int p) const
+    {
+        if (!c.wide) return false;
+        for (int d : mExtraDeltas)
+            if (!mBlock.on(p + d)) return false;
+        return true;
+    }
+
+    /// Central4's rounding filter (see wideStencils()): the wide estimate and, per quantity, the
+    /// rounding bound of its difference to the compact one; lap, Hi and Ki (index units) move
+    /// towards the wide estimate by wideWeight().
+    void roundingFilter(int p, double c0, const double g[3], const double hs[3][3], bool regular, double& lap,
+                        double& Hi, double& Ki)
+    {
+        const WideStencils& wide = *c.wide;
+        double dH[6] = {0, 0, 0, 0, 0, 0}, dK[6] = {0, 0, 0, 0, 0, 0};
+        if (regular) curvatureSensitivities(g, hs, dH, dK);
+        const std::size_t np = mPairDeltas.size();
+        for (std::size_t q = 0; q < np; ++q) {
+            const float fa = mBlock.value(p + mPairDeltas[q]), fb = mBlock.value(p - mPairDeltas[q]);
+            mPe[q] = double(fa) + double(fb);
+            mPu[q] = halfUlp(fa) + halfUlp(fb);
+        }
+        const double u0 = halfUlp(mBlock.value(p));
+        double hw[6];
+        for (int k = 0; k < 6; ++k) {
+            const double* w = wide.wide[std::size_t(k)].data();
+            double s = wide.wideCentre[std::size_t(k)] * c0;
+            for (std::size_t q = 0; q < np; ++q) s += w[q] * mPe[q];
+            hw[k] = s;
+        }
+        // Rounding bound of (wide − compact) for the quantity with sensitivities d.
+        auto bound = [&](const double d[6]) {
+            double s0 = 0;
+            for (int k = 0; k < 6; ++k) s0 += d[k] * wide.diffCentre[std::size_t(k)];
+            for (std::size_t q = 0; q < np; ++q) mPs[q] = 0;
+            for (int k = 0; k < 6; ++k) {
+                const double* dw = wide.diff[std::size_t(k)].data();
+                const double dk = d[k];
+                for (std::size_t q = 0; q < np; ++q) mPs[q] += dk * dw[q];
+            }
+            double b = std::abs(s0) * u0;
+            for (std::size_t q = 0; q < np; ++q) b += std::abs(mPs[q]) * mPu[q];
+            return b;
+        };
+        const double bH = c.need.H ? bound(dH) : 0, bK = c.need.K ? bound(dK) : 0;
+        double bL = 0;
+        if (c.need.lap) {
+            bL = std::abs(wide.diffCentre[0] + wide.diffCentre[1] + wide.diffCentre[2]) * u0;
+            for (std::size_t q = 0; q < np; ++q) bL += wide.diffLap[q] * mPu[q];
+        }
+        double hsw[3][3];
+        for (int k = 0; k < 6; ++k) hsw[kCompA[k]][kCompB[k]] = hsw[kCompB[k]][kCompA[k]] = hw[k];
+        const double lapW = hw[0] + hw[1] + hw[2];
+        if (c.need.lap) lap += wideWeight(lapW - lap, bL) * (lapW - lap);
+        double Hw = 0, Kw = 0;
+        if (regular && curvaturesFromDerivatives(g, hsw, Hw, Kw)) {
+            if (c.need.H) Hi += wideWeight(Hw - Hi, bH) * (Hw - Hi);
+            if (c.need.K) Ki += wideWeight(Kw - Ki, bK) * (Kw - Ki);
+        }
+    }
+
+    /// Central2 and Weno5: OpenVDB's stencils.
+    Values openvdbStencils(const Coord& ijk)
+    {
+        Values v;
+        const double h = c.h;
+        if (mCurv) {
+            mCurv->moveTo(ijk);
+            if (c.need.curv) {
+                float Hf = 0, Kf = 0;
+                mCurv->curvatures(Hf, Kf);
+                v.H = Hf;
+                v.K = Kf;
+            }
+            v.lap = mCurv->laplacian();
+            if (c.need.grad && c.scheme == Scheme::Central2) v.grad = c.map->applyIJT(Vec3d(mCurv->gradient()) * h);
+        } else if (mGrad) {
+            mGrad->moveTo(ijk);
+            v.lap = mGrad->laplacian();
+            v.grad = c.map->applyIJT(Vec3d(mGrad->gradient()) * h);
+        }
+        if (mWeno) {
+            mWeno->moveTo(ijk);
+            // Upwind along the characteristics of the distance field, which leave the surface:
+            // along +∇φ outside (φ > 0), along −∇φ inside.
+            const Vec3f cg = mWeno->gradient();
+            const Vec3f dir = mWeno->getValue(0) > 0.0f ? cg : -cg;
+            v.grad = c.map->applyIJT(Vec3d(mWeno->gradient(dir)) * h);
+        }
+        return v;
+    }
+
+    const RunContext& c;
+    const std::vector<const FloatLeaf*>& mLeaves;
+    std::vector<Slot>& mSlots;
+    Block mBlock;
+    FloatGrid::ConstAccessor mAcc;
+    int mStep[3];
+    std::vector<int> mDeltas, mExtraDeltas, mPairDeltas;
+    // Per-pair scratch of the rounding filter: φ(o) + φ(−o), their rounding bound, a sum.
+    std::vector<double> mPe, mPu, mPs;
+    std::unique_ptr<openvdb::math::CurvatureStencil<FloatGrid>> mCurv;
+    std::unique_ptr<openvdb::math::GradStencil<FloatGrid>> mGrad;
+    std::unique_ptr<openvdb::math::WenoStencil<FloatGrid>> mWeno;
+};
+
+/// The filled trees as grids: inactive tiles pruned, named after the operator, φ's transform,
+/// the scheme and the source grid's name as metadata.
+openvdb::GridPtrVec finishGrids(std::vector<Slot>& slots, const FloatGrid& phi, const std::string& sourceName,
+                                Scheme scheme)
+{
     openvdb::GridPtrVec out;
     for (Slot& s : slots) {
         openvdb::GridBase::Ptr g;
@@ -807,10 +726,42 @@ openvdb::GridPtrVec run(const FloatGrid& phiIn, const std::vector<Operator>& ops
         g->setGridClass(openvdb::GRID_UNKNOWN);
         g->setTransform(phi.transform().copy());
         g->insertMeta("lskit_operator_scheme", openvdb::StringMetadata(schemeName(scheme)));
-        g->insertMeta("lskit_source_grid", openvdb::StringMetadata(phiIn.getName()));
+        g->insertMeta("lskit_source_grid", openvdb::StringMetadata(sourceName));
         out.push_back(g);
     }
     return out;
+}
+
+openvdb::GridPtrVec run(const FloatGrid& phiIn, const std::vector<Operator>& ops, const OperatorSettings& settings)
+{
+    checkInput(phiIn);
+    if (ops.empty()) return {};
+    FloatGrid::ConstPtr holder;
+    const FloatGrid& phi = withoutActiveTiles(phiIn, holder);
+    const Scheme scheme = settings.scheme;
+    RunContext ctx{phi, scheme, phi.voxelSize()[0], phi.transform().baseMap(), needsOf(ops), stencilRadius(scheme),
+                   supportOffsets(scheme), nullptr, {}};
+    if (scheme == Scheme::Central4 && (ctx.need.curv || ctx.need.lap)) {
+        ctx.wide = &wideStencils();
+        for (const Coord& o : ctx.wide->pairs)
+            for (const Coord& w : {o, Coord(-o.x(), -o.y(), -o.z())})
+                if (std::find(ctx.support.begin(), ctx.support.end(), w) == ctx.support.end()) ctx.wideExtra.push_back(w);
+    }
+
+    std::vector<const FloatLeaf*> phiLeaves;
+    phiLeaves.reserve(phi.tree().leafCount());
+    phi.tree().getNodes(phiLeaves);
+    std::vector<Slot> slots = makeSlots(phi, ops, phiLeaves.size());
+
+    // Batches of leaves, so the interrupt hook is polled on the calling thread only.
+    auto body = [&](const tbb::blocked_range<std::size_t>& range) { LeafWorker(ctx, phiLeaves, slots)(range); };
+    const std::size_t batch = 2048;
+    for (std::size_t b = 0; b < phiLeaves.size(); b += batch) {
+        if (settings.interrupted && settings.interrupted()) throw Interrupted();
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(b, std::min(b + batch, phiLeaves.size()), 8), body);
+    }
+    if (settings.interrupted && settings.interrupted()) throw Interrupted();
+    return finishGrids(slots, phi, phiIn.getName(), scheme);
 }
 
 } // namespace
