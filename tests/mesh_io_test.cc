@@ -502,7 +502,17 @@ TEST(MeshReadErrors, FileProblemsAreIoErrors)
 {
     TempDir dir;
     EXPECT_THROW(lskit::readMesh((dir / "missing.obj").string()), lskit::IoError);
+    // the input-file error error.h promises (exit 2 in the CLI), naming the file
+    try {
+        lskit::readMesh((dir / "missing.stl").string());
+        ADD_FAILURE() << "no exception for a missing file";
+    } catch (const lskit::InputFileError& x) {
+        EXPECT_EQ(x.path(), (dir / "missing.stl").string());
+        EXPECT_TRUE(contains(x.what(), "missing.stl")) << x.what();
+        EXPECT_TRUE(contains(x.what(), "No such file")) << x.what();
+    }
     fs::create_directory(dir / "d.ply");
+    EXPECT_THROW(lskit::readMesh((dir / "d.ply").string()), lskit::InputFileError);
     const std::string e = errorOf([&] { lskit::readMesh((dir / "d.ply").string()); });
     EXPECT_TRUE(contains(e, "is a directory")) << e;
     EXPECT_THROW(lskit::readMesh((dir / "x.off").string()), lskit::InputError);

@@ -1,7 +1,7 @@
 // lskit/mesh_io.h — reading and writing meshes as PLY, OBJ and STL.
 //
 // Writing. The format comes from the file extension (.ply, .obj, .stl, any case). Every file is
-// written through writeAtomically() (vdb_io.h): a temporary file beside the target, flushed to
+// written through writeAtomically() (atomic_file.h): a temporary file beside the target, flushed to
 // disk and renamed, so an existing file is untouched when writing fails (disk full, no
 // permission). Buffers are formatted in parallel blocks and written in bulk; ASCII numbers use
 // std::to_chars (shortest representation that reads back to the same float).
@@ -25,7 +25,8 @@
 // attribute), element `face` with a list property `vertex_indices` or `vertex_index`; other
 // elements are skipped. STL: binary or ASCII (detected from the content and size), vertices
 // welded where their coordinates are bit-identical (−0 and +0 are the same), no normals.
-// A file that cannot be read is an IoError; malformed content is a BadFileError whose message
+// A file that cannot be opened or read (missing, unreadable, a directory) is an InputFileError
+// (error.h: an IoError that the CLI reports as bad input, exit 2); malformed content is a BadFileError whose message
 // names the file and the line (text: `part.obj:12: ...`) or byte offset (binary:
 // `part.stl: byte 684: ...`) and says what was expected.
 #pragma once
@@ -80,8 +81,8 @@ void writeMesh(const std::string& path, const Mesh& mesh, const MeshWriteOptions
 /// Same with an explicit format (the extension is not checked).
 void writeMesh(const std::string& path, MeshFormat format, const Mesh& mesh, const MeshWriteOptions& options = {});
 
-/// Reads a mesh file (format from the extension, see above). Throws IoError when the file cannot
-/// be opened, BadFileError (file, line or byte offset, what was expected) for malformed content,
+/// Reads a mesh file (format from the extension, see above). Throws InputFileError when the file
+/// cannot be opened or read, BadFileError (file, line or byte offset, what was expected) for malformed content,
 /// InputError for an unknown extension.
 Mesh readMesh(const std::string& path);
 /// Same with an explicit format.
