@@ -668,8 +668,13 @@ private:
         if (mCurv) {
             mCurv->moveTo(ijk);
             if (c.need.curv) {
-                float Hf = 0, Kf = 0;
-                mCurv->curvatures(Hf, Kf);
+                // OpenVDB's curvatures are floats, and k1, k2 are computed from these floats.
+                // Read them through volatile: GCC 12 at -O3 otherwise keeps the double quotients
+                // of the inlined CurvatureStencil::curvatures() in v.H and v.K, which changes k1
+                // and k2 in the last bits (seen when run() was split into these functions).
+                float mean = 0, gauss = 0;
+                mCurv->curvatures(mean, gauss);
+                const volatile float Hf = mean, Kf = gauss;
                 v.H = Hf;
                 v.K = Kf;
             }
