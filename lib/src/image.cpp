@@ -2,7 +2,7 @@
 #include "lskit/image.h"
 
 #include "lskit/error.h"
-#include "lskit/vdb_io.h"
+#include "lskit/atomic_file.h"
 
 #include <fontconfig/fontconfig.h>
 #include <ft2build.h>
