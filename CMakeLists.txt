@@ -81,7 +81,10 @@ include(GNUInstallDirs)
 # -Winvalid-pch says so if a target's flags ever stop matching (GCC then reads the headers instead,
 # which is slower but still correct). lskit_use_pch(target) opts a target in.
 if(LSKIT_PCH)
-  file(WRITE ${PROJECT_BINARY_DIR}/lskit_pch.cpp "// The translation unit that builds lskit's shared precompiled header.\n")
+  # Written once (not on every configure, which would recompile it).
+  if(NOT EXISTS ${PROJECT_BINARY_DIR}/lskit_pch.cpp)
+    file(WRITE ${PROJECT_BINARY_DIR}/lskit_pch.cpp "// The translation unit that builds lskit's shared precompiled header.\n")
+  endif()
   add_library(lskit_pch OBJECT ${PROJECT_BINARY_DIR}/lskit_pch.cpp)
   target_link_libraries(lskit_pch PRIVATE OpenVDB::openvdb TBB::tbb glm::glm lskit_flags)
   target_compile_definitions(lskit_pch PRIVATE GLM_FORCE_CXX17)

@@ -37,15 +37,19 @@ lskit_use_pch(lskit_tests)
 # (unity build) the shared part is compiled once per batch instead of once per file. The files of
 # one batch share one translation unit, so their file-local helpers must not share a name (kPi,
 # sphere(), Case, scenePath(), ... are defined in several files): the groups below keep them
-# apart and have about the same compile time. A file in no group is compiled on its own.
+# apart and have about the same compile time. A file in no group is compiled on its own
+# (quadric_test.cc has its own struct Affine and a kPi, which every group already has).
 set(LSKIT_TEST_UNITY_GROUPS
   "a: cli colormap estimate image operators"
   "b: interop mesh primitives robust"
-  "c: accuracy analyze quadric rasterize scene"
+  "c: accuracy analyze rasterize scene"
   "d: csg mesh_io render vdb_io"
   "e: build_outputs function_operators mesh_cli mesh_solid quadric_batch transform vdb_validate vdb_write")
 if(LSKIT_UNITY_BUILD)
   set_target_properties(lskit_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+  # GCC warns when a class derives from a type of an anonymous namespace declared in an included
+  # file rather than the main file (a gtest fixture in a unity batch): harmless here.
+  target_compile_options(lskit_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-subobject-linkage>)
   foreach(group ${LSKIT_TEST_UNITY_GROUPS})
     string(REGEX MATCH "^[a-z]+" name "${group}")
     string(REGEX REPLACE "^[a-z]+: *" "" files "${group}")
