@@ -173,7 +173,7 @@ void drawPanel(Image& img, int x0, int y0, int w, int h, const Panel& p, std::ve
                 continue;
             }
             const Point q{X(c.x[i]), Y(c.y[i])};
-            data.push_back({q, q, kMarkerRadius + 3});
+            data.push_back({q, q, kMarkerRadius * std::sqrt(2.0) + 4}); // a square's corner, its line and anti-aliasing
             if (!std::isnan(prev.x)) data.push_back({prev, q, c.width / 2 + 3});
             prev = q;
         }
