@@ -12,6 +12,7 @@
 # library); the render layer reuses it.
 set(LSKIT_CORE_SOURCES
   src/accuracy.cpp
+  src/accuracy_report.cpp
   src/analyze.cpp
   src/build.cpp
   src/colormap.cpp
@@ -21,6 +22,7 @@ set(LSKIT_CORE_SOURCES
   src/function_operators.cpp
   src/mesh.cpp
   src/mesh_solid.cpp
+  src/openvdb_init.cpp
   src/operators.cpp
   src/primitives.cpp
   src/quadric.cpp
@@ -30,18 +32,24 @@ set(LSKIT_CORE_SOURCES
   src/shape.cpp
   src/transform.cpp)
 set(LSKIT_CORE_PRIVATE_HEADERS
+  src/central4_stencils.h
   src/quadric_batch.inc
   src/rasterize_kernel.h)
 
 # lskit::io — reading, validating and writing .vdb files; mesh file formats; atomic writes.
 set(LSKIT_IO_SOURCES
+  src/atomic_file.cpp
   src/mesh_io.cpp
+  src/mesh_obj.cpp
+  src/mesh_ply.cpp
+  src/mesh_stl.cpp
   src/vdb_io.cpp
   src/vdb_validate.cpp)
 
 # lskit::render — pictures (libpng), text (FreeType, font found with fontconfig), previews,
 # plots, vector glyphs.
 set(LSKIT_RENDER_SOURCES
+  src/accuracy_plot.cpp
   src/glyphs.cpp
   src/image.cpp
   src/render.cpp)
@@ -49,7 +57,10 @@ set(LSKIT_RENDER_SOURCES
 # Installed under include/lskit/.
 set(LSKIT_PUBLIC_HEADERS
   include/lskit/accuracy.h
+  include/lskit/accuracy_plot.h
+  include/lskit/accuracy_report.h
   include/lskit/analyze.h
+  include/lskit/atomic_file.h
   include/lskit/bounds.h
   include/lskit/build.h
   include/lskit/colormap.h
@@ -62,6 +73,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/mesh.h
   include/lskit/mesh_io.h
   include/lskit/mesh_solid.h
+  include/lskit/openvdb_init.h
   include/lskit/operators.h
   include/lskit/primitives.h
   include/lskit/quadric.h
@@ -98,7 +110,7 @@ target_link_libraries(lskit_core
   PUBLIC OpenVDB::openvdb TBB::tbb glm::glm
   PRIVATE nlohmann_json::nlohmann_json)
 
-lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES})
+lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h)
 target_link_libraries(lskit_io PUBLIC lskit_core)
 
 lskit_add_layer(render SOURCES ${LSKIT_RENDER_SOURCES})

@@ -2,9 +2,12 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 # One test file per module (alphabetical; add new ones here).
 set(LSKIT_TEST_SOURCES
+  accuracy_report_test.cc
   accuracy_test.cc
   analyze_test.cc
+  atomic_file_test.cc
   build_outputs_test.cc
+  central4_stencils_test.cc
   cli_test.cc
   colormap_test.cc
   csg_test.cc
@@ -28,7 +31,7 @@ set(LSKIT_TEST_SOURCES
   vdb_io_test.cc
   vdb_validate_test.cc
   vdb_write_test.cc)
-add_executable(lskit_tests ${LSKIT_TEST_SOURCES} test_random.h test_util.h)
+add_executable(lskit_tests ${LSKIT_TEST_SOURCES} central4_derivation.h test_random.h test_util.h)
 # The suite covers all three layers and the CLI.
 target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest GTest::gtest_main
   nlohmann_json::nlohmann_json lskit_flags)

@@ -3,7 +3,9 @@ set(LSKIT_CLI_SOURCES
   lskit/accuracy.cpp
   lskit/analyze.cpp
   lskit/build.cpp
+  lskit/format.cpp
   lskit/glyphs.cpp
+  lskit/grids.cpp
   lskit/info.cpp
   lskit/main.cpp
   lskit/mesh.cpp
