@@ -64,6 +64,9 @@ echo "## Quadrics" >>"$md"; echo >>"$md"
 pic quadric_gallery quadric_gallery "The quadric gallery (quadric_gallery), each clipped by a box" --view iso
 pic quadric_gallery_top quadric_gallery "The quadric gallery from the top" --view top
 
+echo "## Level-set operations" >>"$md"; echo >>"$md"
+pic bracket bracket "A bracket (bracket): the closing (r = 0.08) of a plate and a cylinder, shelled (wall 0.06), cut open at y = 0" --view iso
+
 echo "## Curvature" >>"$md"; echo >>"$md"
 pic classic_csg_mean_curvature classic_csg \
     "Mean curvature of classic_csg, hsv over the lab's range [−6, 250] (computed from the level set)" \

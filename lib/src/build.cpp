@@ -1,6 +1,7 @@
 #include "lskit/build.h"
 
 #include "lskit/csg.h"
+#include "level_set_ops_build.h"
 #include "lskit/error.h"
 #include "lskit/redistance.h"
 
@@ -62,6 +63,7 @@ constexpr double kCsgUnits = 0.25;
 double workUnits(const Shape& s)
 {
     if (s.isLeaf()) return s.leaf().exact() ? 1 : 2;
+    if (s.isLevelSetOp()) return 1 + workUnits(s.children.front());
     double n = kCsgUnits * double(s.children.size() - 1) + (s.blend > 0 ? 1 : 0);
     for (const Shape& c : s.children) n += workUnits(c);
     return n;
@@ -75,6 +77,7 @@ void poll(const RasterSettings& s)
 std::size_t csgOperationCount(const Shape& s)
 {
     if (s.isLeaf()) return 0;
+    if (s.isLevelSetOp()) return csgOperationCount(s.children.front());
     std::size_t n = s.children.size() - 1;
     for (const Shape& c : s.children) n += csgOperationCount(c);
     return n;
@@ -153,6 +156,12 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
                           settings.interrupted, tracker.unit("redistance"));
         return g;
     }
+    if (s.isLevelSetOp()) {
+        // Offset, shell, open, close, smooth (level_set_ops.h): the child with a wider band.
+        return detail::buildLevelSetOp(
+            s, settings, [&](const RasterSettings& cs) { return compose(s.children.front(), cs, tracker); },
+            tracker.unit(s.levelSetOp().kind == LevelSetOp::Kind::Smooth ? "smooth" : "offset"));
+    }
     RasterSettings childSettings = settings;
     if (s.blend > 0) {
         // Widen the children's band (in whole voxels, plus one for safety) for the blend.
@@ -222,7 +231,14 @@ openvdb::FloatGrid::Ptr buildScene(const Scene& scene, BuildStats* stats, double
     s.interrupted = std::move(interrupted);
     s.progress = std::move(progress);
     BuildStats local;
-    openvdb::FloatGrid::Ptr g = buildLevelSet(scene.shape, s, &local);
+    openvdb::FloatGrid::Ptr g;
+    try {
+        g = buildLevelSet(scene.shape, s, &local);
+    } catch (const SceneError& e) {
+        // Level-set operations report their node's pointer without the file name.
+        if (!e.file().empty() || e.line() != 0) throw;
+        throw SceneError(scene.fileName, e.pointer(), e.detail());
+    }
     if (g->activeVoxelCount() == 0)
         throw SceneError(scene.fileName, "/shape",
                          scene.domain ? "the surface does not cross the domain: the level set would be empty"

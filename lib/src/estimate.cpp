@@ -1,5 +1,7 @@
 #include "lskit/estimate.h"
 
+#include "level_set_ops_build.h"
+
 #include "lskit/csg.h"
 #include "lskit/error.h"
 
@@ -192,6 +194,27 @@ NodeEstimate estimateNode(const Shape& s, const RasterSettings& st)
             const double wide = bytesFor(out.area, vs, hw * mapFactors(p.toWorld).thickness, where);
             out.peakBytes = 5 * wide;
         }
+        return out;
+    }
+    if (s.isLevelSetOp()) {
+        // The child is built with a band widened by the operation's reach; the operation holds
+        // that grid, a copy, a Vec3f tree of foot points over it and the result at once.
+        RasterSettings child = st;
+        child.halfWidth = detail::levelSetOpChildHalfWidth(s, st);
+        const NodeEstimate e = estimateNode(s.children.front(), child);
+        const LevelSetOp& op = s.levelSetOp();
+        out.area = e.area;
+        const Bounds cb = s.children.front().bounds();
+        if (op.kind == LevelSetOp::Kind::Offset && cb.isFinite() && !cb.isEmpty()) {
+            // A solid of mean extent L offset by d has about ((L + 2d)/L)² times the area.
+            const glm::dvec3 ext = cb.extent();
+            const double L = (ext.x + ext.y + ext.z) / 3;
+            out.area *= std::pow(std::max(L + 2 * op.amount, 0.0) / std::max(L, 1e-300), 2);
+        } else if (op.kind == LevelSetOp::Kind::Shell) {
+            out.area *= 2; // the two sides of the wall
+        }
+        out.gridBytes = bytesFor(out.area, vs, hw, s.bounds().intersected(st.domain));
+        out.peakBytes = std::max(e.peakBytes, 5 * e.gridBytes) + out.gridBytes;
         return out;
     }
     RasterSettings child = st;

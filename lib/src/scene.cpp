@@ -365,9 +365,11 @@ public:
             "sphere", "box", "torus", "cylinder", "capsule", "cone", "halfspace",
             "quadric", "plane", "elliptic_cylinder", "ellipsoid", "elliptic_cone",
             "elliptic_paraboloid", "hyperbolic_paraboloid", "hyperboloid", "mesh",
-            "union", "intersection", "difference"};
+            "union", "intersection", "difference", "offset", "shell", "open", "close", "smooth"};
         if (type == "union" || type == "intersection" || type == "difference")
             return csg(j, ptr, type, toWorld, depth);
+        if (type == "offset" || type == "shell" || type == "open" || type == "close" || type == "smooth")
+            return levelSetOp(j, ptr, type, toWorld, depth);
 
         auto keys = [&](std::initializer_list<std::string> own) {
             std::vector<std::string> k{"type", "transform"};
@@ -536,6 +538,58 @@ public:
         if (kids.size() < 2)
             fail(cp, type + " needs at least 2 children, got " + std::to_string(kids.size()));
         for (std::size_t i = 0; i < kids.size(); ++i) out.children.push_back(node(kids[i], child(cp, i), toWorld, depth + 1));
+        return out;
+    }
+
+    /// A level-set operation node (offset, shell, open, close, smooth) over its one `child`.
+    /// Lengths are world lengths: they scale with the node's transform, like blend radii.
+    Shape levelSetOp(const json& j, const std::string& ptr, const std::string& type, const Affine& toWorld,
+                     int depth) const
+    {
+        LevelSetOp op;
+        const double scale = toWorld.scale();
+        auto length = [&](const std::string& key) { return number(require(j, ptr, key), child(ptr, key)); };
+        auto count = [&](const std::string& key, int dflt) {
+            auto it = j.find(key);
+            if (it == j.end()) return dflt;
+            if (!it->is_number_integer() || it->get<long long>() < 1 || it->get<long long>() > 1000)
+                fail(child(ptr, key), "must be an integer from 1 to 1000, got " + it->dump());
+            return int(it->get<long long>());
+        };
+        if (type == "offset") {
+            allowKeys(j, ptr, {"type", "transform", "distance", "child"});
+            op.kind = LevelSetOp::Kind::Offset;
+            op.amount = length("distance") * scale;
+        } else if (type == "shell") {
+            allowKeys(j, ptr, {"type", "transform", "thickness", "child"});
+            op.kind = LevelSetOp::Kind::Shell;
+            const double t = length("thickness");
+            if (!(t > 0)) fail(child(ptr, "thickness"), "must be > 0, got " + show(t));
+            op.amount = t * scale;
+        } else if (type == "open" || type == "close") {
+            allowKeys(j, ptr, {"type", "transform", "radius", "child"});
+            op.kind = type == "open" ? LevelSetOp::Kind::Open : LevelSetOp::Kind::Close;
+            const double r = length("radius");
+            if (r < 0) fail(child(ptr, "radius"), "must be >= 0, got " + show(r));
+            op.amount = r * scale;
+        } else {
+            allowKeys(j, ptr, {"type", "transform", "filter", "iterations", "width", "child"});
+            op.kind = LevelSetOp::Kind::Smooth;
+            const json& f = require(j, ptr, "filter");
+            if (!f.is_string()) fail(child(ptr, "filter"), std::string("must be a string, got ") + typeName(f));
+            try {
+                op.filter = parseSmoothFilter(f.get<std::string>());
+            } catch (const InputError& e) {
+                fail(child(ptr, "filter"), e.what());
+            }
+            op.iterations = count("iterations", 1);
+            op.width = count("width", 1);
+        }
+        const json& c = require(j, ptr, "child");
+        Shape out;
+        out.pointer = ptr;
+        out.node = op;
+        out.children.push_back(node(c, child(ptr, "child"), toWorld, depth + 1));
         return out;
     }
 

@@ -48,6 +48,13 @@ const char* PlacedPrimitive::typeName() const
 double Shape::evaluate(const glm::dvec3& p) const
 {
     if (isLeaf()) return leaf().distance(p);
+    if (isLevelSetOp()) {
+        const LevelSetOp& o = levelSetOp();
+        const double v = children.front().evaluate(p);
+        if (o.kind == LevelSetOp::Kind::Offset) return v - o.amount;
+        if (o.kind == LevelSetOp::Kind::Shell) return std::abs(v) - 0.5 * o.amount;
+        return v;
+    }
     double v = children.front().evaluate(p);
     for (std::size_t i = 1; i < children.size(); ++i) v = combine(op(), v, children[i].evaluate(p), blend);
     return v;
@@ -56,6 +63,16 @@ double Shape::evaluate(const glm::dvec3& p) const
 Bounds Shape::bounds() const
 {
     if (isLeaf()) return leaf().bounds();
+    if (isLevelSetOp()) {
+        // Offsets and shells grow by d and t/2; opening and closing stay inside the child's
+        // box (a closing stays inside the convex hull); smoothing moves the surface by a few
+        // voxels at most, left to the band margin of the caller.
+        const LevelSetOp& o = levelSetOp();
+        const Bounds b = children.front().bounds();
+        if (o.kind == LevelSetOp::Kind::Offset) return o.amount > 0 ? b.expanded(o.amount) : b;
+        if (o.kind == LevelSetOp::Kind::Shell) return b.expanded(0.5 * o.amount);
+        return b;
+    }
     Bounds b = children.front().bounds();
     for (std::size_t i = 1; i < children.size(); ++i) {
         if (op() == CsgOp::Union) b = b.united(children[i].bounds());
@@ -69,6 +86,7 @@ Bounds Shape::bounds() const
 bool Shape::needsRedistance() const
 {
     if (isLeaf()) return !leaf().exact();
+    if (isLevelSetOp()) return false;
     if (blend > 0) return true;
     for (const Shape& c : children)
         if (c.needsRedistance()) return true;

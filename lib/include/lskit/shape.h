@@ -7,6 +7,7 @@
 #pragma once
 
 #include "lskit/bounds.h"
+#include "lskit/level_set_ops.h"
 #include "lskit/mesh_solid.h"
 #include "lskit/primitives.h"
 #include "lskit/quadric.h"
@@ -70,8 +71,9 @@ inline double combine(CsgOp op, double a, double b, double k)
 
 /// A node of the compiled tree.
 struct Shape {
-    /// A leaf, or a CSG node over `children` (≥ 2; difference = first minus all others).
-    std::variant<CsgOp, PlacedPrimitive> node;
+    /// A leaf, a CSG node over `children` (≥ 2; difference = first minus all others), or a
+    /// level-set operation (offset, shell, open, close, smooth; level_set_ops.h) of its one child.
+    std::variant<CsgOp, PlacedPrimitive, LevelSetOp> node;
     std::vector<Shape> children;
     /// Smooth blend radius k (world units, ≥ 0) of a CSG node; 0 is sharp.
     double blend = 0;
@@ -81,10 +83,14 @@ struct Shape {
     bool isLeaf() const { return std::holds_alternative<PlacedPrimitive>(node); }
     const PlacedPrimitive& leaf() const { return std::get<PlacedPrimitive>(node); }
     CsgOp op() const { return std::get<CsgOp>(node); }
+    bool isLevelSetOp() const { return std::holds_alternative<LevelSetOp>(node); }
+    const LevelSetOp& levelSetOp() const { return std::get<LevelSetOp>(node); }
 
     /// The analytic field: exact distance at leaves, combined by (smooth) min/max. For sharp CSG
     /// this is the lab's min/max field, which is a distance bound, not the exact distance, near
-    /// the intersection curves.
+    /// the intersection curves. A level-set operation gives its child's field minus d (offset),
+    /// |child| − t/2 (shell), or the child's field (open, close, smooth: an approximation; the
+    /// build computes these on grids).
     double evaluate(const glm::dvec3& world) const;
     /// Conservative world bounds of the solid (difference: the first child's bounds;
     /// intersection: the intersection of the children's; union: their union), grown by the
@@ -92,7 +98,7 @@ struct Shape {
     Bounds bounds() const;
     /// True when some leaf is not exact (a non-similarity placement) or some CSG node is smooth:
     /// the build then redistances that part. False means the composed grid is a valid level set
-    /// as it is.
+    /// as it is (level-set operations always return exact distances: false for them).
     bool needsRedistance() const;
     /// Number of leaves.
     std::size_t leafCount() const;

@@ -1,0 +1,124 @@
+// lskit/level_set_ops.h — level-set operations: offset, shell, opening, closing and smoothing.
+//
+// Conventions: φ is a signed distance in world units, negative inside. An offset by d grows the
+// solid by d (d > 0: dilation, the Minkowski sum with a ball of radius d; d < 0: erosion). The
+// shell of thickness t is the wall {|φ| ≤ t/2}. Opening by r is erosion then dilation by r,
+// closing by r is dilation then erosion by r.
+//
+// Every geometric operation returns the *exact* signed distance of its result (up to the
+// interpolation of the input grid), not φ − d: on the side of the new surface that faces away
+// from the input surface (outside a dilation, inside an erosion) φ − d is the distance, on the
+// other side it is only a lower bound near edges and creases (the erosion of a box has sharp
+// edges; the dilation of two spheres has a concave crease), and there every voxel is projected
+// onto the level set {φ̃ = d} of a C¹ tricubic (Catmull-Rom) interpolant φ̃ of the grid by
+// Newton and tangential steps, then checked against its 26 neighbours' foot points (as
+// redistance.h does for analytic fields). Where the requested band reaches beyond the input's
+// band, the band is first extended with exact distances: foot points are carried outward one
+// voxel layer at a time from the nearest known voxel and then refined on φ̃'s zero set.
+//
+// The scene nodes of the same names (scene.h, docs/scene-format.md) build their child with a band
+// widened by the operation's reach and use these functions on that grid (or, for a primitive
+// child, rasterize the analytic field φ − d directly).
+//
+// All functions run in parallel over leaves (TBB), keep the grid's transform, name and metadata,
+// and return a level set of the requested half width (background halfWidth·voxelSize). They throw
+// InputError for bad arguments (non-finite numbers, a negative thickness or radius, iterations
+// < 1) and EmptyResult when the result has no surface (an erosion that removes the whole shape).
+#pragma once
+
+#include "lskit/error.h"
+
+#include <openvdb/openvdb.h>
+
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace lskit {
+
+/// The operation removed the whole shape (or left no surface in the grid).
+class EmptyResult : public InputError {
+public:
+    using InputError::InputError;
+};
+
+/// The smoothing filters of OpenVDB's tools::LevelSetFilter.
+enum class SmoothFilter { Mean, Gaussian, Median, MeanCurvature, Laplacian };
+
+/// "mean", "gaussian", "median", "mean_curvature", "laplacian".
+const char* smoothFilterName(SmoothFilter f);
+/// All names, in the order of the enum.
+const std::vector<std::string>& smoothFilterNames();
+/// The filter of a name; throws InputError naming the known filters (with a did-you-mean).
+SmoothFilter parseSmoothFilter(const std::string& name);
+
+/// One operation, as a scene node or a `lskit filter` option holds it.
+struct LevelSetOp {
+    enum class Kind { Offset, Shell, Open, Close, Smooth };
+    Kind kind = Kind::Offset;
+    /// Offset: distance d (world units, > 0 grows). Shell: thickness t (world units, > 0).
+    /// Open/Close: radius r (world units, ≥ 0). Unused by Smooth.
+    double amount = 0;
+    SmoothFilter filter = SmoothFilter::Mean;  ///< Smooth only
+    int iterations = 1;                        ///< Smooth only, ≥ 1
+    int width = 1;                             ///< Smooth only: filter radius, voxels, ≥ 1
+
+    /// How far (world units) the input's band must reach beyond the result's band for the
+    /// operation to be exact: |d|, t/2, 2r; for Smooth iterations·width voxels (`voxelSize`).
+    double reach(double voxelSize) const;
+    /// "offset 0.1", "shell 0.02", "open 0.03", "smooth mean:2:1" (for metadata and messages).
+    std::string describe() const;
+    /// Throws InputError when a number is not finite or out of range.
+    void validate() const;
+};
+
+/// Options shared by the operations.
+struct LevelSetOpSettings {
+    /// Half width of the result's band, voxels (≥ 1).
+    double halfWidth = 3;
+    /// True when the input's active values are exact signed distances (a build, a mesh
+    /// conversion): then φ − d is used as it is on the side where it is exact. False (after a
+    /// smoothing filter, or for an input of unknown quality): every voxel is projected.
+    bool exactInput = true;
+    /// Polled once per leaf in every pass; when it returns true the operation throws Interrupted.
+    std::function<bool()> interrupted;
+};
+
+/// The exact signed distance of the offset solid {φ ≤ d} (see the file comment). The input must
+/// be a level set (FloatGrid, uniform voxels) whose band is at least 2 voxels wide; its band is
+/// extended as far as needed. Throws EmptyResult when an erosion removes everything.
+openvdb::FloatGrid::Ptr offsetLevelSet(const openvdb::FloatGrid& grid, double distance,
+                                       const LevelSetOpSettings& settings = {});
+/// The exact signed distance of the wall {|φ| ≤ t/2}, t > 0 (world units).
+openvdb::FloatGrid::Ptr shellLevelSet(const openvdb::FloatGrid& grid, double thickness,
+                                      const LevelSetOpSettings& settings = {});
+/// Opening (erosion then dilation by r ≥ 0, world units), each stage exact.
+openvdb::FloatGrid::Ptr openLevelSet(const openvdb::FloatGrid& grid, double radius,
+                                     const LevelSetOpSettings& settings = {});
+/// Closing (dilation then erosion by r ≥ 0, world units), each stage exact.
+openvdb::FloatGrid::Ptr closeLevelSet(const openvdb::FloatGrid& grid, double radius,
+                                      const LevelSetOpSettings& settings = {});
+/// OpenVDB's tools::LevelSetFilter (`iterations` passes of `filter` with radius `width` voxels;
+/// width is ignored by mean_curvature and laplacian), then renormalized exactly: every band voxel
+/// gets its distance to the filtered zero set (|∇φ| = 1 up to interpolation and float rounding).
+openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFilter filter, int iterations = 1,
+                                       int width = 1, const LevelSetOpSettings& settings = {});
+/// Applies one operation (dispatch over LevelSetOp::kind).
+openvdb::FloatGrid::Ptr applyLevelSetOp(const openvdb::FloatGrid& grid, const LevelSetOp& op,
+                                        const LevelSetOpSettings& settings = {});
+
+/// The exact signed distance, at every active voxel of `grid`, to the level set {φ̃ = level}
+/// of the input's interpolant (the core of the operations above; `grid` must already have a band
+/// covering level ± (halfWidth + 3) voxels). The result is trimmed to settings.halfWidth.
+openvdb::FloatGrid::Ptr levelSetAt(const openvdb::FloatGrid& grid, double level, const LevelSetOpSettings& settings);
+
+/// True when some voxel or tile of `grid` is inside (negative): false for an empty solid.
+bool hasInside(const openvdb::FloatGrid& grid);
+
+/// Extends the band of a level set with exact distances to its zero set so that every voxel with
+/// distance in [lo, hi] (world units) is active; values already active are kept. Returns the
+/// extended grid (background max(|lo|, |hi|) + one voxel, or the input's when larger).
+openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, double hi,
+                                   const std::function<bool()>& interrupted = {});
+
+} // namespace lskit

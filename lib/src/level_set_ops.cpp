@@ -1,0 +1,591 @@
+#include "lskit/level_set_ops.h"
+
+#include "lskit/rasterize.h"
+#include "lskit/redistance.h"
+
+#include <openvdb/tools/ChangeBackground.h>
+#include <openvdb/tools/LevelSetFilter.h>
+#include <openvdb/tools/Morphology.h>
+#include <openvdb/tools/Prune.h>
+#include <openvdb/tree/LeafManager.h>
+
+#include <glm/glm.hpp>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <sstream>
+
+namespace lskit {
+
+namespace {
+
+using TreeT = openvdb::FloatTree;
+using VecTreeT = openvdb::Vec3fTree;
+using openvdb::Coord;
+
+std::size_t editDistance(const std::string& a, const std::string& b)
+{
+    std::vector<std::size_t> row(b.size() + 1);
+    for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+    for (std::size_t i = 1; i <= a.size(); ++i) {
+        std::size_t prev = row[0];
+        row[0] = i;
+        for (std::size_t j = 1; j <= b.size(); ++j) {
+            const std::size_t cur = row[j];
+            row[j] = std::min({row[j] + 1, row[j - 1] + 1, prev + (a[i - 1] == b[j - 1] ? 0 : 1)});
+            prev = cur;
+        }
+    }
+    return row[b.size()];
+}
+
+std::string show(double v)
+{
+    std::ostringstream s;
+    s.precision(12);
+    s << v;
+    return s.str();
+}
+
+/// The C¹ tricubic Catmull-Rom interpolant of a grid's values (inactive values are the clamped
+/// ±background), with its analytic gradient; world coordinates, one accessor per instance (so one
+/// per thread).
+class Interpolant {
+public:
+    Interpolant(const TreeT& tree, double voxelSize) : mAcc(tree), mVs(voxelSize), mInv(1.0 / voxelSize) {}
+
+    double value(const glm::dvec3& world, glm::dvec3& grad)
+    {
+        int i0[3];
+        double w[3][4], dw[3][4];
+        for (int a = 0; a < 3; ++a) {
+            const double u = world[a] * mInv, f = std::floor(u), t = u - f, t2 = t * t, t3 = t2 * t;
+            i0[a] = int(f) - 1;
+            w[a][0] = 0.5 * (-t3 + 2 * t2 - t);
+            w[a][1] = 0.5 * (3 * t3 - 5 * t2 + 2);
+            w[a][2] = 0.5 * (-3 * t3 + 4 * t2 + t);
+            w[a][3] = 0.5 * (t3 - t2);
+            dw[a][0] = 0.5 * (-3 * t2 + 4 * t - 1);
+            dw[a][1] = 0.5 * (9 * t2 - 10 * t);
+            dw[a][2] = 0.5 * (-9 * t2 + 8 * t + 1);
+            dw[a][3] = 0.5 * (3 * t2 - 2 * t);
+        }
+        double v = 0, gx = 0, gy = 0, gz = 0;
+        for (int i = 0; i < 4; ++i) {
+            double vi = 0, gyi = 0, gzi = 0;
+            for (int j = 0; j < 4; ++j) {
+                double vj = 0, gzj = 0;
+                for (int k = 0; k < 4; ++k) {
+                    const double s = mAcc.getValue(Coord(i0[0] + i, i0[1] + j, i0[2] + k));
+                    vj += w[2][k] * s;
+                    gzj += dw[2][k] * s;
+                }
+                vi += w[1][j] * vj;
+                gyi += dw[1][j] * vj;
+                gzi += w[1][j] * gzj;
+            }
+            v += w[0][i] * vi;
+            gx += dw[0][i] * vi;
+            gy += w[0][i] * gyi;
+            gz += w[0][i] * gzi;
+        }
+        grad = glm::dvec3(gx, gy, gz) * mInv;
+        return v;
+    }
+    double voxelSize() const { return mVs; }
+
+private:
+    openvdb::tree::ValueAccessor<const TreeT> mAcc;
+    double mVs, mInv;
+};
+
+/// Newton steps x ← x − (φ̃ − c)∇φ̃/|∇φ̃|² onto the level c.
+bool newtonToLevel(Interpolant& f, glm::dvec3& x, double c, double tol)
+{
+    glm::dvec3 g;
+    for (int i = 0; i < 12; ++i) {
+        const double v = f.value(x, g) - c;
+        if (std::abs(v) < tol) return true;
+        const double g2 = glm::dot(g, g);
+        if (!(g2 > 1e-4)) return false;
+        x -= (v / g2) * g;
+    }
+    glm::dvec3 unused;
+    return std::abs(f.value(x, unused) - c) < tol;
+}
+
+/// The closest point to `p` of the level set {φ̃ = c}, starting from `seed`: Newton steps onto the
+/// level alternated with tangential steps toward p (as redistance.h's footPoint, with the
+/// interpolant's analytic gradient). False when it does not converge or wanders off.
+bool projectToLevel(Interpolant& f, const glm::dvec3& p, double c, const glm::dvec3& seed, glm::dvec3& x)
+{
+    const double vs = f.voxelSize(), tol = 1e-7 * vs;
+    x = seed;
+    if (!newtonToLevel(f, x, c, tol)) return false;
+    const double reach2 = glm::dot(p - seed, p - seed) + 16 * vs * vs;
+    glm::dvec3 g;
+    for (int it = 0; it < 40; ++it) {
+        f.value(x, g);
+        const double gl = glm::length(g);
+        if (!(gl > 1e-2)) return false;
+        const glm::dvec3 n = g / gl, r = p - x;
+        const glm::dvec3 t = r - glm::dot(r, n) * n;
+        if (glm::length(t) < 1e-5 * vs) return true;
+        x += t;
+        if (!newtonToLevel(f, x, c, tol)) return false;
+        if (glm::dot(x - seed, x - seed) > 4 * reach2) return false;
+    }
+    return false;
+}
+
+glm::dvec3 worldOf(const openvdb::math::Transform& xf, const Coord& c)
+{
+    const openvdb::Vec3d w = xf.indexToWorld(c);
+    return glm::dvec3(w.x(), w.y(), w.z());
+}
+
+void checkLevelSetGrid(const openvdb::FloatGrid& grid)
+{
+    if (!grid.hasUniformVoxels()) throw InputError("the level set must have uniform (cubic) voxels");
+    if (!(grid.background() > 0)) throw InputError("the level set's background must be > 0");
+}
+
+void checkHalfWidth(double hw)
+{
+    if (!(hw >= 1) || !std::isfinite(hw)) throw InputError("half width must be a finite number >= 1 (voxels)");
+}
+
+/// Polls the interrupter from many threads.
+struct Poller {
+    const std::function<bool()>& fn;
+    std::atomic<bool> stop{false};
+    bool operator()()
+    {
+        if (stop.load(std::memory_order_relaxed)) return true;
+        if (fn && fn()) stop = true;
+        return stop.load(std::memory_order_relaxed);
+    }
+    void check()
+    {
+        if (stop) throw Interrupted();
+    }
+};
+
+/// The distance of every active voxel of `grid` (band covering the levels) to the boundary of
+/// {φ̃ ≤ c} (shell = false, c = level) or of the wall {|φ̃| ≤ c} (shell = true, c = t/2 > 0).
+openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double level, bool shell,
+                                         const LevelSetOpSettings& settings)
+{
+    checkHalfWidth(settings.halfWidth);
+    const double vs = grid.voxelSize()[0];
+    const float bg = bandBackground(vs, settings.halfWidth);
+    const openvdb::math::Transform& xf = grid.transform();
+    openvdb::FloatGrid::Ptr out = grid.deepCopy();
+    VecTreeT feet(out->tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
+    Poller poll{settings.interrupted};
+    const bool exactInput = settings.exactInput;
+    {
+        openvdb::tree::LeafManager<TreeT> leaves(out->tree());
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
+            Interpolant f(grid.tree(), vs);
+            float* data = leaf.buffer().data();
+            VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                fl->setValueOff(it.pos());
+                const double v = data[it.pos()];
+                const double c = shell ? std::copysign(level, v) : level;
+                const double s = shell ? (c < 0 ? -1.0 : 1.0) : 1.0;
+                const double e = (v - c) * s; // the distance where it is exact, a lower bound elsewhere
+                if (std::abs(e) >= bg) {
+                    data[it.pos()] = e < 0 ? -bg : bg;
+                    continue;
+                }
+                if (exactInput && (v - c) * c > 0) {
+                    data[it.pos()] = float(e);
+                    continue;
+                }
+                const glm::dvec3 p = worldOf(xf, it.getCoord());
+                glm::dvec3 x;
+                if (projectToLevel(f, p, c, p, x)) {
+                    data[it.pos()] = float(std::copysign(glm::length(p - x), e));
+                    const glm::dvec3 off = x - p;
+                    fl->setValueOn(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
+                } else {
+                    data[it.pos()] = float(e);
+                }
+            }
+        });
+    }
+    poll.check();
+    // Near edges and creases the projection can find a foot that is only locally nearest; any
+    // neighbour's foot is also on the boundary, so the distance is at most |p − x_q|.
+    TreeT result(out->tree());
+    {
+        openvdb::tree::LeafManager<TreeT> leaves(result);
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
+            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
+            const VecTreeT::LeafNodeType* own = feet.probeConstLeaf(leaf.origin());
+            float* data = leaf.buffer().data();
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                if (!own || !own->isValueOn(it.pos())) continue;
+                const float v = data[it.pos()];
+                const Coord c = it.getCoord();
+                double best = std::abs(double(v));
+                for (int dx = -1; dx <= 1; ++dx)
+                    for (int dy = -1; dy <= 1; ++dy)
+                        for (int dz = -1; dz <= 1; ++dz) {
+                            if (!(dx | dy | dz)) continue;
+                            openvdb::Vec3f off;
+                            if (!facc.probeValue(c.offsetBy(dx, dy, dz), off)) continue;
+                            const glm::dvec3 r(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z());
+                            best = std::min(best, glm::length(r));
+                        }
+                data[it.pos()] = float(std::copysign(best, double(v)));
+            }
+        });
+    }
+    poll.check();
+    out->tree().clear();
+    out->tree().merge(result);
+    trimToBand(*out, bg);
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
+    return out;
+}
+
+/// The levels' range the input must cover: [lo, hi] widened by the result's band plus the
+/// interpolant's reach.
+openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, double hi, const LevelSetOpSettings& s)
+{
+    const double vs = grid.voxelSize()[0], w = (s.halfWidth + 3) * vs;
+    return extendBand(grid, lo - w, hi + w, s.interrupted);
+}
+
+} // namespace
+
+bool hasInside(const openvdb::FloatGrid& g)
+{
+    for (auto it = g.cbeginValueOn(); it; ++it)
+        if (*it < 0) return true;
+    for (auto it = g.tree().cbeginValueOff(); it; ++it)
+        if (it.isTileValue() && *it < 0) return true;
+    return false;
+}
+
+namespace {
+
+void requireSurface(const openvdb::FloatGrid& g, const std::string& what)
+{
+    if (g.activeVoxelCount() == 0 || !hasInside(g)) throw EmptyResult(what);
+}
+
+} // namespace
+
+const char* smoothFilterName(SmoothFilter f)
+{
+    switch (f) {
+    case SmoothFilter::Mean: return "mean";
+    case SmoothFilter::Gaussian: return "gaussian";
+    case SmoothFilter::Median: return "median";
+    case SmoothFilter::MeanCurvature: return "mean_curvature";
+    case SmoothFilter::Laplacian: return "laplacian";
+    }
+    return "?";
+}
+
+const std::vector<std::string>& smoothFilterNames()
+{
+    static const std::vector<std::string> names = {"mean", "gaussian", "median", "mean_curvature", "laplacian"};
+    return names;
+}
+
+SmoothFilter parseSmoothFilter(const std::string& name)
+{
+    const auto& names = smoothFilterNames();
+    for (std::size_t i = 0; i < names.size(); ++i)
+        if (names[i] == name) return SmoothFilter(i);
+    std::string best, list;
+    std::size_t bestD = 3;
+    for (const auto& n : names) {
+        const std::size_t d = editDistance(name, n);
+        if (d < bestD) { bestD = d; best = n; }
+        list += (list.empty() ? "\"" : ", \"") + n + "\"";
+    }
+    throw InputError("unknown filter \"" + name + "\"" + (best.empty() ? "" : " (did you mean \"" + best + "\"?)")
+                     + "; known filters: " + list);
+}
+
+double LevelSetOp::reach(double voxelSize) const
+{
+    switch (kind) {
+    case Kind::Offset: return std::abs(amount);
+    case Kind::Shell: return 0.5 * amount;
+    case Kind::Open:
+    case Kind::Close: return 2 * amount;
+    case Kind::Smooth: return double(iterations) * double(width) * voxelSize;
+    }
+    return 0;
+}
+
+std::string LevelSetOp::describe() const
+{
+    switch (kind) {
+    case Kind::Offset: return "offset " + show(amount);
+    case Kind::Shell: return "shell " + show(amount);
+    case Kind::Open: return "open " + show(amount);
+    case Kind::Close: return "close " + show(amount);
+    case Kind::Smooth:
+        return std::string("smooth ") + smoothFilterName(filter) + ":" + std::to_string(iterations) + ":" +
+               std::to_string(width);
+    }
+    return "?";
+}
+
+void LevelSetOp::validate() const
+{
+    if (!std::isfinite(amount)) throw InputError("must be a finite number, got " + show(amount));
+    if (kind == Kind::Shell && !(amount > 0)) throw InputError("thickness must be > 0, got " + show(amount));
+    if ((kind == Kind::Open || kind == Kind::Close) && amount < 0)
+        throw InputError("radius must be >= 0, got " + show(amount));
+    if (kind == Kind::Smooth) {
+        if (iterations < 1) throw InputError("iterations must be >= 1, got " + std::to_string(iterations));
+        if (width < 1) throw InputError("width must be >= 1 (voxels), got " + std::to_string(width));
+    }
+}
+
+openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, double hi,
+                                   const std::function<bool()>& interrupted)
+{
+    checkLevelSetGrid(grid);
+    const double vs = grid.voxelSize()[0];
+    const float bgIn = grid.background();
+    // Half a voxel of slack: the callers ask for three voxels more than the interpolant needs.
+    if (lo > -double(bgIn) - 0.5 * vs && hi < double(bgIn) + 0.5 * vs) return grid.deepCopy();
+    const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
+    const openvdb::math::Transform& xf = grid.transform();
+    Poller poll{interrupted};
+
+    // Seed foot points of the known voxels well inside the band: one Newton step onto φ̃ = 0.
+    VecTreeT feet(grid.tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
+    {
+        openvdb::tree::LeafManager<VecTreeT> leaves(feet);
+        leaves.foreach([&](VecTreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
+            Interpolant f(grid.tree(), vs);
+            openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                const double v = acc.getValue(it.getCoord());
+                if (!(std::abs(v) < double(bgIn) - 1.5 * vs)) {
+                    it.setValueOff();
+                    continue;
+                }
+                const glm::dvec3 p = worldOf(xf, it.getCoord());
+                glm::dvec3 g;
+                const double fv = f.value(p, g);
+                const double g2 = glm::dot(g, g);
+                const glm::dvec3 off = g2 > 1e-4 ? -(fv / g2) * g : glm::dvec3(0.0);
+                it.setValue(openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
+            }
+        });
+    }
+    poll.check();
+    if (feet.activeVoxelCount() == 0) throw EmptyResult("the level set has no surface to extend the band from");
+
+    // Carry the feet outward one layer at a time: each new voxel takes the nearest of its 26
+    // neighbours' feet. Voxels beyond the range wanted (plus two voxels) are dropped.
+    const double keepLo = std::min(lo, 0.0) - 2 * vs, keepHi = std::max(hi, 0.0) + 2 * vs;
+    const int layers = int(std::ceil((std::max(std::abs(lo), std::abs(hi)) - double(bgIn)) / vs)) + 4;
+    openvdb::MaskTree everNew(false);
+    for (int layer = 0; layer < layers; ++layer) {
+        openvdb::MaskTree prev(feet, false, openvdb::TopologyCopy());
+        openvdb::tools::dilateActiveValues(feet, 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                           openvdb::tools::IGNORE_TILES);
+        std::atomic<std::size_t> added{0};
+        openvdb::tree::LeafManager<VecTreeT> leaves(feet);
+        leaves.foreach([&](VecTreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
+            openvdb::tree::ValueAccessor<const openvdb::MaskTree> known(prev);
+            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
+            openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+            std::vector<std::pair<openvdb::Index, openvdb::Vec3f>> set;
+            std::vector<openvdb::Index> drop;
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                const Coord c = it.getCoord();
+                if (known.isValueOn(c)) continue;
+                double best = std::numeric_limits<double>::infinity();
+                openvdb::Vec3f bestOff(0.f);
+                for (int dx = -1; dx <= 1; ++dx)
+                    for (int dy = -1; dy <= 1; ++dy)
+                        for (int dz = -1; dz <= 1; ++dz) {
+                            const Coord q = c.offsetBy(dx, dy, dz);
+                            if (!(dx | dy | dz) || !known.isValueOn(q)) continue;
+                            const openvdb::Vec3f o = facc.getValue(q);
+                            const openvdb::Vec3f r(float(dx * vs) + o.x(), float(dy * vs) + o.y(),
+                                                   float(dz * vs) + o.z());
+                            const double d = r.length();
+                            if (d < best) { best = d; bestOff = r; }
+                        }
+                const double sgn = acc.getValue(c) < 0 ? -1.0 : 1.0;
+                const double est = sgn * best;
+                // A voxel of the input band that was not seeded (near its edge) keeps its value
+                // but carries a foot for its neighbours; others only within the range wanted.
+                const bool inBand = acc.isValueOn(c);
+                if (!std::isfinite(best) || (!inBand && (est < keepLo || est > keepHi))) {
+                    drop.push_back(it.pos());
+                    continue;
+                }
+                set.emplace_back(it.pos(), bestOff);
+            }
+            for (auto& [pos, off] : set) leaf.setValueOnly(pos, off);
+            for (auto pos : drop) leaf.setValueOff(pos);
+            added += set.size();
+        });
+        poll.check();
+        openvdb::MaskTree grown(feet, false, openvdb::TopologyCopy());
+        grown.topologyDifference(prev);
+        everNew.topologyUnion(grown);
+        if (added == 0) break;
+    }
+
+    // Refine every new voxel's foot on φ̃'s zero set and take its distance.
+    TreeT values(feet, bgNew, openvdb::TopologyCopy());
+    values.topologyIntersection(everNew);
+    {
+        openvdb::tree::LeafManager<TreeT> leaves(values);
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
+            Interpolant f(grid.tree(), vs);
+            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
+            openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                const Coord c = it.getCoord();
+                if (acc.isValueOn(c)) { it.setValueOff(); continue; }
+                const glm::dvec3 p = worldOf(xf, c);
+                const openvdb::Vec3f o = facc.getValue(c);
+                const glm::dvec3 seed = p + glm::dvec3(o.x(), o.y(), o.z());
+                const double sgn = acc.getValue(c) < 0 ? -1.0 : 1.0;
+                const double est = sgn * double(o.length());
+                if (est < lo - vs || est > hi + vs) { it.setValue(float(sgn) * bgNew); it.setValueOff(); continue; }
+                glm::dvec3 x;
+                const double d = projectToLevel(f, p, 0.0, seed, x) ? glm::length(p - x) : glm::length(p - seed);
+                const double v = std::min(sgn * d, double(bgNew) * 0.999999);
+                if (std::abs(sgn * d) >= double(bgNew)) { it.setValue(float(sgn) * bgNew); it.setValueOff(); continue; }
+                it.setValue(float(v));
+            }
+        });
+    }
+    poll.check();
+    openvdb::FloatGrid::Ptr out = grid.deepCopy();
+    openvdb::tools::changeLevelSetBackground(out->tree(), bgNew);
+    {
+        openvdb::tree::ValueAccessor<TreeT> oacc(out->tree());
+        for (auto it = values.cbeginValueOn(); it; ++it) oacc.setValueOn(it.getCoord(), *it);
+    }
+    return out;
+}
+
+openvdb::FloatGrid::Ptr levelSetAt(const openvdb::FloatGrid& grid, double level, const LevelSetOpSettings& settings)
+{
+    checkLevelSetGrid(grid);
+    return distanceToLevels(grid, level, false, settings);
+}
+
+openvdb::FloatGrid::Ptr offsetLevelSet(const openvdb::FloatGrid& grid, double d, const LevelSetOpSettings& s)
+{
+    checkLevelSetGrid(grid);
+    if (!std::isfinite(d)) throw InputError("offset distance must be a finite number, got " + show(d));
+    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, s);
+    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, s);
+    if (out->activeVoxelCount() == 0 || !hasInside(*out))
+        throw EmptyResult(d < 0 ? "the erosion by " + show(-d) + " removes the whole shape (nothing is thicker than "
+                                      + show(-2 * d) + ")"
+                                : "the offset leaves no surface in the grid");
+    return out;
+}
+
+openvdb::FloatGrid::Ptr shellLevelSet(const openvdb::FloatGrid& grid, double t, const LevelSetOpSettings& s)
+{
+    checkLevelSetGrid(grid);
+    if (!std::isfinite(t) || !(t > 0)) throw InputError("shell thickness must be a finite number > 0, got " + show(t));
+    openvdb::FloatGrid::Ptr wide = covered(grid, -0.5 * t, 0.5 * t, s);
+    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, 0.5 * t, true, s);
+    requireSurface(*out, "the shell leaves no surface in the grid");
+    return out;
+}
+
+namespace {
+openvdb::FloatGrid::Ptr twoStage(const openvdb::FloatGrid& grid, double first, const LevelSetOpSettings& s)
+{
+    const double vs = grid.voxelSize()[0];
+    LevelSetOpSettings wide = s;
+    wide.halfWidth = s.halfWidth + std::abs(first) / vs + 3;
+    openvdb::FloatGrid::Ptr a = offsetLevelSet(grid, first, wide);
+    LevelSetOpSettings second = s;
+    second.exactInput = true;
+    return offsetLevelSet(*a, -first, second);
+}
+} // namespace
+
+openvdb::FloatGrid::Ptr openLevelSet(const openvdb::FloatGrid& grid, double r, const LevelSetOpSettings& s)
+{
+    checkLevelSetGrid(grid);
+    if (!std::isfinite(r) || r < 0) throw InputError("open radius must be a finite number >= 0, got " + show(r));
+    return twoStage(grid, -r, s);
+}
+
+openvdb::FloatGrid::Ptr closeLevelSet(const openvdb::FloatGrid& grid, double r, const LevelSetOpSettings& s)
+{
+    checkLevelSetGrid(grid);
+    if (!std::isfinite(r) || r < 0) throw InputError("close radius must be a finite number >= 0, got " + show(r));
+    return twoStage(grid, r, s);
+}
+
+openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFilter filter, int iterations, int width,
+                                       const LevelSetOpSettings& s)
+{
+    checkLevelSetGrid(grid);
+    checkHalfWidth(s.halfWidth);
+    if (iterations < 1) throw InputError("iterations must be >= 1, got " + std::to_string(iterations));
+    if (width < 1) throw InputError("width must be >= 1 (voxels), got " + std::to_string(width));
+    openvdb::FloatGrid::Ptr g = grid.deepCopy();
+    g->setGridClass(openvdb::GRID_LEVEL_SET);
+    {
+        openvdb::tools::LevelSetFilter<openvdb::FloatGrid> f(*g);
+        for (int i = 0; i < iterations; ++i) {
+            if (s.interrupted && s.interrupted()) throw Interrupted();
+            switch (filter) {
+            case SmoothFilter::Mean: f.mean(width); break;
+            case SmoothFilter::Gaussian: f.gaussian(width); break;
+            case SmoothFilter::Median: f.median(width); break;
+            case SmoothFilter::MeanCurvature: f.meanCurvature(); break;
+            case SmoothFilter::Laplacian: f.laplacian(); break;
+            }
+        }
+    }
+    requireSurface(*g, "the smoothing leaves no surface in the grid");
+    // Renormalize exactly: the distance to the filtered zero set at every band voxel.
+    LevelSetOpSettings renorm = s;
+    renorm.exactInput = false;
+    openvdb::FloatGrid::Ptr wide = covered(*g, 0, 0, renorm);
+    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, 0.0, false, renorm);
+    requireSurface(*out, "the smoothing leaves no surface in the grid");
+    return out;
+}
+
+openvdb::FloatGrid::Ptr applyLevelSetOp(const openvdb::FloatGrid& grid, const LevelSetOp& op,
+                                        const LevelSetOpSettings& s)
+{
+    op.validate();
+    switch (op.kind) {
+    case LevelSetOp::Kind::Offset: return offsetLevelSet(grid, op.amount, s);
+    case LevelSetOp::Kind::Shell: return shellLevelSet(grid, op.amount, s);
+    case LevelSetOp::Kind::Open: return openLevelSet(grid, op.amount, s);
+    case LevelSetOp::Kind::Close: return closeLevelSet(grid, op.amount, s);
+    case LevelSetOp::Kind::Smooth: return smoothLevelSet(grid, op.filter, op.iterations, op.width, s);
+    }
+    return grid.deepCopy();
+}
+
+} // namespace lskit
