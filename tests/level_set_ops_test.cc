@@ -373,7 +373,9 @@ TEST(LevelSetOpAccuracy, EveryOperationIsNearItsExactAnswer)
         EXPECT_LT(r.maxError, 0.01) << r.operation << " " << r.shape << " " << r.path;
         const bool analytic = r.path == "scene" && r.operation.rfind("offset", 0) == 0 &&
                               (r.shape == "sphere r=0.5" || r.shape.rfind("box 0.6", 0) == 0);
-        if (analytic) EXPECT_LT(r.maxError, 1e-3) << r.operation << " " << r.shape;
+        if (analytic) {
+            EXPECT_LT(r.maxError, 1e-3) << r.operation << " " << r.shape;
+        }
         std::cout << r.path << "  " << r.operation << "  " << r.shape << ": max " << r.maxError << " voxel, mean "
                   << r.meanError << " (" << r.voxels << " voxels)\n";
     }

@@ -72,14 +72,28 @@ public:
             dw[a][3] = 0.5 * (3 * t2 - 2 * t);
         }
         double v = 0, gx = 0, gy = 0, gz = 0;
+        // z is the fastest index of a leaf: fetch the 4 values of a row at once when they lie in
+        // one leaf (5 times in 8), else one by one.
+        const bool rowInLeaf = (i0[2] & 7) <= 4;
         for (int i = 0; i < 4; ++i) {
             double vi = 0, gyi = 0, gzi = 0;
             for (int j = 0; j < 4; ++j) {
+                double row[4];
+                const Coord c0(i0[0] + i, i0[1] + j, i0[2]);
+                const TreeT::LeafNodeType* leaf = rowInLeaf ? mAcc.probeConstLeaf(c0) : nullptr;
+                if (leaf) {
+                    const float* d = leaf->buffer().data() + TreeT::LeafNodeType::coordToOffset(c0);
+                    row[0] = d[0];
+                    row[1] = d[1];
+                    row[2] = d[2];
+                    row[3] = d[3];
+                } else {
+                    for (int k = 0; k < 4; ++k) row[k] = mAcc.getValue(c0.offsetBy(0, 0, k));
+                }
                 double vj = 0, gzj = 0;
                 for (int k = 0; k < 4; ++k) {
-                    const double s = mAcc.getValue(Coord(i0[0] + i, i0[1] + j, i0[2] + k));
-                    vj += w[2][k] * s;
-                    gzj += dw[2][k] * s;
+                    vj += w[2][k] * row[k];
+                    gzj += dw[2][k] * row[k];
                 }
                 vi += w[1][j] * vj;
                 gyi += dw[1][j] * vj;
@@ -100,40 +114,30 @@ private:
     double mVs, mInv;
 };
 
-/// Newton steps x ← x − (φ̃ − c)∇φ̃/|∇φ̃|² onto the level c.
-bool newtonToLevel(Interpolant& f, glm::dvec3& x, double c, double tol)
-{
-    glm::dvec3 g;
-    for (int i = 0; i < 12; ++i) {
-        const double v = f.value(x, g) - c;
-        if (std::abs(v) < tol) return true;
-        const double g2 = glm::dot(g, g);
-        if (!(g2 > 1e-4)) return false;
-        x -= (v / g2) * g;
-    }
-    glm::dvec3 unused;
-    return std::abs(f.value(x, unused) - c) < tol;
-}
-
 /// The closest point to `p` of the level set {φ̃ = c}, starting from `seed`: Newton steps onto the
 /// level alternated with tangential steps toward p (as redistance.h's footPoint, with the
 /// interpolant's analytic gradient). False when it does not converge or wanders off.
 bool projectToLevel(Interpolant& f, const glm::dvec3& p, double c, const glm::dvec3& seed, glm::dvec3& x)
 {
-    const double vs = f.voxelSize(), tol = 1e-7 * vs;
+    // One interpolant evaluation per step: the Newton correction onto the level and the
+    // tangential step toward p together. Done when x is on the level to 1e-6 voxel and p − x is
+    // normal to it to 1e-4 voxel (a tangential error t changes the distance by about
+    // t²/(2·distance): far below float resolution).
+    const double vs = f.voxelSize(), tol = 1e-6 * vs, ttol = 1e-4 * vs;
     x = seed;
-    if (!newtonToLevel(f, x, c, tol)) return false;
     const double reach2 = glm::dot(p - seed, p - seed) + 16 * vs * vs;
     glm::dvec3 g;
-    for (int it = 0; it < 40; ++it) {
-        f.value(x, g);
-        const double gl = glm::length(g);
-        if (!(gl > 1e-2)) return false;
-        const glm::dvec3 n = g / gl, r = p - x;
+    for (int it = 0; it < 60; ++it) {
+        const double v = f.value(x, g) - c;
+        const double g2 = glm::dot(g, g);
+        if (!(g2 > 1e-4)) return false;
+        const glm::dvec3 n = g / std::sqrt(g2), r = p - x;
         const glm::dvec3 t = r - glm::dot(r, n) * n;
-        if (glm::length(t) < 1e-5 * vs) return true;
-        x += t;
-        if (!newtonToLevel(f, x, c, tol)) return false;
+        const bool onLevel = std::abs(v) < tol;
+        if (onLevel && glm::length(t) < ttol) return true;
+        x -= (v / g2) * g;
+        // Tangential steps only once near the level (far from it the normal is not yet right).
+        if (std::abs(v) < 0.5 * vs) x += t;
         if (glm::dot(x - seed, x - seed) > 4 * reach2) return false;
     }
     return false;
@@ -250,17 +254,26 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
     poll.check();
     out->tree().clear();
     out->tree().merge(result);
+    if (shell) {
+        // Deeper inside than the input's band is the cavity of the wall: outside.
+        for (auto it = out->tree().beginValueOff(); it; ++it)
+            if (*it < 0) it.setValue(bg);
+    }
     trimToBand(*out, bg);
     out->setGridClass(openvdb::GRID_LEVEL_SET);
     return out;
 }
 
-/// The levels' range the input must cover: [lo, hi] widened by the result's band plus the
-/// interpolant's reach.
-openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, double hi, const LevelSetOpSettings& s)
+/// The input extended to cover the levels [lo, hi] widened by the result's band plus the
+/// interpolant's reach (3 voxels) on the sides where voxels are projected; `exactAbove`
+/// (`exactBelow`): beyond hi (below lo) values are taken as they are, the result's band suffices.
+openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, double hi, const LevelSetOpSettings& s,
+                                bool exactBelow = false, bool exactAbove = false)
 {
-    const double vs = grid.voxelSize()[0], w = (s.halfWidth + 3) * vs;
-    return extendBand(grid, lo - w, hi + w, s.interrupted);
+    const double vs = grid.voxelSize()[0], w = s.halfWidth * vs, reach = 3.5 * vs;
+    const bool exact = s.exactInput;
+    return extendBand(grid, lo - w - (exact && exactBelow ? vs : reach), hi + w + (exact && exactAbove ? vs : reach),
+                      s.interrupted);
 }
 
 } // namespace
@@ -496,7 +509,7 @@ openvdb::FloatGrid::Ptr offsetLevelSet(const openvdb::FloatGrid& grid, double d,
 {
     checkLevelSetGrid(grid);
     if (!std::isfinite(d)) throw InputError("offset distance must be a finite number, got " + show(d));
-    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, s);
+    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, s, d < 0, d > 0);
     openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, s);
     if (out->activeVoxelCount() == 0 || !hasInside(*out))
         throw EmptyResult(d < 0 ? "the erosion by " + show(-d) + " removes the whole shape (nothing is thicker than "
@@ -509,7 +522,7 @@ openvdb::FloatGrid::Ptr shellLevelSet(const openvdb::FloatGrid& grid, double t, 
 {
     checkLevelSetGrid(grid);
     if (!std::isfinite(t) || !(t > 0)) throw InputError("shell thickness must be a finite number > 0, got " + show(t));
-    openvdb::FloatGrid::Ptr wide = covered(grid, -0.5 * t, 0.5 * t, s);
+    openvdb::FloatGrid::Ptr wide = covered(grid, -0.5 * t, 0.5 * t, s, true, true);
     openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, 0.5 * t, true, s);
     requireSurface(*out, "the shell leaves no surface in the grid");
     return out;
@@ -520,7 +533,7 @@ openvdb::FloatGrid::Ptr twoStage(const openvdb::FloatGrid& grid, double first, c
 {
     const double vs = grid.voxelSize()[0];
     LevelSetOpSettings wide = s;
-    wide.halfWidth = s.halfWidth + std::abs(first) / vs + 3;
+    wide.halfWidth = s.halfWidth + std::abs(first) / vs + 4;
     openvdb::FloatGrid::Ptr a = offsetLevelSet(grid, first, wide);
     LevelSetOpSettings second = s;
     second.exactInput = true;

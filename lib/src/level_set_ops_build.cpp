@@ -72,6 +72,19 @@ bool analyticExact(const PlacedPrimitive& p, const LevelSetOp& op)
 /// compose), operations, smooth blends (redistanced). Sharp CSG holds the min/max field.
 bool exactGrid(const Shape& c) { return c.isLeaf() || c.isLevelSetOp() || c.blend > 0; }
 
+/// True when the operation only reads the side of a sharp-CSG child where its min/max field is
+/// already the exact distance: outside a union (dilations, closings), inside an intersection or
+/// difference (erosions, openings). Then the child is not redistanced: the projection onto the
+/// new level set only needs that side, and redistancing deep inside a concave junction is the
+/// weak spot of redistanceToField (see docs/scene-format.md).
+bool exactSideSuffices(const Shape& c, const LevelSetOp& op)
+{
+    if (c.isLeaf() || c.isLevelSetOp() || c.blend > 0) return false;
+    const bool grows = (op.kind == LevelSetOp::Kind::Offset && op.amount > 0) || op.kind == LevelSetOp::Kind::Close;
+    const bool shrinks = (op.kind == LevelSetOp::Kind::Offset && op.amount < 0) || op.kind == LevelSetOp::Kind::Open;
+    return c.op() == CsgOp::Union ? grows : shrinks;
+}
+
 [[noreturn]] void rethrow(const Shape& s, const std::exception& e)
 {
     throw SceneError("", s.pointer, std::string(s.levelSetOp().describe().substr(0, s.levelSetOp().describe().find(' ')))
@@ -82,7 +95,7 @@ bool exactGrid(const Shape& c) { return c.isLeaf() || c.isLevelSetOp() || c.blen
 
 double levelSetOpChildHalfWidth(const Shape& s, const RasterSettings& settings)
 {
-    return settings.halfWidth + std::ceil(s.levelSetOp().reach(settings.voxelSize) / settings.voxelSize - 1e-9) + 3;
+    return settings.halfWidth + std::ceil(s.levelSetOp().reach(settings.voxelSize) / settings.voxelSize - 1e-9) + 4;
 }
 
 openvdb::FloatGrid::Ptr buildLevelSetOp(const Shape& s, const RasterSettings& settings,
@@ -129,7 +142,7 @@ openvdb::FloatGrid::Ptr buildLevelSetOp(const Shape& s, const RasterSettings& se
     cs.halfWidth = levelSetOpChildHalfWidth(s, settings);
     openvdb::FloatGrid::Ptr g = buildChild(cs);
     if (progress) progress(0.3);
-    if (!exactGrid(child))
+    if (!exactGrid(child) && !exactSideSuffices(child, op))
         redistanceToField(*g, [&child](const glm::dvec3& x) { return child.evaluate(x); }, cs.halfWidth,
                           settings.interrupted);
     if (progress) progress(0.6);
