@@ -75,5 +75,8 @@ pic spheres_union_gradient spheres_union \
     "Gradient arrows on spheres_union (gradient computed from the level set)" \
     --color none --arrows gradient --view iso
 
+echo "## Spheres from points" >>"$md"; echo >>"$md"
+pic scatter scatter "5,000 spheres from a binary PLY point file with per-point pscale (scatter)" --view iso
+
 mv "$md" docs/gallery.md
 echo docs/gallery.md

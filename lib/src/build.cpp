@@ -3,6 +3,7 @@
 #include "lskit/csg.h"
 #include "lskit/error.h"
 #include "lskit/redistance.h"
+#include "lskit/union_raster.h"
 
 #include <openvdb/tools/Prune.h>
 #include <tbb/parallel_reduce.h>
@@ -26,16 +27,16 @@ class Tracker {
 public:
     Tracker(const RasterSettings::ProgressFn& out, double total) : mOut(out), mTotal(std::max(total, 1.0)) {}
 
-    /// A callback for one unit of work of step `step`, taking that unit's own fraction done.
-    std::function<void(double)> unit(const char* step)
+    /// A callback for `weight` units of work of step `step`, taking their own fraction done.
+    std::function<void(double)> unit(const char* step, double weight = 1.0)
     {
         if (!mOut) return {};
         auto last = std::make_shared<double>(0.0);
-        return [this, last, step](double f) {
+        return [this, last, step, weight](double f) {
             std::lock_guard<std::mutex> lock(mMutex);
             f = std::clamp(f, 0.0, 1.0);
             if (f > *last) {
-                mDone += f - *last;
+                mDone += (f - *last) * weight;
                 *last = f;
             }
             mOut(std::min(1.0, mDone / mTotal), step);
@@ -82,18 +83,17 @@ std::size_t csgOperationCount(const Shape& s)
 
 openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, Tracker& tracker);
 
-/// Sharp union (or intersection) of children [begin, end): the children are built and combined
+/// Sharp union (or intersection) of the children `indices`: the children are built and combined
 /// in parallel by a deterministic reduction (the split does not depend on the thread count), with
 /// pruning left to the caller. min and max are exact, so the result does not depend on the order.
-openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, std::size_t begin, std::size_t end, CsgOp op,
+openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, const std::vector<std::size_t>& indices, CsgOp op,
                                     const RasterSettings& settings, Tracker& tracker)
 {
     using Ptr = openvdb::FloatGrid::Ptr;
     // Combine spatial neighbours first (children in Morton order of their bounds' centres), so the
     // partial results of the reduction stay compact: for 10,000 random spheres this keeps the
     // peak memory near that of the final grid instead of several grids spanning the whole scene.
-    std::vector<std::size_t> order(end - begin);
-    for (std::size_t i = 0; i < order.size(); ++i) order[i] = begin + i;
+    std::vector<std::size_t> order = indices;
     if (order.size() > 2) {
         const Bounds all = s.bounds();
         std::vector<std::uint64_t> key(s.children.size(), 0);
@@ -136,6 +136,44 @@ openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, std::size_t begin, std::size
         });
 }
 
+std::vector<std::size_t> indexRange(std::size_t begin, std::size_t end)
+{
+    std::vector<std::size_t> v;
+    for (std::size_t i = begin; i < end; ++i) v.push_back(i);
+    return v;
+}
+
+/// Sharp union of the children `indices`: the leaves rasterizeUnion() takes (exact, not meshes,
+/// not clipped by the domain) in one pass over one tree, the other children composed as grids
+/// as reduceSharp() does, and the two combined. The same result as reduceSharp() of them all.
+openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t>& indices,
+                                   const RasterSettings& settings, Tracker& tracker)
+{
+    std::vector<const PlacedPrimitive*> fast;
+    std::vector<std::size_t> rest;
+    for (std::size_t i : indices) {
+        const Shape& c = s.children[i];
+        if (c.isLeaf() && unionRasterizable(c.leaf()) && unclippedByDomain(c.leaf(), settings))
+            fast.push_back(&c.leaf());
+        else
+            rest.push_back(i);
+    }
+    if (fast.size() < 2) return reduceSharp(s, indices, CsgOp::Union, settings, tracker);
+    RasterSettings fs = settings;
+    // The work of the leaves and of the composites the one pass replaces (see workUnits()).
+    if (auto unit = tracker.unit("rasterize", double(fast.size()) + kCsgUnits * double(fast.size() - 1)))
+        fs.progress = [unit](double f, const char*) { unit(f); };
+    else
+        fs.progress = nullptr;
+    openvdb::FloatGrid::Ptr acc = rasterizeUnion(fast, fs);
+    if (rest.empty()) return acc;
+    openvdb::FloatGrid::Ptr others = reduceSharp(s, rest, CsgOp::Union, settings, tracker);
+    poll(settings);
+    csgCombine(*acc, *others, CsgOp::Union, 0, /*prune=*/false);
+    tracker.add(kCsgUnits, "CSG");
+    return acc;
+}
+
 openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, Tracker& tracker)
 {
     poll(settings);
@@ -170,13 +208,14 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
         openvdb::FloatGrid::Ptr acc;
         if (s.op() == CsgOp::Difference) {
             acc = compose(s.children.front(), childSettings, tracker);
-            openvdb::FloatGrid::Ptr rest =
-                reduceSharp(s, 1, s.children.size(), CsgOp::Union, childSettings, tracker);
+            openvdb::FloatGrid::Ptr rest = sharpUnion(s, indexRange(1, s.children.size()), childSettings, tracker);
             poll(settings);
             csgCombine(*acc, *rest, CsgOp::Difference, 0, false);
             tracker.add(kCsgUnits, "CSG");
         } else {
-            acc = reduceSharp(s, 0, s.children.size(), s.op(), childSettings, tracker);
+            const std::vector<std::size_t> all = indexRange(0, s.children.size());
+            acc = s.op() == CsgOp::Union ? sharpUnion(s, all, childSettings, tracker)
+                                         : reduceSharp(s, all, s.op(), childSettings, tracker);
         }
         poll(settings);
         openvdb::tools::pruneLevelSet(acc->tree());

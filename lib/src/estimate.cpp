@@ -102,6 +102,13 @@ struct LocalArea {
     double operator()(const HalfSpace&) const { return std::numeric_limits<double>::infinity(); }
     double operator()(const Quadric&) const { return std::numeric_limits<double>::infinity(); }
     double operator()(const MeshSolid& m) const { return m.surfaceArea(); }
+    /// Every sphere in full: overlapping spheres are over-counted (an upper bound).
+    double operator()(const SphereSet& set) const
+    {
+        double a = 0;
+        for (const Sphere& s : *set.spheres) a += 4 * kPi * s.radius * s.radius;
+        return a;
+    }
 };
 
 /// How a linear map L changes a surface: the mean over unit normals n (a fixed, even spread of
@@ -183,6 +190,10 @@ NodeEstimate estimateNode(const Shape& s, const RasterSettings& st)
         const PlacedPrimitive& p = s.leaf();
         out.area = estimatedArea(p, st.domain.expanded(hw * vs));
         const Bounds where = p.bounds().intersected(st.domain);
+        if (std::holds_alternative<SphereSet>(p.primitive) && where.isFinite()) {
+            // Overlapping spheres: the band cannot hold more voxels than their box.
+            out.area = std::min(out.area, boxVolume(where.expanded(hw * vs)) / (2 * hw * vs));
+        }
         out.gridBytes = bytesFor(out.area, vs, hw, where);
         out.peakBytes = out.gridBytes;
         if (!p.exact()) {
@@ -275,6 +286,21 @@ BuildEstimate estimateScene(const Scene& scene, double vsOverride, double hwOver
     s.halfWidth = hwOverride > 0 ? hwOverride : scene.halfWidth;
     if (scene.domain) s.domain = *scene.domain;
     return estimateBuild(scene.shape, s);
+}
+
+std::vector<PointSetSummary> pointSetSummaries(const Shape& shape)
+{
+    std::vector<PointSetSummary> out;
+    if (shape.isLeaf()) {
+        if (const auto* set = std::get_if<SphereSet>(&shape.leaf().primitive))
+            out.push_back({set->source, set->size(), shape.leaf().bounds()});
+        return out;
+    }
+    for (const Shape& c : shape.children) {
+        auto more = pointSetSummaries(c);
+        out.insert(out.end(), more.begin(), more.end());
+    }
+    return out;
 }
 
 std::uint64_t availableMemoryBytes()

@@ -1,5 +1,7 @@
 #include "lskit/scene.h"
 
+#include "lskit/point_file.h"
+
 #include "lskit/error.h"
 #include "lskit/mesh_io.h"
 
@@ -364,7 +366,7 @@ public:
         static const std::vector<std::string> kTypes = {
             "sphere", "box", "torus", "cylinder", "capsule", "cone", "halfspace",
             "quadric", "plane", "elliptic_cylinder", "ellipsoid", "elliptic_cone",
-            "elliptic_paraboloid", "hyperbolic_paraboloid", "hyperboloid", "mesh",
+            "elliptic_paraboloid", "hyperbolic_paraboloid", "hyperboloid", "mesh", "spheres",
             "union", "intersection", "difference"};
         if (type == "union" || type == "intersection" || type == "difference")
             return csg(j, ptr, type, toWorld, depth);
@@ -424,6 +426,9 @@ public:
             } else if (type == "mesh") {
                 keys({"file", "unsigned"});
                 out.node = PlacedPrimitive{mesh(j, ptr, toWorld), Affine()};
+            } else if (type == "spheres") {
+                keys({"file", "centers", "radius", "radii"});
+                out.node = PlacedPrimitive{spheres(j, ptr), toWorld};
             } else if (std::find(kTypes.begin(), kTypes.end(), type) != kTypes.end()) {
                 out.node = PlacedPrimitive{quadric(j, ptr, type, toWorld, keys), Affine()};
             } else {
@@ -472,6 +477,66 @@ public:
         }
         m.normals.clear();
         return MeshSolid(m, unsignedField, voxelSize, path);
+    }
+
+    /// A spheres node: inline "centers" or a point "file" (relative to the scene file's
+    /// directory), with "radius" for every sphere or per-sphere "radii" (inline) or radii from the
+    /// file (overriding "radius"). Point file errors keep the file's own line or byte offset.
+    SphereSet spheres(const json& j, const std::string& ptr) const
+    {
+        const bool hasFile = j.contains("file"), hasCenters = j.contains("centers");
+        if (hasFile == hasCenters)
+            fail(ptr, hasFile ? "\"file\" and \"centers\" cannot be combined: use one or the other"
+                              : "missing required key \"file\" (a point file) or \"centers\" (inline points)");
+        if (j.contains("radius") && j.contains("radii"))
+            fail(child(ptr, "radii"), "\"radius\" and \"radii\" cannot be combined: use one or the other");
+        std::optional<double> radius;
+        if (auto it = j.find("radius"); it != j.end()) radius = positive(*it, child(ptr, "radius"));
+        std::vector<Sphere> out;
+        if (hasCenters) {
+            const json& cj = j["centers"];
+            const std::string cp = child(ptr, "centers");
+            if (!cj.is_array() || cj.empty())
+                fail(cp, "must be a non-empty array of [x, y, z] points, got " + describe(cj));
+            const json* rj = j.contains("radii") ? &j["radii"] : nullptr;
+            const std::string rp = child(ptr, "radii");
+            if (rj && (!rj->is_array() || rj->size() != cj.size()))
+                fail(rp, "must be an array of " + std::to_string(cj.size()) + " numbers > 0 (one per center), got " +
+                             describe(*rj));
+            if (!rj && !radius) fail(ptr, "missing required key \"radius\" (or \"radii\", one per center)");
+            out.reserve(cj.size());
+            for (std::size_t i = 0; i < cj.size(); ++i) {
+                const glm::dvec3 c = vec3(cj[i], child(cp, i));
+                const double r = rj ? positive((*rj)[i], child(rp, i)) : *radius;
+                out.emplace_back(r, c);
+            }
+            return SphereSet(std::move(out), "inline");
+        }
+        if (j.contains("radii"))
+            fail(child(ptr, "radii"), "\"radii\" is for inline \"centers\"; a point file gives per-point radii "
+                                      "as a 4th column or a PLY 'radius'/'pscale' property");
+        const json& fileJ = j["file"];
+        if (!fileJ.is_string() || fileJ.get<std::string>().empty())
+            fail(child(ptr, "file"),
+                 std::string("must be a non-empty string (a .ply, .xyz or .csv path), got ") + typeName(fileJ));
+        std::string path = fileJ.get<std::string>();
+        if (path.front() != '/') {
+            const auto slash = mFile.find_last_of('/');
+            if (slash != std::string::npos) path = mFile.substr(0, slash + 1) + path;
+        }
+        PointSet pts;
+        try {
+            pts = readPointFile(path);
+        } catch (const Error& e) {
+            fail(child(ptr, "file"), std::string("cannot use the point file: ") + e.what());
+        }
+        if (pts.radii.empty() && !radius)
+            fail(ptr, "missing required key \"radius\": " + path +
+                          " has no per-point radii (a 4th column, or a PLY 'radius' or 'pscale' property)");
+        out.reserve(pts.positions.size());
+        for (std::size_t i = 0; i < pts.positions.size(); ++i)
+            out.emplace_back(pts.radii.empty() ? *radius : pts.radii[i], pts.positions[i]);
+        return SphereSet(std::move(out), path);
     }
 
     template<class Keys>

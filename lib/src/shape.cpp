@@ -41,7 +41,7 @@ const char* PlacedPrimitive::typeName() const
         [](const Torus&) { return "torus"; }, [](const Cylinder&) { return "cylinder"; },
         [](const Capsule&) { return "capsule"; }, [](const Cone&) { return "cone"; },
         [](const HalfSpace&) { return "halfspace"; }, [](const Quadric&) { return "quadric"; },
-        [](const MeshSolid&) { return "mesh"; }},
+        [](const MeshSolid&) { return "mesh"; }, [](const SphereSet&) { return "spheres"; }},
         primitive);
 }
 

@@ -79,7 +79,12 @@ bool checkLimits(const LimitOptions& l, const Scene& scene, double vs, double hw
     const bool over = limit.bytes > 0 && e.peakBytes > limit.bytes;
     if (l.dryRun) {
         std::cout << "lskit build --dry-run: " << scene.fileName << "\n"
-                  << "  estimate: " << describeEstimate(e) << "\n"
+                  << "  estimate: " << describeEstimate(e) << "\n";
+        for (const PointSetSummary& ps : pointSetSummaries(scene.shape))
+            std::cout << "  spheres from " << ps.source << ": " << ps.count << " spheres, bounds [" << ps.bounds.min.x
+                      << ", " << ps.bounds.min.y << ", " << ps.bounds.min.z << "] – [" << ps.bounds.max.x << ", "
+                      << ps.bounds.max.y << ", " << ps.bounds.max.z << "]\n";
+        std::cout
                   << "  limit: " << (limit.bytes > 0 ? formatBytes(limit.bytes) + " (" + limit.source + ")" : limit.source)
                   << "\n  " << (over ? "the build would be refused (over the limit)" : "the build fits the limit")
                   << "; nothing written\n";

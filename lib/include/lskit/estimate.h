@@ -24,6 +24,8 @@
 #include "lskit/scene.h"
 
 #include <cstdint>
+#include <string>
+#include <vector>
 
 namespace lskit {
 
@@ -54,6 +56,16 @@ BuildEstimate estimateBuild(const Shape& shape, const RasterSettings& settings);
 
 /// Same for a scene, with the same overrides as buildScene() (≤ 0: keep the scene's value).
 BuildEstimate estimateScene(const Scene& scene, double voxelSizeOverride = 0, double halfWidthOverride = 0);
+
+/// A set of spheres from points (a `spheres` node) as the dry run reports it.
+struct PointSetSummary {
+    std::string source;     ///< the point file's path, or "inline"
+    std::size_t count = 0;  ///< spheres
+    Bounds bounds;          ///< world bounds of the spheres (after the node's placement)
+};
+
+/// The sphere sets of a shape tree, depth first.
+std::vector<PointSetSummary> pointSetSummaries(const Shape& shape);
 
 /// Memory the system reports as available (MemAvailable of /proc/meminfo) in bytes, or 0 when
 /// it cannot be read.

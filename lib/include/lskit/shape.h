@@ -10,6 +10,7 @@
 #include "lskit/mesh_solid.h"
 #include "lskit/primitives.h"
 #include "lskit/quadric.h"
+#include "lskit/sphere_set.h"
 #include "lskit/transform.h"
 
 #include <glm/glm.hpp>
@@ -20,9 +21,10 @@
 
 namespace lskit {
 
-/// Any leaf shape. Quadrics carry their transform folded into Q and meshes into their vertices
+/// Any leaf shape (SphereSet: the union of many spheres, one leaf). Quadrics carry their transform folded into Q and meshes into their vertices
 /// (both stay exact under every affine map), so their placement is always the identity.
-using Primitive = std::variant<Sphere, Box, Torus, Cylinder, Capsule, Cone, HalfSpace, Quadric, MeshSolid>;
+using Primitive =
+    std::variant<Sphere, Box, Torus, Cylinder, Capsule, Cone, HalfSpace, Quadric, MeshSolid, SphereSet>;
 
 /// A primitive placed in world space by an affine map (world = toWorld · local).
 struct PlacedPrimitive {

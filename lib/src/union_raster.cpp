@@ -1,0 +1,591 @@
+#include "lskit/union_raster.h"
+
+#include "distance_functors.h"
+#include "rasterize_kernel.h"
+
+#include "lskit/error.h"
+
+#include <openvdb/tools/Prune.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+namespace lskit {
+
+namespace {
+
+using detail::Coord;
+using detail::CoordBBox;
+using detail::Int1T;
+using detail::Int2T;
+using detail::LeafT;
+using detail::RootT;
+
+/// The band geometry every evaluation shares.
+struct Geometry {
+    double vs = 0, band = 0;
+    float bg = 0;
+};
+
+/// The centre value of the node of `dim` voxels at `o` for one distance function, and whether
+/// the node may hold band voxels — the same expressions as SparseRasterizer::centre(), so that
+/// every item is culled exactly as its own rasterization culls it.
+template<class Fn>
+double centreValue(const Fn& fn, const Coord& o, int dim, const Geometry& g, bool& near)
+{
+    const double h = 0.5 * (dim - 1);
+    const glm::dvec3 c((o.x() + h) * g.vs, (o.y() + h) * g.vs, (o.z() + h) * g.vs);
+    const double reach = g.band + std::sqrt(3.0) * h * g.vs;
+    const double d = detail::voxelValue(fn, c, reach * (1 + 2e-9) + 2e-9 * g.vs, 0);
+    near = !(std::abs(d) >= reach * (1 + 1e-9) + 1e-9 * g.vs);
+    return d;
+}
+
+/// Octant n (0..7) of a leaf covers voxels x ∈ [sx, sx+4) etc. with sx = (n >> 2 & 1) · 4.
+inline int octantOf(int x, int y, int z) { return ((x >> 2) << 2) | ((y >> 2) << 1) | (z >> 2); }
+
+/// One item's contribution to the values `v` (leaf order, float, initialised to +background) of
+/// the leaf at `o`: v[n] = min(v[n], item value), where the item value is what the item's own
+/// rasterization stores there before clamping (its exact float distance in its band, ±background
+/// in the leaves, octants and nodes its culling skips). `done` has bit k set for octants already
+/// entirely at or below −background, which no further item can change.
+template<class Fn>
+void leafContribution(const Fn& fn, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
+{
+    bool near = false;
+    const double dl = centreValue(fn, o, 8, g, near);
+    if (!near) {
+        if (dl < 0) {
+            for (int n = 0; n < int(LeafT::SIZE); ++n) v[n] = std::min(v[n], -g.bg);
+            done = 0xff;
+        }
+        return;
+    }
+    if constexpr (detail::HasBandBlock<Fn>::value) {
+        alignas(64) double out[LeafT::SIZE];
+        fn.bandDistancesBlock(o, g.vs, g.band, out);
+        for (int n = 0; n < int(LeafT::SIZE); ++n) v[n] = std::min(v[n], float(out[n]));
+    } else {
+        for (int k = 0; k < 8; ++k) {
+            if (done & (1u << k)) continue;
+            const int sx = (k >> 2) * 4, sy = ((k >> 1) & 1) * 4, sz = (k & 1) * 4;
+            bool nearOct = false;
+            const double dc = centreValue(fn, o.offsetBy(sx, sy, sz), 4, g, nearOct);
+            if (!nearOct) {
+                if (std::signbit(dc)) {
+                    for (int x = sx; x < sx + 4; ++x)
+                        for (int y = sy; y < sy + 4; ++y)
+                            for (int z = sz; z < sz + 4; ++z) {
+                                float& t = v[(x << 6) | (y << 3) | z];
+                                t = std::min(t, -g.bg);
+                            }
+                    done |= std::uint8_t(1u << k);
+                }
+                continue;
+            }
+            bool allInside = true;
+            for (int x = sx; x < sx + 4; ++x) {
+                const double px = double(o.x() + x) * g.vs;
+                for (int y = sy; y < sy + 4; ++y) {
+                    const double py = double(o.y() + y) * g.vs;
+                    float* row = v + ((x << 6) | (y << 3));
+                    for (int z = sz; z < sz + 4; ++z) {
+                        const float f =
+                            float(detail::voxelValue(fn, glm::dvec3(px, py, double(o.z() + z) * g.vs), g.band, 0));
+                        row[z] = std::min(row[z], f);
+                        allInside = allInside && row[z] <= -g.bg;
+                    }
+                }
+            }
+            if (allInside) done |= std::uint8_t(1u << k);
+        }
+    }
+}
+
+/// leafContribution() for a sphere at the identity placement, with the same values, skipping
+/// the voxels whose value cannot change the leaf: within an octant that is near (evaluated in
+/// full by the sphere's own rasterization), a voxel at distance ≥ radius + background from the
+/// centre holds a value ≥ background, which min() with the initial +background leaves as it is.
+/// The distance is computed as Sphere::distance() does, glm::length(p − c) − r =
+/// sqrt((dx·dx + dy·dy) + dz·dz) − r, operation for operation, so the bits are the same.
+void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
+{
+    const detail::LocalDistance<Sphere> fn{s};
+    bool near = false;
+    const double dl = centreValue(fn, o, 8, g, near);
+    if (!near) {
+        if (dl < 0) {
+            for (int n = 0; n < int(LeafT::SIZE); ++n) v[n] = std::min(v[n], -g.bg);
+            done = 0xff;
+        }
+        return;
+    }
+    const double reach = s.radius + double(g.bg);
+    const double lim2 = reach * reach * (1 + 1e-9);
+    const glm::dvec3 c = s.center;
+    const double r = s.radius;
+    for (int k = 0; k < 8; ++k) {
+        if (done & (1u << k)) continue;
+        const int sx = (k >> 2) * 4, sy = ((k >> 1) & 1) * 4, sz = (k & 1) * 4;
+        bool nearOct = false;
+        const double dc = centreValue(fn, o.offsetBy(sx, sy, sz), 4, g, nearOct);
+        if (!nearOct) {
+            if (std::signbit(dc)) {
+                for (int x = sx; x < sx + 4; ++x)
+                    for (int y = sy; y < sy + 4; ++y)
+                        for (int z = sz; z < sz + 4; ++z) {
+                            float& t = v[(x << 6) | (y << 3) | z];
+                            t = std::min(t, -g.bg);
+                        }
+                done |= std::uint8_t(1u << k);
+            }
+            continue;
+        }
+        for (int x = sx; x < sx + 4; ++x) {
+            const double dx = double(o.x() + x) * g.vs - c.x;
+            const double dxx = dx * dx;
+            for (int y = sy; y < sy + 4; ++y) {
+                const double dy = double(o.y() + y) * g.vs - c.y;
+                const double s2 = dxx + dy * dy;
+                if (s2 > lim2) continue;
+                // The z range of the row within the reach, widened by a voxel each side.
+                const double hz = std::sqrt(lim2 - s2) / g.vs, zc = c.z / g.vs - double(o.z());
+                const int z0 = std::max(sz, int(std::floor(zc - hz)) - 1);
+                const int z1 = std::min(sz + 3, int(std::ceil(zc + hz)) + 1);
+                float* row = v + ((x << 6) | (y << 3));
+                for (int z = z0; z <= z1; ++z) {
+                    const double dz = double(o.z() + z) * g.vs - c.z;
+                    const float f = float(std::sqrt(s2 + dz * dz) - r);
+                    row[z] = std::min(row[z], f);
+                }
+            }
+        }
+        bool allInside = true;
+        for (int x = sx; x < sx + 4 && allInside; ++x)
+            for (int y = sy; y < sy + 4; ++y)
+                for (int z = sz; z < sz + 4; ++z) allInside = allInside && v[(x << 6) | (y << 3) | z] <= -g.bg;
+        if (allInside) done |= std::uint8_t(1u << k);
+    }
+}
+
+/// The items of one leaf shape of the union: one (a primitive or a quadric) or many (a SphereSet).
+class Group {
+public:
+    virtual ~Group() = default;
+    virtual std::size_t size() const = 0;
+    /// World bounds of item `i`, the same as PlacedPrimitive::bounds() of the item alone.
+    virtual Bounds bounds(std::size_t i) const = 0;
+    virtual double centre(std::size_t i, const Coord& o, int dim, const Geometry& g, bool& near) const = 0;
+    virtual void leaf(std::size_t i, const Coord& o, const Geometry& g, float* v, std::uint8_t& done) const = 0;
+};
+
+/// A single item with distance functor Fn.
+template<class Fn>
+class FnGroup final : public Group {
+public:
+    FnGroup(Fn fn, const Bounds& b) : mFn(std::move(fn)), mBounds(b) {}
+    std::size_t size() const override { return 1; }
+    Bounds bounds(std::size_t) const override { return mBounds; }
+    double centre(std::size_t, const Coord& o, int dim, const Geometry& g, bool& near) const override
+    {
+        return centreValue(mFn, o, dim, g, near);
+    }
+    void leaf(std::size_t, const Coord& o, const Geometry& g, float* v, std::uint8_t& done) const override
+    {
+        if constexpr (std::is_same_v<Fn, detail::LocalDistance<Sphere>>) sphereLeafContribution(mFn.prim, o, g, v, done);
+        else leafContribution(mFn, o, g, v, done);
+    }
+
+private:
+    Fn mFn;
+    Bounds mBounds;
+};
+
+/// The spheres of a SphereSet, each evaluated as the same sphere alone under the set's placement
+/// (identity: Sphere::distance; a similarity: scale · distance(M⁻¹p)).
+class SphereGroup final : public Group {
+public:
+    explicit SphereGroup(const PlacedPrimitive& p)
+        : mSet(std::get<SphereSet>(p.primitive)), mPlace(p.toWorld), mIdentity(p.toWorld.isIdentity())
+        , mLin(glm::dmat3(p.toWorld.inverse())), mShift(glm::dvec3(p.toWorld.inverse()[3])), mScale(p.toWorld.scale())
+    {
+    }
+    std::size_t size() const override { return mSet.size(); }
+    Bounds bounds(std::size_t i) const override
+    {
+        const Sphere& s = (*mSet.spheres)[i];
+        return mPlace.apply(s.bounds());
+    }
+    double centre(std::size_t i, const Coord& o, int dim, const Geometry& g, bool& near) const override
+    {
+        const Sphere& s = (*mSet.spheres)[i];
+        if (mIdentity) return centreValue(detail::LocalDistance<Sphere>{s}, o, dim, g, near);
+        return centreValue(detail::PlacedDistance<Sphere>{s, mLin, mShift, mScale}, o, dim, g, near);
+    }
+    void leaf(std::size_t i, const Coord& o, const Geometry& g, float* v, std::uint8_t& done) const override
+    {
+        const Sphere& s = (*mSet.spheres)[i];
+        if (mIdentity) sphereLeafContribution(s, o, g, v, done);
+        else leafContribution(detail::PlacedDistance<Sphere>{s, mLin, mShift, mScale}, o, g, v, done);
+    }
+
+private:
+    const SphereSet& mSet;
+    const Affine& mPlace;
+    bool mIdentity;
+    glm::dmat3 mLin;
+    glm::dvec3 mShift;
+    double mScale;
+};
+
+/// The same functor choice as rasterize(const PlacedPrimitive&).
+std::unique_ptr<Group> makeGroup(const PlacedPrimitive& p)
+{
+    if (std::holds_alternative<SphereSet>(p.primitive)) return std::make_unique<SphereGroup>(p);
+    const Bounds b = p.bounds();
+    if (const auto* q = std::get_if<Quadric>(&p.primitive))
+        return std::make_unique<FnGroup<detail::QuadricDistance>>(detail::QuadricDistance(*q), b);
+    return std::visit(
+        [&](const auto& prim) -> std::unique_ptr<Group> {
+            using P = std::decay_t<decltype(prim)>;
+            if constexpr (std::is_same_v<P, Quadric> || std::is_same_v<P, MeshSolid> ||
+                          std::is_same_v<P, SphereSet>) {
+                throw InputError(std::string("rasterizeUnion: a ") + p.typeName() + " cannot be rasterized in one pass");
+            } else {
+                if (p.toWorld.isIdentity())
+                    return std::make_unique<FnGroup<detail::LocalDistance<P>>>(detail::LocalDistance<P>{prim}, b);
+                const glm::dmat4& inv = p.toWorld.inverse();
+                return std::make_unique<FnGroup<detail::PlacedDistance<P>>>(
+                    detail::PlacedDistance<P>{prim, glm::dmat3(inv), glm::dvec3(inv[3]), p.toWorld.scale()}, b);
+            }
+        },
+        p.primitive);
+}
+
+class UnionRasterizer {
+public:
+    UnionRasterizer(const std::vector<const PlacedPrimitive*>& leaves, const RasterSettings& s) : mS(s)
+    {
+        mG.vs = s.voxelSize;
+        mG.band = s.halfWidth * s.voxelSize;
+        mG.bg = bandBackground(s.voxelSize, s.halfWidth);
+        for (const PlacedPrimitive* p : leaves) {
+            mGroups.push_back(makeGroup(*p));
+            mAll = mAll.united(p->bounds());
+        }
+    }
+
+    openvdb::FloatGrid::Ptr run()
+    {
+        auto grid = openvdb::FloatGrid::create(mG.bg);
+        grid->setTransform(voxelTransform(mG.vs));
+        grid->setGridClass(openvdb::GRID_LEVEL_SET);
+        mBox = detail::activeIndexBox(mAll, mS); // throws for an unbounded leaf without a domain
+
+        // Items, their groups and index boxes: `clip` is the box an item alone would rasterize
+        // (its band-grown bounds ∩ the domain), `outer` the box outside of which it is outside
+        // the shape and the band (bounds grown by the band and a voxel, as the single rasterizer).
+        std::vector<std::uint32_t> itemGroup;
+        std::vector<std::uint32_t> itemSub;
+        std::map<Coord, std::vector<std::uint32_t>> tops; // root child origin → items
+        for (std::size_t gi = 0; gi < mGroups.size(); ++gi) {
+            const Group& grp = *mGroups[gi];
+            for (std::size_t i = 0; i < grp.size(); ++i) {
+                const Bounds b = grp.bounds(i);
+                const CoordBBox clip = detail::activeIndexBox(b, mS);
+                if (clip.empty()) continue;
+                const auto id = std::uint32_t(mOuter.size());
+                itemGroup.push_back(std::uint32_t(gi));
+                itemSub.push_back(std::uint32_t(i));
+                mOuter.push_back(outerBox(b));
+                const Coord lo = clip.min() & ~(Int2T::DIM - 1), hi = clip.max();
+                for (int x = lo.x(); x <= hi.x(); x += Int2T::DIM)
+                    for (int y = lo.y(); y <= hi.y(); y += Int2T::DIM)
+                        for (int z = lo.z(); z <= hi.z(); z += Int2T::DIM) tops[Coord(x, y, z)].push_back(id);
+            }
+        }
+        mItemGroup = std::move(itemGroup);
+        mItemSub = std::move(itemSub);
+        if (mBox.empty() || tops.empty()) return grid;
+        poll();
+
+        RootT& root = grid->tree().root();
+        struct Job {
+            Int2T* parent;
+            Coord origin;
+            std::size_t list, offset, count; // the items: lists[list][offset, offset + count)
+            Int1T* result;
+            float tile;
+        };
+        std::vector<Job> jobs;
+        std::vector<Int2T*> nodes;
+        std::vector<std::vector<std::uint32_t>> lists; // per root child: its slots' items
+        for (auto& [origin, items] : tops) {
+            bool near = false;
+            const double d = minCentre(items.data(), items.size(), origin, Int2T::DIM, near);
+            if (!near) {
+                if (d < 0) root.addTile(origin, -mG.bg, false);
+                continue;
+            }
+            auto* node = new Int2T(origin, mG.bg, false);
+            nodes.push_back(node);
+            // Bin the items into the 32³ slots of 128³ voxels they can reach (counting sort).
+            std::vector<std::uint32_t> start, flat;
+            binItems(items.data(), items.size(), origin, int(Int2T::DIM), int(Int1T::DIM), start, flat);
+            std::vector<std::uint32_t>().swap(items);
+            std::vector<signed char> kind(Int2T::NUM_VALUES, 0);
+            tbb::parallel_for(tbb::blocked_range<openvdb::Index>(0, Int2T::NUM_VALUES, 512),
+                [&](const tbb::blocked_range<openvdb::Index>& r) {
+                    for (openvdb::Index n = r.begin(); n != r.end(); ++n) {
+                        const std::size_t cnt = start[n + 1] - start[n];
+                        if (cnt == 0) continue;
+                        const Coord c = node->offsetToGlobalCoord(n);
+                        bool nr = false;
+                        const double dc = minCentre(flat.data() + start[n], cnt, c, Int1T::DIM, nr);
+                        kind[n] = (nr && overlaps(c, Int1T::DIM)) ? 1 : (dc < 0 ? -1 : 0);
+                    }
+                });
+            for (openvdb::Index n = 0; n < Int2T::NUM_VALUES; ++n) {
+                if (kind[n] == 1)
+                    jobs.push_back({node, node->offsetToGlobalCoord(n), lists.size(), start[n],
+                                    std::size_t(start[n + 1] - start[n]), nullptr, 0.f});
+                else if (kind[n] == -1)
+                    node->addTile(n, -mG.bg, false);
+            }
+            lists.push_back(std::move(flat));
+        }
+
+        std::atomic<bool> stop{false};
+        std::size_t done = 0;
+        std::mutex progressMutex;
+        if (mS.progress) mS.progress(0.0, "rasterize");
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, jobs.size(), 1),
+            [&](const tbb::blocked_range<std::size_t>& r) {
+                for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                    if (stop.load(std::memory_order_relaxed)) return;
+                    if (mS.interrupted && mS.interrupted()) {
+                        stop = true;
+                        return;
+                    }
+                    Job& j = jobs[i];
+                    j.result = buildInt1(j.origin, lists[j.list].data() + j.offset, j.count, j.tile);
+                    if (mS.progress) {
+                        std::lock_guard<std::mutex> lock(progressMutex);
+                        mS.progress(double(++done) / double(jobs.size()), "rasterize");
+                    }
+                }
+            });
+        if (stop) {
+            for (Job& j : jobs) delete j.result;
+            for (Int2T* t : nodes) delete t;
+            throw Interrupted();
+        }
+        for (Job& j : jobs) {
+            if (j.result) j.parent->addChild(j.result);
+            else if (j.tile < 0) j.parent->addTile(Int2T::coordToOffset(j.origin), -mG.bg, false);
+        }
+        for (Int2T* t : nodes) root.addChild(t);
+        openvdb::tools::pruneLevelSet(grid->tree());
+        return grid;
+    }
+
+private:
+    void poll() const
+    {
+        if (mS.interrupted && mS.interrupted()) throw Interrupted();
+    }
+
+    CoordBBox outerBox(const Bounds& b) const
+    {
+        CoordBBox box;
+        const double lim = double(1 << 30);
+        if (!b.isFinite()) return CoordBBox(Coord(-(1 << 30)), Coord(1 << 30));
+        const Bounds g = b.expanded(mG.band + mG.vs);
+        for (int a = 0; a < 3; ++a) {
+            box.min()[a] = int(std::max(std::floor(g.min[a] / mG.vs), -lim));
+            box.max()[a] = int(std::min(std::ceil(g.max[a] / mG.vs), lim));
+        }
+        return box;
+    }
+
+    bool overlaps(const Coord& o, int dim) const { return mBox.hasOverlap(CoordBBox(o, o.offsetBy(dim - 1))); }
+
+    /// min over `items` of their centre values on the node of `dim` voxels at `o`; `near` is
+    /// true when some item may have band voxels in the node and none holds all of it inside.
+    double minCentre(const std::uint32_t* items, std::size_t count, const Coord& o, int dim, bool& near) const
+    {
+        double best = std::numeric_limits<double>::infinity();
+        bool anyNear = false;
+        for (std::size_t k = 0; k < count; ++k) {
+            const std::uint32_t id = items[k];
+            bool nr = false;
+            const double d = mGroups[mItemGroup[id]]->centre(mItemSub[id], o, dim, mG, nr);
+            if (!nr && d < 0) { // the whole node is inside this item: nothing else matters
+                near = false;
+                return d;
+            }
+            anyNear = anyNear || nr;
+            best = std::min(best, d);
+        }
+        near = anyNear;
+        return best;
+    }
+
+    /// Counting sort of `items` into the (size/dim)³ child slots of the node of `size` voxels at
+    /// `origin` whose boxes their outer boxes overlap: slot n's items are flat[start[n], start[n+1]),
+    /// n in the node's own child order (x major).
+    void binItems(const std::uint32_t* items, std::size_t count, const Coord& origin, int size, int dim,
+                  std::vector<std::uint32_t>& start, std::vector<std::uint32_t>& flat) const
+    {
+        const int n = size / dim, log2n = n == 32 ? 5 : 4;
+        start.assign(std::size_t(n) * n * n + 1, 0);
+        auto range = [&](std::uint32_t id, int lo[3], int hi[3]) {
+            const CoordBBox& b = mOuter[id];
+            for (int a = 0; a < 3; ++a) {
+                lo[a] = std::max(0, (std::max(b.min()[a], origin[a]) - origin[a]) / dim);
+                hi[a] = std::min(n - 1, (std::min(b.max()[a], origin[a] + size - 1) - origin[a]) / dim);
+                if (b.max()[a] < origin[a] || b.min()[a] > origin[a] + size - 1) return false;
+            }
+            return true;
+        };
+        for (std::size_t k = 0; k < count; ++k) {
+            int lo[3], hi[3];
+            if (!range(items[k], lo, hi)) continue;
+            for (int x = lo[0]; x <= hi[0]; ++x)
+                for (int y = lo[1]; y <= hi[1]; ++y)
+                    for (int z = lo[2]; z <= hi[2]; ++z) ++start[((x << log2n | y) << log2n | z) + 1];
+        }
+        for (std::size_t i = 1; i < start.size(); ++i) start[i] += start[i - 1];
+        flat.resize(start.back());
+        std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+        for (std::size_t k = 0; k < count; ++k) {
+            int lo[3], hi[3];
+            if (!range(items[k], lo, hi)) continue;
+            for (int x = lo[0]; x <= hi[0]; ++x)
+                for (int y = lo[1]; y <= hi[1]; ++y)
+                    for (int z = lo[2]; z <= hi[2]; ++z) flat[fill[(x << log2n | y) << log2n | z]++] = items[k];
+        }
+    }
+
+    Int1T* buildInt1(const Coord& origin, const std::uint32_t* items, std::size_t count, float& tile) const
+    {
+        std::vector<std::uint32_t> start, flat;
+        binItems(items, count, origin, int(Int1T::DIM), 8, start, flat);
+        auto* node = new Int1T(origin, mG.bg, false);
+        bool anyChild = false, anyNeg = false, anyPos = false;
+        for (openvdb::Index n = 0; n < Int1T::NUM_VALUES; ++n) {
+            const std::size_t cnt = start[n + 1] - start[n];
+            if (cnt == 0) {
+                anyPos = true;
+                continue;
+            }
+            const Coord lo = node->offsetToGlobalCoord(n);
+            bool nl = false;
+            double dl = minCentre(flat.data() + start[n], cnt, lo, 8, nl);
+            LeafT* leaf = nullptr;
+            if (nl && overlaps(lo, 8)) {
+                float first = 0;
+                leaf = buildLeaf(lo, flat.data() + start[n], cnt, first);
+                if (!leaf) dl = first; // no band voxel: the leaf's sign is that of its voxels
+            }
+            if (leaf) {
+                node->addChild(leaf);
+                anyChild = true;
+            } else {
+                (dl < 0 ? anyNeg : anyPos) = true;
+                if (dl < 0) node->addTile(n, -mG.bg, false);
+            }
+        }
+        if (!anyChild && !(anyNeg && anyPos)) {
+            tile = anyNeg ? -mG.bg : mG.bg;
+            delete node;
+            return nullptr;
+        }
+        return node;
+    }
+
+    /// The leaf at `o` from its items, clamped and masked as SparseRasterizer::buildLeaf(); null
+    /// when no voxel is in the band (then `first` is the value of voxel 0).
+    LeafT* buildLeaf(const Coord& o, const std::uint32_t* items, std::size_t count, float& first) const
+    {
+        alignas(64) float v[LeafT::SIZE];
+        std::fill(v, v + LeafT::SIZE, mG.bg);
+        std::uint8_t done = 0;
+        for (std::size_t k = 0; k < count && done != 0xff; ++k) {
+            const std::uint32_t id = items[k];
+            mGroups[mItemGroup[id]]->leaf(mItemSub[id], o, mG, v, done);
+        }
+        const float bg = mG.bg;
+        const bool whole = mBox.isInside(CoordBBox(o, o.offsetBy(7)));
+        std::uint64_t words[LeafT::SIZE / 64];
+        std::uint64_t any = 0;
+        for (int w = 0; w < int(LeafT::SIZE / 64); ++w) {
+            std::uint64_t bits = 0;
+            for (int i = 0; i < 64; ++i) bits |= std::uint64_t(std::abs(v[w * 64 + i]) < bg) << i;
+            if (!whole && bits) {
+                for (int i = 0; i < 64; ++i)
+                    if (!mBox.isInside(o.offsetBy(w, i >> 3, i & 7))) bits &= ~(std::uint64_t(1) << i);
+            }
+            words[w] = bits;
+            any |= bits;
+        }
+        if (!any) {
+            first = v[0];
+            return nullptr;
+        }
+        auto* leaf = new LeafT(o, bg, false);
+        float* data = leaf->buffer().data();
+        auto& mask = leaf->getValueMask();
+        for (int w = 0; w < int(LeafT::SIZE / 64); ++w) mask.template getWord<std::uint64_t>(w) = words[w];
+        for (int n = 0; n < int(LeafT::SIZE); ++n)
+            data[n] = (words[n >> 6] >> (n & 63)) & 1 ? v[n] : std::copysign(bg, v[n]);
+        return leaf;
+    }
+
+    const RasterSettings& mS;
+    Geometry mG;
+    std::vector<std::unique_ptr<Group>> mGroups;
+    Bounds mAll;
+    CoordBBox mBox;
+    std::vector<CoordBBox> mOuter;
+    std::vector<std::uint32_t> mItemGroup, mItemSub;
+};
+
+} // namespace
+
+bool unionRasterizable(const PlacedPrimitive& p)
+{
+    return p.exact() && !std::holds_alternative<MeshSolid>(p.primitive);
+}
+
+bool unclippedByDomain(const PlacedPrimitive& p, const RasterSettings& settings)
+{
+    const Bounds b = p.bounds();
+    if (!b.isFinite()) return false;
+    RasterSettings open = settings;
+    open.domain = Bounds::infinite();
+    const CoordBBox a = detail::activeIndexBox(b, settings), c = detail::activeIndexBox(b, open);
+    return a == c;
+}
+
+openvdb::FloatGrid::Ptr rasterizeUnion(const std::vector<const PlacedPrimitive*>& leaves,
+                                       const RasterSettings& settings)
+{
+    if (!(settings.voxelSize > 0) || !std::isfinite(settings.voxelSize))
+        throw InputError("voxel size must be a finite number > 0");
+    if (!(settings.halfWidth >= 1) || !std::isfinite(settings.halfWidth))
+        throw InputError("half width must be a finite number >= 1 (voxels)");
+    for (const PlacedPrimitive* p : leaves)
+        if (!std::holds_alternative<SphereSet>(p->primitive) && !unionRasterizable(*p))
+            throw InputError(std::string("rasterizeUnion: a ") + p->typeName() + " leaf needs its own grid");
+    return UnionRasterizer(leaves, settings).run();
+}
+
+} // namespace lskit

@@ -1,0 +1,284 @@
+// The one-pass union (union_raster.h) against the composite it replaces: every leaf rasterized
+// alone and combined with csgUnion, then pruned. Compared exactly: tree structure, every leaf's
+// values and active mask bit for bit, every tile's value (its sign), on random scenes.
+#include "lskit/build.h"
+#include "lskit/csg.h"
+#include "lskit/error.h"
+#include "lskit/rasterize.h"
+#include "lskit/scene.h"
+#include "lskit/union_raster.h"
+
+#include "test_random.h"
+
+#include <gtest/gtest.h>
+#include <openvdb/tools/Prune.h>
+
+#include <cstring>
+#include <string>
+#include <vector>
+
+using lskit::Affine;
+using lskit::PlacedPrimitive;
+using lskit::RasterSettings;
+using lskit::Shape;
+using lskit_test::Rng;
+
+namespace {
+
+Shape leafShape(const PlacedPrimitive& p)
+{
+    Shape s;
+    s.node = p;
+    return s;
+}
+
+/// A union node over `kids`; with `wrap`, every leaf is put under a union of its own, which makes
+/// the build compose it as its own grid (the composite path, as before the one-pass union).
+Shape unionOf(const std::vector<Shape>& kids, bool wrap, double blend = 0)
+{
+    Shape u;
+    u.node = lskit::CsgOp::Union;
+    u.blend = blend;
+    for (const Shape& k : kids) {
+        if (wrap && k.isLeaf()) {
+            Shape w;
+            w.node = lskit::CsgOp::Union;
+            w.children.push_back(k);
+            u.children.push_back(w);
+        } else {
+            u.children.push_back(k);
+        }
+    }
+    return u;
+}
+
+/// Exact comparison of two level sets: same tree structure, same leaves (values by bits, masks),
+/// same tiles (value and state). Returns "" when equal, else the first difference.
+std::string compareExactly(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b)
+{
+    if (a.background() != b.background()) return "backgrounds differ";
+    if (a.activeVoxelCount() != b.activeVoxelCount())
+        return "active voxels " + std::to_string(a.activeVoxelCount()) + " vs " + std::to_string(b.activeVoxelCount());
+    if (a.tree().leafCount() != b.tree().leafCount())
+        return "leaves " + std::to_string(a.tree().leafCount()) + " vs " + std::to_string(b.tree().leafCount());
+    if (a.tree().nonLeafCount() != b.tree().nonLeafCount())
+        return "internal nodes " + std::to_string(a.tree().nonLeafCount()) + " vs " +
+               std::to_string(b.tree().nonLeafCount());
+    for (auto it = a.tree().cbeginLeaf(); it; ++it) {
+        const auto* lb = b.tree().probeConstLeaf(it->origin());
+        if (!lb) return "no leaf at " + it->origin().str() + " in the second grid";
+        if (it->getValueMask() != lb->getValueMask()) return "active masks differ in the leaf at " + it->origin().str();
+        if (std::memcmp(it->buffer().data(), lb->buffer().data(), sizeof(float) * it->SIZE) != 0) {
+            for (openvdb::Index n = 0; n < it->SIZE; ++n)
+                if (std::memcmp(&it->buffer().data()[n], &lb->buffer().data()[n], sizeof(float)) != 0)
+                    return "value at " + it->offsetToGlobalCoord(n).str() + ": " + std::to_string(it->getValue(n)) +
+                           " vs " + std::to_string(lb->getValue(n));
+        }
+    }
+    for (auto it = a.tree().cbeginValueAll(); it; ++it) {
+        if (it.isVoxelValue()) continue;
+        const openvdb::Coord c = it.getCoord();
+        if (b.tree().getValueDepth(c) != it.getDepth()) return "tile depth differs at " + c.str();
+        if (std::memcmp(&*it, &b.tree().getValue(c), sizeof(float)) != 0 || b.tree().isValueOn(c) != it.isValueOn())
+            return "tile at " + c.str() + ": " + std::to_string(*it) + " vs " + std::to_string(b.tree().getValue(c));
+    }
+    return "";
+}
+
+enum class Mix { Spheres, Boxes, Quadrics, Mixed };
+
+/// Random leaves in the cube [−1, 1]³, overlapping.
+std::vector<Shape> randomLeaves(Rng& r, Mix mix, int n)
+{
+    std::vector<Shape> out;
+    for (int i = 0; i < n; ++i) {
+        const int kind = mix == Mix::Spheres ? 0 : mix == Mix::Boxes ? 1 : mix == Mix::Quadrics ? 2 : int(r.uni() * 5);
+        const glm::dvec3 c = r.box(0.8);
+        const glm::dvec3 rot(r.uni(0, 360), r.uni(0, 360), r.uni(0, 360));
+        const double s = r.uni(0.5, 1.5);
+        switch (kind) {
+        case 0:
+            out.push_back(leafShape({lskit::Sphere(r.uni(0.05, 0.4), c), Affine()}));
+            break;
+        case 1: {
+            const glm::dvec3 size(r.uni(0.1, 0.6), r.uni(0.1, 0.6), r.uni(0.1, 0.6));
+            out.push_back(leafShape({lskit::Box(size, glm::dvec3(0.0), 0.2 * std::min({size.x, size.y, size.z}) * r.uni()),
+                                     Affine::fromTRS(c, rot, glm::dvec3(s))}));
+            break;
+        }
+        case 2: {
+            lskit::Quadric q = lskit::Quadric::ellipsoid(r.uni(0.1, 0.4), r.uni(0.1, 0.4), r.uni(0.1, 0.4));
+            q = q.transformed(Affine::fromTRS(c, rot, glm::dvec3(1.0)).matrix());
+            out.push_back(leafShape({q, Affine()}));
+            break;
+        }
+        case 3:
+            out.push_back(leafShape({lskit::Torus(r.uni(0.2, 0.3), r.uni(0.05, 0.1)), Affine::fromTRS(c, rot, glm::dvec3(s))}));
+            break;
+        default:
+            out.push_back(leafShape({lskit::Capsule(glm::dvec3(0.0), r.box(0.3), r.uni(0.03, 0.15)), Affine::fromTRS(c, rot, glm::dvec3(1.0))}));
+            break;
+        }
+    }
+    return out;
+}
+
+RasterSettings settings(double vs, double hw)
+{
+    RasterSettings s;
+    s.voxelSize = vs;
+    s.halfWidth = hw;
+    return s;
+}
+
+} // namespace
+
+TEST(UnionRaster, UsesOnePassForLeaves)
+{
+    // The build of a union of leaves does no grid composite: interrupting on the first CSG
+    // progress report would throw (the composite path reports "CSG" steps).
+    Rng r(7);
+    const Shape u = unionOf(randomLeaves(r, Mix::Spheres, 20), false);
+    RasterSettings s = settings(0.02, 3);
+    bool sawCsg = false;
+    s.progress = [&](double, const char* step) { sawCsg = sawCsg || std::string(step) == "CSG"; };
+    lskit::buildLevelSet(u, s);
+    EXPECT_FALSE(sawCsg);
+    const Shape w = unionOf(randomLeaves(r, Mix::Spheres, 20), true);
+    lskit::buildLevelSet(w, s);
+    EXPECT_TRUE(sawCsg); // the check can fail: the wrapped form composes grids
+}
+
+struct RandomCase {
+    Mix mix;
+    int count;
+    double voxel, halfWidth;
+    std::uint64_t seed;
+};
+
+class UnionRandom : public ::testing::TestWithParam<RandomCase> {};
+
+TEST_P(UnionRandom, BitIdenticalToComposite)
+{
+    const RandomCase c = GetParam();
+    Rng r(c.seed);
+    const std::vector<Shape> kids = randomLeaves(r, c.mix, c.count);
+    const RasterSettings s = settings(c.voxel, c.halfWidth);
+    const auto fast = lskit::buildLevelSet(unionOf(kids, false), s);
+    const auto ref = lskit::buildLevelSet(unionOf(kids, true), s);
+    ASSERT_GT(ref->activeVoxelCount(), 1000u);
+    EXPECT_EQ(compareExactly(*fast, *ref), "");
+    EXPECT_EQ(compareExactly(*ref, *fast), "");
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes, UnionRandom,
+    ::testing::Values(RandomCase{Mix::Spheres, 60, 0.01, 3, 1}, RandomCase{Mix::Spheres, 200, 0.015, 2, 2},
+                      RandomCase{Mix::Boxes, 40, 0.01, 3, 3}, RandomCase{Mix::Quadrics, 25, 0.015, 3, 4},
+                      RandomCase{Mix::Mixed, 80, 0.01, 3, 5}, RandomCase{Mix::Mixed, 30, 0.007, 1.5, 6}));
+
+TEST(UnionRaster, MixedWithSubtreesStillComposes)
+{
+    // A union of leaves, a smooth-union subtree, an intersection and a difference: the leaves go
+    // in one pass, the subtrees compose as grids, and the result equals the all-composite build.
+    Rng r(11);
+    std::vector<Shape> kids = randomLeaves(r, Mix::Mixed, 30);
+    kids.push_back(unionOf(randomLeaves(r, Mix::Spheres, 3), false, 0.1));
+    Shape inter;
+    inter.node = lskit::CsgOp::Intersection;
+    inter.children = randomLeaves(r, Mix::Spheres, 2);
+    inter.children[0] = leafShape({lskit::Sphere(0.5, glm::dvec3(0.2)), Affine()});
+    inter.children[1] = leafShape({lskit::Box(glm::dvec3(0.6), glm::dvec3(0.4)), Affine()});
+    kids.push_back(inter);
+    const RasterSettings s = settings(0.012, 3);
+    const auto fast = lskit::buildLevelSet(unionOf(kids, false), s);
+    const auto ref = lskit::buildLevelSet(unionOf(kids, true), s);
+    EXPECT_EQ(compareExactly(*fast, *ref), "");
+
+    // The subtrahends of a difference are a union too.
+    Shape diff;
+    diff.node = lskit::CsgOp::Difference;
+    diff.children.push_back(leafShape({lskit::Box(glm::dvec3(1.6)), Affine()}));
+    Shape diffRef = diff;
+    for (const Shape& k : randomLeaves(r, Mix::Mixed, 25)) {
+        diff.children.push_back(k);
+        diffRef.children.push_back(unionOf({k}, true));
+    }
+    EXPECT_EQ(compareExactly(*lskit::buildLevelSet(diff, s), *lskit::buildLevelSet(diffRef, s)), "");
+}
+
+TEST(UnionRaster, ClippedByIntersectionOrDomain)
+{
+    // Under an intersection the union's children are clipped to the intersection's bounds: the
+    // clipped leaves compose as grids, the others go in one pass, and the result is the same.
+    Rng r(12);
+    const std::vector<Shape> kids = randomLeaves(r, Mix::Mixed, 40);
+    const Shape box = leafShape({lskit::Box(glm::dvec3(0.9, 0.7, 1.1), glm::dvec3(0.1, -0.2, 0.05)), Affine()});
+    Shape a, b;
+    a.node = b.node = lskit::CsgOp::Intersection;
+    a.children = {unionOf(kids, false), box};
+    b.children = {unionOf(kids, true), box};
+    const RasterSettings s = settings(0.01, 3);
+    EXPECT_EQ(compareExactly(*lskit::buildLevelSet(a, s), *lskit::buildLevelSet(b, s)), "");
+
+    RasterSettings d = s;
+    d.domain = lskit::Bounds{glm::dvec3(-0.5, -0.6, -0.4), glm::dvec3(0.55, 0.3, 0.7)};
+    EXPECT_EQ(compareExactly(*lskit::buildLevelSet(unionOf(kids, false), d), *lskit::buildLevelSet(unionOf(kids, true), d)),
+              "");
+}
+
+TEST(UnionRaster, MatchesMinOfSphereDistances)
+{
+    // Against the analytic answer: the active values are the exact min of the sphere distances
+    // rounded once to float, the active set is {|φ| < background}, inactive values ±background
+    // with the sign of the min.
+    Rng r(21);
+    std::vector<lskit::Sphere> spheres;
+    for (int i = 0; i < 300; ++i) spheres.emplace_back(r.uni(0.02, 0.1), r.box(0.5));
+    const lskit::SphereSet set(spheres);
+    const RasterSettings s = settings(0.01, 3);
+    const PlacedPrimitive p{set, Affine()};
+    const auto g = lskit::rasterizeUnion({&p}, s);
+    const float bg = g->background();
+    std::size_t checked = 0;
+    const openvdb::CoordBBox box(openvdb::Coord(-70), openvdb::Coord(70));
+    for (auto it = box.begin(); it; ++it) {
+        const openvdb::Coord ijk = *it;
+        if ((ijk.x() + 3 * ijk.y() + 7 * ijk.z()) % 5 != 0) continue; // a fifth of the voxels
+        const glm::dvec3 w(ijk.x() * 0.01, ijk.y() * 0.01, ijk.z() * 0.01);
+        double d = 1e300;
+        for (const auto& sp : spheres) d = std::min(d, glm::length(w - sp.center) - sp.radius);
+        const float v = g->tree().getValue(ijk);
+        const bool on = g->tree().isValueOn(ijk);
+        if (std::abs(float(d)) < bg) {
+            ASSERT_TRUE(on) << ijk;
+            ASSERT_EQ(v, float(d)) << ijk; // exactly: one rounding of the exact min
+        } else {
+            ASSERT_FALSE(on) << ijk;
+            ASSERT_EQ(v, d < 0 ? -bg : bg) << ijk;
+        }
+        ++checked;
+    }
+    EXPECT_GT(checked, 500000u);
+}
+
+TEST(UnionRaster, RejectsMeshesAndUnboundedWithoutDomain)
+{
+    const PlacedPrimitive h{lskit::HalfSpace(glm::dvec3(0, 0, 1), 0), Affine()};
+    const PlacedPrimitive sph{lskit::Sphere(0.3), Affine()};
+    EXPECT_THROW(lskit::rasterizeUnion({&sph, &h}, settings(0.05, 3)), lskit::InputError);
+    RasterSettings d = settings(0.05, 3);
+    d.domain = lskit::Bounds{glm::dvec3(-1), glm::dvec3(1)};
+    const auto g = lskit::rasterizeUnion({&sph, &h}, d);
+    EXPECT_GT(g->activeVoxelCount(), 0u);
+    EXPECT_FALSE(lskit::unclippedByDomain(h, d));
+    EXPECT_TRUE(lskit::unclippedByDomain(sph, d));
+}
+
+TEST(UnionRaster, InterruptedThrows)
+{
+    Rng r(3);
+    const Shape u = unionOf(randomLeaves(r, Mix::Spheres, 30), false);
+    RasterSettings s = settings(0.01, 3);
+    s.interrupted = [] { return true; };
+    EXPECT_THROW(lskit::buildLevelSet(u, s), lskit::Interrupted);
+}
