@@ -14,6 +14,7 @@
 #include <openvdb/tools/Prune.h>
 
 #include <cstring>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,13 @@ using lskit::Shape;
 using lskit_test::Rng;
 
 namespace {
+
+std::string str(const openvdb::Coord& c)
+{
+    std::ostringstream o;
+    o << c;
+    return o.str();
+}
 
 Shape leafShape(const PlacedPrimitive& p)
 {
@@ -66,21 +74,21 @@ std::string compareExactly(const openvdb::FloatGrid& a, const openvdb::FloatGrid
                std::to_string(b.tree().nonLeafCount());
     for (auto it = a.tree().cbeginLeaf(); it; ++it) {
         const auto* lb = b.tree().probeConstLeaf(it->origin());
-        if (!lb) return "no leaf at " + it->origin().str() + " in the second grid";
-        if (it->getValueMask() != lb->getValueMask()) return "active masks differ in the leaf at " + it->origin().str();
+        if (!lb) return "no leaf at " + str(it->origin()) + " in the second grid";
+        if (it->getValueMask() != lb->getValueMask()) return "active masks differ in the leaf at " + str(it->origin());
         if (std::memcmp(it->buffer().data(), lb->buffer().data(), sizeof(float) * it->SIZE) != 0) {
             for (openvdb::Index n = 0; n < it->SIZE; ++n)
                 if (std::memcmp(&it->buffer().data()[n], &lb->buffer().data()[n], sizeof(float)) != 0)
-                    return "value at " + it->offsetToGlobalCoord(n).str() + ": " + std::to_string(it->getValue(n)) +
+                    return "value at " + str(it->offsetToGlobalCoord(n)) + ": " + std::to_string(it->getValue(n)) +
                            " vs " + std::to_string(lb->getValue(n));
         }
     }
     for (auto it = a.tree().cbeginValueAll(); it; ++it) {
         if (it.isVoxelValue()) continue;
         const openvdb::Coord c = it.getCoord();
-        if (b.tree().getValueDepth(c) != it.getDepth()) return "tile depth differs at " + c.str();
+        if (b.tree().getValueDepth(c) != it.getDepth()) return "tile depth differs at " + str(c);
         if (std::memcmp(&*it, &b.tree().getValue(c), sizeof(float)) != 0 || b.tree().isValueOn(c) != it.isValueOn())
-            return "tile at " + c.str() + ": " + std::to_string(*it) + " vs " + std::to_string(b.tree().getValue(c));
+            return "tile at " + str(c) + ": " + std::to_string(*it) + " vs " + std::to_string(b.tree().getValue(c));
     }
     return "";
 }

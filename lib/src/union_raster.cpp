@@ -109,6 +109,34 @@ void leafContribution(const Fn& fn, const Coord& o, const Geometry& g, float* v,
     }
 }
 
+/// The rows of one near octant (origin o + (sx, sy, sz)) for a sphere: v = min(v, float(d)) on
+/// every row within the reach (rows beyond it would hold values ≥ background, which change
+/// nothing), d computed as Sphere::distance() does. Cloned for AVX2 where GCC can: the 4 lanes
+/// of a row in one register; IEEE arithmetic without contraction gives the same bits.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+void sphereOctantRows(float* v, const Coord& o, int sx, int sy, int sz, const glm::dvec3& c, double r, double lim2,
+                      double vs)
+{
+    double dz[4];
+    for (int z = 0; z < 4; ++z) {
+        const double t = double(o.z() + sz + z) * vs - c.z;
+        dz[z] = t * t;
+    }
+    for (int x = sx; x < sx + 4; ++x) {
+        const double dx = double(o.x() + x) * vs - c.x;
+        const double dxx = dx * dx;
+        for (int y = sy; y < sy + 4; ++y) {
+            const double dy = double(o.y() + y) * vs - c.y;
+            const double s2 = dxx + dy * dy;
+            if (s2 > lim2) continue; // the whole row is beyond the reach
+            float* row = v + ((x << 6) | (y << 3) | sz);
+            for (int z = 0; z < 4; ++z) row[z] = std::min(row[z], float(std::sqrt(s2 + dz[z]) - r));
+        }
+    }
+}
+
 /// leafContribution() for a sphere at the identity placement, with the same values, skipping
 /// the voxels whose value cannot change the leaf: within an octant that is near (evaluated in
 /// full by the sphere's own rasterization), a voxel at distance ≥ radius + background from the
@@ -148,25 +176,9 @@ void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, 
             }
             continue;
         }
-        for (int x = sx; x < sx + 4; ++x) {
-            const double dx = double(o.x() + x) * g.vs - c.x;
-            const double dxx = dx * dx;
-            for (int y = sy; y < sy + 4; ++y) {
-                const double dy = double(o.y() + y) * g.vs - c.y;
-                const double s2 = dxx + dy * dy;
-                if (s2 > lim2) continue;
-                // The z range of the row within the reach, widened by a voxel each side.
-                const double hz = std::sqrt(lim2 - s2) / g.vs, zc = c.z / g.vs - double(o.z());
-                const int z0 = std::max(sz, int(std::floor(zc - hz)) - 1);
-                const int z1 = std::min(sz + 3, int(std::ceil(zc + hz)) + 1);
-                float* row = v + ((x << 6) | (y << 3));
-                for (int z = z0; z <= z1; ++z) {
-                    const double dz = double(o.z() + z) * g.vs - c.z;
-                    const float f = float(std::sqrt(s2 + dz * dz) - r);
-                    row[z] = std::min(row[z], f);
-                }
-            }
-        }
+        sphereOctantRows(v, o, sx, sy, sz, c, r, lim2, g.vs);
+        // Only a sphere larger than the band and an octant can hold a whole octant inside.
+        if (!(r > double(g.bg) + 3 * g.vs)) continue;
         bool allInside = true;
         for (int x = sx; x < sx + 4 && allInside; ++x)
             for (int y = sy; y < sy + 4; ++y)
@@ -528,7 +540,15 @@ private:
         std::uint64_t any = 0;
         for (int w = 0; w < int(LeafT::SIZE / 64); ++w) {
             std::uint64_t bits = 0;
+#if defined(__SSE2__)
+            const __m128 bgv = _mm_set1_ps(bg), absMask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+            for (int i = 0; i < 64; i += 4) {
+                const __m128 a = _mm_and_ps(_mm_loadu_ps(v + w * 64 + i), absMask);
+                bits |= std::uint64_t(_mm_movemask_ps(_mm_cmplt_ps(a, bgv))) << i;
+            }
+#else
             for (int i = 0; i < 64; ++i) bits |= std::uint64_t(std::abs(v[w * 64 + i]) < bg) << i;
+#endif
             if (!whole && bits) {
                 for (int i = 0; i < 64; ++i)
                     if (!mBox.isInside(o.offsetBy(w, i >> 3, i & 7))) bits &= ~(std::uint64_t(1) << i);

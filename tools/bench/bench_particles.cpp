@@ -111,7 +111,7 @@ int main(int argc, char** argv)
             if (k) tl.push_back(now() - t);
             if (skipVdb) continue;
             t = now();
-            theirs = openvdb::tools::createLevelSet<openvdb::FloatGrid>(vs, hw);
+            theirs = openvdb::createLevelSet<openvdb::FloatGrid>(vs, hw);
             openvdb::tools::ParticlesToLevelSet<openvdb::FloatGrid> raster(*theirs);
             raster.rasterizeSpheres(Particles{&list});
             raster.finalize(true);
