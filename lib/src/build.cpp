@@ -143,9 +143,10 @@ std::vector<std::size_t> indexRange(std::size_t begin, std::size_t end)
     return v;
 }
 
-/// Sharp union of the children `indices`: the leaves rasterizeUnion() takes (exact, not meshes,
-/// not clipped by the domain) in one pass over one tree, the other children composed as grids
-/// as reduceSharp() does, and the two combined. The same result as reduceSharp() of them all.
+/// Sharp union of the children `indices`: the leaves rasterizeUnion() takes (exact, not meshes)
+/// in one pass over one tree, the other children composed as grids as reduceSharp() does, and the
+/// two combined: the same result as reduceSharp() of them all. When a leaf is clipped by the
+/// domain, the whole union is composed as before.
 openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t>& indices,
                                    const RasterSettings& settings, Tracker& tracker)
 {
@@ -153,10 +154,12 @@ openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t
     std::vector<std::size_t> rest;
     for (std::size_t i : indices) {
         const Shape& c = s.children[i];
-        if (c.isLeaf() && unionRasterizable(c.leaf()) && unclippedByDomain(c.leaf(), settings))
-            fast.push_back(&c.leaf());
-        else
-            rest.push_back(i);
+        // A leaf clipped by the domain holds, outside it, tile signs that depend on how its own
+        // tree was cut; the composite of such grids is kept exactly as it was.
+        if (c.isLeaf() && !unclippedByDomain(c.leaf(), settings))
+            return reduceSharp(s, indices, CsgOp::Union, settings, tracker);
+        if (c.isLeaf() && unionRasterizable(c.leaf())) fast.push_back(&c.leaf());
+        else rest.push_back(i);
     }
     if (fast.size() < 2) return reduceSharp(s, indices, CsgOp::Union, settings, tracker);
     RasterSettings fs = settings;

@@ -304,11 +304,12 @@ PointSet readPly(const std::string& path, std::string_view text)
         const auto* data = reinterpret_cast<const unsigned char*>(text.data());
         std::size_t pos = lines.pos();
         const std::size_t size = text.size();
-        auto need = [&](std::size_t n, const std::string& what) {
+        // `what` builds the description only when the file is short.
+        auto need = [&](std::size_t n, auto&& what) {
             if (pos + n > size)
-                throw PointFileError(path, 0, pos, true, "the file ends inside " + what + " (" +
-                                                              std::to_string(size - pos) + " of " + std::to_string(n) +
-                                                              " bytes left)");
+                throw PointFileError(path, 0, pos, true, "the file ends inside " + what() + " (" +
+                                                              std::to_string(size - pos) + " byte(s) left, " +
+                                                              std::to_string(n) + " needed)");
         };
         for (std::size_t e = 0; e <= vi; ++e) {
             const PlyElement& el = elements[e];
@@ -319,7 +320,7 @@ PointSet readPly(const std::string& path, std::string_view text)
                 rowBytes += plySize(p.type);
             }
             if (e != vi && fixed) {
-                need(rowBytes * el.count, "the " + el.name + " element");
+                need(rowBytes * el.count, [&] { return "the " + el.name + " element"; });
                 pos += rowBytes * el.count;
                 continue;
             }
@@ -327,12 +328,12 @@ PointSet readPly(const std::string& path, std::string_view text)
                 const std::size_t rowStart = pos;
                 for (std::size_t k = 0; k < el.props.size(); ++k) {
                     const PlyProperty& p = el.props[k];
-                    const std::string what = el.name + " " + std::to_string(i) + " property " + p.name;
+                    auto what = [&] { return el.name + " " + std::to_string(i) + " property " + p.name; };
                     if (p.list) {
                         need(plySize(p.countType), what);
                         const double n = plyRead(data + pos, p.countType, swap);
                         pos += plySize(p.countType);
-                        if (!(n >= 0)) throw PointFileError(path, 0, pos, true, what + ": negative list length");
+                        if (!(n >= 0)) throw PointFileError(path, 0, pos, true, what() + ": negative list length");
                         need(std::size_t(n) * plySize(p.type), what);
                         pos += std::size_t(n) * plySize(p.type);
                     } else {
@@ -366,8 +367,15 @@ PointSet readPointFile(const std::string& path)
                                      "; use .ply, .xyz or .csv");
     std::ifstream in(path, std::ios::binary);
     if (!in) throw InputFileError(path, std::string("cannot open the point file for reading: ") + std::strerror(errno));
-    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (in.bad()) throw InputFileError(path, "read error");
+    std::string text;
+    in.seekg(0, std::ios::end);
+    const std::streamoff size = in.tellg();
+    in.seekg(0, std::ios::beg);
+    if (size > 0) {
+        text.resize(std::size_t(size));
+        in.read(text.data(), size);
+    }
+    if (in.bad() || (size > 0 && in.gcount() != size)) throw InputFileError(path, "read error");
     PointSet out = ext == ".ply" ? readPly(path, text) : readText(path, text, ext == ".csv");
     if (out.positions.empty()) throw PointFileError(path, 0, 0, false, "the file holds no points");
     return out;

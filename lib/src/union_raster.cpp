@@ -109,6 +109,30 @@ void leafContribution(const Fn& fn, const Coord& o, const Geometry& g, float* v,
     }
 }
 
+/// centreValue() for a sphere at the identity placement, deciding the clear cases from the
+/// squared distance without a square root: when |c − centre|² is well beyond (r + limit)² or
+/// well within (r − limit)², the exact test would say "not near" with that sign; it returns then
+/// ±2·limit (only the sign and "not near" are used). Otherwise it is centreValue() itself.
+inline double sphereCentre(const Sphere& s, const Coord& o, int dim, const Geometry& g, bool& near)
+{
+    const double h = 0.5 * (dim - 1);
+    const glm::dvec3 c((o.x() + h) * g.vs, (o.y() + h) * g.vs, (o.z() + h) * g.vs);
+    const double reach = g.band + std::sqrt(3.0) * h * g.vs;
+    const double lim = reach * (1 + 1e-9) + 1e-9 * g.vs;
+    const glm::dvec3 d = c - s.center;
+    const double q = (d.x * d.x + d.y * d.y) + d.z * d.z;
+    const double hi = s.radius + lim, lo = s.radius - lim;
+    if (q > hi * hi * (1 + 1e-12)) {
+        near = false;
+        return 2 * lim;
+    }
+    if (lo > 0 && q < lo * lo * (1 - 1e-12)) {
+        near = false;
+        return -2 * lim;
+    }
+    return centreValue(detail::LocalDistance<Sphere>{s}, o, dim, g, near);
+}
+
 /// The rows of one near octant (origin o + (sx, sy, sz)) for a sphere: v = min(v, float(d)) on
 /// every row within the reach (rows beyond it would hold values ≥ background, which change
 /// nothing), d computed as Sphere::distance() does. Cloned for AVX2 where GCC can: the 4 lanes
@@ -145,9 +169,8 @@ void sphereOctantRows(float* v, const Coord& o, int sx, int sy, int sz, const gl
 /// sqrt((dx·dx + dy·dy) + dz·dz) − r, operation for operation, so the bits are the same.
 void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
 {
-    const detail::LocalDistance<Sphere> fn{s};
     bool near = false;
-    const double dl = centreValue(fn, o, 8, g, near);
+    const double dl = sphereCentre(s, o, 8, g, near);
     if (!near) {
         if (dl < 0) {
             for (int n = 0; n < int(LeafT::SIZE); ++n) v[n] = std::min(v[n], -g.bg);
@@ -163,7 +186,7 @@ void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, 
         if (done & (1u << k)) continue;
         const int sx = (k >> 2) * 4, sy = ((k >> 1) & 1) * 4, sz = (k & 1) * 4;
         bool nearOct = false;
-        const double dc = centreValue(fn, o.offsetBy(sx, sy, sz), 4, g, nearOct);
+        const double dc = sphereCentre(s, o.offsetBy(sx, sy, sz), 4, g, nearOct);
         if (!nearOct) {
             if (std::signbit(dc)) {
                 for (int x = sx; x < sx + 4; ++x)
@@ -207,7 +230,8 @@ public:
     Bounds bounds(std::size_t) const override { return mBounds; }
     double centre(std::size_t, const Coord& o, int dim, const Geometry& g, bool& near) const override
     {
-        return centreValue(mFn, o, dim, g, near);
+        if constexpr (std::is_same_v<Fn, detail::LocalDistance<Sphere>>) return sphereCentre(mFn.prim, o, dim, g, near);
+        else return centreValue(mFn, o, dim, g, near);
     }
     void leaf(std::size_t, const Coord& o, const Geometry& g, float* v, std::uint8_t& done) const override
     {
@@ -238,7 +262,7 @@ public:
     double centre(std::size_t i, const Coord& o, int dim, const Geometry& g, bool& near) const override
     {
         const Sphere& s = (*mSet.spheres)[i];
-        if (mIdentity) return centreValue(detail::LocalDistance<Sphere>{s}, o, dim, g, near);
+        if (mIdentity) return sphereCentre(s, o, dim, g, near);
         return centreValue(detail::PlacedDistance<Sphere>{s, mLin, mShift, mScale}, o, dim, g, near);
     }
     void leaf(std::size_t i, const Coord& o, const Geometry& g, float* v, std::uint8_t& done) const override
