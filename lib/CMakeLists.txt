@@ -20,19 +20,27 @@ set(LSKIT_CORE_SOURCES
   src/error.cpp
   src/estimate.cpp
   src/function_operators.cpp
+  src/level_set_ops.cpp
+  src/level_set_ops_accuracy.cpp
+  src/level_set_ops_build.cpp
   src/mesh.cpp
   src/mesh_solid.cpp
   src/openvdb_init.cpp
   src/operators.cpp
+  src/point_file.cpp
   src/primitives.cpp
   src/quadric.cpp
   src/rasterize.cpp
   src/redistance.cpp
   src/scene.cpp
   src/shape.cpp
-  src/transform.cpp)
+  src/sphere_set.cpp
+  src/transform.cpp
+  src/union_raster.cpp)
 set(LSKIT_CORE_PRIVATE_HEADERS
   src/central4_stencils.h
+  src/distance_functors.h
+  src/level_set_ops_build.h
   src/quadric_batch.inc
   src/rasterize_kernel.h)
 
@@ -70,11 +78,14 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/function_operators.h
   include/lskit/glyphs.h
   include/lskit/image.h
+  include/lskit/level_set_ops.h
+  include/lskit/level_set_ops_accuracy.h
   include/lskit/mesh.h
   include/lskit/mesh_io.h
   include/lskit/mesh_solid.h
   include/lskit/openvdb_init.h
   include/lskit/operators.h
+  include/lskit/point_file.h
   include/lskit/primitives.h
   include/lskit/quadric.h
   include/lskit/rasterize.h
@@ -82,7 +93,9 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/render.h
   include/lskit/scene.h
   include/lskit/shape.h
+  include/lskit/sphere_set.h
   include/lskit/transform.h
+  include/lskit/union_raster.h
   include/lskit/vdb_io.h
   include/lskit/vdb_validate.h)
 set(LSKIT_PUBLIC_HEADERS ${LSKIT_PUBLIC_HEADERS} PARENT_SCOPE)

@@ -12,14 +12,17 @@ set(LSKIT_TEST_SOURCES
   colormap_test.cc
   csg_test.cc
   estimate_test.cc
+  filter_cli_test.cc
   function_operators_test.cc
   image_test.cc
   interop_test.cc
+  level_set_ops_test.cc
   mesh_cli_test.cc
   mesh_io_test.cc
   mesh_solid_test.cc
   mesh_test.cc
   operators_test.cc
+  point_file_test.cc
   primitives_test.cc
   quadric_batch_test.cc
   quadric_test.cc
@@ -28,6 +31,7 @@ set(LSKIT_TEST_SOURCES
   robust_test.cc
   scene_test.cc
   transform_test.cc
+  union_raster_test.cc
   vdb_io_test.cc
   vdb_validate_test.cc
   vdb_write_test.cc)

@@ -3,6 +3,7 @@ set(LSKIT_CLI_SOURCES
   lskit/accuracy.cpp
   lskit/analyze.cpp
   lskit/build.cpp
+  lskit/filter.cpp
   lskit/format.cpp
   lskit/glyphs.cpp
   lskit/grids.cpp
@@ -22,7 +23,7 @@ if(LSKIT_UNITY_BUILD)
 endif()
 
 if(LSKIT_BUILD_BENCH)
-  foreach(name bench_scene bench_sphere)
+  foreach(name bench_particles bench_scene bench_sphere)
     add_executable(${name} bench/${name}.cpp)
     set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
     target_link_libraries(${name} PRIVATE lskit::lskit lskit_flags)
