@@ -107,6 +107,27 @@ openvdb::FloatGrid::Ptr buildLevelSetOp(const Shape& s, const RasterSettings& se
     LevelSetOpSettings os;
     os.halfWidth = settings.halfWidth;
     os.interrupted = settings.interrupted;
+    // The erosion of a (rounded) box by e under a similarity is the box e smaller on every side
+    // with rounding max(ρ − e, 0): rasterize that exact primitive (the foot-point redistancing of
+    // φ + e does not converge at the sharp edges of the eroded box).
+    if (op.kind == LevelSetOp::Kind::Offset && op.amount < 0 && child.isLeaf() && child.leaf().exact()) {
+        const PlacedPrimitive& p = child.leaf();
+        if (const auto* box = std::get_if<Box>(&p.primitive)) {
+            const double e = -op.amount / p.toWorld.scale();
+            const glm::dvec3 half = box->halfSize - e;
+            if (!(half.x > 0 && half.y > 0 && half.z > 0)) {
+                std::ostringstream m;
+                m << "offset: the erosion by " << -op.amount << " removes the whole shape";
+                throw SceneError("", s.pointer, m.str());
+            }
+            RasterSettings rs = settings;
+            rs.progress = nullptr;
+            openvdb::FloatGrid::Ptr g =
+                rasterize(PlacedPrimitive{Box(2.0 * half, box->center, std::max(box->rounding - e, 0.0)), p.toWorld}, rs);
+            if (progress) progress(1.0);
+            return g;
+        }
+    }
     const bool analytic = (op.kind == LevelSetOp::Kind::Offset || op.kind == LevelSetOp::Kind::Shell) &&
                           child.isLeaf() && child.leaf().exact() &&
                           !std::holds_alternative<MeshSolid>(child.leaf().primitive);
