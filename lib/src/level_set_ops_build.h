@@ -14,7 +14,7 @@ namespace lskit::detail {
 /// Builds node `s` (s.isLevelSetOp()): an offset or shell of an exactly placed primitive is
 /// rasterized from its analytic field (and redistanced to it where that field is not the exact
 /// distance); every other case builds the child with `buildChild` at a band widened by the
-/// operation's reach (+3 voxels for the interpolant), makes it an exact distance (sharp CSG is
+/// operation's reach (+4 voxels for the interpolant), makes it an exact distance (sharp CSG is
 /// redistanced to its analytic field) and applies the grid operation. Throws SceneError (empty
 /// file name, the node's pointer) when the operation fails on its input, e.g. an erosion that
 /// removes the whole shape.
