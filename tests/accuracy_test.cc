@@ -108,7 +108,7 @@ TEST(Accuracy, FunctionOperatorsLaplacianFormOnlyForADistance)
     s.levels = 1;
     s.coarsest = 0.25;
     s.surfaces = {TestSurface::Sphere, TestSurface::Ellipsoid, TestSurface::Torus};
-    s.methods = lskit::parseAccuracyMethodList("fd");
+    s.methods = {AccuracyMethod::FdDistance, AccuracyMethod::FdAlgebraic}; // "fd" (the CLI's --operators fd)
     s.epsilons = {0.02, 0.01, 0.005};
     const auto r = lskit::runAccuracy(s);
     ASSERT_EQ(r.series.size(), 6u);
@@ -139,8 +139,8 @@ TEST(Accuracy, ReportStructure)
     lskit::AccuracySettings s;
     s.levels = 2;
     s.coarsest = 0.25;
-    s.surfaces = lskit::parseTestSurfaceList("torus,elliptic_cone,torus");
-    s.methods = lskit::parseAccuracyMethodList("weno5,central2,fd_algebraic");
+    s.surfaces = {TestSurface::Torus, TestSurface::EllipticCone, TestSurface::Torus};
+    s.methods = {AccuracyMethod::Weno5, AccuracyMethod::Central2, AccuracyMethod::FdAlgebraic};
     s.epsilons = {1e-2, 1e-3};
     const auto r = lskit::runAccuracy(s);
     ASSERT_EQ(r.settings.surfaces.size(), 2u); // duplicates dropped
@@ -178,8 +178,7 @@ TEST(Accuracy, ReportStructure)
     }
     // names round-trip
     for (TestSurface t : lskit::allTestSurfaces()) EXPECT_EQ(lskit::parseTestSurface(lskit::testSurfaceName(t)), t);
-    for (AccuracyMethod m : lskit::allAccuracyMethods())
-        EXPECT_EQ(lskit::parseAccuracyMethodList(lskit::accuracyMethodName(m)), std::vector<AccuracyMethod>{m});
+    // (method names are parsed by the CLI: Cli.ListOptions* in cli_options_test.cc)
 }
 
 TEST(Accuracy, BadSettingsAreInputErrors)
@@ -204,9 +203,6 @@ TEST(Accuracy, BadSettingsAreInputErrors)
     EXPECT_THROW(run([](auto& s) { s.epsilons.clear(); }), lskit::InputError);
     EXPECT_THROW(run([](auto& s) { s.interrupted = [] { return true; }; }), lskit::Interrupted);
     EXPECT_THROW(lskit::parseTestSurface("cube"), lskit::InputError);
-    EXPECT_THROW(lskit::parseTestSurfaceList("sphere,,torus"), lskit::InputError);
-    EXPECT_THROW(lskit::parseTestSurfaceList(""), lskit::InputError);
-    EXPECT_THROW(lskit::parseAccuracyMethodList("central3"), lskit::InputError);
     try {
         lskit::parseTestSurface("cube");
     } catch (const lskit::InputError& e) {

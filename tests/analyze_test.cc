@@ -160,7 +160,7 @@ TEST_F(CliAnalyze, DefaultAddsMeanCurvatureKeepingGridsAndMetadata)
 
 TEST_F(CliAnalyze, AllGridsInPlaceThenReplacedAndSaidSo)
 {
-    auto r = runCli({"analyze", in, "-o", in, "--grids", "all", "--order", "4"});
+    auto r = runCli({"analyze", in, "-o", in, "--grids", "all", "--order", "4", "--allow-holes"});
     ASSERT_EQ(r.exitCode, 0) << describe(r);
     auto c = lskit::readVdb(in);
     EXPECT_EQ(names(c.grids), (std::vector<std::string>{"density", "surface", "gradient", "normal", "laplacian",
@@ -251,3 +251,36 @@ TEST_F(CliAnalyze, WithoutOutputIsUsageError)
 }
 
 } // namespace
+
+// Issue 12: a band too narrow for the stencils is refused (exit 2, the input untouched), unless
+// --allow-holes; WENO's curvatures are Central2's, with as many values and a message that says so.
+TEST_F(CliAnalyze, NarrowBandForTheStencilsIsRefusedUnlessHolesAreAllowed)
+{
+    auto r = runCli({"analyze", in, "-o", out, "--grids", "mean_curvature", "--order", "4"});
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "band of ±3 voxels")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--half-width 4")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--allow-holes")) << describe(r);
+    EXPECT_FALSE(fs::exists(out));
+    r = runCli({"analyze", in, "-o", out, "--grids", "mean_curvature", "--order", "4", "--allow-holes"});
+    EXPECT_EQ(r.exitCode, 0) << describe(r);
+    EXPECT_TRUE(contains(r.out, "note: the band is 3 voxels and these grids need 4")) << describe(r);
+    r = runCli({"analyze", in, "-o", out, "--grids", "normal", "--scheme", "weno"});
+    EXPECT_EQ(r.exitCode, 2) << describe(r); // WENO's gradient reaches 3 voxels: a band of 4
+}
+
+TEST_F(CliAnalyze, WenoCurvatureIsCentralWithAsManyValuesAndSaysSo)
+{
+    const std::string central = (dir / "c.vdb").string();
+    auto r = runCli({"analyze", in, "-o", out, "--grids", "mean_curvature", "--scheme", "weno"});
+    ASSERT_EQ(r.exitCode, 0) << describe(r);
+    EXPECT_TRUE(contains(r.out, "Laplacian and curvatures: 2nd-order central")) << r.out;
+    r = runCli({"analyze", in, "-o", central, "--grids", "mean_curvature", "-q"});
+    ASSERT_EQ(r.exitCode, 0) << describe(r);
+    const auto w = openvdb::gridPtrCast<openvdb::FloatGrid>(lskit::readVdb(out).grids.back());
+    const auto c = openvdb::gridPtrCast<openvdb::FloatGrid>(lskit::readVdb(central).grids.back());
+    ASSERT_TRUE(w && c);
+    EXPECT_EQ(w->activeVoxelCount(), c->activeVoxelCount());
+    auto ca = c->getConstAccessor();
+    for (auto it = w->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, ca.getValue(it.getCoord())) << it.getCoord();
+}

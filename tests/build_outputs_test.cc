@@ -99,21 +99,50 @@ TEST(BuildOutputs, BadOutputOptionsFailBeforeBuilding)
     EXPECT_EQ(lskit_test::listDir(dir.path()), std::vector<std::string>{"s.json"});
 }
 
-TEST(BuildOutputs, OrderFourOnANarrowBandSaysSo)
+// Issue 12: order 4 on the default band of 3 used to leave holes next to the surface (with a note).
+// The derived grids are now computed on a band wide enough for their stencils, the level set keeps
+// the band asked for, and every voxel within one voxel of the surface has its value.
+TEST(BuildOutputs, OrderFourOnANarrowBandComputesOnAWideEnoughBand)
 {
     TempDir dir;
     writeFile(dir / "s.json", kSphere);
-    const auto r = runCli({"build", (dir / "s.json").string(), "-o", (dir / "s.vdb").string(), "--grids",
-                           "mean_curvature", "--order", "4"});
+    const std::string vdb = (dir / "s.vdb").string();
+    const auto r = runCli({"build", (dir / "s.json").string(), "-o", vdb, "--grids", "mean_curvature,normal",
+                           "--order", "4"});
     ASSERT_EQ(r.exitCode, 0) << describe(r);
-    EXPECT_TRUE(contains(r.out, "build with --half-width 4")) << r.out;
-    const auto r4 = runCli({"build", (dir / "s.json").string(), "-o", (dir / "s.vdb").string(), "--grids",
-                            "mean_curvature", "--order", "4", "--half-width", "4"});
-    ASSERT_EQ(r4.exitCode, 0) << describe(r4);
-    EXPECT_FALSE(contains(r4.out, "--half-width")) << r4.out;
-    // Order 2 needs no more than the default band of 3.
-    const auto r2 = runCli({"build", (dir / "s.json").string(), "-o", (dir / "s.vdb").string(), "--grids",
-                            "mean_curvature"});
-    ASSERT_EQ(r2.exitCode, 0) << describe(r2);
-    EXPECT_FALSE(contains(r2.out, "--half-width")) << r2.out;
+    EXPECT_TRUE(contains(r.out, "derived grids computed on a band of ±4 voxels")) << r.out;
+    EXPECT_TRUE(contains(r.out, "keeps its band of ±3")) << r.out;
+    const auto c = lskit::readVdb(vdb);
+    ASSERT_EQ(c.grids.size(), 3u);
+    const auto phi = openvdb::gridPtrCast<openvdb::FloatGrid>(c.grids[0]);
+    const auto h = openvdb::gridPtrCast<openvdb::FloatGrid>(c.grids[1]);
+    const auto n = openvdb::gridPtrCast<openvdb::Vec3fGrid>(c.grids[2]);
+    ASSERT_TRUE(phi && h && n);
+    const double vs = phi->voxelSize()[0];
+    EXPECT_NEAR(phi->background(), 3 * vs, 1e-6); // the band asked for
+    auto ha = h->getConstAccessor();
+    auto na = n->getConstAccessor();
+    std::size_t near = 0;
+    for (auto it = phi->cbeginValueOn(); it; ++it) {
+        if (std::abs(*it) >= vs) continue;
+        ++near;
+        float H = 0;
+        ASSERT_TRUE(ha.probeValue(it.getCoord(), H)) << "no mean curvature at " << it.getCoord();
+        // A sphere of radius 0.5: H = 1/R = 2 (4th order at 20 voxels per radius: well within 1 %).
+        ASSERT_NEAR(H, 2.0, 0.02) << it.getCoord();
+        ASSERT_TRUE(na.isValueOn(it.getCoord())) << "no normal at " << it.getCoord();
+    }
+    EXPECT_GT(near, 1000u);
+    // Derived values only where the level set has voxels; inactive ones hold 0.
+    for (auto it = h->cbeginValueOn(); it; ++it) ASSERT_TRUE(phi->tree().isValueOn(it.getCoord())) << it.getCoord();
+    for (auto it = h->cbeginValueOff(); it; ++it) ASSERT_EQ(*it, 0.0f) << it.getCoord();
+    // Order 2 and a band of 4 need no wider band.
+    for (const std::vector<std::string>& extra :
+         {std::vector<std::string>{"--order", "4", "--half-width", "4"}, std::vector<std::string>{}}) {
+        std::vector<std::string> args{"build", (dir / "s.json").string(), "-o", vdb, "--grids", "mean_curvature"};
+        args.insert(args.end(), extra.begin(), extra.end());
+        const auto r2 = runCli(args);
+        ASSERT_EQ(r2.exitCode, 0) << describe(r2);
+        EXPECT_FALSE(contains(r2.out, "computed on a band")) << r2.out;
+    }
 }

@@ -59,9 +59,5 @@ TEST(Colormap, Parsing)
 {
     EXPECT_EQ(lskit::parseColormap("coolwarm"), Colormap::Coolwarm);
     EXPECT_THROW(lskit::parseColormap("jet"), lskit::InputError);
-    const auto r = lskit::parseRange("-6,250");
-    EXPECT_EQ(r[0], -6);
-    EXPECT_EQ(r[1], 250);
-    for (const char* bad : {"", "1", "2,1", "a,b", "1,nan", "1,2,3", "1, 2x"})
-        EXPECT_THROW(lskit::parseRange(bad), lskit::InputError) << bad;
+    // LO,HI ranges are parsed by the CLI (tests/cli_options_test.cc).
 }

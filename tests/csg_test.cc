@@ -19,6 +19,14 @@
 #include <cstdlib>
 #include <functional>
 
+namespace lskit {
+/// Readable test parameters (ctest names of the value-parameterised tests, failure messages).
+inline void PrintTo(CsgOp op, std::ostream* os)
+{
+    *os << (op == CsgOp::Union ? "union" : op == CsgOp::Intersection ? "intersection" : "difference");
+}
+} // namespace lskit
+
 namespace {
 
 using lskit::Affine;

@@ -204,3 +204,21 @@ TEST(CliGlyphs, ArrowsFromAGridOrComputed)
     r = runCli({"glyphs", withGrids, "-o", ply.string(), "--spacing", "0.5"});
     EXPECT_EQ(r.exitCode, 2) << describe(r);
 }
+
+// Issue 12: the summary of an STL file counts what the file holds (triangles only: every quad is
+// split), not the quads of the mesh in memory.
+TEST(CliMesh, StlSummaryCountsTheTrianglesOfTheFile)
+{
+    TempDir dir;
+    const std::string vdb = writeSphereVdb(dir, false);
+    const auto stl = dir / "s.stl";
+    const auto r = runCli({"mesh", vdb, "-o", stl.string()});
+    ASSERT_EQ(r.exitCode, 0) << describe(r);
+    const lskit::Mesh m = lskit::readMesh(stl.string());
+    ASSERT_GT(m.triangles.size(), 1000u);
+    EXPECT_TRUE(m.quads.empty());
+    const std::string expected = std::to_string(m.triangles.size()) + " faces (0 quads, "
+                                 + std::to_string(m.triangles.size()) + " triangles)";
+    EXPECT_TRUE(contains(r.out, expected)) << "expected \"" << expected << "\" in: " << r.out;
+    EXPECT_EQ(fs::file_size(stl), 84 + 50 * m.triangles.size());
+}

@@ -29,6 +29,14 @@
 #include <string>
 #include <vector>
 
+namespace lskit {
+/// Readable test parameters (ctest names of the value-parameterised tests, failure messages).
+inline void PrintTo(Scheme s, std::ostream* os)
+{
+    *os << (s == Scheme::Central2 ? "central2" : s == Scheme::Weno5 ? "weno5" : "central4");
+}
+} // namespace lskit
+
 namespace {
 
 using lskit::Operator;
@@ -161,6 +169,12 @@ struct ConvergenceCase {
     // Absolute max-error bounds at the finest level: H and K in 1/length and 1/length², normal angle.
     double maxH, maxK, maxNormal;
 };
+
+/// Readable ctest names (gtest_discover_tests shows the printed parameter, not a byte dump).
+void PrintTo(const ConvergenceCase& c, std::ostream* os)
+{
+    *os << c.surface << " scheme " << int(c.scheme) << " (" << c.levels.size() << " levels)";
+}
 
 std::string caseName(const ::testing::TestParamInfo<ConvergenceCase>& info)
 {
@@ -432,23 +446,29 @@ TEST_P(OperatorsTopology, BandMinusStencilMargin)
     lskit::OperatorSettings st;
     st.scheme = scheme;
     const auto grids = lskit::computeOperators(*phi, lskit::allOperators(), st);
-    const auto support = documentedSupport(scheme);
-    EXPECT_EQ(int(support.size()), scheme == Scheme::Central2 ? 18 : scheme == Scheme::Weno5 ? 30 : 48);
     auto pAcc = phi->getConstAccessor();
-    std::size_t expected = 0;
-    std::vector<Coord> expectedOn;
-    for (auto it = phi->cbeginValueOn(); it; ++it) {
-        bool fits = true;
-        for (const Coord& d : support) fits = fits && pAcc.isValueOn(it.getCoord() + d);
-        if (fits) {
-            ++expected;
-            expectedOn.push_back(it.getCoord());
-        }
-    }
-    ASSERT_GT(expected, 1000u);
-    EXPECT_LT(expected, phi->activeVoxelCount());
-    for (const auto& g : grids) {
+    for (std::size_t gi = 0; gi < grids.size(); ++gi) {
+        const auto& g = grids[gi];
         SCOPED_TRACE(g->getName());
+        // Weno5's Laplacian and curvatures are Central2's, on Central2's support (operatorScheme).
+        const Scheme own = lskit::operatorScheme(scheme, lskit::allOperators()[gi]);
+        EXPECT_EQ(own, scheme == Scheme::Weno5 && g->getName() != "gradient" && g->getName() != "normal"
+                           ? Scheme::Central2
+                           : scheme);
+        const auto support = documentedSupport(own);
+        EXPECT_EQ(int(support.size()), own == Scheme::Central2 ? 18 : own == Scheme::Weno5 ? 30 : 48);
+        std::size_t expected = 0;
+        std::vector<Coord> expectedOn;
+        for (auto it = phi->cbeginValueOn(); it; ++it) {
+            bool fits = true;
+            for (const Coord& d : support) fits = fits && pAcc.isValueOn(it.getCoord() + d);
+            if (fits) {
+                ++expected;
+                expectedOn.push_back(it.getCoord());
+            }
+        }
+        ASSERT_GT(expected, 1000u);
+        EXPECT_LT(expected, phi->activeVoxelCount());
         EXPECT_EQ(g->activeVoxelCount(), expected);
         if (auto f = openvdb::gridPtrCast<FloatGrid>(g)) {
             EXPECT_EQ(f->background(), 0.0f);
@@ -606,16 +626,18 @@ TEST(OperatorsNames, RoundTripAndLists)
 {
     for (Operator op : lskit::allOperators()) EXPECT_EQ(lskit::parseOperator(lskit::operatorName(op)), op);
     EXPECT_EQ(lskit::allOperators().size(), 7u);
-    EXPECT_EQ(lskit::parseOperatorList("all"), lskit::allOperators());
-    const std::vector<Operator> two = {Operator::MeanCurvature, Operator::Gradient};
-    EXPECT_EQ(lskit::parseOperatorList("mean_curvature,gradient"), two);
-    EXPECT_EQ(lskit::parseOperatorList("mean_curvature, gradient,mean_curvature"), two);
+    // Lists of names (--grids) are parsed by the CLI: tests/cli_options_test.cc.
     EXPECT_EQ(lskit::stencilRadius(Scheme::Central2), 1);
     EXPECT_EQ(lskit::stencilRadius(Scheme::Weno5), 3);
     EXPECT_EQ(lskit::stencilRadius(Scheme::Central4), 2);
     EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Central2), 3);
     EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Central4), 4);
     EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Weno5), 4);
+    // Weno5's curvatures are Central2's: a band of 3 covers them; its gradient needs 4.
+    EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Weno5, {Operator::MeanCurvature, Operator::K1}), 3);
+    EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Weno5, {Operator::MeanCurvature, Operator::Normal}), 4);
+    EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Central4, {Operator::Laplacian}), 4);
+    EXPECT_EQ(lskit::fullCoverageHalfWidth(Scheme::Central2, {}), 0);
 }
 
 // fullCoverageHalfWidth() is what it says: with that band every voxel closer than one voxel to
@@ -650,16 +672,14 @@ TEST(OperatorsTopology, FullCoverageHalfWidthIsTight)
 TEST(OperatorsNames, BadNamesThrowInputErrorNamingTheWord)
 {
     try {
-        lskit::parseOperatorList("mean_curvature,curvature");
+        lskit::parseOperator("curvature");
         FAIL() << "no throw";
     } catch (const lskit::InputError& e) {
         EXPECT_TRUE(lskit_test::contains(e.what(), "\"curvature\"")) << e.what();
         EXPECT_TRUE(lskit_test::contains(e.what(), "gaussian_curvature")) << e.what();
     }
     EXPECT_THROW(lskit::parseOperator("Normal"), lskit::InputError);
-    EXPECT_THROW(lskit::parseOperatorList(""), lskit::InputError);
-    EXPECT_THROW(lskit::parseOperatorList("normal,,k1"), lskit::InputError);
-    EXPECT_THROW(lskit::parseOperatorList("normal,"), lskit::InputError);
+    EXPECT_THROW(lskit::parseOperator(""), lskit::InputError);
 }
 
 TEST(OperatorsErrors, NotALevelSetEmptyOrSkewedGridsAreInputErrors)

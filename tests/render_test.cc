@@ -103,10 +103,8 @@ double projectedRadius(double R, double D, double fovDegrees, int height)
 
 TEST(Render, ParsesSizesViewsAndCameras)
 {
-    EXPECT_EQ(lskit::parseImageSize("800x600"), (std::array<int, 2>{800, 600}));
-    EXPECT_EQ(lskit::parseImageSize("1X1"), (std::array<int, 2>{1, 1}));
-    for (const char* bad : {"800", "800x", "x600", "0x600", "800x0", "-8x6", "8.5x6", "axb", "800x600x2", "20000x10", ""})
-        EXPECT_THROW(lskit::parseImageSize(bad), lskit::InputError) << bad;
+    // Sizes and camera lists are parsed by the CLI (tests/cli_options_test.cc); the library
+    // takes the numbers (makeCamera) and checks what they mean.
     EXPECT_EQ(lskit::parseView("top"), lskit::View::Top);
     EXPECT_EQ(lskit::parseView("iso"), lskit::View::Iso);
     try {
@@ -116,14 +114,19 @@ TEST(Render, ParsesSizesViewsAndCameras)
         EXPECT_TRUE(contains(e.what(), "diagonal")) << e.what();
         EXPECT_TRUE(contains(e.what(), "front")) << e.what();
     }
-    const lskit::Camera c = lskit::parseCamera("1,2,3,0,0,0,45");
+    const lskit::Camera c = lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(0, 0, 0), 45);
     EXPECT_EQ(c.eye, Vec3d(1, 2, 3));
     EXPECT_EQ(c.target, Vec3d(0, 0, 0));
     EXPECT_EQ(c.fovDegrees, 45);
-    EXPECT_EQ(lskit::parseCamera("0,0,5,0,0,0").up, Vec3d(0, 1, 0)); // looking down z: up is +y
-    for (const char* bad : {"1,2,3", "1,2,3,4,5,6,7,8", "1,2,3,1,2,3", "1,2,3,0,0,0,0", "1,2,3,0,0,0,180", "a,2,3,0,0,0",
-                            "1,2,3,0,0,nan"})
-        EXPECT_THROW(lskit::parseCamera(bad), lskit::InputError) << bad;
+    EXPECT_EQ(c.up, Vec3d(0, 0, 1));
+    EXPECT_EQ(lskit::makeCamera(Vec3d(0, 0, 5), Vec3d(0, 0, 0)).up, Vec3d(0, 1, 0)); // looking down z: up is +y
+    EXPECT_EQ(lskit::makeCamera(Vec3d(0, 0, 5), Vec3d(0, 0, 0)).fovDegrees, 30);
+    const double nan = std::nan("");
+    EXPECT_THROW(lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(1, 2, 3)), lskit::InputError);  // eye == target
+    EXPECT_THROW(lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(0, 0, 0), 0), lskit::InputError);
+    EXPECT_THROW(lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(0, 0, 0), 180), lskit::InputError);
+    EXPECT_THROW(lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(0, 0, nan)), lskit::InputError);
+    EXPECT_THROW(lskit::makeCamera(Vec3d(nan, 2, 3), Vec3d(0, 0, 0)), lskit::InputError);
 }
 
 TEST(Render, ProjectionInvertsCameraRays)

@@ -42,8 +42,10 @@ std::optional<lskit::SceneError> sceneError(const std::string& text, const std::
     return std::nullopt;
 }
 
-/// Checks a semantic (JSON pointer) error: the exact pointer, no line/column, the message is
-/// "scene.json: <pointer>: <detail>" and contains every string of `parts`.
+/// Checks a semantic (JSON pointer) error, the first of the file: the exact pointer, the line and
+/// column where that value (or its key) starts, the message's first line is
+/// "scene.json:<line>:<column>: <pointer>: <detail>" and the message contains every string of
+/// `parts`.
 void checkPointerError(const std::string& text, const std::string& pointer, const std::vector<std::string>& parts)
 {
     const auto e = sceneError(text);
@@ -51,11 +53,14 @@ void checkPointerError(const std::string& text, const std::string& pointer, cons
     const std::string what = e->what();
     EXPECT_EQ(e->file(), "scene.json") << what;
     EXPECT_EQ(e->pointer(), pointer) << what;
-    EXPECT_EQ(e->line(), 0u) << what;
-    EXPECT_EQ(e->column(), 0u) << what;
-    const std::string prefix = "scene.json: " + (pointer.empty() ? std::string("/") : pointer) + ": ";
+    EXPECT_GE(e->line(), 1u) << what;
+    EXPECT_GE(e->column(), 1u) << what;
+    ASSERT_FALSE(e->issues().empty()) << what;
+    EXPECT_TRUE(e->issues().front().semantic) << what;
+    const std::string prefix = "scene.json:" + std::to_string(e->line()) + ":" + std::to_string(e->column()) + ": "
+                               + (pointer.empty() ? std::string("/") : pointer) + ": ";
     EXPECT_EQ(what.rfind(prefix, 0), 0u) << "message does not start with \"" << prefix << "\": " << what;
-    EXPECT_EQ(what, prefix + e->detail());
+    EXPECT_EQ(what.substr(0, what.find('\n')), prefix + e->detail());
     for (const auto& p : parts) EXPECT_TRUE(contains(what, p)) << "expected \"" << p << "\" in: " << what;
 }
 
@@ -420,7 +425,7 @@ TEST(SceneErrors, TrailingGarbage)
 
 TEST(SceneErrors, NotAnObject)
 {
-    EXPECT_POINTER_ERROR("[1, 2, 3]", "", "a scene must be a JSON object, got an array", "scene.json: /: ");
+    EXPECT_POINTER_ERROR("[1, 2, 3]", "", "a scene must be a JSON object, got an array", "scene.json:1:1: /: ");
     EXPECT_POINTER_ERROR("42", "", "a scene must be a JSON object, got a number");
     EXPECT_POINTER_ERROR("\"scene\"", "", "got a string");
     EXPECT_POINTER_ERROR("null", "", "got null");
@@ -639,8 +644,9 @@ TEST(SceneErrors, TorusMinorNotBelowMajor)
 
 TEST(SceneErrors, BoxRoundingTooLarge)
 {
-    EXPECT_POINTER_ERROR(sceneWith(R"({"type": "box", "size": [1, 2, 3], "rounding": 0.6})"), "/shape", "box: ",
-                         "rounding must be between 0 and half the smallest size (0.5), got 0.6");
+    // The pointer names the rounding itself (issue 12), not the box.
+    EXPECT_POINTER_ERROR(sceneWith(R"({"type": "box", "size": [1, 2, 3], "rounding": 0.6})"), "/shape/rounding",
+                         "must be between 0 and half the smallest size (0.5), got 0.6");
     EXPECT_NO_THROW(lskit::parseScene(sceneWith(R"({"type": "box", "size": [1, 2, 3], "rounding": 0.5})")));
 }
 
@@ -812,7 +818,7 @@ TEST(SceneErrors, DuplicateKeys)
     EXPECT_POINTER_ERROR(sceneWith(R"({"type": "sphere", "radius": 1, "radius": 2})"), "/shape",
                          "duplicate key \"radius\"");
     EXPECT_POINTER_ERROR(R"({"lskit": 1, "voxel_size": 0.1, "lskit": 1, "shape": {"type": "sphere", "radius": 1}})",
-                         "", "duplicate key \"lskit\"", "scene.json: /: ");
+                         "", "duplicate key \"lskit\"", "scene.json:1:33: /: ");
     // In an object inside an array, after a nested object (the pointer must not be stale).
     EXPECT_POINTER_ERROR(sceneWith(R"({"type": "union", "children": [
                              {"type": "sphere", "radius": 1, "transform": {"translate": [0, 0, 0]}},
@@ -882,7 +888,10 @@ TEST(SceneErrors, MessagesUseTheGivenFileName)
         FAIL() << "accepted";
     } catch (const lskit::SceneError& e) {
         EXPECT_EQ(e.file(), "dir/my scene.json");
-        EXPECT_EQ(std::string(e.what()), "dir/my scene.json: /shape/radius: must be > 0, got -1");
+        // Line 5, column 31: where "radius" starts in `  "shape": {"type": "sphere", "radius": -1}`.
+        EXPECT_EQ(std::string(e.what()), "dir/my scene.json:5:31: /shape/radius: must be > 0, got -1");
+        EXPECT_EQ(e.line(), 5u);
+        EXPECT_EQ(e.column(), 31u);
         EXPECT_EQ(e.detail(), "must be > 0, got -1");
     }
     try {
@@ -971,7 +980,7 @@ TEST(SceneFiles, EveryBadSceneIsRejectedForTheExpectedReason)
                 EXPECT_EQ(e.line(), x.line) << what;
             } else {
                 EXPECT_EQ(e.pointer(), x.pointer) << what;
-                EXPECT_EQ(e.line(), 0u) << what;
+                EXPECT_GE(e.line(), 1u) << "a pointer error has its line:column too: " << what;
             }
             for (const auto& p : x.parts) EXPECT_TRUE(contains(what, p)) << "expected \"" << p << "\" in: " << what;
         }
@@ -1037,3 +1046,123 @@ TEST(SceneLoad, LoadsFileContent)
 }
 
 } // namespace
+
+// ------------------------------------------------------------------------------------------------
+// Every error of a file in one run, each with its JSON pointer and line:column (issue 12, item 8).
+
+TEST(SceneErrors, EveryErrorOfAFileInOneRunWithPointerAndLineColumn)
+{
+    const std::string text = "{\n"
+                             "  \"lskit\": 1,\n"
+                             "  \"voxel_size\": -0.1,\n"
+                             "  \"shape\": {\"type\": \"union\", \"children\": [\n"
+                             "    {\"type\": \"sphere\", \"radius\": -1},\n"
+                             "    {\"type\": \"cube\"},\n"
+                             "    {\"type\": \"box\", \"size\": [1, 1, 1], \"radious\": 0, \"centre\": [0, 0, 0]},\n"
+                             "    {\"type\": \"sphere\", \"radius\": 1}\n"
+                             "  ]}\n"
+                             "}\n";
+    const auto e = sceneError(text);
+    ASSERT_TRUE(e);
+    struct X {
+        std::string pointer;
+        std::size_t line, column;
+        std::string part;
+    };
+    const std::vector<X> expected = {
+        {"/voxel_size", 3, 3, "must be > 0, got -0.1"},
+        {"/shape/children/0/radius", 5, 24, "must be > 0, got -1"},
+        {"/shape/children/1/type", 6, 6, "unknown shape type \"cube\""},
+        {"/shape/children/2/radious", 7, 40, "unknown key \"radious\""},
+        {"/shape/children/2/centre", 7, 54, "unknown key \"centre\""},
+    };
+    ASSERT_EQ(e->issues().size(), expected.size()) << e->what();
+    EXPECT_EQ(e->total(), expected.size());
+    const std::string what = e->what();
+    std::size_t start = 0;
+    for (std::size_t i = 0; i < expected.size(); ++i) {
+        const auto& got = e->issues()[i];
+        const auto& x = expected[i];
+        SCOPED_TRACE(x.pointer);
+        EXPECT_TRUE(got.semantic);
+        EXPECT_EQ(got.pointer, x.pointer) << what;
+        EXPECT_EQ(got.line, x.line) << what;
+        EXPECT_EQ(got.column, x.column) << what;
+        EXPECT_TRUE(contains(got.detail, x.part)) << got.detail;
+        // One line of what() each, in file order.
+        const std::size_t nl = what.find('\n', start);
+        const std::string line = what.substr(start, nl == std::string::npos ? std::string::npos : nl - start);
+        EXPECT_EQ(line, "scene.json:" + std::to_string(x.line) + ":" + std::to_string(x.column) + ": " + x.pointer
+                            + ": " + got.detail);
+        start = nl + 1;
+    }
+    // The accessors describe the first error.
+    EXPECT_EQ(e->pointer(), "/voxel_size");
+    EXPECT_EQ(e->line(), 3u);
+    EXPECT_EQ(e->column(), 3u);
+}
+
+TEST(SceneErrors, ErrorsAreCappedAndCounted)
+{
+    std::string kids;
+    for (int i = 0; i < 25; ++i) kids += std::string(i ? ",\n" : "") + R"(  {"type": "sphere", "radius": -1})";
+    const auto e = sceneError(sceneWith(R"({"type": "union", "children": [
+)" + kids + "]}"));
+    ASSERT_TRUE(e);
+    EXPECT_EQ(e->issues().size(), 20u);
+    EXPECT_EQ(e->total(), 25u);
+    EXPECT_TRUE(contains(e->what(), "5 more error(s) not shown (25 in all)")) << e->what();
+    EXPECT_EQ(e->issues().back().pointer, "/shape/children/19/radius");
+}
+
+TEST(SceneErrors, DuplicateKeyIsReportedWhereItsSecondOccurrenceStarts)
+{
+    const auto e = sceneError(sceneWith(R"({"type": "sphere", "radius": 1, "radius": 2})"));
+    ASSERT_TRUE(e);
+    EXPECT_EQ(e->pointer(), "/shape");
+    EXPECT_EQ(e->line(), 5u);
+    EXPECT_EQ(e->column(), 44u) << e->what();
+}
+
+TEST(SceneErrors, KeysWithEscapesKeepTheirPositions)
+{
+    // "\u0072adius" is "radius": the pointer and the position are those of the decoded key.
+    const auto e = sceneError(sceneWith(R"({"type": "sphere", "\u0072adius": -1, "c\u00e9nter": 0})"));
+    ASSERT_TRUE(e);
+    ASSERT_EQ(e->issues().size(), 1u) << e->what(); // the unknown key abandons the node
+    EXPECT_EQ(e->pointer(), "/shape/c\u00e9nter") << e->what();
+    EXPECT_EQ(e->column(), 50u) << e->what();
+}
+
+TEST(SceneErrors, UnboundedHyperboloidIsCalledAHyperboloid)
+{
+    const auto e = sceneError(sceneWith(R"({"type": "hyperboloid", "radii": [1, 1, 1]})"));
+    ASSERT_TRUE(e);
+    EXPECT_TRUE(contains(e->what(), "the shape is unbounded (hyperboloid)")) << e->what();
+    EXPECT_FALSE(contains(e->what(), "(quadric)")) << e->what();
+}
+
+// docs/scene-format.md: the normal is normalised first and the offset is in world units, so the
+// boundary passes through −offset·n̂ (issue 12, item 2).
+TEST(SceneShapes, HalfspaceAndPlaneOffsetsAreWorldLengthsAlongTheUnitNormal)
+{
+    for (const char* type : {"halfspace", "plane"}) {
+        SCOPED_TRACE(type);
+        const lskit::Scene s = lskit::parseScene(sceneWith(std::string(R"({"type": ")") + type
+                                                               + R"(", "normal": [2, 0, 0], "offset": -0.2})",
+                                                           R"("domain": {"min": [-1, -1, -1], "max": [1, 1, 1]},)"));
+        EXPECT_NEAR(s.shape.evaluate({0.2, 0.3, -0.4}), 0.0, 1e-12);  // on the surface: x = 0.2
+        EXPECT_NEAR(s.shape.evaluate({0.5, 0, 0}), 0.3, 1e-12);       // a distance, not scaled by |n|
+        EXPECT_NEAR(s.shape.evaluate({0.0, 0, 0}), -0.2, 1e-12);
+        // A unit normal gives the same.
+        const lskit::Scene u = lskit::parseScene(sceneWith(std::string(R"({"type": ")") + type
+                                                               + R"(", "normal": [1, 0, 0], "offset": -0.2})",
+                                                           R"("domain": {"min": [-1, -1, -1], "max": [1, 1, 1]},)"));
+        EXPECT_NEAR(u.shape.evaluate({0.5, 0, 0}), s.shape.evaluate({0.5, 0, 0}), 1e-12);
+        // Under a uniform scale of 2 the offset scales too (it is a length of the node's frame).
+        const lskit::Scene t = lskit::parseScene(sceneWith(std::string(R"({"type": ")") + type
+                                                               + R"(", "normal": [0, 0, 3], "offset": -0.2, "transform": {"scale": 2}})",
+                                                           R"("domain": {"min": [-1, -1, -1], "max": [1, 1, 1]},)"));
+        EXPECT_NEAR(t.shape.evaluate({0.1, 0.2, 0.4}), 0.0, 1e-12);
+    }
+}

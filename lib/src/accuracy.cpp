@@ -41,19 +41,6 @@ const char* const kQuantityNames[] = {"normal_angle",       "gradient_norm", "me
                                       "gaussian_curvature", "principal",     "laplacian_h"};
 const char* const kQuantityUnits[] = {"rad", "1", "1/length", "1/length^2", "1/length", "1/length"};
 
-std::vector<std::string> splitList(const std::string& list)
-{
-    std::vector<std::string> out;
-    std::string cur;
-    std::istringstream ss(list);
-    while (std::getline(ss, cur, ',')) {
-        const auto b = cur.find_first_not_of(" \t"), e = cur.find_last_not_of(" \t");
-        out.push_back(b == std::string::npos ? std::string() : cur.substr(b, e - b + 1));
-    }
-    if (!list.empty() && list.back() == ',') out.push_back("");
-    return out;
-}
-
 template<class E>
 void pushUnique(std::vector<E>& v, E e)
 {
@@ -452,17 +439,6 @@ TestSurface parseTestSurface(const std::string& name)
     throw InputError("unknown test surface \"" + name + "\" (valid: " + valid + ")");
 }
 
-std::vector<TestSurface> parseTestSurfaceList(const std::string& list)
-{
-    std::vector<TestSurface> out;
-    for (const std::string& w : splitList(list)) {
-        if (w.empty()) throw InputError("empty name in the surface list \"" + list + "\"");
-        pushUnique(out, parseTestSurface(w));
-    }
-    if (out.empty()) throw InputError("empty surface list");
-    return out;
-}
-
 const char* accuracyMethodName(AccuracyMethod m) { return kMethodNames[int(m)]; }
 
 bool isGridMethod(AccuracyMethod m)
@@ -474,32 +450,6 @@ std::vector<AccuracyMethod> allAccuracyMethods()
 {
     return {AccuracyMethod::Central2, AccuracyMethod::Weno5, AccuracyMethod::Central4, AccuracyMethod::FdDistance,
             AccuracyMethod::FdAlgebraic};
-}
-
-std::vector<AccuracyMethod> parseAccuracyMethodList(const std::string& list)
-{
-    std::vector<AccuracyMethod> out;
-    for (const std::string& w : splitList(list)) {
-        if (w.empty()) throw InputError("empty name in the operator list \"" + list + "\"");
-        if (w == "fd") {
-            pushUnique(out, AccuracyMethod::FdDistance);
-            pushUnique(out, AccuracyMethod::FdAlgebraic);
-            continue;
-        }
-        bool found = false;
-        for (AccuracyMethod m : allAccuracyMethods())
-            if (w == accuracyMethodName(m)) {
-                pushUnique(out, m);
-                found = true;
-            }
-        if (!found) {
-            std::string valid;
-            for (AccuracyMethod m : allAccuracyMethods()) valid += std::string(accuracyMethodName(m)) + ", ";
-            throw InputError("unknown operator \"" + w + "\" (valid: " + valid + "fd)");
-        }
-    }
-    if (out.empty()) throw InputError("empty operator list");
-    return out;
 }
 
 const char* quantityName(Quantity q) { return kQuantityNames[int(q)]; }

@@ -107,20 +107,4 @@ std::array<double, 2> robustRange(std::vector<double> values, double lowPercent,
     return {lo, hi};
 }
 
-std::array<double, 2> parseRange(const std::string& text)
-{
-    const auto comma = text.find(',');
-    auto bad = [&]() { return InputError("bad range \"" + text + "\" (expected LO,HI with LO < HI, e.g. -6,250)"); };
-    if (comma == std::string::npos) throw bad();
-    auto number = [&](const std::string& s) {
-        char* end = nullptr;
-        const double v = std::strtod(s.c_str(), &end);
-        if (s.empty() || end != s.c_str() + s.size() || !std::isfinite(v)) throw bad();
-        return v;
-    };
-    const double lo = number(text.substr(0, comma)), hi = number(text.substr(comma + 1));
-    if (!(lo < hi)) throw bad();
-    return {lo, hi};
-}
-
 } // namespace lskit

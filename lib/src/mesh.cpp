@@ -1,7 +1,9 @@
 #include "lskit/mesh.h"
+#include "lskit/sample.h"
 
 #include "lskit/error.h"
 
+#include <limits>
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <tbb/blocked_range.h>
@@ -292,7 +294,8 @@ std::vector<float> sampleAtVertices(const Mesh& mesh, const openvdb::FloatGrid& 
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
         auto acc = grid.getConstAccessor();
         for (std::size_t i = r.begin(); i != r.end(); ++i)
-            out[i] = openvdb::tools::BoxSampler::sample(acc, xf.worldToIndex(openvdb::Vec3d(mesh.points[i])));
+            out[i] = sampleActive(acc, xf.worldToIndex(openvdb::Vec3d(mesh.points[i])))
+                         .value_or(std::numeric_limits<float>::quiet_NaN());
     });
     return out;
 }

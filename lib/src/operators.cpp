@@ -830,25 +830,6 @@ Operator parseOperator(const std::string& name)
     throw InputError("unknown grid \"" + name + "\"; known: " + validNames() + " (or all)");
 }
 
-std::vector<Operator> parseOperatorList(const std::string& list)
-{
-    if (trim(list) == "all") return allOperators();
-    std::vector<Operator> out;
-    std::stringstream ss(list);
-    std::string word;
-    bool any = false;
-    while (std::getline(ss, word, ',')) {
-        any = true;
-        if (trim(word).empty())
-            throw InputError("empty name in the grid list \"" + list + "\"; known: " + validNames() + " (or all)");
-        const Operator op = parseOperator(word);
-        if (std::find(out.begin(), out.end(), op) == out.end()) out.push_back(op);
-    }
-    if (!any || list.back() == ',')
-        throw InputError("empty name in the grid list \"" + list + "\"; known: " + validNames() + " (or all)");
-    return out;
-}
-
 std::vector<Operator> allOperators()
 {
     std::vector<Operator> out;
@@ -878,15 +859,40 @@ double stencilReach(Scheme scheme)
 
 int fullCoverageHalfWidth(Scheme scheme) { return int(std::ceil(1.0 + stencilReach(scheme) - 1e-12)); }
 
+Scheme operatorScheme(Scheme scheme, Operator op)
+{
+    if (scheme == Scheme::Weno5 && op != Operator::Gradient && op != Operator::Normal) return Scheme::Central2;
+    return scheme;
+}
+
+int fullCoverageHalfWidth(Scheme scheme, const std::vector<Operator>& ops)
+{
+    int need = 0;
+    for (Operator op : ops) need = std::max(need, fullCoverageHalfWidth(operatorScheme(scheme, op)));
+    return need;
+}
+
 openvdb::GridBase::Ptr computeOperator(const openvdb::FloatGrid& phi, Operator op, const OperatorSettings& settings)
 {
-    return run(phi, {op}, settings).at(0);
+    return computeOperators(phi, {op}, settings).at(0);
 }
 
 openvdb::GridPtrVec computeOperators(const openvdb::FloatGrid& phi, const std::vector<Operator>& ops,
                                      const OperatorSettings& settings)
 {
-    return run(phi, ops, settings);
+    if (settings.scheme != Scheme::Weno5) return run(phi, ops, settings);
+    // WENO is a gradient scheme: the other operators are Central2's, on Central2's support (issue
+    // 12: the same values as --scheme central, and as many of them).
+    std::vector<Operator> wenoOps, centralOps;
+    for (Operator op : ops) (operatorScheme(Scheme::Weno5, op) == Scheme::Weno5 ? wenoOps : centralOps).push_back(op);
+    OperatorSettings central = settings;
+    central.scheme = Scheme::Central2;
+    const openvdb::GridPtrVec w = wenoOps.empty() ? openvdb::GridPtrVec() : run(phi, wenoOps, settings);
+    const openvdb::GridPtrVec c = centralOps.empty() ? openvdb::GridPtrVec() : run(phi, centralOps, central);
+    openvdb::GridPtrVec out;
+    std::size_t iw = 0, ic = 0;
+    for (Operator op : ops) out.push_back(operatorScheme(Scheme::Weno5, op) == Scheme::Weno5 ? w.at(iw++) : c.at(ic++));
+    return out;
 }
 
 } // namespace lskit

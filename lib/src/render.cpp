@@ -1,5 +1,6 @@
 // Preview pictures: ray tracing with OpenVDB's LevelSetRayIntersector (see render.h).
 #include "lskit/render.h"
+#include "lskit/sample.h"
 
 #include "lskit/error.h"
 #include "lskit/operators.h"
@@ -29,29 +30,9 @@ using Vec3d = openvdb::Vec3d;
 
 using Intersector = openvdb::tools::LevelSetRayIntersector<openvdb::FloatGrid>;
 using FloatSampler = openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>;
-using VecSampler = openvdb::tools::GridSampler<openvdb::Vec3SGrid::ConstAccessor, openvdb::tools::BoxSampler>;
 
 constexpr double kPi = 3.14159265358979323846;
 
-double parseNumber(const std::string& s, bool& ok)
-{
-    char* end = nullptr;
-    const double v = std::strtod(s.c_str(), &end);
-    ok = !s.empty() && end == s.c_str() + s.size() && std::isfinite(v);
-    return v;
-}
-
-std::vector<std::string> splitCommas(const std::string& text)
-{
-    std::vector<std::string> parts;
-    std::string cur;
-    for (char c : text) {
-        if (c == ',') {
-            parts.push_back(cur);
-            cur.clear();
-        } else if (c != ' ') {
-            cur += c;
-        }
     }
     parts.push_back(cur);
     return parts;
@@ -300,45 +281,22 @@ const char* viewName(View view)
     return "?";
 }
 
-Camera parseCamera(const std::string& text)
+Camera makeCamera(const Vec3d& eye, const Vec3d& target, double fovDegrees)
 {
-    const std::vector<std::string> parts = splitCommas(text);
-    auto bad = [&](const std::string& why) {
-        return InputError("bad camera \"" + text + "\": " + why
-                          + " (expected eye_x,eye_y,eye_z,target_x,target_y,target_z[,fov_degrees])");
-    };
-    if (parts.size() != 6 && parts.size() != 7) throw bad("need 6 or 7 numbers, got " + std::to_string(parts.size()));
-    double v[7] = {0, 0, 0, 0, 0, 0, 30};
-    for (std::size_t i = 0; i < parts.size(); ++i) {
-        bool ok = false;
-        v[i] = parseNumber(parts[i], ok);
-        if (!ok) throw bad("\"" + parts[i] + "\" is not a finite number");
-    }
+    for (int k = 0; k < 3; ++k)
+        if (!std::isfinite(eye[k]) || !std::isfinite(target[k]))
+            throw InputError("bad camera: the eye and target coordinates must be finite numbers");
     Camera c;
-    c.eye = Vec3d(v[0], v[1], v[2]);
-    c.target = Vec3d(v[3], v[4], v[5]);
-    c.fovDegrees = v[6];
-    if (!(c.fovDegrees > 0 && c.fovDegrees < 170)) throw bad("the field of view must be in (0, 170) degrees");
+    c.eye = eye;
+    c.target = target;
+    c.fovDegrees = fovDegrees;
+    if (!(c.fovDegrees > 0 && c.fovDegrees < 170))
+        throw InputError("bad camera: the field of view must be in (0, 170) degrees, got " + std::to_string(fovDegrees));
     const Vec3d d = c.target - c.eye;
-    if (!(d.length() > 0)) throw bad("eye and target coincide");
+    if (!(d.length() > 0)) throw InputError("bad camera: eye and target coincide");
     const Vec3d dn = d / d.length();
     c.up = std::abs(dn.z()) > 0.999 ? Vec3d(0, 1, 0) : Vec3d(0, 0, 1);
     return c;
-}
-
-std::array<int, 2> parseImageSize(const std::string& text)
-{
-    auto bad = [&]() { return InputError("bad size \"" + text + "\" (expected WIDTHxHEIGHT, e.g. 800x600, each 1..16384)"); };
-    const auto x = text.find_first_of("xX");
-    if (x == std::string::npos) throw bad();
-    auto number = [&](const std::string& s) {
-        if (s.empty() || s.size() > 6 || !std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; }))
-            throw bad();
-        const int v = std::stoi(s);
-        if (v < 1 || v > 16384) throw bad();
-        return v;
-    };
-    return {number(text.substr(0, x)), number(text.substr(x + 1))};
 }
 
 CameraBasis cameraBasis(const Camera& c)
@@ -552,11 +510,7 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
     auto renderRows = [&](int yBegin, int yEnd) {
         Intersector isect(proto);
         std::optional<openvdb::FloatGrid::ConstAccessor> cacc;
-        std::optional<FloatSampler> sampler;
-        if (s.color == ColorMode::Scalar) {
-            cacc.emplace(s.colorGrid->getConstAccessor());
-            sampler.emplace(*cacc, s.colorGrid->transform());
-        }
+        if (s.color == ColorMode::Scalar) cacc.emplace(s.colorGrid->getConstAccessor());
         for (int y = yBegin; y < yEnd; ++y) {
             const double tb = H > 1 ? double(y) / double(H - 1) : 0.0;
             const Rgb8 bg = s.background == Background::Flat ? s.backgroundTop
@@ -585,7 +539,11 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
                         if (s.color == ColorMode::Normal) {
                             for (int k = 0; k < 3; ++k) c[k] = 127.5 * (n[k] + 1);
                         } else if (s.color == ColorMode::Scalar) {
-                            const Rgb8 m = mapValue(s.colormap, sampler->wsSample(hit), range[0], range[1]);
+                            // Over the active voxels only: a hole of a derived grid is grey
+                            // (no value), never the background 0 (sample.h).
+                            const double v = sampleActive(*cacc, s.colorGrid->transform().worldToIndex(hit))
+                                                 .value_or(std::numeric_limits<float>::quiet_NaN());
+                            const Rgb8 m = mapValue(s.colormap, v, range[0], range[1]);
                             for (int k = 0; k < 3; ++k) c[k] = m[k];
                         } else {
                             for (int k = 0; k < 3; ++k) c[k] = base[k];
@@ -629,7 +587,6 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
         const std::vector<SurfaceSample> samples = arrowSamples(phi, block);
         poll();
         openvdb::Vec3SGrid::ConstAccessor vacc = s.arrowGrid->getConstAccessor();
-        VecSampler vs(vacc, s.arrowGrid->transform());
         const double footprint = 2 * tanHalf / H; // world size of a pixel per unit distance
         for (const SurfaceSample& sm : samples) {
             const Vec3d toEye = cam.eye - sm.point;
@@ -646,7 +603,9 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
             // sub-voxel error) is hidden behind nearer surface.
             const double tol = std::max(2 * dx, 3 * footprint * dist);
             if (dist > d + tol) continue;
-            const openvdb::Vec3s v = vs.wsSample(sm.point);
+            const auto sampled = sampleActive(vacc, s.arrowGrid->transform().worldToIndex(sm.point));
+            if (!sampled) continue; // no value here (a hole of a derived grid): no arrow
+            const openvdb::Vec3s v = *sampled;
             if (!(v.lengthSqr() > 1e-12f)) continue;
             const Vec3d tip = sm.point + Vec3d(v) * length;
             const auto b = projectPoint(cam, W, H, tip);

@@ -11,6 +11,7 @@
 #include <cstring>
 #include <fstream>
 #include <initializer_list>
+#include <map>
 #include <set>
 #include <sstream>
 #include <vector>
@@ -122,8 +123,8 @@ std::string cleanMessage(std::string msg)
     return msg;
 }
 
-/// Syntax checking pass: reports line:column of syntax errors and rejects duplicate keys
-/// (nlohmann's DOM parser silently keeps the last one), with the JSON pointer of the object.
+/// Syntax checking pass: reports line:column of syntax errors and rejects documents nested far
+/// too deep.
 class StrictSax : public nlohmann::json_sax<json> {
 public:
     StrictSax(std::string file, const std::string& text) : mFile(std::move(file)), mText(text) {}
@@ -145,9 +146,8 @@ public:
     }
     bool key(string_t& k) override
     {
-        Frame& f = mStack.back();
-        if (!f.keys.insert(k).second)
-            throw SceneError(mFile, f.pointer, "duplicate key \"" + k + "\"");
+        // Duplicate keys are reported by the position pass (PositionScanner), with every other
+        // error of the file.
         mPath.back() = "/" + escapeToken(k);
         return true;
     }
@@ -215,25 +215,234 @@ private:
     const std::string& mText;
 };
 
+/// Error positions (issue 12): where every value of a syntactically valid JSON text starts, by
+/// JSON pointer: the byte offset of a member's key (object members), of the value (array
+/// elements, the root). Also finds duplicate keys (nlohmann's DOM parser silently keeps the last
+/// one), each at the position of its second occurrence.
+class PositionScanner {
+public:
+    struct Duplicate {
+        std::string objectPointer, key;
+        std::size_t offset;
+    };
+
+    explicit PositionScanner(const std::string& text) : mText(text) {}
+
+    void run()
+    {
+        skipWs();
+        if (mI < mText.size()) {
+            positions[""] = mI;
+            value("");
+        }
+    }
+
+    std::map<std::string, std::size_t> positions;
+    std::vector<Duplicate> duplicates;
+
+private:
+    bool more() const { return mI < mText.size(); }
+    void skipWs()
+    {
+        while (more() && (mText[mI] == ' ' || mText[mI] == '\t' || mText[mI] == '\n' || mText[mI] == '\r')) ++mI;
+    }
+    static void appendUtf8(std::string& out, unsigned long cp)
+    {
+        if (cp < 0x80) out += char(cp);
+        else if (cp < 0x800) { out += char(0xC0 | (cp >> 6)); out += char(0x80 | (cp & 0x3F)); }
+        else if (cp < 0x10000) {
+            out += char(0xE0 | (cp >> 12)); out += char(0x80 | ((cp >> 6) & 0x3F)); out += char(0x80 | (cp & 0x3F));
+        } else {
+            out += char(0xF0 | (cp >> 18)); out += char(0x80 | ((cp >> 12) & 0x3F));
+            out += char(0x80 | ((cp >> 6) & 0x3F)); out += char(0x80 | (cp & 0x3F));
+        }
+    }
+    unsigned long hex4()
+    {
+        unsigned long v = 0;
+        for (int k = 0; k < 4 && more(); ++k, ++mI) {
+            const char c = mText[mI];
+            v = v * 16 + unsigned(c >= 'a' ? c - 'a' + 10 : c >= 'A' ? c - 'A' + 10 : c - '0');
+        }
+        return v;
+    }
+    /// A string token (at its opening quote), decoded as nlohmann decodes keys.
+    std::string str()
+    {
+        std::string r;
+        ++mI;
+        while (more() && mText[mI] != '"') {
+            if (mText[mI] != '\\') {
+                r += mText[mI++];
+                continue;
+            }
+            ++mI;
+            if (!more()) break;
+            const char c = mText[mI++];
+            switch (c) {
+            case 'b': r += '\b'; break;
+            case 'f': r += '\f'; break;
+            case 'n': r += '\n'; break;
+            case 'r': r += '\r'; break;
+            case 't': r += '\t'; break;
+            case 'u': {
+                unsigned long cp = hex4();
+                if (cp >= 0xD800 && cp < 0xDC00 && mI + 1 < mText.size() && mText[mI] == '\\' && mText[mI + 1] == 'u') {
+                    mI += 2;
+                    const unsigned long lo = hex4();
+                    cp = 0x10000 + ((cp - 0xD800) << 10) + (lo - 0xDC00);
+                }
+                appendUtf8(r, cp);
+                break;
+            }
+            default: r += c; break; // \" \\ \/
+            }
+        }
+        ++mI; // closing quote
+        return r;
+    }
+    void value(const std::string& ptr)
+    {
+        skipWs();
+        if (!more()) return;
+        const char c = mText[mI];
+        if (c == '{') {
+            ++mI;
+            std::set<std::string> keys;
+            for (;;) {
+                skipWs();
+                if (!more() || mText[mI] == '}') break;
+                if (mText[mI] == ',') { ++mI; continue; }
+                const std::size_t at = mI;
+                const std::string k = str();
+                const std::string p = child(ptr, k);
+                if (!keys.insert(k).second) duplicates.push_back({ptr, k, at});
+                else positions.emplace(p, at);
+                skipWs();
+                if (more() && mText[mI] == ':') ++mI;
+                value(p);
+            }
+            if (more()) ++mI;
+        } else if (c == '[') {
+            ++mI;
+            std::size_t n = 0;
+            for (;;) {
+                skipWs();
+                if (!more() || mText[mI] == ']') break;
+                if (mText[mI] == ',') { ++mI; continue; }
+                const std::string p = child(ptr, n++);
+                positions.emplace(p, mI);
+                value(p);
+            }
+            if (more()) ++mI;
+        } else if (c == '"') {
+            str();
+        } else {
+            while (more() && std::strchr(",]} \t\r\n", mText[mI]) == nullptr) ++mI;
+        }
+    }
+
+    const std::string& mText;
+    std::size_t mI = 0;
+};
+
+/// Unwinds the Parser to the nearest point where it can go on with the rest of the file (the
+/// next child of a CSG node, the next top-level key); the error itself is already recorded.
+struct NodeFailed {};
+
+/// Most errors one scene file reports (the rest are counted).
+constexpr std::size_t kMaxSceneErrors = 20;
+
 class Parser {
 public:
-    explicit Parser(std::string file) : mFile(std::move(file)) {}
+    Parser(std::string file, const std::string& text, const std::map<std::string, std::size_t>& positions)
+        : mFile(std::move(file)), mText(text), mPositions(positions)
+    {
+    }
 
     /// The scene's voxel size, needed by mesh nodes (their sampled distance field).
     double voxelSize = 0.01;
 
+    /// Records an error at `ptr` (with the line:column where that value starts) and goes on.
+    void report(const std::string& ptr, const std::string& msg) const { reportAt(ptr, position(ptr), msg); }
+    void reportAt(const std::string& ptr, std::size_t offset, const std::string& msg) const
+    {
+        ++mTotal;
+        SceneIssue i;
+        i.pointer = ptr;
+        i.detail = msg;
+        if (offset != std::string::npos) lineColumn(mText, offset, i.line, i.column);
+        mIssues.push_back({offset, std::move(i)});
+    }
+    /// Records an error at `ptr` and abandons the current node (NodeFailed, caught where the parser
+    /// can go on with the rest of the file).
     [[noreturn]] void fail(const std::string& ptr, const std::string& msg) const
     {
-        throw SceneError(mFile, ptr, msg);
+        report(ptr, msg);
+        throw NodeFailed{};
+    }
+    /// Runs `f`; an error inside it is recorded and the parser goes on after it. False on error.
+    template<class F>
+    bool attempt(F&& f) const
+    {
+        try {
+            f();
+            return true;
+        } catch (const NodeFailed&) {
+            return false;
+        }
+    }
+    bool failed() const { return !mIssues.empty(); }
+    /// Every recorded error in file order, as one SceneError (at most kMaxSceneErrors listed).
+    [[noreturn]] void throwAll() const
+    {
+        std::vector<std::pair<std::size_t, SceneIssue>> sorted = mIssues;
+        std::stable_sort(sorted.begin(), sorted.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+        std::vector<SceneIssue> issues;
+        for (std::size_t k = 0; k < sorted.size() && k < kMaxSceneErrors; ++k) issues.push_back(sorted[k].second);
+        throw SceneError(mFile, std::move(issues), mTotal);
+    }
+    /// Byte offset where the value at `ptr` (or its nearest ancestor in the text) starts.
+    std::size_t position(std::string ptr) const
+    {
+        for (;;) {
+            auto it = mPositions.find(ptr);
+            if (it != mPositions.end()) return it->second;
+            if (ptr.empty()) return std::string::npos;
+            ptr = ptr.substr(0, ptr.find_last_of('/'));
+        }
+    }
+    /// The "type" of the node at `ptr` as written in the file ("" when unknown).
+    std::string typeAt(const std::string& ptr) const
+    {
+        auto it = mTypes.find(ptr);
+        return it == mTypes.end() ? std::string() : it->second;
     }
 
-    void allowKeys(const json& j, const std::string& ptr, const std::vector<std::string>& keys) const
+    /// Records every unknown key of `j`; then, when there was one and `abandon` is set, abandons
+    /// the node (its other checks would mostly repeat the typo: a "missing" key spelt wrong).
+    void allowKeys(const json& j, const std::string& ptr, const std::vector<std::string>& keys,
+                   bool abandon = true) const
     {
+        bool unknown = false;
         for (auto it = j.begin(); it != j.end(); ++it) {
-            if (std::find(keys.begin(), keys.end(), it.key()) == keys.end())
-                fail(child(ptr, it.key()), "unknown key \"" + it.key() + "\"" + suggestion(it.key(), keys)
-                                               + "; allowed here: " + joinQuoted(keys));
+            if (std::find(keys.begin(), keys.end(), it.key()) == keys.end()) {
+                unknown = true;
+                report(child(ptr, it.key()), "unknown key \"" + it.key() + "\"" + suggestion(it.key(), keys)
+                                                 + "; allowed here: " + joinQuoted(keys));
+            }
         }
+        if (unknown && abandon) throw NodeFailed{};
+    }
+    /// A non-zero normal, normalised (scaled by its largest component first, so that the length
+    /// neither overflows nor underflows).
+    glm::dvec3 unitNormal(const json& j, const std::string& ptr) const
+    {
+        const glm::dvec3 n = vec3(j, ptr);
+        const double m = std::max({std::abs(n.x), std::abs(n.y), std::abs(n.z)});
+        if (!(m > 0)) fail(ptr, "must be non-zero");
+        const glm::dvec3 u = n / m;
+        return u / glm::length(u);
     }
 
     const json& require(const json& j, const std::string& ptr, const std::string& key) const
@@ -350,6 +559,7 @@ public:
         const json& typeJ = require(j, ptr, "type");
         if (!typeJ.is_string()) fail(child(ptr, "type"), std::string("must be a string, got ") + typeName(typeJ));
         const std::string type = typeJ.get<std::string>();
+        mTypes[ptr] = type;
 
         Affine toWorld = parent;
         if (auto it = j.find("transform"); it != j.end()) {
@@ -388,6 +598,10 @@ public:
                 const glm::dvec3 size = positiveVec(require(j, ptr, "size"), param("size"), 3);
                 const double rounding = numberOr(j, ptr, "rounding", 0.0);
                 if (rounding < 0) fail(param("rounding"), "must be >= 0, got " + show(rounding));
+                const double maxRounding = 0.5 * std::min({size.x, size.y, size.z});
+                if (rounding > maxRounding)
+                    fail(param("rounding"), "must be between 0 and half the smallest size (" + show(maxRounding)
+                                                + "), got " + show(rounding));
                 out.node = PlacedPrimitive{Box(size, vec3Or(j, ptr, "center", glm::dvec3(0.0)), rounding), toWorld};
             } else if (type == "torus") {
                 keys({"major_radius", "minor_radius"});
@@ -412,8 +626,9 @@ public:
                                            toWorld};
             } else if (type == "halfspace") {
                 keys({"normal", "offset"});
-                const glm::dvec3 n = vec3(require(j, ptr, "normal"), param("normal"));
-                if (n == glm::dvec3(0.0)) fail(param("normal"), "must be non-zero");
+                // docs/scene-format.md: the normal is normalised first and the offset is a
+                // length (world units of the node's frame): the boundary passes through −offset·n̂.
+                const glm::dvec3 n = unitNormal(require(j, ptr, "normal"), param("normal"));
                 const HalfSpace local(n, numberOr(j, ptr, "offset", 0.0));
                 // A half-space stays a half-space under any affine map: fold the map in exactly.
                 // local: n·x + o < 0 with x = L⁻¹w + t  ⇒  (L⁻ᵀn)·w + (n·t + o) < 0.
@@ -492,8 +707,8 @@ public:
             }
             if (type == "plane") {
                 keys({"normal", "offset"});
-                const glm::dvec3 n = vec3(require(j, ptr, "normal"), param("normal"));
-                if (n == glm::dvec3(0.0)) fail(param("normal"), "must be non-zero");
+                // Normalised first, like halfspace: the offset is a length, not offset / |normal|.
+                const glm::dvec3 n = unitNormal(require(j, ptr, "normal"), param("normal"));
                 return Quadric::plane(n, numberOr(j, ptr, "offset", 0.0));
             }
             if (type == "hyperboloid") {
@@ -535,11 +750,18 @@ public:
         if (!kids.is_array()) fail(cp, std::string("must be an array of shape nodes, got ") + typeName(kids));
         if (kids.size() < 2)
             fail(cp, type + " needs at least 2 children, got " + std::to_string(kids.size()));
-        for (std::size_t i = 0; i < kids.size(); ++i) out.children.push_back(node(kids[i], child(cp, i), toWorld, depth + 1));
+        // A bad child is recorded and its siblings are still checked (every error in one run).
+        for (std::size_t i = 0; i < kids.size(); ++i)
+            attempt([&] { out.children.push_back(node(kids[i], child(cp, i), toWorld, depth + 1)); });
         return out;
     }
 
     std::string mFile;
+    const std::string& mText;
+    const std::map<std::string, std::size_t>& mPositions;
+    mutable std::vector<std::pair<std::size_t, SceneIssue>> mIssues; ///< with byte offsets, for sorting
+    mutable std::size_t mTotal = 0;
+    mutable std::map<std::string, std::string> mTypes;
 };
 
 /// First leaf (depth-first) whose bounds are infinite.
@@ -564,6 +786,8 @@ Scene parseScene(const std::string& text, const std::string& file)
         StrictSax sax(file, text);
         json::sax_parse(text, &sax);
     }
+    PositionScanner positions(text);
+    positions.run();
     json doc;
     try {
         doc = json::parse(text);
@@ -575,45 +799,66 @@ Scene parseScene(const std::string& text, const std::string& file)
         throw SceneError(file, "", cleanMessage(e.what()));
     }
 
-    Parser p(file);
-    if (!doc.is_object()) p.fail("", std::string("a scene must be a JSON object, got ") + typeName(doc));
-    p.allowKeys(doc, "", {"$schema", "lskit", "voxel_size", "half_width", "name", "domain", "shape"});
+    // Every error of the file is recorded (Parser::fail, report) and thrown together at the end.
+    Parser p(file, text, positions.positions);
+    for (const auto& d : positions.duplicates) p.reportAt(d.objectPointer, d.offset, "duplicate key \"" + d.key + "\"");
+    if (!doc.is_object()) {
+        p.report("", std::string("a scene must be a JSON object, got ") + typeName(doc));
+        p.throwAll();
+    }
+    p.allowKeys(doc, "", {"$schema", "lskit", "voxel_size", "half_width", "name", "domain", "shape"}, false);
 
     Scene scene;
     scene.fileName = file;
     scene.text = text;
-    const json& ver = p.require(doc, "", "lskit");
-    if (!ver.is_number_integer() || ver.get<long long>() != 1)
-        p.fail("/lskit", "unsupported format version " + ver.dump() + "; this lskit reads version 1");
-    scene.voxelSize = p.positive(p.require(doc, "", "voxel_size"), "/voxel_size");
-    scene.halfWidth = p.numberOr(doc, "", "half_width", 3.0);
-    if (!(scene.halfWidth >= 1)) p.fail("/half_width", "must be >= 1 (voxels), got " + show(scene.halfWidth));
-    if (auto it = doc.find("name"); it != doc.end()) {
-        if (!it->is_string() || it->get<std::string>().empty())
-            p.fail("/name", it->is_string() ? std::string("must not be empty")
-                                             : std::string("must be a non-empty string, got ") + typeName(*it));
-        scene.name = it->get<std::string>();
-    }
-    if (auto it = doc.find("domain"); it != doc.end()) {
-        if (!it->is_object()) p.fail("/domain", std::string("must be an object {\"min\", \"max\"}, got ") + typeName(*it));
-        p.allowKeys(*it, "/domain", {"min", "max"});
-        Bounds d{p.vec3(p.require(*it, "/domain", "min"), "/domain/min"),
-                 p.vec3(p.require(*it, "/domain", "max"), "/domain/max")};
-        for (int a = 0; a < 3; ++a)
-            if (!(d.min[a] < d.max[a]))
-                p.fail("/domain", "empty domain: min[" + std::to_string(a) + "] = " + show(d.min[a])
-                                      + " is not less than max[" + std::to_string(a) + "] = " + show(d.max[a]));
-        scene.domain = d;
-    }
+    // A wrong version stops here: the rest may be a format this lskit does not know.
+    if (!p.attempt([&] {
+            const json& ver = p.require(doc, "", "lskit");
+            if (!ver.is_number_integer() || ver.get<long long>() != 1)
+                p.fail("/lskit", "unsupported format version " + ver.dump() + "; this lskit reads version 1");
+        }))
+        p.throwAll();
+    p.attempt([&] { scene.voxelSize = p.positive(p.require(doc, "", "voxel_size"), "/voxel_size"); });
+    p.attempt([&] {
+        scene.halfWidth = p.numberOr(doc, "", "half_width", 3.0);
+        if (!(scene.halfWidth >= 1)) p.fail("/half_width", "must be >= 1 (voxels), got " + show(scene.halfWidth));
+    });
+    p.attempt([&] {
+        if (auto it = doc.find("name"); it != doc.end()) {
+            if (!it->is_string() || it->get<std::string>().empty())
+                p.fail("/name", it->is_string() ? std::string("must not be empty")
+                                                 : std::string("must be a non-empty string, got ") + typeName(*it));
+            scene.name = it->get<std::string>();
+        }
+    });
+    p.attempt([&] {
+        if (auto it = doc.find("domain"); it != doc.end()) {
+            if (!it->is_object())
+                p.fail("/domain", std::string("must be an object {\"min\", \"max\"}, got ") + typeName(*it));
+            p.allowKeys(*it, "/domain", {"min", "max"});
+            Bounds d;
+            const bool okMin = p.attempt([&] { d.min = p.vec3(p.require(*it, "/domain", "min"), "/domain/min"); });
+            const bool okMax = p.attempt([&] { d.max = p.vec3(p.require(*it, "/domain", "max"), "/domain/max"); });
+            if (!okMin || !okMax) return;
+            for (int a = 0; a < 3; ++a)
+                if (!(d.min[a] < d.max[a]))
+                    p.fail("/domain", "empty domain: min[" + std::to_string(a) + "] = " + show(d.min[a])
+                                          + " is not less than max[" + std::to_string(a) + "] = " + show(d.max[a]));
+            scene.domain = d;
+        }
+    });
     p.voxelSize = scene.voxelSize;
-    scene.shape = p.node(p.require(doc, "", "shape"), "/shape", Affine(), 0);
+    p.attempt([&] { scene.shape = p.node(p.require(doc, "", "shape"), "/shape", Affine(), 0); });
+    if (p.failed()) p.throwAll();
 
     const Bounds sb = scene.shape.bounds();
     if (!scene.domain && !sb.isEmpty() && !sb.isFinite()) {
         const Shape* u = firstUnbounded(scene.shape);
-        p.fail(u ? u->pointer : "/shape",
-               std::string("the shape is unbounded (") + (u ? u->leaf().typeName() : "shape")
-                   + "): the scene needs a \"domain\" {\"min\": [x,y,z], \"max\": [x,y,z]}");
+        const std::string type = u ? p.typeAt(u->pointer) : std::string();
+        p.report(u ? u->pointer : "/shape",
+                 std::string("the shape is unbounded (") + (!type.empty() ? type : u ? u->leaf().typeName() : "shape")
+                     + "): the scene needs a \"domain\" {\"min\": [x,y,z], \"max\": [x,y,z]}");
+        p.throwAll();
     }
     return scene;
 }

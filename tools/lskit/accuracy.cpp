@@ -2,11 +2,13 @@
 //                [--csv | --json] [--plot FILE.png] [-o FILE] — the stencil accuracy report.
 // The sweep is lskit::runAccuracy (accuracy.h); this file only formats and plots it.
 #include "cli.h"
+#include "options.h"
 
 #include "lskit/accuracy.h"
 #include "lskit/build.h"
 #include "lskit/error.h"
 #include "lskit/image.h"
+#include "lskit/output_set.h"
 #include "lskit/vdb_io.h"
 
 #include <nlohmann/json.hpp>
@@ -26,7 +28,8 @@ namespace {
 struct AccuracyOptions {
     int levels = 5;
     double coarsest = 0.125;
-    std::string surfaces, operators, eps;
+    std::vector<std::string> surfaces, operators; ///< words checked by the CLI's parsing layer
+    std::vector<double> eps;
     bool csv = false, json = false;
     std::string plot, output;
 };
@@ -516,54 +519,53 @@ Image drawPlot(const AccuracyReport& r)
     return img;
 }
 
-std::vector<double> parseNumberList(const std::string& text)
-{
-    std::vector<double> v;
-    std::stringstream ss(text);
-    std::string w;
-    while (std::getline(ss, w, ',')) {
-        std::size_t used = 0;
-        double x = 0;
-        try {
-            x = std::stod(w, &used);
-        } catch (const std::exception&) {
-            used = 0;
-        }
-        if (used == 0 || used != w.size() || !(x > 0) || !std::isfinite(x))
-            throw InputError("--eps: \"" + w + "\" is not a finite number > 0");
-        v.push_back(x);
-    }
-    if (v.empty()) throw InputError("--eps: empty list");
-    return v;
-}
-
 int runAccuracyVerb(const AccuracyOptions& o, const Common& c)
 {
     AccuracySettings s;
     s.levels = o.levels;
     s.coarsest = o.coarsest;
-    if (!o.surfaces.empty()) s.surfaces = parseTestSurfaceList(o.surfaces);
-    if (!o.operators.empty()) s.methods = parseAccuracyMethodList(o.operators);
-    if (!o.eps.empty()) s.epsilons = parseNumberList(o.eps);
+    if (!o.surfaces.empty()) {
+        s.surfaces.clear();
+        for (const std::string& w : o.surfaces) s.surfaces.push_back(parseTestSurface(w));
+    }
+    if (!o.operators.empty()) {
+        s.methods.clear();
+        for (const std::string& w : o.operators)
+            for (AccuracyMethod m : allAccuracyMethods())
+                if (w == accuracyMethodName(m) || (w == "fd" && !isGridMethod(m))) s.methods.push_back(m);
+    }
+    if (!o.eps.empty()) {
+        for (double e : o.eps)
+            if (!(e > 0)) throw InputError("--eps: " + formatNumber(e) + " is not > 0");
+        s.epsilons = o.eps;
+    }
     s.interrupted = interruptRequested;
+    // Both outputs are checked before the (long) run and committed together: all or none.
+    OutputSet outputs;
+    if (!o.plot.empty()) {
+        requireExtension("--plot", o.plot, {".png"});
+        outputs.add(o.plot);
+    }
+    if (!o.output.empty()) outputs.add(o.output);
     const AccuracyReport r = runAccuracy(s);
 
     std::ostringstream out;
     if (o.json) writeJson(out, r);
     else if (o.csv) writeCsv(out, r);
     else writeMarkdown(out, r);
-    if (!o.plot.empty()) writePng(o.plot, drawPlot(r));
-    if (o.output.empty()) {
-        std::cout << out.str();
-    } else {
-        writeAtomically(o.output, [&](const std::string& tmp) {
-            std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-            f << out.str();
-            f.close();
-            if (!f) throw IoError(o.output, "cannot write");
+    if (!o.plot.empty()) outputs.write(o.plot, [&](const std::string& path) { writePng(path, drawPlot(r)); });
+    if (!o.output.empty())
+        outputs.write(o.output, [&](const std::string& path) {
+            writeAtomically(path, [&](const std::string& tmp) {
+                std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+                f << out.str();
+                f.close();
+                if (!f) throw IoError(o.output, "cannot write");
+            });
         });
-        if (!c.quiet) std::cerr << "lskit: wrote " << o.output << "\n";
-    }
+    outputs.commit();
+    if (o.output.empty()) std::cout << out.str();
+    else if (!c.quiet) std::cerr << "lskit: wrote " << o.output << "\n";
     if (!o.plot.empty() && !c.quiet) std::cerr << "lskit: wrote " << o.plot << "\n";
     return 0;
 }
@@ -577,14 +579,19 @@ Action addAccuracy(CLI::App& app, Common& common)
         "accuracy", "Stencil accuracy report: grid and function operators against analytic curvature on test surfaces");
     sub->add_option("--levels", o->levels, "Number of voxel sizes, halving from --coarsest (1-8; default 5)");
     sub->add_option("--coarsest", o->coarsest, "Coarsest voxel size, world units (0 < H <= 0.25; default 0.125)");
-    sub->add_option("--surfaces", o->surfaces,
-                    "Comma-separated test surfaces (default all: sphere, ellipsoid, elliptic_cylinder, elliptic_cone, "
-                    "elliptic_paraboloid, hyperboloid, torus)");
-    sub->add_option("--operators", o->operators,
-                    "Comma-separated operators (default all: central2, weno5, central4, fd_distance, fd_algebraic; "
-                    "fd = both fd_*)");
-    sub->add_option("--eps", o->eps, "Comma-separated finite-difference steps of the function operators "
-                                     "(default 1e-1,1e-2,1e-3,1e-4,1e-5,1e-6)");
+    std::vector<std::string> surfaceNames, methodNames;
+    for (TestSurface t : allTestSurfaces()) surfaceNames.push_back(testSurfaceName(t));
+    for (AccuracyMethod m : allAccuracyMethods()) methodNames.push_back(accuracyMethodName(m));
+    methodNames.push_back("fd");
+    addWordList(sub, "--surfaces", o->surfaces, surfaceNames,
+                "Comma-separated test surfaces (default all: sphere, ellipsoid, elliptic_cylinder, elliptic_cone, "
+                "elliptic_paraboloid, hyperboloid, torus)");
+    addWordList(sub, "--operators", o->operators, methodNames,
+                "Comma-separated operators (default all: central2, weno5, central4, fd_distance, fd_algebraic; "
+                "fd = both fd_*)");
+    addNumberList(sub, "--eps", o->eps, 1, 64,
+                  "Comma-separated finite-difference steps of the function operators "
+                  "(default 1e-1,1e-2,1e-3,1e-4,1e-5,1e-6)");
     auto* csv = sub->add_flag("--csv", o->csv, "Print CSV (one row per surface, operator, step and quantity)");
     auto* json = sub->add_flag("--json", o->json, "Print JSON");
     csv->excludes(json);

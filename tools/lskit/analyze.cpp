@@ -1,5 +1,6 @@
 // lskit analyze IN.vdb -o OUT.vdb --grids mean_curvature,... — derived grids of a level set.
 #include "cli.h"
+#include "options.h"
 
 #include "lskit/analyze.h"
 #include "lskit/error.h"
@@ -17,8 +18,10 @@ namespace lskit::cli {
 namespace {
 
 struct AnalyzeOptions {
-    std::string input, output, grids = "mean_curvature", gridName, scheme = "central";
+    std::string input, output, gridName, scheme = "central";
+    std::vector<Operator> grids{Operator::MeanCurvature};
     int order = 2;
+    bool allowHoles = false;
 };
 
 Scheme pickScheme(const AnalyzeOptions& o)
@@ -36,7 +39,9 @@ const char* schemeLabel(Scheme s)
 {
     switch (s) {
     case Scheme::Central2: return "2nd-order central differences (OpenVDB stencils)";
-    case Scheme::Weno5: return "5th-order WENO upwind gradient (curvatures: 2nd-order central)";
+    case Scheme::Weno5:
+        return "5th-order WENO upwind gradient and normal (radius 3); Laplacian and curvatures: 2nd-order central "
+               "differences (OpenVDB stencils, radius 1), as with --scheme central";
     case Scheme::Central4: return "4th-order central differences";
     }
     return "";
@@ -45,10 +50,21 @@ const char* schemeLabel(Scheme s)
 int runAnalyze(const AnalyzeOptions& o, const Common& c)
 {
     const auto t0 = std::chrono::steady_clock::now();
-    const std::vector<Operator> ops = parseOperatorList(o.grids);
+    requireExtension("--output", o.output, {".vdb"});
+    const std::vector<Operator>& ops = o.grids;
     const Scheme scheme = pickScheme(o);
     VdbContents contents = readVdb(o.input);
     const openvdb::FloatGrid::Ptr phi = findLevelSet(contents.grids, o.gridName, o.input);
+    // A band too narrow for the stencils leaves holes next to the surface (issue 12): refused
+    // unless asked for, since the file's band cannot be widened here without the scene.
+    const double band = phi->background() / phi->voxelSize()[0];
+    const int need = fullCoverageHalfWidth(scheme, ops);
+    if (band < need && !o.allowHoles)
+        throw InputError(o.input + ": the level set \"" + phi->getName() + "\" has a band of ±" + formatNumber(band)
+                         + " voxels, but these grids need ±" + std::to_string(need)
+                         + " for a value at every voxel next to the surface; rebuild it with --half-width "
+                         + std::to_string(need) + " (or let 'lskit build --grids' compute them), or pass "
+                           "--allow-holes to accept voxels without a value");
     OperatorSettings settings;
     settings.scheme = scheme;
     settings.interrupted = interruptRequested;
@@ -69,9 +85,10 @@ int runAnalyze(const AnalyzeOptions& o, const Common& c)
             std::cout << "  " << (rep ? "replaced" : "added") << " \"" << g->getName() << "\" (" << g->valueType()
                       << "): " << g->activeVoxelCount() << " active voxels\n";
         }
-        const std::string note = bandCoverageNote(scheme, phi->background() / phi->voxelSize()[0]);
-        if (!note.empty()) std::cout << "  " << note << "\n";
-        std::cout << "  " << contents.grids.size() << " grid(s) in the file; " << total << " s\n";
+        if (band < need)
+            std::cout << "  note: the band is " << formatNumber(band) << " voxels and these grids need " << need
+                      << ", so some voxels within one voxel of the surface have no value (--allow-holes)\n";
+        std::cout << "  " << contents.grids.size() << " grid(s) in the file; " << formatSeconds(total) << "\n";
     }
     return 0;
 }
@@ -87,16 +104,17 @@ Action addAnalyze(CLI::App& app, Common& common)
     sub->add_option("-o,--output", o->output,
                     "Output .vdb file (written atomically; may be the input): the input's grids plus the derived ones")
         ->required();
-    sub->add_option("--grids", o->grids,
-                    "Comma-separated derived grids: gradient, normal, laplacian, mean_curvature, gaussian_curvature, "
-                    "k1, k2, or all; a grid of the same name in the file is replaced")
-        ->capture_default_str();
+    addOperatorList(sub, "--grids", o->grids,
+                    "Comma-separated derived grids: gradient, normal, laplacian, mean_curvature (default), "
+                    "gaussian_curvature, k1, k2, or all; a grid of the same name in the file is replaced");
     sub->add_option("--order", o->order, "Accuracy order of the central differences: 2 (OpenVDB's stencils) or 4")
         ->check(CLI::IsMember({2, 4}))
         ->capture_default_str();
     sub->add_option("--scheme", o->scheme, "central, or weno (5th-order WENO upwind gradient and normal)")
         ->check(CLI::IsMember({"central", "weno"}))
         ->capture_default_str();
+    sub->add_flag("--allow-holes", o->allowHoles,
+                  "Accept a band too narrow for the stencils (some voxels next to the surface get no value)");
     sub->add_option("--grid", o->gridName, "Name of the level set to analyze (default: the first float level set)");
     sub->add_option("--threads", common.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 4096));
     sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success");

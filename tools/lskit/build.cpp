@@ -1,6 +1,7 @@
 // lskit build SCENE.json -o OUT.vdb — the main job.
 #include "cli.h"
 
+#include "options.h"
 #include "progress.h"
 
 #include "lskit/analyze.h"
@@ -10,12 +11,15 @@
 #include "lskit/mesh.h"
 #include "lskit/mesh_io.h"
 #include "lskit/operators.h"
+#include "lskit/output_set.h"
 #include "lskit/render.h"
 #include "lskit/scene.h"
 #include "lskit/vdb_io.h"
 
 #include <openvdb/openvdb.h>
+#include <openvdb/tools/Prune.h>
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -95,21 +99,22 @@ bool checkLimits(const LimitOptions& l, const Scene& scene, double vs, double hw
 
 // ---- Derived outputs (issues 4 and 5): --grids, --mesh, --preview. ------------------------------
 struct OutputOptions {
-    std::string grids;        ///< comma-separated operator names, "" for none
+    std::vector<Operator> grids; ///< derived grids, none by default
     int order = 2;            ///< 2 or 4
     std::string mesh;         ///< .ply/.obj/.stl path, "" for none
     bool triangles = false;
     std::string preview;      ///< .png path, "" for none
     std::string previewColor = "normal";
-    std::string previewView = "iso";
-    std::string previewSize = "800x600";
+    View previewView = View::Iso;
+    std::array<int, 2> previewSize{800, 600};
 };
 
 void addOutputOptions(CLI::App* sub, OutputOptions& o)
 {
-    sub->add_option("--grids", o.grids,
+    addOperatorList(sub, "--grids", o.grids,
                     "Also write derived grids, comma-separated: gradient, normal, laplacian, mean_curvature, "
-                    "gaussian_curvature, k1, k2, or all (see docs/operators.md)");
+                    "gaussian_curvature, k1, k2, or all (see docs/operators.md); computed on a band wide enough "
+                    "for their stencils");
     sub->add_option("--order", o.order, "Accuracy order of the derived grids: 2 (OpenVDB's stencils) or 4")
         ->check(CLI::IsMember({2, 4}));
     sub->add_option("--mesh", o.mesh, "Also write the surface as a mesh (.ply binary, .obj or .stl; outward normals)");
@@ -117,8 +122,8 @@ void addOutputOptions(CLI::App* sub, OutputOptions& o)
     sub->add_option("--preview", o.preview, "Also render a preview picture (.png)");
     sub->add_option("--preview-color", o.previewColor,
                     "Colour of the preview: normal, none, or a grid such as mean_curvature (computed when needed)");
-    sub->add_option("--preview-view", o.previewView, "Preview view: iso, front, side or top");
-    sub->add_option("--preview-size", o.previewSize, "Preview size in pixels, WIDTHxHEIGHT");
+    addView(sub, "--preview-view", o.previewView, "Preview view: iso (default), front, side or top");
+    addImageSize(sub, "--preview-size", o.previewSize, "Preview size in pixels, WIDTHxHEIGHT (default 800x600)");
 }
 
 /// Everything that can be checked before the build is: bad words fail in a second, not after it.
@@ -130,13 +135,15 @@ struct PreparedOutputs {
 PreparedOutputs prepareOutputs(const OutputOptions& o)
 {
     PreparedOutputs p;
-    if (!o.grids.empty()) p.ops = parseOperatorList(o.grids);
-    if (!o.mesh.empty()) meshFormatFromPath(o.mesh);
+    p.ops = o.grids;
+    if (!o.mesh.empty()) {
+        meshFormatFromPath(o.mesh);
+    }
     if (!o.preview.empty()) {
-        const auto size = parseImageSize(o.previewSize);
-        p.render.width = size[0];
-        p.render.height = size[1];
-        p.render.view = parseView(o.previewView);
+        requireExtension("--preview", o.preview, {".png"});
+        p.render.width = o.previewSize[0];
+        p.render.height = o.previewSize[1];
+        p.render.view = o.previewView;
         p.render.interrupted = interruptRequested;
         // Every operator name can be computed for the preview, asked for in --grids or not.
         if (o.previewColor != "normal" && o.previewColor != "none" && !canComputePreviewGrid(o.previewColor))
@@ -158,20 +165,83 @@ struct BuildOptions {
     // --- end of file options ---
 };
 
+/// Step timings of a build, for the summary (issue 12: each step, rounded).
+struct StepTimes {
+    std::vector<std::pair<std::string, double>> steps;
+    std::chrono::steady_clock::time_point last = std::chrono::steady_clock::now();
+    void mark(const std::string& step)
+    {
+        const auto now = std::chrono::steady_clock::now();
+        steps.emplace_back(step, std::chrono::duration<double>(now - last).count());
+        last = now;
+    }
+    std::string str() const
+    {
+        std::string s;
+        for (const auto& [name, t] : steps) s += (s.empty() ? "" : ", ") + name + " " + formatSeconds(t);
+        return s;
+    }
+};
+
+/// The derived grids of `grid` (its band as asked) when its band is too narrow for the stencils
+/// (issue 12): computed on a level set of the same scene built with a band wide enough
+/// (fullCoverageHalfWidth), then restricted to the voxels of `grid`, so that every voxel within one
+/// voxel of the surface has its values. Returns the half width used for the stencils.
+int deriveGrids(openvdb::GridPtrVec& grids, const openvdb::FloatGrid::Ptr& grid, const Scene& scene,
+                const std::vector<Operator>& ops, const OperatorSettings& os, double voxelSize,
+                const RasterSettings::ProgressFn& onProgress)
+{
+    const double band = grid->background() / grid->voxelSize()[0];
+    const int need = fullCoverageHalfWidth(os.scheme, ops);
+    openvdb::FloatGrid::Ptr source = grid;
+    if (band < need) {
+        source = buildScene(scene, nullptr, voxelSize, double(need), interruptRequested, onProgress);
+        source->setName(grid->getName());
+    }
+    openvdb::GridPtrVec derived = computeOperators(*source, ops, os);
+    if (source != grid) {
+        for (auto& g : derived) {
+            if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) {
+                f->tree().topologyIntersection(grid->tree());
+                for (auto leaf = f->tree().beginLeaf(); leaf; ++leaf)
+                    for (auto it = leaf->beginValueOff(); it; ++it) leaf->setValueOnly(it.pos(), 0.0f);
+                openvdb::tools::pruneInactive(f->tree());
+            } else if (auto v = openvdb::gridPtrCast<openvdb::Vec3fGrid>(g)) {
+                v->tree().topologyIntersection(grid->tree());
+                for (auto leaf = v->tree().beginLeaf(); leaf; ++leaf)
+                    for (auto it = leaf->beginValueOff(); it; ++it) leaf->setValueOnly(it.pos(), openvdb::Vec3f(0.0f));
+                openvdb::tools::pruneInactive(v->tree());
+            }
+        }
+    }
+    addDerivedGrids(grids, derived, grid->getName());
+    return std::max(need, int(std::ceil(band - 1e-9)));
+}
+
 int runBuild(const BuildOptions& o, const Common& c)
 {
     const auto t0 = std::chrono::steady_clock::now();
     if (o.output.empty() && !o.limits.dryRun)
         throw InputError("--output is required (the .vdb file to write), except with --dry-run");
+    if (!o.output.empty()) requireExtension("--output", o.output, {".vdb"});
     const PreparedOutputs prepared = prepareOutputs(o.outputs);
     const Scene scene = loadScene(o.scene);
     if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
+    // Every output path is checked before any work, and the files are committed together at the
+    // end: all of them, or none (an existing output keeps its bytes when a later one fails).
+    OutputSet outputs;
+    outputs.onStaging = [](const std::string& path, bool exists) { trackStagingFile(path, exists); };
+    outputs.add(o.output);
+    if (!o.outputs.mesh.empty()) outputs.add(o.outputs.mesh);
+    if (!o.outputs.preview.empty()) outputs.add(o.outputs.preview);
+    StepTimes times;
     BuildStats stats;
     ProgressBar bar(ProgressBar::shouldShow(c.quiet));
     RasterSettings::ProgressFn onProgress;
     if (bar.enabled()) onProgress = [&bar](double f, const char* step) { bar.update(f, step); };
     openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
     if (interruptRequested()) throw Interrupted();
+    times.mark("build");
     openvdb::GridPtrVec grids{grid};
     std::vector<std::string> notes;
     if (!prepared.ops.empty()) {
@@ -179,9 +249,13 @@ int runBuild(const BuildOptions& o, const Common& c)
         os.scheme = o.outputs.order == 4 ? Scheme::Central4 : Scheme::Central2;
         os.interrupted = interruptRequested;
         if (bar.enabled()) bar.update(0, "derive");
-        addDerivedGrids(grids, computeOperators(*grid, prepared.ops, os), grid->getName());
-        const std::string note = bandCoverageNote(os.scheme, grid->background() / grid->voxelSize()[0]);
-        if (!note.empty()) notes.push_back(note);
+        const double band = grid->background() / grid->voxelSize()[0];
+        const int used = deriveGrids(grids, grid, scene, prepared.ops, os, grid->voxelSize()[0], onProgress);
+        if (used > band)
+            notes.push_back("derived grids computed on a band of ±" + std::to_string(used)
+                            + " voxels (their stencils need it); the level set keeps its band of ±"
+                            + formatNumber(band));
+        times.mark("derive");
     }
     // --- file options (file conventions, issue 5; write speed, issue 7) ---
     VdbWriteOptions wo;
@@ -195,21 +269,23 @@ int runBuild(const BuildOptions& o, const Common& c)
     hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
     try {
         openvdb::GridCPtrVec out(grids.begin(), grids.end());
-        writeVdb(o.output, out, openvdb::MetaMap(), wo, hooks);
+        outputs.write(o.output, [&](const std::string& path) { writeVdb(path, out, openvdb::MetaMap(), wo, hooks); });
     } catch (...) {
         setPendingTempFile("");
         throw;
     }
     setPendingTempFile("");
+    times.mark("write");
     if (!o.outputs.mesh.empty()) {
         if (bar.enabled()) bar.update(0, "mesh");
         MeshSettings ms;
         ms.triangles = o.outputs.triangles;
         ms.interrupted = interruptRequested;
         const Mesh mesh = meshLevelSet(*grid, ms);
-        writeMesh(o.outputs.mesh, mesh);
+        outputs.write(o.outputs.mesh, [&](const std::string& path) { writeMesh(path, meshFormatFromPath(o.outputs.mesh), mesh); });
         notes.push_back("mesh " + o.outputs.mesh + ": " + std::to_string(mesh.points.size()) + " vertices, " +
                         std::to_string(mesh.faceCount()) + " faces");
+        times.mark("mesh");
     }
     if (!o.outputs.preview.empty()) {
         if (bar.enabled()) bar.update(0, "render");
@@ -219,11 +295,15 @@ int runBuild(const BuildOptions& o, const Common& c)
         std::vector<std::string> computed;
         RenderSettings rs = prepared.render;
         if (bar.enabled()) rs.progress = [&bar](double f) { bar.update(f, "render"); };
-        writePreview(o.outputs.preview, grids, req, rs, o.output, &computed);
+        outputs.write(o.outputs.preview,
+                      [&](const std::string& path) { writePreview(path, grids, req, rs, o.output, &computed); });
         std::string note = "preview " + o.outputs.preview;
         for (const std::string& name : computed) note += " (computed \"" + name + "\" for it, not written to the .vdb)";
         notes.push_back(note);
+        times.mark("preview");
     }
+    if (interruptRequested()) throw Interrupted();
+    outputs.commit();
     bar.clear();
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!c.quiet) {
@@ -237,7 +317,8 @@ int runBuild(const BuildOptions& o, const Common& c)
                   << wb.min() << " – " << wb.max() << " (index " << ib.min() << " – " << ib.max() << ")\n"
                   << "  " << stats.leafShapes << " shape(s), " << stats.csgOperations << " CSG operation(s)"
                   << (stats.redistanced ? ", redistanced (smooth blend or non-uniform transform)" : "")
-                  << "; built in " << stats.seconds << " s, " << total << " s with I/O\n";
+                  << "; built in " << formatSeconds(stats.seconds) << "\n"
+                  << "  time: " << times.str() << "; " << formatSeconds(total) << " in all\n";
         for (std::size_t i = 1; i < grids.size(); ++i)
             std::cout << "  derived grid \"" << grids[i]->getName() << "\": " << grids[i]->activeVoxelCount()
                       << " active voxels\n";

@@ -41,6 +41,9 @@ bool interruptRequested();
 /// (1 s) runs out before the library has unwound — one OpenVDB step is not interruptible — the
 /// CLI removes it and exits with 130/143 at once.
 void setPendingTempFile(const std::string& path);
+/// A staging file of an lskit::OutputSet (exists: created; false: gone), removed like the pending
+/// temporary file when a signal's grace period runs out.
+void trackStagingFile(const std::string& path, bool exists);
 
 /// The grid `name` of a file as a FloatGrid (BadFileError listing the grids when there is none, or
 /// naming its type when it is not float). An empty name picks the first float level set (or, when
@@ -51,9 +54,9 @@ openvdb::FloatGrid::Ptr floatGrid(const VdbContents& c, const std::string& name,
 
 /// Human-readable byte count ("12.3 MiB").
 std::string formatBytes(double bytes);
-
-/// "" when a band of `bandVoxels` lets `scheme` give a value at every voxel within one voxel of
-/// the surface (lskit::fullCoverageHalfWidth), else a note saying so and what --half-width to use.
-std::string bandCoverageNote(Scheme scheme, double bandVoxels);
+/// A duration rounded for people: "0.075 s", "3.8 s", "42 s" (3 significant digits, at most ms).
+std::string formatSeconds(double seconds);
+/// A number with at most 6 significant digits ("3", "2.5").
+std::string formatNumber(double v);
 
 } // namespace lskit::cli

@@ -1,6 +1,7 @@
 // lskit glyphs IN.vdb -o OUT.{obj,ply} --grid gradient|normal — arrows of a vector grid on the
 // surface of a level set, as mesh geometry.
 #include "cli.h"
+#include "options.h"
 
 #include "lskit/error.h"
 #include "lskit/glyphs.h"

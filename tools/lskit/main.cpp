@@ -1,6 +1,7 @@
 // lskit — command line entry point: a try/catch around the verbs, mapping errors to exit codes
 // (0 success, 2 bad input, usage or an input file that cannot be opened, 1 anything else, 130/143 interrupted by SIGINT/SIGTERM).
 #include "cli.h"
+#include "options.h"
 
 #include "lskit/build.h"
 #include "lskit/error.h"
@@ -14,6 +15,7 @@
 #include <iomanip>
 #include <iostream>
 #include <map>
+#include <set>
 #include <memory>
 #include <mutex>
 #include <sstream>
@@ -32,6 +34,7 @@ bool interruptRequested() { return gSignal.load(std::memory_order_relaxed) != 0;
 namespace {
 std::mutex gTempMutex;
 std::string gTempFile;
+std::set<std::string> gStagingFiles;
 } // namespace
 
 void setPendingTempFile(const std::string& path)
@@ -40,15 +43,29 @@ void setPendingTempFile(const std::string& path)
     gTempFile = path;
 }
 
-std::string bandCoverageNote(Scheme scheme, double bandVoxels)
+void trackStagingFile(const std::string& path, bool exists)
 {
-    const int need = fullCoverageHalfWidth(scheme);
-    if (bandVoxels >= need) return "";
-    std::ostringstream o;
-    o << "note: the band is " << bandVoxels << " voxels and the stencil reaches " << std::setprecision(3)
-      << stencilReach(scheme) << ", so some voxels within one voxel of the surface get no derived value "
-      << "(build with --half-width " << need << ")";
-    return o.str();
+    std::lock_guard<std::mutex> lock(gTempMutex);
+    if (exists) gStagingFiles.insert(path);
+    else gStagingFiles.erase(path);
+}
+
+std::string formatSeconds(double s)
+{
+    char buf[32];
+    if (!(s >= 0)) s = 0;
+    if (s < 0.0995) std::snprintf(buf, sizeof buf, "%.3f s", s);
+    else if (s < 9.95) std::snprintf(buf, sizeof buf, "%.2g s", s);
+    else if (s < 99.5) std::snprintf(buf, sizeof buf, "%.0f s", s);
+    else std::snprintf(buf, sizeof buf, "%.0f s", s);
+    return buf;
+}
+
+std::string formatNumber(double v)
+{
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return buf;
 }
 
 std::string formatBytes(double b)
@@ -79,11 +96,25 @@ void startWatchdog()
         {
             std::lock_guard<std::mutex> lock(lskit::cli::gTempMutex);
             if (!lskit::cli::gTempFile.empty()) ::unlink(lskit::cli::gTempFile.c_str());
+            for (const std::string& f : lskit::cli::gStagingFiles) ::unlink(f.c_str());
         }
         const char msg[] = "lskit: interrupted\n";
         (void)!::write(STDERR_FILENO, msg, sizeof msg - 1);
         std::_Exit(sig == SIGTERM ? 143 : 130);
     }).detach();
+}
+
+/// `lskit: error: ` before every line of a message (a scene file reports all its errors at once).
+void printError(const std::string& what)
+{
+    std::size_t start = 0;
+    for (;;) {
+        const std::size_t nl = what.find('\n', start);
+        std::cerr << "lskit: error: " << what.substr(start, nl == std::string::npos ? std::string::npos : nl - start)
+                  << "\n";
+        if (nl == std::string::npos) break;
+        start = nl + 1;
+    }
 }
 
 int interruptedExit()
@@ -133,9 +164,28 @@ int main(int argc, char** argv)
     startWatchdog();
     try {
         app.parse(argc, argv);
+    } catch (const CLI::CallForHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::CallForAllHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::CallForVersion& e) {
+        return app.exit(e);
     } catch (const CLI::ParseError& e) {
-        const int rc = app.exit(e);
-        return rc == 0 ? 0 : 2;
+        // Every usage error: `lskit: error: ...`, naming the option (and, for an unknown option,
+        // the closest known one), exit 2.
+        const CLI::App* verb = nullptr;
+        for (const CLI::App* sub : app.get_subcommands()) verb = sub;
+        std::string msg;
+        if (verb && dynamic_cast<const CLI::ExtrasError*>(&e)) {
+            msg = unknownOptionMessage(*verb, std::vector<std::string>(argv + 2, argv + argc));
+            if (msg.empty()) msg = e.what();
+        } else {
+            msg = e.what();
+        }
+        std::cerr << "lskit: error: " << msg << "\n";
+        if (verb && msg.find("--help") == std::string::npos)
+            std::cerr << "run 'lskit " << verb->get_name() << " --help' for the options\n";
+        return 2;
     }
 
     std::unique_ptr<tbb::global_control> threads;
@@ -152,15 +202,15 @@ int main(int argc, char** argv)
     } catch (const lskit::InputFileError& e) {
         // An input that cannot be opened (missing, unreadable, a directory) is bad input: 2.
         if (interruptRequested()) return interruptedExit();
-        std::cerr << "lskit: error: " << e.what() << "\n";
+        printError(e.what());
         return 2;
     } catch (const lskit::InputError& e) {
         if (interruptRequested()) return interruptedExit();
-        std::cerr << "lskit: error: " << e.what() << "\n";
+        printError(e.what());
         return 2;
     } catch (const std::exception& e) {
         if (interruptRequested()) return interruptedExit();
-        std::cerr << "lskit: error: " << e.what() << "\n";
+        printError(e.what());
         return 1;
     }
 }

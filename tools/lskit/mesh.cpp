@@ -1,6 +1,7 @@
 // lskit mesh IN.vdb -o OUT.{ply,obj,stl} — polygon mesh of a level set, with optional per-vertex
 // attributes and colours sampled from other grids of the same file.
 #include "cli.h"
+#include "options.h"
 #include "progress.h"
 
 #include "lskit/build.h"
@@ -8,6 +9,7 @@
 #include "lskit/error.h"
 #include "lskit/mesh.h"
 #include "lskit/mesh_io.h"
+#include "lskit/output_set.h"
 #include "lskit/vdb_io.h"
 
 #include <openvdb/openvdb.h>
@@ -47,7 +49,9 @@ openvdb::FloatGrid::Ptr floatGrid(const VdbContents& c, const std::string& name,
 namespace {
 
 struct MeshOptions {
-    std::string input, output, grid, color, colormap = "hsv", range;
+    std::string input, output, grid, color;
+    Colormap colormap = Colormap::Hsv;
+    std::optional<std::array<double, 2>> range;
     std::vector<std::string> attributes;
     double isovalue = 0, adaptivity = 0;
     bool triangles = false, ascii = false, noNormals = false;
@@ -61,10 +65,11 @@ int runMesh(const MeshOptions& o, const Common& c)
         throw InputError("--attributes are written to PLY files only (" + o.output + " is " + meshFormatName(format) + ")");
     if (format == MeshFormat::Stl && !o.color.empty())
         throw InputError("--color needs a PLY or OBJ output; STL has no vertex colours");
-    const Colormap map = parseColormap(o.colormap);
-    std::array<double, 2> range{0, 0};
-    if (!o.range.empty()) range = parseRange(o.range);
-    if (o.color.empty() && !o.range.empty()) throw InputError("--range needs --color");
+    const Colormap map = o.colormap;
+    std::array<double, 2> range = o.range.value_or(std::array<double, 2>{0, 0});
+    if (o.color.empty() && o.range) throw InputError("--range needs --color");
+    OutputSet outputs;
+    outputs.add(o.output);
 
     const VdbContents contents = readVdb(o.input);
     const openvdb::FloatGrid::Ptr grid = levelSetGrid(contents, o.grid, o.input);
@@ -90,7 +95,7 @@ int runMesh(const MeshOptions& o, const Common& c)
     if (colorGrid) {
         const MeshAttribute* a = mesh.attribute(o.color);
         std::vector<float> values = a ? a->values : sampleAtVertices(mesh, *colorGrid);
-        if (o.range.empty()) range = robustRange(std::vector<double>(values.begin(), values.end()));
+        if (!o.range) range = robustRange(std::vector<double>(values.begin(), values.end()));
         colorize(mesh, values, map, range);
     }
     MeshWriteOptions w;
@@ -98,16 +103,24 @@ int runMesh(const MeshOptions& o, const Common& c)
     w.normals = !o.noNormals;
     w.comment = std::string("created by ") + versionString() + " from " + o.input + " grid " + grid->getName();
     bar.update(0.9, "write");
-    writeMesh(o.output, format, mesh, w);
+    outputs.write(o.output, [&](const std::string& path) { writeMesh(path, format, mesh, w); });
+    outputs.commit();
     bar.clear();
     if (c.quiet) return 0;
 
     const ManifoldReport rep = checkClosedManifold(mesh);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::ostringstream line;
+    // What the file holds: STL has triangles only, its writer splits every quad (splitQuad).
+    std::size_t fileQuads = mesh.quads.size(), fileTriangles = mesh.triangles.size();
+    if (format == MeshFormat::Stl) {
+        openvdb::Vec3I t[2];
+        for (const auto& q : mesh.quads) fileTriangles += std::size_t(splitQuad(mesh.points, q, t));
+        fileQuads = 0;
+    }
     line << "lskit mesh: wrote " << o.output << " (" << meshFormatName(format)
          << (format == MeshFormat::Obj || o.ascii ? " text" : " binary") << "): " << mesh.points.size() << " vertices, "
-         << mesh.faceCount() << " faces (" << mesh.quads.size() << " quads, " << mesh.triangles.size()
+         << fileQuads + fileTriangles << " faces (" << fileQuads << " quads, " << fileTriangles
          << " triangles), closed manifold: ";
     if (rep.ok()) line << "yes";
     else
@@ -115,7 +128,7 @@ int runMesh(const MeshOptions& o, const Common& c)
              << rep.misorientedEdges << " misoriented edges, " << rep.degenerateFaces << " degenerate faces)";
     line << ", volume " << enclosedVolume(mesh);
     if (colorGrid) line << ", colour " << o.color << " (" << colormapName(map) << " on [" << range[0] << ", " << range[1] << "])";
-    line << ", " << seconds << " s";
+    line << ", " << formatSeconds(seconds);
     std::cout << line.str() << "\n";
     return 0;
 }
@@ -136,12 +149,11 @@ Action addMesh(CLI::App& app, Common& common)
     sub->add_flag("--triangles", o->triangles, "Split quads into triangles (STL always has triangles)");
     sub->add_flag("--ascii", o->ascii, "Write PLY or STL as text instead of binary");
     sub->add_flag("--no-normals", o->noNormals, "Do not compute or write vertex normals");
-    sub->add_option("--attributes", o->attributes,
-                    "Float grids of the same file to sample at the vertices as PLY properties, e.g. mean_curvature,gaussian_curvature")
-        ->delimiter(',');
+    addWordList(sub, "--attributes", o->attributes, {},
+                "Float grids of the same file to sample at the vertices as PLY properties, e.g. mean_curvature,gaussian_curvature");
     sub->add_option("--color", o->color, "Float grid of the same file that colours the vertices through --colormap");
-    sub->add_option("--colormap", o->colormap, "hsv (default), viridis or coolwarm");
-    sub->add_option("--range", o->range, "LO,HI: value range of the colormap (default: 2nd-98th percentile of the vertex values)");
+    addColormap(sub, "--colormap", o->colormap, "hsv (default), viridis or coolwarm");
+    addRange(sub, "--range", o->range, "LO,HI: value range of the colormap (default: 2nd-98th percentile of the vertex values)");
     sub->add_option("--threads", common.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 4096));
     sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success");
     return [o, &common] { return runMesh(*o, common); };

@@ -1,11 +1,13 @@
 // lskit render IN.vdb -o OUT.png — a ray-traced preview picture of a level set.
 #include "cli.h"
+#include "options.h"
 #include "progress.h"
 
 #include "lskit/colormap.h"
 #include "lskit/error.h"
 #include "lskit/image.h"
 #include "lskit/render.h"
+#include "lskit/output_set.h"
 #include "lskit/vdb_io.h"
 
 #include <iostream>
@@ -17,22 +19,30 @@ namespace {
 
 struct RenderOptions {
     std::string input, output;
-    std::string grid, color = "normal", colormap = "hsv", range, size = "800x600", view = "iso", camera, arrows;
+    std::string grid, color = "normal", arrows;
+    // Typed by the CLI's parsing layer (options.h) while the command line is parsed.
+    Colormap colormap = Colormap::Hsv;
+    std::optional<std::array<double, 2>> range;
+    std::array<int, 2> size{800, 600};
+    View view = View::Iso;
+    std::optional<Camera> camera;
     int samples = 2;
     bool flat = false;
 };
 
 int runRender(const RenderOptions& o, const Common& c)
 {
-    // Parse everything before the (possibly long) read, so typos fail fast.
+    // Every option was parsed with the command line, so typos fail before the (possibly long) read.
+    requireExtension("--output", o.output, {".png"});
+    OutputSet outputs;
+    outputs.add(o.output);
     RenderSettings s;
-    const auto size = parseImageSize(o.size);
-    s.width = size[0];
-    s.height = size[1];
-    s.view = parseView(o.view);
-    if (!o.camera.empty()) s.camera = parseCamera(o.camera);
-    s.colormap = parseColormap(o.colormap);
-    if (!o.range.empty()) s.range = parseRange(o.range);
+    s.width = o.size[0];
+    s.height = o.size[1];
+    s.view = o.view;
+    s.camera = o.camera;
+    s.colormap = o.colormap;
+    s.range = o.range;
     s.samples = o.samples;
     if (o.flat) s.background = Background::Flat;
     s.interrupted = interruptRequested;
@@ -48,13 +58,14 @@ int runRender(const RenderOptions& o, const Common& c)
     std::vector<std::string> computed;
     const Image img = renderPreview(contents.grids, req, s, o.input, &stats, &computed);
     if (interruptRequested()) throw Interrupted();
-    writePng(o.output, img);
+    outputs.write(o.output, [&](const std::string& path) { writePng(path, img); });
+    outputs.commit();
     bar.clear();
     if (!c.quiet) {
         for (const auto& name : computed)
             std::cout << "lskit render: \"" << name << "\" is not in " << o.input << "; computed it from the level set\n";
         std::cout << "lskit render: wrote " << o.output << " (" << img.width() << "x" << img.height() << ", "
-                  << (o.camera.empty() ? std::string("view ") + viewName(s.view) : std::string("camera")) << ", colour "
+                  << (!o.camera ? std::string("view ") + viewName(s.view) : std::string("camera")) << ", colour "
                   << o.color;
         if (o.color != "normal" && o.color != "none")
             std::cout << " " << colormapName(s.colormap) << " [" << stats.range[0] << ", " << stats.range[1] << "]";
@@ -77,15 +88,12 @@ Action addRender(CLI::App& app, Common& common)
                     "Colour by: normal, none, mean_curvature, gaussian_curvature or any float grid of the file "
                     "(curvatures are computed when the file lacks them)")
         ->capture_default_str();
-    sub->add_option("--colormap", o->colormap, "Colormap for grid colours: hsv, viridis, coolwarm")
-        ->capture_default_str();
-    sub->add_option("--range", o->range,
-                    "Colour range LO,HI (default: 2-98 % percentiles of the values at the surface)");
-    sub->add_option("--size", o->size, "Picture size WIDTHxHEIGHT in pixels")->capture_default_str();
-    sub->add_option("--view", o->view, "View: iso, front (from -y), side (from +x), top (from +z); z is up")
-        ->capture_default_str();
-    sub->add_option("--camera", o->camera,
-                    "Explicit camera eye_x,eye_y,eye_z,target_x,target_y,target_z[,fov_degrees] (overrides --view)");
+    addColormap(sub, "--colormap", o->colormap, "Colormap for grid colours: hsv (default), viridis, coolwarm");
+    addRange(sub, "--range", o->range, "Colour range LO,HI (default: 2-98 % percentiles of the values at the surface)");
+    addImageSize(sub, "--size", o->size, "Picture size WIDTHxHEIGHT in pixels (default 800x600)");
+    addView(sub, "--view", o->view, "View: iso (default), front (from -y), side (from +x), top (from +z); z is up");
+    addCamera(sub, "--camera", o->camera,
+              "Explicit camera eye_x,eye_y,eye_z,target_x,target_y,target_z[,fov_degrees] (overrides --view)");
     sub->add_option("--arrows", o->arrows, "Overlay arrows of a vector grid (gradient, normal or a vec3s grid)");
     sub->add_option("--samples", o->samples, "Rays per pixel along each axis (1-4; 2 = 2x2 supersampling)")
         ->capture_default_str()

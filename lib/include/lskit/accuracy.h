@@ -48,8 +48,6 @@ const char* testSurfaceName(TestSurface s);
 std::string describeTestSurface(TestSurface s);
 /// Parses a name; throws InputError naming the bad word and listing the valid ones.
 TestSurface parseTestSurface(const std::string& name);
-/// Comma-separated names; throws InputError on a bad or empty word.
-std::vector<TestSurface> parseTestSurfaceList(const std::string& list);
 std::vector<TestSurface> allTestSurfaces();
 
 /// What is measured: the three grid schemes of operators.h, and the function operators on the
@@ -65,8 +63,6 @@ enum class AccuracyMethod {
 const char* accuracyMethodName(AccuracyMethod m);
 /// True for the grid schemes (the step is a voxel size), false for the function operators (ε).
 bool isGridMethod(AccuracyMethod m);
-/// Parses a name; "fd" stands for both function-operator methods. Throws InputError.
-std::vector<AccuracyMethod> parseAccuracyMethodList(const std::string& list);
 std::vector<AccuracyMethod> allAccuracyMethods();
 
 /// The compared quantities, in this order in AccuracyLevel::error.

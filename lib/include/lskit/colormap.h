@@ -36,7 +36,4 @@ Rgb8 mapValue(Colormap map, double value, double lo, double hi);
 std::array<double, 2> robustRange(std::vector<double> values, double lowPercent = 2,
                                   double highPercent = 98);
 
-/// Parses "LO,HI" (two finite numbers, LO < HI); throws InputError otherwise.
-std::array<double, 2> parseRange(const std::string& text);
-
 } // namespace lskit

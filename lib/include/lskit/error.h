@@ -9,6 +9,7 @@
 #include <cstddef>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace lskit {
 
@@ -33,16 +34,36 @@ public:
     using InputError::InputError;
 };
 
+/// One error of a scene file: a syntax error (no pointer) or a semantic error at a JSON pointer,
+/// with the 1-based line and column where the offending value (or its key) starts; line 0 when
+/// the position is not known.
+struct SceneIssue {
+    bool semantic = true;
+    std::string pointer; ///< RFC 6901; "" is the document root (or none, for syntax errors)
+    std::size_t line = 0, column = 0;
+    std::string detail;  ///< the message without the location prefix
+};
+
 /// A problem in a scene file. Carries the file name and either the line:column of a JSON syntax
-/// error or the JSON pointer (RFC 6901) of the offending value. what() is the full message, e.g.
-/// `scene.json: /shape/children/1/radius: must be > 0, got -1` or
-/// `scene.json:3:14: syntax error: ...`.
+/// error or the JSON pointer (RFC 6901) of the offending value, or both. what() is the full
+/// message, e.g. `scene.json:5:7: /shape/children/1/radius: must be > 0, got -1`,
+/// `scene.json: /shape: ...` (a pointer without a known position) or
+/// `scene.json:3:14: syntax error: ...`. A scene with several errors gives one SceneError listing
+/// them all (issues(), one line each in what()); its accessors describe the first.
 class SceneError : public InputError {
 public:
-    /// A semantic error at JSON pointer `pointer` ("" is the document root).
+    /// A semantic error at JSON pointer `pointer` ("" is the document root), position unknown.
     SceneError(std::string file, std::string pointer, std::string detail);
     /// A syntax error at a 1-based line and column.
     SceneError(std::string file, std::size_t line, std::size_t column, std::string detail);
+    /// Every error of a file (at least one), in file order; `total` ≥ issues.size() counts those
+    /// left out beyond a cap (what() says how many).
+    SceneError(std::string file, std::vector<SceneIssue> issues, std::size_t total);
+
+    /// All the errors (one for the first two constructors).
+    const std::vector<SceneIssue>& issues() const noexcept { return mIssues; }
+    /// How many errors the file has, including any left out of issues().
+    std::size_t total() const noexcept { return mTotal; }
 
     const std::string& file() const noexcept { return mFile; }
     /// JSON pointer of the offending value; empty for syntax errors and for the root.
@@ -56,6 +77,8 @@ public:
 private:
     std::string mFile, mPointer, mDetail;
     std::size_t mLine = 0, mColumn = 0;
+    std::vector<SceneIssue> mIssues;
+    std::size_t mTotal = 1;
 };
 
 /// A file that cannot be read or written (missing, unreadable, a directory, disk full).

@@ -88,8 +88,9 @@ void triangulate(Mesh& mesh);
 /// a quad with one repeated corner gives the triangle of its three distinct corners.
 int splitQuad(const std::vector<openvdb::Vec3f>& points, const openvdb::Vec4I& quad, openvdb::Vec3I out[2]);
 
-/// Trilinear samples (openvdb::tools::BoxSampler) of `grid` at every vertex, in the grid's units.
-/// Vertices outside the grid's active region get the background value.
+/// Trilinear samples of `grid`'s active voxels at every vertex (lskit::sampleActive, sample.h), in
+/// the grid's units: a vertex next to a hole of a derived grid is interpolated from the active
+/// corners only, and a vertex with no active corner gets NaN (never the background 0).
 std::vector<float> sampleAtVertices(const Mesh& mesh, const openvdb::FloatGrid& grid);
 /// sampleAtVertices() stored as the attribute `name` (replacing one of that name). Returns it.
 const MeshAttribute& sampleAttribute(Mesh& mesh, const openvdb::FloatGrid& grid, const std::string& name);

@@ -55,9 +55,6 @@ enum class Scheme {
 const char* operatorName(Operator op);
 /// Parses a grid name; throws InputError naming the bad word and listing the valid ones.
 Operator parseOperator(const std::string& name);
-/// Parses a comma-separated list ("mean_curvature,gradient"; spaces around names are ignored,
-/// repeated names kept once, "all" is allOperators()); throws InputError on a bad or empty word.
-std::vector<Operator> parseOperatorList(const std::string& list);
 /// All operators, in enum order.
 std::vector<Operator> allOperators();
 
@@ -67,11 +64,11 @@ std::vector<Operator> allOperators();
 ///
 /// Precisely, the topology rule: an output voxel is active iff it is active in φ and so is every
 /// offset of the scheme's support, the union of what all operators of that scheme read (so every
-/// grid of one scheme has the same active set):
+/// grid of one scheme has the same active set, Weno5's Laplacian and curvatures being Central2's):
 ///   * Central2: the 6 face neighbours (±1 on one axis) and the 12 edge neighbours (±1, ±1 on two
 ///     axes) — CurvatureStencil's 19-point stencil;
-///   * Weno5: ±1, ±2, ±3 on each axis (WenoStencil) and the 12 edge neighbours (its Laplacian
-///     and curvatures are Central2's);
+///   * Weno5: ±1, ±2, ±3 on each axis (WenoStencil) for gradient and normal; the Laplacian and
+///     the curvatures are Central2's (values and support: operatorScheme());
 ///   * Central4: ±1, ±2 on each axis and, in each of the three coordinate planes, the offsets
 ///     (±1, ±1), (±2, ±1), (±1, ±2) of the 4th-order mixed derivatives (48 offsets in all). Its
 ///     rounding filter also reads (±2, ±2, 0), (±2, ±1, ±1), (±1, ±1, ±1) and permutations, but
@@ -91,6 +88,11 @@ double stencilReach(Scheme scheme);
 /// 1 + stencilReach(scheme) of the surface, strictly, so B = ⌈1 + reach⌉ is enough: 3 for Central2,
 /// 4 for Central4 and Weno5. With a narrower band the derived grids have holes next to the surface.
 int fullCoverageHalfWidth(Scheme scheme);
+/// The scheme `op` is computed with when `scheme` is asked for: `scheme` itself, except that Weno5
+/// (an upwind gradient scheme) computes the Laplacian and the curvatures as Central2 does.
+Scheme operatorScheme(Scheme scheme, Operator op);
+/// The largest fullCoverageHalfWidth() of the operators `ops` under `scheme` (0 for no operator).
+int fullCoverageHalfWidth(Scheme scheme, const std::vector<Operator>& ops);
 
 struct OperatorSettings {
     Scheme scheme = Scheme::Central2;

@@ -51,13 +51,11 @@ struct Camera {
     double fovDegrees = 30;         ///< full vertical field of view, degrees, in (0, 170)
 };
 
-/// Parses "eye_x,eye_y,eye_z,target_x,target_y,target_z[,fov]" (fov: full vertical field of view
-/// in degrees, default 30). Up is +z, or +y when the camera looks straight along z. Throws
-/// InputError on a malformed list, non-finite numbers, eye == target or fov outside (0, 170).
-Camera parseCamera(const std::string& text);
-
-/// Parses "WIDTHxHEIGHT" (e.g. "800x600", each 1..16384); throws InputError otherwise.
-std::array<int, 2> parseImageSize(const std::string& text);
+/// A camera at `eye` looking at `target` with a full vertical field of view of `fovDegrees`
+/// (degrees). Up is +z, or +y when the camera looks straight along z. Throws InputError on
+/// non-finite coordinates, eye == target or a field of view outside (0, 170). (The command line
+/// parses its --camera list into these numbers: tools/lskit/options.h.)
+Camera makeCamera(const openvdb::Vec3d& eye, const openvdb::Vec3d& target, double fovDegrees = 30);
 
 /// The right-handed camera basis: `forward` towards the target, `right`, and `up` ⟂ to both.
 struct CameraBasis {
