@@ -259,7 +259,23 @@ TEST(Cli, BadScenesExitTwoAndWriteNothing)
         EXPECT_TRUE(contains(r.err, "lskit: error: ")) << describe(r);
         EXPECT_TRUE(contains(r.err, scene)) << describe(r);
         if (auto it = where.find(name); it != where.end()) {
-            EXPECT_TRUE(contains(r.err, scene + (it->second[0] == ':' ? "" : ": ") + it->second)) << describe(r);
+            if (it->second[0] == ':') {
+                EXPECT_TRUE(contains(r.err, scene + it->second)) << describe(r);
+            } else {
+                // "SCENE:LINE:COLUMN: /pointer" (issue 12: pointer errors have their position too).
+                const std::size_t at = r.err.find(scene + ":");
+                ASSERT_NE(at, std::string::npos) << describe(r);
+                std::size_t i = at + scene.size() + 1;
+                auto digits = [&] {
+                    const std::size_t b = i;
+                    while (i < r.err.size() && std::isdigit(static_cast<unsigned char>(r.err[i]))) ++i;
+                    return i > b;
+                };
+                EXPECT_TRUE(digits()) << describe(r);
+                EXPECT_EQ(r.err[i++], ':') << describe(r);
+                EXPECT_TRUE(digits()) << describe(r);
+                EXPECT_EQ(r.err.compare(i, 2 + it->second.size(), ": " + it->second), 0) << describe(r);
+            }
         }
         EXPECT_TRUE(r.out.empty()) << describe(r);
         EXPECT_FALSE(fs::exists(out)) << describe(r);

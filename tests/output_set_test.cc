@@ -8,9 +8,9 @@
 
 #include <gtest/gtest.h>
 
-#include <chrono>
+#include <algorithm>
+#include <cctype>
 #include <filesystem>
-#include <stdexcept>
 
 namespace {
 

@@ -12,6 +12,7 @@
 #include <fstream>
 #include <initializer_list>
 #include <map>
+#include <memory>
 #include <set>
 #include <sstream>
 #include <vector>
@@ -123,8 +124,8 @@ std::string cleanMessage(std::string msg)
     return msg;
 }
 
-/// Syntax checking pass: reports line:column of syntax errors and rejects documents nested far
-/// too deep.
+/// Syntax checking pass: reports line:column of syntax errors, rejects documents nested far too
+/// deep and notices duplicate keys.
 class StrictSax : public nlohmann::json_sax<json> {
 public:
     StrictSax(std::string file, const std::string& text) : mFile(std::move(file)), mText(text) {}
@@ -146,11 +147,14 @@ public:
     }
     bool key(string_t& k) override
     {
-        // Duplicate keys are reported by the position pass (PositionScanner), with every other
-        // error of the file.
+        // A duplicate is reported with every other error of the file, at its position
+        // (PositionScanner); here it is only noticed.
+        if (!mStack.back().keys.insert(k).second) duplicates = true;
         mPath.back() = "/" + escapeToken(k);
         return true;
     }
+    /// True when some object has a key twice (nlohmann's DOM parser silently keeps the last one).
+    bool duplicates = false;
     bool end_object() override { return pop(); }
     bool start_array(std::size_t) override
     {
@@ -217,8 +221,8 @@ private:
 
 /// Error positions (issue 12): where every value of a syntactically valid JSON text starts, by
 /// JSON pointer: the byte offset of a member's key (object members), of the value (array
-/// elements, the root). Also finds duplicate keys (nlohmann's DOM parser silently keeps the last
-/// one), each at the position of its second occurrence.
+/// elements, the root). Also finds duplicate keys, each at the position of its second occurrence.
+/// Run only when the file has an error (a large valid scene pays nothing).
 class PositionScanner {
 public:
     struct Duplicate {
@@ -355,9 +359,16 @@ constexpr std::size_t kMaxSceneErrors = 20;
 
 class Parser {
 public:
-    Parser(std::string file, const std::string& text, const std::map<std::string, std::size_t>& positions)
-        : mFile(std::move(file)), mText(text), mPositions(positions)
+    Parser(std::string file, const std::string& text) : mFile(std::move(file)), mText(text) {}
+
+    /// The position pass, run on first use.
+    const PositionScanner& scanner() const
     {
+        if (!mScanner) {
+            mScanner = std::make_unique<PositionScanner>(mText);
+            mScanner->run();
+        }
+        return *mScanner;
     }
 
     /// The scene's voxel size, needed by mesh nodes (their sampled distance field).
@@ -405,9 +416,10 @@ public:
     /// Byte offset where the value at `ptr` (or its nearest ancestor in the text) starts.
     std::size_t position(std::string ptr) const
     {
+        const std::map<std::string, std::size_t>& positions = scanner().positions;
         for (;;) {
-            auto it = mPositions.find(ptr);
-            if (it != mPositions.end()) return it->second;
+            auto it = positions.find(ptr);
+            if (it != positions.end()) return it->second;
             if (ptr.empty()) return std::string::npos;
             ptr = ptr.substr(0, ptr.find_last_of('/'));
         }
@@ -758,7 +770,7 @@ public:
 
     std::string mFile;
     const std::string& mText;
-    const std::map<std::string, std::size_t>& mPositions;
+    mutable std::unique_ptr<PositionScanner> mScanner;
     mutable std::vector<std::pair<std::size_t, SceneIssue>> mIssues; ///< with byte offsets, for sorting
     mutable std::size_t mTotal = 0;
     mutable std::map<std::string, std::string> mTypes;
@@ -782,12 +794,12 @@ Scene parseScene(const std::string& text, const std::string& file)
 {
     if (text.find_first_not_of(" \t\r\n") == std::string::npos)
         throw SceneError(file, 1, 1, "the file is empty; expected a JSON object");
+    bool duplicates = false;
     {
         StrictSax sax(file, text);
         json::sax_parse(text, &sax);
+        duplicates = sax.duplicates;
     }
-    PositionScanner positions(text);
-    positions.run();
     json doc;
     try {
         doc = json::parse(text);
@@ -800,8 +812,10 @@ Scene parseScene(const std::string& text, const std::string& file)
     }
 
     // Every error of the file is recorded (Parser::fail, report) and thrown together at the end.
-    Parser p(file, text, positions.positions);
-    for (const auto& d : positions.duplicates) p.reportAt(d.objectPointer, d.offset, "duplicate key \"" + d.key + "\"");
+    Parser p(file, text);
+    if (duplicates)
+        for (const auto& d : p.scanner().duplicates)
+            p.reportAt(d.objectPointer, d.offset, "duplicate key \"" + d.key + "\"");
     if (!doc.is_object()) {
         p.report("", std::string("a scene must be a JSON object, got ") + typeName(doc));
         p.throwAll();

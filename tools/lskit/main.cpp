@@ -176,7 +176,7 @@ int main(int argc, char** argv)
         const CLI::App* verb = nullptr;
         for (const CLI::App* sub : app.get_subcommands()) verb = sub;
         std::string msg;
-        if (verb && dynamic_cast<const CLI::ExtrasError*>(&e)) {
+        if (verb && argc > 2 && dynamic_cast<const CLI::ExtrasError*>(&e)) {
             msg = unknownOptionMessage(*verb, std::vector<std::string>(argv + 2, argv + argc));
             if (msg.empty()) msg = e.what();
         } else {

@@ -63,6 +63,17 @@ std::size_t editDistance(const std::string& a, const std::string& b)
     return row[b.size()];
 }
 
+/// What the words of `option` are, for messages ("unknown grid \"curl\"", as the library said).
+std::string nounOf(const std::string& option)
+{
+    if (option == "--grids") return "grid";
+    if (option == "--surfaces") return "test surface";
+    if (option == "--operators") return "operator";
+    if (option == "--colormap") return "colormap";
+    if (option == "--view" || option == "--preview-view") return "view";
+    return "value";
+}
+
 /// A word that must be one of `allowed`: the CLI::ValidationError names the option and lists them.
 std::string checkedWord(const std::string& option, const std::string& word, const std::vector<std::string>& allowed)
 {
@@ -76,7 +87,7 @@ std::string checkedWord(const std::string& option, const std::string& word, cons
             best = a;
         }
     }
-    throw CLI::ValidationError(option, "unknown value " + inQuotes(word)
+    throw CLI::ValidationError(option, "unknown " + nounOf(option) + " " + inQuotes(word)
                                            + (best.empty() ? std::string() : " (did you mean " + inQuotes(best) + "?)")
                                            + "; expected one of: " + joinWords(allowed));
 }
