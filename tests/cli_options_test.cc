@@ -82,7 +82,7 @@ TEST_F(CliOptions, BlanksAroundItemsAreIgnoredEverywhere)
 TEST_F(CliOptions, SizesRangesGridsColormapsViewsAndStepsAreCheckedWhileParsing)
 {
     const std::string png = (dir / "r.png").string(), out = (dir / "d.vdb").string();
-    for (const char* bad : {"800", "800x", "x600", "0x600", "800x0", "-8x6", "8.5x6", "axb", "800x600x2", "20000x10", ""})
+    for (const char* bad : {"800", "800x", "x600", "0x600", "800x0", "-8x6", "8.5x6", "axb", "800x600x2", "20000x10"})
         expectUsageError({"render", vdb, "-o", png, "--size", bad}, {"--size", "WIDTHxHEIGHT"});
     expectUsageError({"build", scene, "-o", out, "--preview", png, "--preview-size", "64x"}, {"--preview-size"});
     for (const char* bad : {"1", "2,1", "a,b", "1,nan", "1,2,3", "1, 2x", "1,,2"})

@@ -29,14 +29,8 @@ namespace {
 using Vec3d = openvdb::Vec3d;
 
 using Intersector = openvdb::tools::LevelSetRayIntersector<openvdb::FloatGrid>;
-using FloatSampler = openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>;
 
 constexpr double kPi = 3.14159265358979323846;
-
-    }
-    parts.push_back(cur);
-    return parts;
-}
 
 double tanHalfFov(double fovDegrees) { return std::tan(0.5 * fovDegrees * kPi / 180.0); }
 
@@ -173,7 +167,6 @@ std::array<double, 2> surfaceRange(const openvdb::FloatGrid& phi, const openvdb:
     std::vector<double> values = gatherOverLeaves<double>(
         phi.tree(), [&](const openvdb::FloatTree::LeafNodeType& leaf, std::vector<double>& out) {
             openvdb::FloatGrid::ConstAccessor acc = colorGrid.getConstAccessor();
-            FloatSampler sampler(acc, cxf);
             for (auto it = leaf.cbeginValueOn(); it; ++it) {
                 if (std::abs(*it) > halfVoxel) continue;
                 const openvdb::Coord ijk = it.getCoord();
@@ -182,7 +175,8 @@ std::array<double, 2> surfaceRange(const openvdb::FloatGrid& phi, const openvdb:
                     if (acc.probeValue(ijk, v)) out.push_back(v);
                 } else {
                     const Vec3d w = xf.indexToWorld(ijk);
-                    if (acc.isValueOn(cxf.worldToIndexNodeCentered(w))) out.push_back(sampler.wsSample(w));
+                    if (acc.isValueOn(cxf.worldToIndexNodeCentered(w)))
+                        if (const auto v = sampleActive(acc, cxf.worldToIndex(w))) out.push_back(*v);
                 }
             }
         });

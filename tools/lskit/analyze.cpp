@@ -9,6 +9,7 @@
 
 #include <openvdb/openvdb.h>
 
+#include <algorithm>
 #include <chrono>
 #include <iostream>
 #include <memory>
@@ -74,12 +75,14 @@ int runAnalyze(const AnalyzeOptions& o, const Common& c)
     openvdb::GridCPtrVec out(contents.grids.begin(), contents.grids.end());
     writeVdb(o.output, out, contents.metadata ? *contents.metadata : openvdb::MetaMap());
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    int radius = 0; // of the stencils these grids use (WENO's curvatures are Central2's)
+    for (Operator op : ops) radius = std::max(radius, stencilRadius(operatorScheme(scheme, op)));
     if (!c.quiet) {
         std::cout << "lskit analyze: wrote " << o.output << "\n"
                   << "  level set \"" << phi->getName() << "\": " << phi->activeVoxelCount() << " active voxels, voxel size "
                   << phi->voxelSize()[0] << "\n"
                   << "  scheme: " << schemeLabel(scheme) << "; values only where the stencil (radius "
-                  << stencilRadius(scheme) << ") fits in the band\n";
+                  << radius << ") fits in the band\n";
         for (const auto& g : derived) {
             const bool rep = std::find(replaced.begin(), replaced.end(), g->getName()) != replaced.end();
             std::cout << "  " << (rep ? "replaced" : "added") << " \"" << g->getName() << "\" (" << g->valueType()

@@ -283,8 +283,15 @@ int runBuild(const BuildOptions& o, const Common& c)
         ms.interrupted = interruptRequested;
         const Mesh mesh = meshLevelSet(*grid, ms);
         outputs.write(o.outputs.mesh, [&](const std::string& path) { writeMesh(path, meshFormatFromPath(o.outputs.mesh), mesh); });
+        // What the file holds: STL has triangles only (every quad split, as its writer does).
+        std::size_t faces = mesh.faceCount();
+        if (meshFormatFromPath(o.outputs.mesh) == MeshFormat::Stl) {
+            faces = mesh.triangles.size();
+            openvdb::Vec3I t[2];
+            for (const auto& q : mesh.quads) faces += std::size_t(splitQuad(mesh.points, q, t));
+        }
         notes.push_back("mesh " + o.outputs.mesh + ": " + std::to_string(mesh.points.size()) + " vertices, " +
-                        std::to_string(mesh.faceCount()) + " faces");
+                        std::to_string(faces) + " faces");
         times.mark("mesh");
     }
     if (!o.outputs.preview.empty()) {

@@ -53,7 +53,7 @@ int runGlyphs(const GlyphOptions& o, const Common& c)
     std::cout << "lskit glyphs: wrote " << o.output << ": " << mesh.points.size() / 19 << " arrows of \"" << o.grid << "\""
               << (derived ? " (not in the file: computed from level set \"" + phi->getName() + "\" by central differences)" : "")
               << " on \"" << phi->getName() << "\", every " << o.spacing << " voxels, length " << length
-              << " per unit vector; " << mesh.points.size() << " vertices, " << mesh.faceCount() << " faces, " << seconds << " s\n";
+              << " per unit vector; " << mesh.points.size() << " vertices, " << mesh.faceCount() << " faces, " << formatSeconds(seconds) << "\n";
     return 0;
 }
 

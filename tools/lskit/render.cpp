@@ -70,7 +70,7 @@ int runRender(const RenderOptions& o, const Common& c)
         if (o.color != "normal" && o.color != "none")
             std::cout << " " << colormapName(s.colormap) << " [" << stats.range[0] << ", " << stats.range[1] << "]";
         if (!o.arrows.empty()) std::cout << ", " << stats.arrows << " arrows of " << o.arrows;
-        std::cout << ", " << s.samples << "x" << s.samples << " rays per pixel, " << stats.seconds << " s)\n";
+        std::cout << ", " << s.samples << "x" << s.samples << " rays per pixel, " << formatSeconds(stats.seconds) << ")\n";
     }
     return 0;
 }
