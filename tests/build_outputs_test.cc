@@ -128,8 +128,9 @@ TEST(BuildOutputs, OrderFourOnANarrowBandComputesOnAWideEnoughBand)
         ++near;
         float H = 0;
         ASSERT_TRUE(ha.probeValue(it.getCoord(), H)) << "no mean curvature at " << it.getCoord();
-        // A sphere of radius 0.5: H = 1/R = 2 (4th order at 20 voxels per radius: well within 1 %).
-        ASSERT_NEAR(H, 2.0, 0.02) << it.getCoord();
+        // A sphere of radius 0.5: the distance field's level sets are spheres, H = 1/(R + φ) (≈ 2
+        // here; 4th order at 20 voxels per radius: well within 1 %).
+        ASSERT_NEAR(H, 1.0 / (0.5 + *it), 0.02) << it.getCoord();
         ASSERT_TRUE(na.isValueOn(it.getCoord())) << "no normal at " << it.getCoord();
     }
     EXPECT_GT(near, 1000u);

@@ -113,7 +113,7 @@ TEST_F(CliOptions, OutputExtensionsMustMatchWhatTheVerbWrites)
     expectUsageError({"build", scene, "-o", (dir / "o.vdb").string(), "--preview", (dir / "p.jpg").string()},
                      {"--preview", "p.jpg", ".png"});
     expectUsageError({"build", scene, "-o", (dir / "o.vdb").string(), "--mesh", (dir / "m.vdb").string()},
-                     {"--mesh", ".ply", ".obj", ".stl"});
+                     {"m.vdb", ".ply, .obj or .stl"}); // the mesh writer's own words
     expectUsageError({"analyze", vdb, "-o", (dir / "a.png").string()}, {"--output", ".vdb"});
     expectUsageError({"accuracy", "--plot", (dir / "p.jpg").string(), "--levels", "1"}, {"--plot", ".png"});
     // Upper case is the same extension.

@@ -46,8 +46,11 @@ TEST(SampleActive, EqualsBoxSamplerWhereEveryCornerIsActiveAndSkipsHoles)
         weight += w;
     }
     EXPECT_NEAR(*holed, sum / weight, 1e-5);
-    EXPECT_GE(*holed, 10.0f); // BoxSampler would give a value pulled towards the background 0
-    EXPECT_LT(openvdb::tools::BoxSampler::sample(grid.getConstAccessor(), p), 9.0f);
+    EXPECT_GE(*holed, 10.0f);
+    // BoxSampler reads the hole as its value 0: the sum without renormalisation, pulled down.
+    const float box = openvdb::tools::BoxSampler::sample(grid.getConstAccessor(), p);
+    EXPECT_NEAR(box, sum, 1e-4);
+    EXPECT_LT(box, *holed - 1.0f);
     // No active corner: no value.
     EXPECT_FALSE(lskit::sampleActive(grid.getConstAccessor(), Vec3d(5.5, 5.5, 5.5)));
     // Vector grids too.
