@@ -143,9 +143,10 @@ TEST(SceneParse, TopLevelKeysAreRead)
     ASSERT_TRUE(s.domain.has_value());
     EXPECT_EQ(s.domain->min, glm::dvec3(-1, -2, -3));
     EXPECT_EQ(s.domain->max, glm::dvec3(4, 5, 6.5));
-    // Normal normalised, offset divided by |normal|: the plane z = -0.5, inside below.
-    EXPECT_NEAR(s.shape.evaluate({0, 0, -0.5}), 0.0, kTol);
-    EXPECT_NEAR(s.shape.evaluate({7, 3, 1.5}), 2.0, kTol);
+    // Normal normalised first, offset in world units (docs/scene-format.md; issue 12 — this test
+    // used to expect the offset divided by |normal|, z = -0.5): the plane z = -1, inside below.
+    EXPECT_NEAR(s.shape.evaluate({0, 0, -1}), 0.0, kTol);
+    EXPECT_NEAR(s.shape.evaluate({7, 3, 1.5}), 2.5, kTol);
 }
 
 TEST(SceneParse, ShapeTreeStructure)

@@ -182,7 +182,7 @@ CLI::Option* addCamera(CLI::App* sub, const std::string& name, std::optional<Cam
     return addParsed(sub, name, description, [&out](const std::string& option, const std::string& text) {
         const std::vector<std::string> items = splitListOption(option, text);
         if (items.size() != 6 && items.size() != 7)
-            throw CLI::ValidationError(option, inQuotes(text) + " has " + std::to_string(items.size())
+            throw CLI::ValidationError(option, "bad camera " + inQuotes(text) + ": " + std::to_string(items.size())
                                                    + " item(s); expected 6 or 7: "
                                                      "eye_x,eye_y,eye_z,target_x,target_y,target_z[,fov_degrees]");
         double v[7] = {0, 0, 0, 0, 0, 0, 30};
@@ -190,7 +190,7 @@ CLI::Option* addCamera(CLI::App* sub, const std::string& name, std::optional<Cam
         try {
             out = makeCamera(openvdb::Vec3d(v[0], v[1], v[2]), openvdb::Vec3d(v[3], v[4], v[5]), v[6]);
         } catch (const InputError& e) {
-            throw CLI::ValidationError(option, inQuotes(text) + ": " + e.what());
+            throw CLI::ValidationError(option, std::string(e.what()) + " (" + inQuotes(text) + ")");
         }
     });
 }
@@ -200,7 +200,7 @@ CLI::Option* addImageSize(CLI::App* sub, const std::string& name, std::array<int
 {
     return addParsed(sub, name, description, [&out](const std::string& option, const std::string& text) {
         const auto bad = [&](const std::string& why) {
-            return CLI::ValidationError(option, inQuotes(text) + ": " + why
+            return CLI::ValidationError(option, "bad size " + inQuotes(text) + ": " + why
                                                     + " (expected WIDTHxHEIGHT, e.g. 800x600, each 1..16384)");
         };
         const auto x = text.find_first_of("xX");
@@ -227,10 +227,10 @@ CLI::Option* addRange(CLI::App* sub, const std::string& name, std::optional<std:
     return addParsed(sub, name, description, [&out](const std::string& option, const std::string& text) {
         const std::vector<std::string> items = splitListOption(option, text);
         if (items.size() != 2)
-            throw CLI::ValidationError(option, inQuotes(text) + " has " + std::to_string(items.size())
+            throw CLI::ValidationError(option, "bad range " + inQuotes(text) + ": " + std::to_string(items.size())
                                                    + " item(s); expected LO,HI (e.g. -6,250)");
         const double lo = numberItem(option, 0, items[0]), hi = numberItem(option, 1, items[1]);
-        if (!(lo < hi)) throw CLI::ValidationError(option, inQuotes(text) + ": LO must be less than HI");
+        if (!(lo < hi)) throw CLI::ValidationError(option, "bad range " + inQuotes(text) + ": LO must be less than HI");
         out = std::array<double, 2>{lo, hi};
     });
 }
