@@ -55,9 +55,6 @@ struct SceneCase {
     double halfExtent[3]; ///< the analytic surface's world bbox is [-h, h] on each axis
 };
 
-/// Readable ctest names (gtest_discover_tests shows the printed parameter, not a byte dump).
-void PrintTo(const SceneCase& c, std::ostream* os) { *os << c.file; }
-
 const SceneCase kScenes[] = {
     // Rounded 1.5-cube ∩ unit sphere, minus three r=0.45 cylinders: extent ±0.75 (the box faces).
     {"classic_csg.json", "classic_csg", {0.75, 0.75, 0.75}},
