@@ -60,7 +60,8 @@ int runAnalyze(const AnalyzeOptions& o, const Common& c)
     // unless asked for, since the file's band cannot be widened here without the scene.
     const double band = phi->background() / phi->voxelSize()[0];
     const int need = fullCoverageHalfWidth(scheme, ops);
-    if (band < need && !o.allowHoles)
+    const bool narrow = band + 1e-3 < need; // a float background: 3 voxels may read 2.9999999
+    if (narrow && !o.allowHoles)
         throw InputError(o.input + ": the level set \"" + phi->getName() + "\" has a band of ±" + formatNumber(band)
                          + " voxels, but these grids need ±" + std::to_string(need)
                          + " for a value at every voxel next to the surface; rebuild it with --half-width "
@@ -88,7 +89,7 @@ int runAnalyze(const AnalyzeOptions& o, const Common& c)
             std::cout << "  " << (rep ? "replaced" : "added") << " \"" << g->getName() << "\" (" << g->valueType()
                       << "): " << g->activeVoxelCount() << " active voxels\n";
         }
-        if (band < need)
+        if (narrow)
             std::cout << "  note: the band is " << formatNumber(band) << " voxels and these grids need " << need
                       << ", so some voxels within one voxel of the surface have no value (--allow-holes)\n";
         std::cout << "  " << contents.grids.size() << " grid(s) in the file; " << formatSeconds(total) << "\n";

@@ -186,7 +186,8 @@ struct StepTimes {
 /// The derived grids of `grid` (its band as asked) when its band is too narrow for the stencils
 /// (issue 12): computed on a level set of the same scene built with a band wide enough
 /// (fullCoverageHalfWidth), then restricted to the voxels of `grid`, so that every voxel within one
-/// voxel of the surface has its values. Returns the half width used for the stencils.
+/// voxel of the surface has its values. Returns the half width of that wider band, 0 when the
+/// level set's own band was wide enough.
 int deriveGrids(openvdb::GridPtrVec& grids, const openvdb::FloatGrid::Ptr& grid, const Scene& scene,
                 const std::vector<Operator>& ops, const OperatorSettings& os, double voxelSize,
                 const RasterSettings::ProgressFn& onProgress)
@@ -194,7 +195,9 @@ int deriveGrids(openvdb::GridPtrVec& grids, const openvdb::FloatGrid::Ptr& grid,
     const double band = grid->background() / grid->voxelSize()[0];
     const int need = fullCoverageHalfWidth(os.scheme, ops);
     openvdb::FloatGrid::Ptr source = grid;
-    if (band < need) {
+    // The band is stored as a float background: 3 voxels may read 2.9999999 or 3.0000001.
+    const bool widen = band + 1e-3 < need;
+    if (widen) {
         source = buildScene(scene, nullptr, voxelSize, double(need), interruptRequested, onProgress);
         source->setName(grid->getName());
     }
@@ -215,7 +218,7 @@ int deriveGrids(openvdb::GridPtrVec& grids, const openvdb::FloatGrid::Ptr& grid,
         }
     }
     addDerivedGrids(grids, derived, grid->getName());
-    return std::max(need, int(std::ceil(band - 1e-9)));
+    return widen ? need : 0;
 }
 
 int runBuild(const BuildOptions& o, const Common& c)
@@ -251,7 +254,7 @@ int runBuild(const BuildOptions& o, const Common& c)
         if (bar.enabled()) bar.update(0, "derive");
         const double band = grid->background() / grid->voxelSize()[0];
         const int used = deriveGrids(grids, grid, scene, prepared.ops, os, grid->voxelSize()[0], onProgress);
-        if (used > band)
+        if (used > 0)
             notes.push_back("derived grids computed on a band of ±" + std::to_string(used)
                             + " voxels (their stencils need it); the level set keeps its band of ±"
                             + formatNumber(band));
