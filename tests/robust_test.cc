@@ -283,9 +283,10 @@ TEST(Progress, BarOnATerminalIsDrawnAndCleared)
     std::size_t draws = 0;
     for (std::size_t p = r.out.find("% "); p != std::string::npos; p = r.out.find("% ", p + 1)) ++draws;
     EXPECT_GE(draws, 1u);
-    const auto builtIn = r.out.find(" s with I/O");
+    // The summary's total: "time: build 0.16 s, write 0.064 s; 0.89 s in all" (issue 12, item 10).
+    const auto builtIn = r.out.find(" s in all");
     ASSERT_NE(builtIn, std::string::npos);
-    const auto comma = r.out.rfind(", ", builtIn);
+    const auto comma = r.out.rfind("; ", builtIn);
     const double seconds = std::stod(r.out.substr(comma + 2, builtIn - comma - 2));
     EXPECT_LE(double(draws), 10 * seconds + 2) << describe(r);
 }
