@@ -51,6 +51,7 @@ set(LSKIT_IO_SOURCES
   src/mesh_obj.cpp
   src/mesh_ply.cpp
   src/mesh_stl.cpp
+  src/output_set.cpp
   src/vdb_io.cpp
   src/vdb_validate.cpp)
 
@@ -85,12 +86,14 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/mesh_solid.h
   include/lskit/openvdb_init.h
   include/lskit/operators.h
+  include/lskit/output_set.h
   include/lskit/point_file.h
   include/lskit/primitives.h
   include/lskit/quadric.h
   include/lskit/rasterize.h
   include/lskit/redistance.h
   include/lskit/render.h
+  include/lskit/sample.h
   include/lskit/scene.h
   include/lskit/shape.h
   include/lskit/sphere_set.h

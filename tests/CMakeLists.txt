@@ -8,6 +8,7 @@ set(LSKIT_TEST_SOURCES
   atomic_file_test.cc
   build_outputs_test.cc
   central4_stencils_test.cc
+  cli_options_test.cc
   cli_test.cc
   colormap_test.cc
   csg_test.cc
@@ -22,6 +23,7 @@ set(LSKIT_TEST_SOURCES
   mesh_solid_test.cc
   mesh_test.cc
   operators_test.cc
+  output_set_test.cc
   point_file_test.cc
   primitives_test.cc
   quadric_batch_test.cc
@@ -29,6 +31,7 @@ set(LSKIT_TEST_SOURCES
   rasterize_test.cc
   render_test.cc
   robust_test.cc
+  sample_test.cc
   scene_test.cc
   transform_test.cc
   union_raster_test.cc

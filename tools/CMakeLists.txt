@@ -10,9 +10,10 @@ set(LSKIT_CLI_SOURCES
   lskit/info.cpp
   lskit/main.cpp
   lskit/mesh.cpp
+  lskit/options.cpp
   lskit/progress.cpp
   lskit/render.cpp)
-add_executable(lskit_cli ${LSKIT_CLI_SOURCES} lskit/cli.h lskit/progress.h)
+add_executable(lskit_cli ${LSKIT_CLI_SOURCES} lskit/cli.h lskit/options.h lskit/progress.h)
 set_target_properties(lskit_cli PROPERTIES OUTPUT_NAME lskit RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 target_link_libraries(lskit_cli PRIVATE lskit::core lskit::io lskit::render CLI11::CLI11 nlohmann_json::nlohmann_json
   lskit_flags)

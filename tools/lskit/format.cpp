@@ -1,25 +1,12 @@
 // Messages and numbers formatted the same way by several verbs: see cli.h.
 #include "cli.h"
 
-#include "lskit/operators.h"
-
 #include <cstdio>
 #include <iomanip>
 #include <sstream>
 #include <string>
 
 namespace lskit::cli {
-
-std::string bandCoverageNote(Scheme scheme, double bandVoxels)
-{
-    const int need = fullCoverageHalfWidth(scheme);
-    if (bandVoxels >= need) return "";
-    std::ostringstream o;
-    o << "note: the band is " << bandVoxels << " voxels and the stencil reaches " << std::setprecision(3)
-      << stencilReach(scheme) << ", so some voxels within one voxel of the surface get no derived value "
-      << "(build with --half-width " << need << ")";
-    return o.str();
-}
 
 std::string formatBytes(double b)
 {
@@ -28,6 +15,23 @@ std::string formatBytes(double b)
     while (b >= 1024 && u < 4) { b /= 1024; ++u; }
     char buf[32];
     std::snprintf(buf, sizeof buf, u ? "%.1f %s" : "%.0f %s", b, units[u]);
+    return buf;
+}
+
+std::string formatSeconds(double s)
+{
+    char buf[32];
+    if (!(s >= 0)) s = 0;
+    if (s < 0.0995) std::snprintf(buf, sizeof buf, "%.3f s", s);
+    else if (s < 9.95) std::snprintf(buf, sizeof buf, "%.2g s", s);
+    else std::snprintf(buf, sizeof buf, "%.0f s", s);
+    return buf;
+}
+
+std::string formatNumber(double v)
+{
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
     return buf;
 }
 
