@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # lskit_find_imath_quietly(): find_package(Imath CONFIG QUIET) with STATUS messages muted, so that
 # Debian's ImathTargets.cmake does not print its "Imath::PyImath_Python3_11 references the file ...
 # but this file does not exist" notice (the Python binding lskit and OpenVDB never link; see the

@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: Apache-2.0
 """Check the example scenes against data/scene.schema.json.
 
     python3 data/validate_scenes.py [--schema FILE] [SCENES_DIR]

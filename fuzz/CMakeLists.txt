@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # libFuzzer targets (clang only; configure with -DLSKIT_FUZZ=ON, see docs/fuzzing.md). Not built by
 # CI. Each target compiles just the lskit sources its code path needs, instrumented for coverage
 # (fuzzer-no-link, added to lskit_flags by the top-level CMakeLists.txt); OpenVDB itself is the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // libFuzzer target: lskit::parseScene on arbitrary bytes. Every input must either parse or throw
 // lskit::SceneError (an InputError with the file name and a location); anything else — another
 // exception type, a crash, a sanitizer report, a hang — is a bug. See docs/fuzzing.md.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // libFuzzer target: reading a .vdb file through lskit's own code path, the one `lskit info` uses
 // (lskit::readVdb, then per grid the properties info prints). The bytes go to a temporary file
 // because readVdb takes a path, as the CLI does. Every input must either read or throw an

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # The library in three layers, each a static library with an explicit source list. The dependency
 # arrows point one way: lskit::core ← lskit::io ← lskit::render (← the CLI). A lower layer never
 # includes a higher layer's header; where core needs something a higher layer provides (reading a

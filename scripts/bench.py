@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: Apache-2.0
 """scripts/bench.py — lskit side by side with vdb_tool and OpenVDB.
 
   scripts/bench.py [--quick] [--thorough] [--build DIR] [--out DIR] [--tmp DIR] [--keep]

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # The fresh build + test time that the README quotes: configure a new build directory, build every
 # target and run the whole suite, with ccache disabled (so no earlier build helps).
 #   bash scripts/build-time.sh [SOURCE_DIR [BUILD_DIR]]     (JOBS=2 by default)

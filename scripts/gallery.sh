@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # Builds the example scenes of data/scenes/ with build/bin/lskit and renders the gallery pictures
 # into docs/gallery/, then writes docs/gallery.md embedding them (with the commands that made them).
 #

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # Installs every build, test and tool dependency of lskit from Debian 12 packages.
 # Used by the README's quick start and by .ci/run. Safe to run again.
 set -euo pipefail

@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: Apache-2.0
 """Writes a binary PLY of particles for the spheres-from-points benchmarks.
 
     python3 scripts/make_particles.py COUNT OUT.ply [--voxel V] [--ball R] [--seed S]

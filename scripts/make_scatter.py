@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: Apache-2.0
 """Writes the example point file data/scenes/scatter.ply: 5,000 spheres scattered over a torus.
 
     python3 scripts/make_scatter.py [OUT.ply]

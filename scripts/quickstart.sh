@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # Quick start: install the dependencies, build lskit, build the bundled classic CSG example and
 # print a summary of the .vdb it wrote (with lskit info and OpenVDB's own vdb_print), with its
 # mean-curvature and normal grids, a PLY mesh and a preview picture beside it in out/.

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # Builds lskit (Release) and runs the whole test suite with ctest. The README's test command.
 # Reuses the quick start's build directory (build/): configured once, the second build compiles
 # only what the quick start did not (the tests, the benchmarks). ccache is used when installed.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests for the accuracy report's text (lskit/accuracy_report.h) and plot (lskit/accuracy_plot.h).
 //
 // The text tests use a hand-made AccuracyReport with chosen errors, so every table cell, summary

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests for the accuracy report (lskit/accuracy.h) and `lskit accuracy`.
 //
 // Convergence orders are measured on the levels where the truncation error dominates. The grids

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of lskit/analyze.h (picking the level set, merging derived grids) and of the
 // `lskit analyze` verb: runs the built executable and checks exit codes, output and files.
 #include "test_util.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests for lskit/atomic_file.h: the content arrives whole or not at all, no temporary file is
 // left behind, an existing file survives a failed write, and what cannot be replaced is refused.
 #include "lskit/atomic_file.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // `lskit build` with derived outputs: --grids (operators.h), --mesh (mesh.h) and --preview
 // (render.h) in one run, and their bad-input paths (checked before anything is built or written).
 #include "test_util.h"

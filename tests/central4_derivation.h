@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The derivation of Central4's Hessian stencils (lib/src/central4_stencils.h), for the tests:
 // the compact formulas written on the wide neighbourhood's pairs, and the wide estimate solved as
 // the constrained least-squares (KKT) problem that operators.cpp solved at start-up before the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Central4's stencil weights (lib/src/central4_stencils.h) derived again and compared.
 //
 // The compact formulas from the Taylor (Vandermonde) conditions, solved here in double: the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The CLI's one parsing layer (issue 13, item 4; tools/lskit/options.h) and the usage errors of
 // issue 12 (items 6 and 7): every list or vector option parsed once, with one whitespace rule,
 // every malformed list an error naming the option and the bad item (exit 2, before any work);

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of the lskit command line (tools/lskit): runs the built executable and checks exit codes,
 // output and the files it writes.
 #include "test_util.h"

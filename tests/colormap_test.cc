@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Colormaps: end points against the published maps, clamping, NaN, robust ranges, parsing.
 #include "lskit/colormap.h"
 #include "lskit/error.h"

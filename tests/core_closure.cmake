@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # ctest Layers.CoreLinksAlone: builds lskit_core_closure (every object of liblskit_core.a, linked
 # without lskit::io and lskit::render) and checks that it loads none of the render libraries.
 # cmake -DBUILD_DIR=... -DPROGRAM=... -P core_closure.cmake

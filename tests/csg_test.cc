@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of lskit/csg.h, lskit/redistance.h and the build pipeline (lskit/build.h): sharp CSG
 // against the lab's min/max field, smooth blends and non-uniform transforms against their zero
 // sets and the Eikonal property.

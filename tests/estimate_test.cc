@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of the build estimate (lskit/estimate.h): analytic areas, the estimate against real
 // builds, memory sizes and /proc/meminfo.
 #include "test_util.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of `lskit filter`: every option against its closed-form answer, the order of operations,
 // other grids kept, metadata, usage errors (exit 2, nothing written).
 #include "test_util.h"

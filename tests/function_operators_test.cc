@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests for lskit/function_operators.h (the lab's ε operators on analytic fields) and the
 // cross-check of Quadric::curvature against numerical differentiation of the exact distance.
 //

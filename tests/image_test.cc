@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Image: drawing, text, PNG round trip and atomic writing.
 #include "lskit/error.h"
 #include "lskit/image.h"

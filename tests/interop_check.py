@@ -1,4 +1,5 @@
 #!/usr/bin/python3
+# SPDX-License-Identifier: Apache-2.0
 """Reads a .vdb file written by `lskit build` with pyopenvdb (the OpenVDB project's own Python
 bindings, not lskit code) and checks it against what the caller expects.
 

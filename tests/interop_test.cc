@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Interoperability tests: what `lskit build` writes is read back with clients nobody here wrote —
 // OpenVDB's own command line tools (vdb_print, vdb_tool) and its Python bindings (pyopenvdb, run
 // through tests/interop_check.py with the system Python) — and what they report is compared with

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of `lskit mesh` and `lskit glyphs`: run the built executable on small files.
 #include "test_util.h"
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of lskit/mesh_io.h: PLY/OBJ/STL writers (round trips, exact sizes, an independent PLY
 // parser, atomic writes) and readers (formats, variants and every error path with its location).
 #include "test_util.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Meshes as scene shapes: {"type": "mesh", "file": ...} through meshToLevelSet — round trip of an
 // lskit mesh of the sphere, exact transforms, CSG and smooth blends with meshes, and the errors.
 #include "lskit/build.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of lskit/mesh.h and lskit/glyphs.h: level-set meshes (closed, manifold, outward, on the
 // analytic surface, right volume, gradient normals), attributes, colours, the checks themselves,
 // and vector glyphs.

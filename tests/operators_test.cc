@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of lskit/operators.h: the grid operators against analytic curvatures of exact level sets
 // (spheres and an ellipsoid), their convergence orders, topology, metadata and error paths.
 //

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit::OutputSet (output_set.h) and the verbs that write several files (issue 12, items 1 and
 // 14): every output path checked before any work, all outputs committed together or none, and a
 // full disk (a file-size limit) reported with exit 1, no temporary file and the old output kept.

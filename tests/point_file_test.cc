@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Point files (point_file.h) and the `spheres` scene node: formats, located errors, and the
 // spheres' level set bit-identical to the same spheres as separate `sphere` nodes in a union.
 #include "lskit/build.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of the primitive shapes (lskit/primitives.h): exact signed distances checked against
 // independent descriptions of each surface, bounds, and constructor validation.
 //

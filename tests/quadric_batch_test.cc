@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests for Quadric::bandDistances, the batched (SIMD) evaluator used by the rasterizer: it must
 // give signedDistance()'s answer for every point it does not cull, cull only points that are
 // certainly outside the band (with the right sign), and handle every degenerate case the scalar

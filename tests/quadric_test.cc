@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests for lskit::Quadric: exact closest point / signed distance against an independent brute-force
 // reference, curvature against closed forms and finite differences, bounds, and every error path.
 //

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of lskit/rasterize.h: values, active set, signs and validity of rasterized primitives.
 #include "lskit/rasterize.h"
 

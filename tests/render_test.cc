@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Preview pictures (render.h) and `lskit render`: geometry of the picture against the camera model,
 // framing, shading, colour mapping, determinism, error paths.
 #include "test_util.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Robustness of the command line and the library (issue 6): limits (--dry-run, --max-memory),
 // interruption in every long step, the progress bar, bad inputs and outputs, determinism across
 // thread counts, and the regression inputs found by fuzzing (tests/data/fuzz/). The table of

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit::sampleActive (sample.h) and the samplers built on it (issue 12, item 3): a hole of a
 // derived grid is never read as its background 0, in render colours and mesh attributes.
 #include "test_util.h"

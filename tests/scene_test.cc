@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of the scene parser (lskit/scene.h): defaults, the compiled shape tree, transforms pushed
 // down to the leaves, and every class of error with its location and wording.
 #include "test_util.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Seeded random numbers for the tests: uniform doubles, points, unit vectors and rotations, the
 // same sequence on every machine (std::mt19937_64 with explicit conversions, no distributions).
 #pragma once

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Shared helpers for the lskit tests: temporary directories, reading and writing files, running
 // the built command line and capturing its output.
 #pragma once

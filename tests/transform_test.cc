@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of lskit::Affine (lskit/transform.h): the TRS convention, inverse and composition,
 // similarity detection, singular values, transformed bounds and input validation.
 //

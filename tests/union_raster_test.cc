@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The one-pass union (union_raster.h) against the composite it replaces: every leaf rasterized
 // alone and combined with csgUnion, then pruned. Compared exactly: tree structure, every leaf's
 // values and active mask bit for bit, every tile's value (its sign), on random scenes.

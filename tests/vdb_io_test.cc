@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of .vdb reading and atomic writing (lskit/vdb_io.h).
 #include "test_util.h"
 

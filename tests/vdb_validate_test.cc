@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of the structural check readVdb runs before OpenVDB reads a file (lskit/vdb_validate.h):
 // valid files of both layouts pass; each length, count and offset field, corrupted, is rejected
 // with a BadFileError naming the file and the byte offset of that field.

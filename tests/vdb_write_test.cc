@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Tests of the .vdb writer's options and conventions (lskit/vdb_io.h): the parallel writer gives
 // OpenVDB's own bytes for every codec and for half floats, every grid carries OpenVDB's statistics
 // metadata, fog volumes, and the files read back with OpenVDB (also with delayed loading) and with

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # The CLI: one file per verb, on top of the three library layers.
 set(LSKIT_CLI_SOURCES
   lskit/accuracy.cpp

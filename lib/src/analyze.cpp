@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Picking the level set of a file and merging derived grids into its grids (see lskit/analyze.h).
 #include "lskit/analyze.h"
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Central4's stencil weights as constants (private to operators.cpp; see docs/operators.md).
 //
 // Index units (multiply by 1/h or 1/h² for world units). The compact formulas are exact

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Colormaps: piecewise-linear interpolation between published anchor colours.
 #include "lskit/colormap.h"
 

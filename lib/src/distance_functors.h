@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Private: the distance functors the rasterizers evaluate per voxel, one type per primitive
 // type so that the inner loops inline the distance. Shared by rasterize.cpp (one leaf) and
 // union_raster.cpp (many leaves in one pass) so that both compute the same bits.

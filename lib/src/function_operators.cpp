@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 #include "lskit/function_operators.h"
 
 #include "lskit/error.h"

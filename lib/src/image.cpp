@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Image drawing, FreeType text (font found with fontconfig) and libpng I/O.
 #include "lskit/image.h"
 

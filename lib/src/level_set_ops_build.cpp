@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 #include "level_set_ops_build.h"
 
 #include "rasterize_kernel.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Private: the build of a level-set operation node of the Shape tree (offset, shell, open, close,
 // smooth), called by build.cpp's compose(). See lskit/level_set_ops.h.
 #pragma once

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Private to the mesh file formats (mesh_io.cpp, mesh_ply.cpp, mesh_obj.cpp, mesh_stl.cpp): the
 // interface every format implements, and the helpers the writers and text readers share.
 //

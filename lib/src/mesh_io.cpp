@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Mesh files (lskit/mesh_io.h): the format chosen by extension, atomic writing, whole-file
 // reading. The formats themselves are mesh_ply.cpp, mesh_obj.cpp and mesh_stl.cpp, each a reader
 // and a writer behind mesh_detail::MeshFormatIo (mesh_format.h).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Wavefront OBJ (see lskit/mesh_io.h): writer and reader.
 #include "mesh_format.h"
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // PLY (see lskit/mesh_io.h): binary little-endian or ASCII writer; ASCII, binary little- and
 // big-endian reader.
 #include "mesh_format.h"

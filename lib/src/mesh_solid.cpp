@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Polygon meshes as scene shapes, through openvdb::tools::meshToLevelSet.
 #include "lskit/mesh_solid.h"
 

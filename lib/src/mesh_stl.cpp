@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // STL (see lskit/mesh_io.h): binary or ASCII writer and reader; the reader welds vertices.
 #include "mesh_format.h"
 

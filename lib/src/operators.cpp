@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Differential operators on narrow-band level sets (see lskit/operators.h).
 //
 // One pass over φ's leaves, in parallel, computes every asked operator at once. Per leaf:

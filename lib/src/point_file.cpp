@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 #include "lskit/point_file.h"
 
 #include <sys/stat.h>

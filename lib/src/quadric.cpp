@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // quadric.cpp — lskit::Quadric: validation, canonical form, exact closest point, curvature.
 //
 // Closest point, the method

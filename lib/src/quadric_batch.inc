@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // quadric_batch.inc — the batched (SIMD) distance kernels of Quadric::bandDistances() and
 // Quadric::bandDistancesBlock(), written once on GCC vector types of W doubles.
 //

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 #include "lskit/rasterize.h"
 
 #include "lskit/union_raster.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Private: the top-down sparse rasterizer, templated on the distance function so that the
 // per-voxel call is inlined. See lskit/rasterize.h for the method.
 #pragma once

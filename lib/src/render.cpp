@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Preview pictures: ray tracing with OpenVDB's LevelSetRayIntersector (see render.h).
 #include "lskit/render.h"
 #include "lskit/sample.h"

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # A program outside the lskit tree that uses an installed lskit the way the README says
 # ("Using lskit from C++"). Configured, built and run by the ctest Install.ConsumerProject
 # (tests/consumer/run.cmake) against `cmake --install` of the build being tested.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // An installed-lskit consumer that links lskit::core only: builds the level set of a sphere
 // through the public API and checks it against OpenVDB's createLevelSetSphere (same active voxel
 // count within 0.1 %, the tolerance of the Rasterize.MatchesOpenVdbSphere unit test). Exit 0 on

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # ctest Install.ConsumerProject: installs the lskit build BUILD_DIR into a fresh prefix under
 # WORK_DIR, configures and builds tests/consumer against it with find_package(lskit 0.2 CONFIG),
 # runs the program, and checks that it (linking lskit::core only) pulls in none of the render

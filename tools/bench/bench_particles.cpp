@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // bench_particles: spheres from a point file, in-process — lskit's one-pass union of a SphereSet
 // against OpenVDB's tools::ParticlesToLevelSet on the same particles, voxel size and band.
 //

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // bench_scene — in-process build time of a scene file, and where the time of a big CSG goes.
 //
 // Loads SCENE.json once, builds it with lskit::buildScene (one warm-up, then `repeats` timed

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // bench_sphere — in-process: lskit's rasterizer vs openvdb::tools::createLevelSetSphere.
 //
 // Builds a sphere of radius 1 at voxel size 1/N (default N = 512, band ±3 voxels) with both, in

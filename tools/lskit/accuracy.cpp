@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit accuracy [--levels N] [--coarsest H] [--surfaces ...] [--operators ...] [--eps ...]
 //                [--csv | --json] [--plot FILE.png] [-o FILE] — the stencil accuracy report.
 // The sweep is lskit::runAccuracy (accuracy.h), the text accuracy_report.h, the plot

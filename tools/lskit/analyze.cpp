@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit analyze IN.vdb -o OUT.vdb --grids mean_curvature,... — derived grids of a level set.
 #include "cli.h"
 #include "options.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit build SCENE.json -o OUT.vdb — the main job.
 #include "cli.h"
 

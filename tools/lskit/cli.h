@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The lskit command line: one file per verb, each registering a CLI11 subcommand.
 // The CLI is a thin layer: parse options, call the library, report. Only this layer prints.
 #pragma once

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit filter IN.vdb -o OUT.vdb [--grid NAME] OP... — level-set operations on any level set:
 // --offset D, --shell T, --open R, --close R (world units), --smooth FILTER[:ITERATIONS[:WIDTH]],
 // applied in the order given (lskit/level_set_ops.h).

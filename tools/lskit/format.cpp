@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Messages and numbers formatted the same way by several verbs: see cli.h.
 #include "cli.h"
 

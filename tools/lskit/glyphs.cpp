@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit glyphs IN.vdb -o OUT.{obj,ply} --grid gradient|normal — arrows of a vector grid on the
 // surface of a level set, as mesh geometry.
 #include "cli.h"

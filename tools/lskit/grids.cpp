@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Grid selection shared by the verbs that read a .vdb file (mesh, glyphs, render, analyze): see cli.h.
 #include "cli.h"
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit info FILE.vdb [--json] — what is in a .vdb file.
 #include "cli.h"
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit — command line entry point: a try/catch around the verbs, mapping errors to exit codes
 // (0 success, 2 bad input, usage or an input file that cannot be opened, 1 anything else, 130/143 interrupted by SIGINT/SIGTERM).
 #include "cli.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit mesh IN.vdb -o OUT.{ply,obj,stl} — polygon mesh of a level set, with optional per-vertex
 // attributes and colours sampled from other grids of the same file.
 #include "cli.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The CLI's one parsing layer: list and vector options (see options.h).
 #include "options.h"
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The CLI's one parsing layer (issue 13, item 4): every option that takes a list or a vector is
 // parsed here, once, into the typed value the library takes, and every verb registers such options
 // through these helpers. Shared by all verbs (not one verb's file).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // A progress bar on stderr for the long steps of a verb (rasterize, CSG, redistance, write; mesh
 // and render use it too). It draws only when stderr is a terminal and the verb is not --quiet,
 // so pipes, files and the tests see nothing extra. Updates are throttled to at most 10 a second

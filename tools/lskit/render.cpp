@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit render IN.vdb -o OUT.png — a ray-traced preview picture of a level set.
 #include "cli.h"
 #include "options.h"

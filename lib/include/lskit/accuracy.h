@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/accuracy.h — the stencil accuracy report: how the grid operators (operators.h) and the
 // lab's function operators (function_operators.h) converge on surfaces with known curvature.
 //

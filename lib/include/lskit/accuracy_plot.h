@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/accuracy_plot.h — the accuracy sweep (accuracy.h) as a log-log convergence plot.
 //
 // Four panels of L∞ error against step, both axes logarithmic (decades): (a) grid mean curvature

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/accuracy_report.h — the accuracy sweep's results (accuracy.h) as text: a Markdown report,
 // CSV and JSON. The functions return strings (or write to a stream); they never print.
 //

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/analyze.h — putting derived operator grids (operators.h) beside the grids of a file.
 //
 // Shared by `lskit analyze` (derive grids from a level set read from a file) and

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/atomic_file.h — writing an output file atomically: a reader never sees a partial file.
 //
 // The content goes to a temporary file beside the target (same directory, so the final rename is

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/bounds.h — axis-aligned boxes in world space.
 #pragma once
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/build.h — the build pipeline: a Shape (or a whole Scene) → one narrow-band level set.
 //
 // Each leaf is rasterized (rasterize.h), the CSG tree is reduced with grid composites (csg.h),

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/colormap.h — mapping scalar values (curvatures, ...) to colours for meshes and pictures.
 //
 // Colours are 8-bit sRGB triples. A colormap is sampled at t ∈ [0, 1]; values outside the range

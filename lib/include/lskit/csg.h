@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/csg.h — CSG on level-set grids.
 //
 // Sharp CSG uses OpenVDB's composites (tools::csgUnion, csgIntersection, csgDifference), which

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/error.h — the exception types thrown by the lskit library.
 //
 // The library never prints and never exits: every failure is reported by throwing one of the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/estimate.h — what a build will cost, before it runs.
 //
 // The estimate walks the compiled shape tree the way the build does (buildLevelSet in build.h):

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/function_operators.h — the lab's finite-difference operators on analytic fields.
 //
 // These act on any Field (redistance.h): a primitive's exact distance, a quadric's algebraic

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/glyphs.h — vector glyphs: small arrows on a level set's surface, as ordinary mesh geometry.
 //
 // Each arrow is a closed, outward-wound solid (mesh.h conventions): a hexagonal prism shaft with

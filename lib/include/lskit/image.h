@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/image.h — a small 8-bit RGB picture with the drawing the previews and plots need, and
 // its PNG writer (libpng; written atomically like every lskit output).
 //

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/level_set_ops.h — level-set operations: offset, shell, opening, closing and smoothing.
 //
 // Conventions: φ is a signed distance in world units, negative inside. An offset by d grows the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/level_set_ops_accuracy.h — how exact the level-set operations are: each operation
 // (offset, shell, open, close) measured against its closed-form answer on a sphere, a box and the
 // union of two spheres, through both paths (scene nodes, and the grid operations of

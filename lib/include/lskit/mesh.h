@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/mesh.h — polygon meshes of level sets: extraction, per-vertex normals and attributes,
 // colouring, and the quality checks (closed manifold, enclosed volume) used by tests and users.
 //

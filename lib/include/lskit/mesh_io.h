@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/mesh_io.h — reading and writing meshes as PLY, OBJ and STL.
 //
 // Writing. The format comes from the file extension (.ply, .obj, .stl, any case). Every file is

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/mesh_solid.h — a polygon mesh used as a scene shape: {"type": "mesh", "file": "part.obj"}.
 //
 // The mesh's vertices are placed in world space when the scene is parsed (any affine transform of

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/operators.h — differential operators on narrow-band level-set grids.
 //
 // Each operator reads a FloatGrid level set φ (a signed distance in world units, negative inside)

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/output_set.h — several output files written as one: all of them, or none.
 //
 // A verb that writes more than one file (build: the .vdb, --mesh, --preview) adds every path

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/point_file.h — point files: particle positions with optional per-point radii.
 //
 // Formats (chosen by the file's extension, case-insensitive):

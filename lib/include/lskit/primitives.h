@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/primitives.h — the primitive shapes as small value types.
 //
 // Each primitive knows its exact signed distance (world units, negative inside, zero on the

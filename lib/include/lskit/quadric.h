@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/quadric.h — general quadric surfaces with exact signed distance and closed-form curvature.
 //
 // A quadric is the zero set of f(p) = pᵀ Q p, p = (x, y, z, 1), with Q a symmetric 4×4 matrix

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/rasterize.h — shapes → sparse narrow-band OpenVDB level sets.
 //
 // The rasterizer never samples the whole domain. It descends the VDB tree top-down

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/redistance.h — restoring the signed-distance property of a level set.
 //
 // Smooth CSG blends and primitives placed by non-uniform scales or shears give fields with the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/render.h — preview pictures of narrow-band level sets, ray-traced with OpenVDB's
 // tools::LevelSetRayIntersector.
 //

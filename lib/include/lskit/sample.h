@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/sample.h — trilinear sampling of a grid over its active voxels only.
 //
 // Derived grids (operators.h) hold a value only at their active voxels; an inactive voxel holds

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/scene.h — scene files: parsing, validation and compilation to a Shape tree.
 //
 // The format (version 1) is documented in docs/scene-format.md and published as

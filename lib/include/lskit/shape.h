@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/shape.h — the compiled shape tree: placed primitives combined by CSG.
 //
 // A Shape is what a scene's `shape` node becomes once parsed: every transform has been pushed

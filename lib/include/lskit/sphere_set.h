@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/sphere_set.h — many spheres as one leaf shape: the union of spheres at given points.
 //
 // A `spheres` scene node (a point file or inline centres, see docs/scene-format.md) becomes one

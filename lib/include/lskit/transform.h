@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/transform.h — affine placement of shapes in world space.
 //
 // A scene node's `transform` maps the node's local coordinates to world coordinates:

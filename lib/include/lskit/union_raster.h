@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/union_raster.h — the sharp union of many leaves, rasterized in one pass.
 //
 // A union of N leaves composed as N grids and N − 1 csgUnion composites costs N tree walks and

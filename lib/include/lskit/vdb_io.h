@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/vdb_io.h — reading .vdb files and writing them atomically.
 //
 // Writes go through writeAtomically() (atomic_file.h): a temporary file beside the target,

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // lskit/vdb_validate.h — a cheap structural check of a .vdb file before OpenVDB reads it.
 //
 // OpenVDB's reader trusts the length fields in a file: a corrupted string or metadata length
