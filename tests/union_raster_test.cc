@@ -165,6 +165,13 @@ struct RandomCase {
     std::uint64_t seed;
 };
 
+/// A readable ctest name (issue 12 item 13): "mixed x80, voxel 0.01, band 3, seed 5".
+void PrintTo(const RandomCase& c, std::ostream* os)
+{
+    const char* mix = c.mix == Mix::Spheres ? "spheres" : c.mix == Mix::Boxes ? "boxes" : c.mix == Mix::Quadrics ? "quadrics" : "mixed";
+    *os << mix << " x" << c.count << ", voxel " << c.voxel << ", band " << c.halfWidth << ", seed " << c.seed;
+}
+
 class UnionRandom : public ::testing::TestWithParam<RandomCase> {};
 
 TEST_P(UnionRandom, BitIdenticalToComposite)
