@@ -18,6 +18,7 @@ set(LSKIT_CORE_SOURCES
   src/build.cpp
   src/colormap.cpp
   src/csg.cpp
+  src/edit_distance.cpp
   src/error.cpp
   src/estimate.cpp
   src/function_operators.cpp
@@ -75,6 +76,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/build.h
   include/lskit/colormap.h
   include/lskit/csg.h
+  include/lskit/edit_distance.h
   include/lskit/error.h
   include/lskit/estimate.h
   include/lskit/function_operators.h

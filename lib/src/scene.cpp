@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "lskit/scene.h"
+#include "lskit/edit_distance.h"
 
 #include "lskit/point_file.h"
 
@@ -63,22 +64,6 @@ std::string show(double v)
     s.precision(12);
     s << v;
     return s.str();
-}
-
-std::size_t editDistance(const std::string& a, const std::string& b)
-{
-    std::vector<std::size_t> row(b.size() + 1);
-    for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
-    for (std::size_t i = 1; i <= a.size(); ++i) {
-        std::size_t prev = row[0];
-        row[0] = i;
-        for (std::size_t j = 1; j <= b.size(); ++j) {
-            const std::size_t cur = row[j];
-            row[j] = std::min({row[j] + 1, row[j - 1] + 1, prev + (a[i - 1] == b[j - 1] ? 0 : 1)});
-            prev = cur;
-        }
-    }
-    return row[b.size()];
 }
 
 std::string suggestion(const std::string& word, const std::vector<std::string>& options)
