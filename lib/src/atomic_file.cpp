@@ -25,7 +25,7 @@ std::string directoryOf(const std::string& path)
 
 } // namespace
 
-void writeAtomically(const std::string& requested, const std::function<void(const std::string&)>& writer)
+std::string resolveOutputTarget(const std::string& requested)
 {
     struct stat st {};
     // A symbolic link is followed: its target is replaced and the link stays (renaming over the
@@ -48,6 +48,13 @@ void writeAtomically(const std::string& requested, const std::function<void(cons
     const std::string dir = directoryOf(path);
     if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
         throw IoError(requested, "the directory '" + dir + "' does not exist");
+    return path;
+}
+
+void writeAtomically(const std::string& requested, const std::function<void(const std::string&)>& writer)
+{
+    const std::string path = resolveOutputTarget(requested);
+    const std::string dir = directoryOf(path);
 
     const auto slash = path.find_last_of('/');
     const std::string base = slash == std::string::npos ? path : path.substr(slash + 1);

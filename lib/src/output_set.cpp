@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "lskit/output_set.h"
 
+#include "lskit/atomic_file.h"
 #include "lskit/error.h"
 
 #include <cerrno>
@@ -57,23 +58,7 @@ void OutputSet::removeStaging()
 
 void OutputSet::add(const std::string& requested)
 {
-    struct stat st {};
-    std::string target = requested;
-    if (::lstat(requested.c_str(), &st) == 0 && S_ISLNK(st.st_mode)) {
-        char* real = ::realpath(requested.c_str(), nullptr);
-        if (!real) throw IoError(requested, std::string("is a symbolic link that cannot be followed: ") + std::strerror(errno));
-        target = real;
-        std::free(real);
-    }
-    if (::stat(target.c_str(), &st) == 0) {
-        if (S_ISDIR(st.st_mode)) throw IoError(requested, "is a directory");
-        if (!S_ISREG(st.st_mode))
-            throw IoError(requested, "exists and is not a regular file (a device, FIFO or socket); "
-                                     "lskit writes files atomically by renaming and will not replace it");
-    }
-    const std::string dir = directoryOf(target);
-    if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
-        throw IoError(requested, "the directory '" + dir + "' does not exist");
+    const std::string target = resolveOutputTarget(requested);
     for (const Entry& e : mEntries) {
         struct stat a {}, b {};
         const bool same = e.target == target

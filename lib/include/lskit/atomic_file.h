@@ -14,6 +14,12 @@
 
 namespace lskit {
 
+/// The file an output named `path` really replaces: a symbolic link's target (followed), else
+/// `path`. Throws IoError naming `path` when the link cannot be followed, the file is a directory
+/// or not a regular file (a device, FIFO or socket), or its directory does not exist. The checks
+/// every atomic writer (writeAtomically, OutputSet) makes before it writes anything.
+std::string resolveOutputTarget(const std::string& path);
+
 /// Runs `writer(tempPath)` and renames the temporary file to `path` when it returns normally;
 /// removes the temporary file when it throws (and rethrows). Throws IoError naming `path` when the
 /// directory does not exist, the target is a directory or not a regular file, the temporary file
