@@ -31,6 +31,7 @@ set(LSKIT_CORE_SOURCES
   src/operators.cpp
   src/point_file.cpp
   src/primitives.cpp
+  src/profile.cpp
   src/quadric.cpp
   src/rasterize.cpp
   src/redistance.cpp
@@ -92,6 +93,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/output_set.h
   include/lskit/point_file.h
   include/lskit/primitives.h
+  include/lskit/profile.h
   include/lskit/quadric.h
   include/lskit/rasterize.h
   include/lskit/redistance.h

@@ -66,11 +66,11 @@ def main(argv=None):
     if opt["quick"]:
         CFG = dict(mode="quick", repeats=2, warmup=1, t1_n=256, csg_n=128, mesh_n=128, sizes=[64, 128, 256],
                    many_count=500, many_n=256, many_repeats=2, many_warmup=0, many_sub=None, many_sub_repeats=0,
-                   split_count=500, profile_count=500)
+                   split_count=500, profile_count=500, repeat_count=6, repeat_n=128)
     else:
         CFG = dict(mode="full", repeats=5, warmup=1, t1_n=512, csg_n=256, mesh_n=256, sizes=[128, 256, 512, 1024],
                    many_count=10000, many_n=512, many_repeats=1, many_warmup=0, many_sub=1000, many_sub_repeats=5,
-                   split_count=2000, profile_count=2000)
+                   split_count=2000, profile_count=2000, repeat_count=20, repeat_n=512)
         if opt["thorough"]:
             CFG.update(mode="thorough", many_repeats=5, many_warmup=1)
     R, W = CFG["repeats"], CFG["warmup"]
@@ -609,6 +609,27 @@ def main(argv=None):
         add_row("7", "quadric_gallery.json, `lskit build` end to end", ge,
                 voxels=(int(gq["active_voxels"]) if "active_voxels" in gq else None, None),
                 note=(f"{gq['active_voxels'] / ge['median_s'] / 1e6:.1f} M voxels/s end to end" if "active_voxels" in gq else ""))
+
+    # --- 8. patterns (issue 16): a repeat node against the same copies written out in one union -----
+    rc, rn = CFG["repeat_count"], CFG["repeat_n"]
+    spacing, radius = 1.0 / rc, 0.4 / rc
+    sphere8 = {"type": "sphere", "radius": radius}
+    rep8 = write_json(f"repeat_{rc}_{rn}.json", {"lskit": 1, "voxel_size": 1.0 / rn, "half_width": HALF_WIDTH, "name": "repeat",
+        "shape": {"type": "repeat", "spacing": [spacing] * 3, "count": [rc] * 3, "child": sphere8}})
+    copies = [dict(sphere8, transform={"translate": [(i - 0.5 * (rc - 1)) * spacing, (j - 0.5 * (rc - 1)) * spacing,
+                                                     (k - 0.5 * (rc - 1)) * spacing]})
+              for k in range(rc) for j in range(rc) for i in range(rc)]
+    uni8 = write_json(f"repeat_union_{rc}_{rn}.json", {"lskit": 1, "voxel_size": 1.0 / rn, "half_width": HALF_WIDTH,
+        "name": "repeat", "shape": {"type": "union", "children": copies}})
+    lo8, uo8 = tmp("t8_repeat.vdb"), tmp("t8_union.vdb")
+    A = {"cmd": [LSKIT, "build", rep8, "-o", lo8, "--quiet"], "out": [lo8]}
+    B = {"cmd": [LSKIT, "build", uni8, "-o", uo8, "--quiet"], "out": [uo8]}
+    la, ub, meta = measure_pair(f"8. repeat of {rc}x{rc}x{rc} spheres at 1/{rn} vs the same spheres in one union", A, B)
+    li, ui = vdb_info(lo8), vdb_info(uo8)
+    raw["8_repeat"] = {"lskit": la, "union": ub, "meta": meta, "lskit_file": li, "union_file": ui}
+    add_row("8", f"repeat of {rc}×{rc}×{rc} spheres (r {radius:g}, spacing {spacing:g}), voxel 1/{rn}: end to end", la,
+            "lskit, the same spheres as one union node", ub, 1.2, voxels=(li.get("active_voxels"), ui.get("active_voxels")),
+            short="repeat vs union")
 
     # ---------------------------------------------------------------------------------------------
     # Report

@@ -82,5 +82,10 @@ pic spheres_union_gradient spheres_union \
 echo "## Spheres from points" >>"$md"; echo >>"$md"
 pic scatter scatter "5,000 spheres from a binary PLY point file with per-point pscale (scatter)" --view iso
 
+echo "## Patterns and profiles" >>"$md"; echo >>"$md"
+pic lattice lattice "A lattice (lattice): a 6×6×3 repeat of a joint of three rounded bars and a sphere, mirrored in z" --view iso
+pic revolved_vase revolved_vase "Revolved profiles (revolved_vase): a polygon crossing the axis, and a rounded rectangle off it" --view iso
+pic extruded_profile extruded_profile "Extruded profiles (extruded_profile): an ellipse minus a triangle, and a radial repeat of a rounded bar" --view iso
+
 mv "$md" docs/gallery.md
 echo docs/gallery.md

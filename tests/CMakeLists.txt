@@ -25,8 +25,10 @@ set(LSKIT_TEST_SOURCES
   mesh_test.cc
   operators_test.cc
   output_set_test.cc
+  pattern_test.cc
   point_file_test.cc
   primitives_test.cc
+  profile_test.cc
   quadric_batch_test.cc
   quadric_test.cc
   rasterize_test.cc

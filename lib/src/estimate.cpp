@@ -103,6 +103,14 @@ struct LocalArea {
         return kPi * c.radius * (c.radius + std::hypot(c.radius, c.height));
     }
     double operator()(const HalfSpace&) const { return std::numeric_limits<double>::infinity(); }
+    /// Profile solids: the surface of their bounding box (an upper bound for a convex profile).
+    double operator()(const Extrusion& e) const { return boxArea(e.bounds()); }
+    double operator()(const Revolution& r) const { return boxArea(r.bounds()); }
+    static double boxArea(const Bounds& b)
+    {
+        const glm::dvec3 x = b.extent();
+        return 2 * (x.x * x.y + x.y * x.z + x.z * x.x);
+    }
     double operator()(const Quadric&) const { return std::numeric_limits<double>::infinity(); }
     double operator()(const MeshSolid& m) const { return m.surfaceArea(); }
     /// Every sphere in full: overlapping spheres are over-counted (an upper bound).

@@ -341,6 +341,9 @@ private:
 /// next child of a CSG node, the next top-level key); the error itself is already recorded.
 struct NodeFailed {};
 
+/// Most copies one mirror / repeat / radial_repeat node may make (each is a compiled child).
+constexpr long long kMaxPatternCopies = 1000000;
+
 /// Most errors one scene file reports (the rest are counted).
 constexpr std::size_t kMaxSceneErrors = 20;
 
@@ -577,9 +580,12 @@ public:
             "sphere", "box", "torus", "cylinder", "capsule", "cone", "halfspace",
             "quadric", "plane", "elliptic_cylinder", "ellipsoid", "elliptic_cone",
             "elliptic_paraboloid", "hyperbolic_paraboloid", "hyperboloid", "mesh", "spheres",
-            "union", "intersection", "difference", "offset", "shell", "open", "close", "smooth"};
+            "union", "intersection", "difference", "offset", "shell", "open", "close", "smooth",
+            "mirror", "repeat", "radial_repeat", "extrude", "revolve"};
         if (type == "union" || type == "intersection" || type == "difference")
             return csg(j, ptr, type, toWorld, depth);
+        if (type == "mirror" || type == "repeat" || type == "radial_repeat")
+            return pattern(j, ptr, type, toWorld, depth);
         if (type == "offset" || type == "shell" || type == "open" || type == "close" || type == "smooth")
             return levelSetOp(j, ptr, type, toWorld, depth);
 
@@ -646,6 +652,20 @@ public:
             } else if (type == "spheres") {
                 keys({"file", "centers", "radius", "radii"});
                 out.node = PlacedPrimitive{spheres(j, ptr), toWorld};
+            } else if (type == "extrude") {
+                keys({"height", "profile"});
+                const double h = positive(require(j, ptr, "height"), param("height"));
+                Profile pr = profile(require(j, ptr, "profile"), param("profile"), depth + 1);
+                out.node = PlacedPrimitive{Extrusion(std::move(pr), h), toWorld};
+            } else if (type == "revolve") {
+                keys({"offset", "profile"});
+                const double o = numberOr(j, ptr, "offset", 0.0);
+                Profile pr = profile(require(j, ptr, "profile"), param("profile"), depth + 1);
+                try {
+                    out.node = PlacedPrimitive{Revolution(std::move(pr), o), toWorld};
+                } catch (const InvalidShape& e) {
+                    fail(param("profile"), std::string("revolve: ") + e.what());
+                }
             } else if (std::find(kTypes.begin(), kTypes.end(), type) != kTypes.end()) {
                 out.node = PlacedPrimitive{quadric(j, ptr, type, toWorld, keys), Affine()};
             } else {
@@ -656,6 +676,185 @@ public:
             fail(ptr, std::string(type) + ": " + e.what());
         }
         return out;
+    }
+
+    /// A pattern node (issue 16): mirror, repeat or radial_repeat of its one `child`, compiled to
+    /// the sharp union of the child compiled once per copy with the copy's map composed into its
+    /// placement — the very Shape the copies written out as separate nodes (each with the copy's
+    /// "matrix", "translate" or "rotate" transform) compile to, so the build gives the same bits.
+    /// Copies of a leaf are leaves of one union: the one-pass union rasterizes them together.
+    Shape pattern(const json& j, const std::string& ptr, const std::string& type, const Affine& toWorld,
+                  int depth) const
+    {
+        std::vector<Affine> copies;
+        if (type == "mirror") {
+            allowKeys(j, ptr, {"type", "transform", "axes", "child"});
+            const json& a = require(j, ptr, "axes");
+            static const std::vector<std::string> kAxes = {"x", "y", "z", "xy", "xz", "yz", "xyz"};
+            if (!a.is_string()) fail(child(ptr, "axes"), std::string("must be a string, got ") + typeName(a));
+            const std::string axes = a.get<std::string>();
+            if (std::find(kAxes.begin(), kAxes.end(), axes) == kAxes.end())
+                fail(child(ptr, "axes"), "unknown axes \"" + axes + "\"" + suggestion(axes, kAxes) +
+                                             "; known: " + joinQuoted(kAxes));
+            // Every combination of reflections through the named planes (2, 4 or 8 copies).
+            std::vector<int> named;
+            for (char c : axes) named.push_back(c - 'x');
+            for (unsigned m = 0; m < (1u << named.size()); ++m) {
+                glm::dmat4 r(1.0);
+                for (std::size_t k = 0; k < named.size(); ++k)
+                    if (m & (1u << k)) r[named[k]][named[k]] = -1.0;
+                copies.push_back(Affine::fromMatrix(r));
+            }
+        } else if (type == "repeat") {
+            allowKeys(j, ptr, {"type", "transform", "spacing", "count", "child"});
+            const glm::dvec3 sp = positiveVec(require(j, ptr, "spacing"), child(ptr, "spacing"), 3);
+            const json& cj = require(j, ptr, "count");
+            const std::string cp = child(ptr, "count");
+            if (!cj.is_array() || cj.size() != 3)
+                fail(cp, "must be an array of 3 integers >= 1, got " + describe(cj));
+            long long n[3];
+            for (std::size_t a = 0; a < 3; ++a) {
+                const json& v = cj[a];
+                if (!v.is_number_integer() || v.get<long long>() < 1 || v.get<long long>() > kMaxPatternCopies)
+                    fail(child(cp, a), "must be an integer from 1 to " + std::to_string(kMaxPatternCopies) + ", got " +
+                                           v.dump());
+                n[a] = v.get<long long>();
+            }
+            if (n[0] * n[1] > kMaxPatternCopies || n[0] * n[1] * n[2] > kMaxPatternCopies)
+                fail(cp, "at most " + std::to_string(kMaxPatternCopies) + " copies, got " +
+                             std::to_string(n[0]) + " x " + std::to_string(n[1]) + " x " + std::to_string(n[2]));
+            for (long long k = 0; k < n[2]; ++k)
+                for (long long jy = 0; jy < n[1]; ++jy)
+                    for (long long i = 0; i < n[0]; ++i) {
+                        const glm::dvec3 t((double(i) - 0.5 * double(n[0] - 1)) * sp.x,
+                                           (double(jy) - 0.5 * double(n[1] - 1)) * sp.y,
+                                           (double(k) - 0.5 * double(n[2] - 1)) * sp.z);
+                        copies.push_back(Affine::fromTRS(t, glm::dvec3(0.0), glm::dvec3(1.0)));
+                    }
+        } else {
+            allowKeys(j, ptr, {"type", "transform", "count", "child"});
+            const json& cj = require(j, ptr, "count");
+            if (!cj.is_number_integer() || cj.get<long long>() < 1 || cj.get<long long>() > kMaxPatternCopies)
+                fail(child(ptr, "count"),
+                     "must be an integer from 1 to " + std::to_string(kMaxPatternCopies) + ", got " + cj.dump());
+            const long long n = cj.get<long long>();
+            for (long long k = 0; k < n; ++k)
+                copies.push_back(Affine::fromTRS(glm::dvec3(0.0), glm::dvec3(0.0, 0.0, 360.0 * double(k) / double(n)),
+                                                 glm::dvec3(1.0)));
+        }
+        const json& c = require(j, ptr, "child");
+        const std::string cp = child(ptr, "child");
+        // The first copy reports the child's errors; the others would repeat them.
+        Shape first = node(c, cp, toWorld * copies.front(), depth + 1);
+        if (copies.size() == 1) return first;
+        Shape out;
+        out.pointer = ptr;
+        out.node = CsgOp::Union;
+        out.children.reserve(copies.size());
+        out.children.push_back(std::move(first));
+        for (std::size_t k = 1; k < copies.size(); ++k) out.children.push_back(node(c, cp, toWorld * copies[k], depth + 1));
+        return out;
+    }
+
+    /// A 2-D profile node (profile.h): circle, rectangle, ellipse, polygon, or 2-D union,
+    /// intersection, difference of `children` with `blend`, each with an optional 2-D
+    /// `transform` {"translate": [x, y], "rotate": degrees, "scale": s > 0}.
+    Profile profile(const json& j, const std::string& ptr, int depth) const
+    {
+        if (depth > kMaxSceneDepth)
+            fail(ptr, "nesting is deeper than the limit of " + std::to_string(kMaxSceneDepth) + " levels");
+        if (!j.is_object()) fail(ptr, std::string("a profile node must be an object, got ") + typeName(j));
+        const json& typeJ = require(j, ptr, "type");
+        if (!typeJ.is_string()) fail(child(ptr, "type"), std::string("must be a string, got ") + typeName(typeJ));
+        const std::string type = typeJ.get<std::string>();
+        static const std::vector<std::string> kProfileTypes = {"circle", "rectangle", "ellipse", "polygon",
+                                                               "union", "intersection", "difference"};
+        auto keys = [&](std::initializer_list<std::string> own) {
+            std::vector<std::string> k{"type", "transform"};
+            k.insert(k.end(), own);
+            allowKeys(j, ptr, k);
+        };
+        auto param = [&](const std::string& key) { return child(ptr, key); };
+        auto center = [&]() {
+            auto it = j.find("center");
+            return it == j.end() ? glm::dvec2(0.0) : vec2(*it, param("center"));
+        };
+        Profile out;
+        try {
+            if (type == "circle") {
+                keys({"radius", "center"});
+                out = Profile::circle(positive(require(j, ptr, "radius"), param("radius")), center());
+            } else if (type == "rectangle") {
+                keys({"size", "center", "rounding"});
+                const glm::dvec3 size = positiveVec(require(j, ptr, "size"), param("size"), 2);
+                const double rounding = numberOr(j, ptr, "rounding", 0.0);
+                const double maxRounding = 0.5 * std::min(size.x, size.y);
+                if (rounding < 0 || rounding > maxRounding)
+                    fail(param("rounding"), "must be between 0 and half the smaller size (" + show(maxRounding) +
+                                                "), got " + show(rounding));
+                out = Profile::rectangle(glm::dvec2(size), center(), rounding);
+            } else if (type == "ellipse") {
+                keys({"radii", "center"});
+                const glm::dvec3 r = positiveVec(require(j, ptr, "radii"), param("radii"), 2);
+                out = Profile::ellipse(glm::dvec2(r), center());
+            } else if (type == "polygon") {
+                keys({"points"});
+                const json& pj = require(j, ptr, "points");
+                const std::string pp = param("points");
+                if (!pj.is_array()) fail(pp, "must be an array of [x, y] points, got " + describe(pj));
+                if (pj.size() < 3) fail(pp, "a polygon needs at least 3 points, got " + std::to_string(pj.size()));
+                std::vector<glm::dvec2> pts;
+                for (std::size_t i = 0; i < pj.size(); ++i) pts.push_back(vec2(pj[i], child(pp, i)));
+                try {
+                    out = Profile::polygon(std::move(pts));
+                } catch (const InvalidShape& e) {
+                    fail(pp, e.what());
+                }
+            } else if (type == "union" || type == "intersection" || type == "difference") {
+                keys({"children", "blend"});
+                const double k = numberOr(j, ptr, "blend", 0.0);
+                if (k < 0) fail(param("blend"), "must be >= 0, got " + show(k));
+                const json& kids = require(j, ptr, "children");
+                const std::string cp = param("children");
+                if (!kids.is_array()) fail(cp, std::string("must be an array of profile nodes, got ") + typeName(kids));
+                if (kids.size() < 2) fail(cp, type + " needs at least 2 children, got " + std::to_string(kids.size()));
+                std::vector<Profile> cs;
+                bool ok = true;
+                for (std::size_t i = 0; i < kids.size(); ++i)
+                    ok &= attempt([&] { cs.push_back(profile(kids[i], child(cp, i), depth + 1)); });
+                if (!ok) throw NodeFailed{};
+                out = Profile::combined(type == "union"          ? Profile::Kind::Union
+                                        : type == "intersection" ? Profile::Kind::Intersection
+                                                                 : Profile::Kind::Difference,
+                                        std::move(cs), k);
+            } else {
+                fail(child(ptr, "type"), "unknown profile type \"" + type + "\"" + suggestion(type, kProfileTypes) +
+                                             "; known profile types: " + joinQuoted(kProfileTypes));
+            }
+        } catch (const InvalidShape& e) {
+            fail(ptr, type + ": " + e.what());
+        }
+        if (auto it = j.find("transform"); it != j.end()) {
+            const std::string tp = param("transform");
+            if (!it->is_object()) fail(tp, std::string("must be an object, got ") + typeName(*it));
+            allowKeys(*it, tp, {"translate", "rotate", "scale"});
+            Similarity2 t;
+            if (auto tt = it->find("translate"); tt != it->end()) t.translate = vec2(*tt, child(tp, "translate"));
+            t.rotateDegrees = numberOr(*it, tp, "rotate", 0.0);
+            if (auto ts = it->find("scale"); ts != it->end()) {
+                if (!ts->is_number())
+                    fail(child(tp, "scale"), std::string("must be a number > 0 (profiles take a uniform scale), got ") +
+                                                 typeName(*ts));
+                t.scale = positive(*ts, child(tp, "scale"));
+            }
+            out = out.placed(t);
+        }
+        return out;
+    }
+    glm::dvec2 vec2(const json& j, const std::string& ptr) const
+    {
+        if (!j.is_array() || j.size() != 2) fail(ptr, std::string("must be an array of 2 numbers, got ") + describe(j));
+        return {number(j[0], child(ptr, 0)), number(j[1], child(ptr, 1))};
     }
 
     /// A mesh node: the file (relative to the scene file's directory) read and placed in world

@@ -10,6 +10,8 @@ template<class... Ts> Overloaded(Ts...) -> Overloaded<Ts...>;
 
 bool PlacedPrimitive::exact() const
 {
+    if (const auto* e = std::get_if<Extrusion>(&primitive)) return e->exact() && toWorld.isSimilarity();
+    if (const auto* r = std::get_if<Revolution>(&primitive)) return r->exact() && toWorld.isSimilarity();
     return std::holds_alternative<Quadric>(primitive) || std::holds_alternative<MeshSolid>(primitive) ||
            toWorld.isSimilarity();
 }
@@ -42,7 +44,8 @@ const char* PlacedPrimitive::typeName() const
         [](const Torus&) { return "torus"; }, [](const Cylinder&) { return "cylinder"; },
         [](const Capsule&) { return "capsule"; }, [](const Cone&) { return "cone"; },
         [](const HalfSpace&) { return "halfspace"; }, [](const Quadric&) { return "quadric"; },
-        [](const MeshSolid&) { return "mesh"; }, [](const SphereSet&) { return "spheres"; }},
+        [](const MeshSolid&) { return "mesh"; }, [](const SphereSet&) { return "spheres"; },
+        [](const Extrusion&) { return "extrude"; }, [](const Revolution&) { return "revolve"; }},
         primitive);
 }
 

@@ -11,6 +11,7 @@
 #include "lskit/level_set_ops.h"
 #include "lskit/mesh_solid.h"
 #include "lskit/primitives.h"
+#include "lskit/profile.h"
 #include "lskit/quadric.h"
 #include "lskit/sphere_set.h"
 #include "lskit/transform.h"
@@ -23,10 +24,12 @@
 
 namespace lskit {
 
-/// Any leaf shape (SphereSet: the union of many spheres, one leaf). Quadrics carry their transform folded into Q and meshes into their vertices
+/// Any leaf shape (SphereSet: the union of many spheres, one leaf; Extrusion, Revolution: solids
+/// from a 2-D profile, profile.h). Quadrics carry their transform folded into Q and meshes into their vertices
 /// (both stay exact under every affine map), so their placement is always the identity.
 using Primitive =
-    std::variant<Sphere, Box, Torus, Cylinder, Capsule, Cone, HalfSpace, Quadric, MeshSolid, SphereSet>;
+    std::variant<Sphere, Box, Torus, Cylinder, Capsule, Cone, HalfSpace, Quadric, MeshSolid, SphereSet,
+                 Extrusion, Revolution>;
 
 /// A primitive placed in world space by an affine map (world = toWorld · local).
 struct PlacedPrimitive {
@@ -34,7 +37,8 @@ struct PlacedPrimitive {
     Affine toWorld;
 
     /// True when distance() is the exact world-space signed distance: the placement is a
-    /// similarity (or the primitive is a quadric). Otherwise distance() is a conservative
+    /// similarity (or the primitive is a quadric) and the primitive's own field is exact (a
+    /// profile with a smooth blend, a revolution across its axis are not: profile.h). Otherwise distance() is a conservative
     /// bound with the right sign and zero set (see distance()).
     bool exact() const;
     /// Signed distance in world units. For a non-similarity placement this is
