@@ -182,6 +182,9 @@ TEST(PatternNodes, ErrorsAreLocated)
     EXPECT_TRUE(contains(e, "/shape/count: must be an array of 3 integers >= 1, got an array of 2")) << e;
     e = errorOf(scene(R"({"type": "repeat", "spacing": [1, 1, 1], "count": [1000, 1000, 2], "child": )" + sphere + "}"));
     EXPECT_TRUE(contains(e, "/shape/count: at most 1000000 copies")) << e;
+    // Nested patterns multiply: the copies of the whole nest are bounded.
+    e = errorOf(scene(R"({"type": "repeat", "spacing": [1, 1, 1], "count": [100, 100, 100], "child": {"type": "radial_repeat", "count": 2, "child": )" + sphere + "}}"));
+    EXPECT_TRUE(contains(e, "/shape/child: nested patterns would make 2000000 copies, more than 1000000")) << e;
     e = errorOf(scene(R"({"type": "radial_repeat", "count": 0, "child": )" + sphere + "}"));
     EXPECT_TRUE(contains(e, "/shape/count: must be an integer from 1 to 1000000, got 0")) << e;
     e = errorOf(scene(R"({"type": "radial_repeat", "count": 2.5, "child": )" + sphere + "}"));

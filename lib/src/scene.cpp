@@ -744,6 +744,17 @@ public:
         }
         const json& c = require(j, ptr, "child");
         const std::string cp = child(ptr, "child");
+        // Nested patterns multiply: bound the copies of the whole nest, not only of this node.
+        const double outer = mPatternCopies;
+        if (outer * double(copies.size()) > double(kMaxPatternCopies))
+            fail(ptr, "nested patterns would make " + show(outer * double(copies.size())) + " copies, more than " +
+                          std::to_string(kMaxPatternCopies));
+        struct Restore {
+            double& v;
+            double old;
+            ~Restore() { v = old; }
+        } restore{mPatternCopies, outer};
+        mPatternCopies = outer * double(copies.size());
         // The first copy reports the child's errors; the others would repeat them.
         Shape first = node(c, cp, toWorld * copies.front(), depth + 1);
         if (copies.size() == 1) return first;
@@ -1085,6 +1096,8 @@ public:
     mutable std::vector<std::pair<std::size_t, SceneIssue>> mIssues; ///< with byte offsets, for sorting
     mutable std::size_t mTotal = 0;
     mutable std::map<std::string, std::string> mTypes;
+    /// Copies made by the enclosing pattern nodes of the node being compiled (their product).
+    mutable double mPatternCopies = 1;
 };
 
 /// First leaf (depth-first) whose bounds are infinite.
