@@ -47,7 +47,9 @@ void expectBitIdentical(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b
         ASSERT_EQ(std::memcmp(it->buffer().data(), lb->buffer().data(), sizeof(float) * it->SIZE), 0) << it->origin();
     }
     for (auto it = a.tree().cbeginValueAll(); it; ++it)
-        if (!it.isVoxelValue()) ASSERT_EQ(*it, b.tree().getValue(it.getCoord())) << it.getCoord();
+        if (!it.isVoxelValue()) {
+            ASSERT_EQ(*it, b.tree().getValue(it.getCoord())) << it.getCoord();
+        }
 }
 
 openvdb::FloatGrid::Ptr build(const std::string& shape, double vs = 0.02)

@@ -58,7 +58,9 @@ void expectMatchesBoundary(const Profile& pr, const std::function<glm::dvec2(dou
             const double ref = sampledDistance(at, p);
             const double d = pr.distance(p);
             ASSERT_NEAR(std::abs(d), ref, tol) << p.x << "," << p.y;
-            if (ref > tol) ASSERT_EQ(d < 0, inside(p)) << p.x << "," << p.y;
+            if (ref > tol) {
+                ASSERT_EQ(d < 0, inside(p)) << p.x << "," << p.y;
+            }
         }
 }
 
