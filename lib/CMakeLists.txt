@@ -18,6 +18,7 @@ set(LSKIT_CORE_SOURCES
   src/build.cpp
   src/colormap.cpp
   src/csg.cpp
+  src/derived_grids.cpp
   src/edit_distance.cpp
   src/error.cpp
   src/estimate.cpp
@@ -49,10 +50,12 @@ set(LSKIT_CORE_PRIVATE_HEADERS
 # lskit::io — reading, validating and writing .vdb files; mesh file formats; atomic writes.
 set(LSKIT_IO_SOURCES
   src/atomic_file.cpp
+  src/level_set_file.cpp
   src/mesh_io.cpp
   src/mesh_obj.cpp
   src/mesh_ply.cpp
   src/mesh_stl.cpp
+  src/nanovdb_io.cpp
   src/output_set.cpp
   src/vdb_io.cpp
   src/vdb_validate.cpp)
@@ -76,17 +79,20 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/build.h
   include/lskit/colormap.h
   include/lskit/csg.h
+  include/lskit/derived_grids.h
   include/lskit/edit_distance.h
   include/lskit/error.h
   include/lskit/estimate.h
   include/lskit/function_operators.h
   include/lskit/glyphs.h
   include/lskit/image.h
+  include/lskit/level_set_file.h
   include/lskit/level_set_ops.h
   include/lskit/level_set_ops_accuracy.h
   include/lskit/mesh.h
   include/lskit/mesh_io.h
   include/lskit/mesh_solid.h
+  include/lskit/nanovdb_io.h
   include/lskit/openvdb_init.h
   include/lskit/operators.h
   include/lskit/output_set.h
@@ -131,11 +137,38 @@ target_link_libraries(lskit_core
 
 lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h)
 target_link_libraries(lskit_io PUBLIC lskit_core)
+# NanoVDB (Debian libnanovdb-dev) is header-only; only nanovdb_io.cpp includes it.
+find_path(LSKIT_NANOVDB_INCLUDE_DIR nanovdb/NanoVDB.h REQUIRED)
+target_include_directories(lskit_io PRIVATE ${LSKIT_NANOVDB_INCLUDE_DIR})
 
 lskit_add_layer(render SOURCES ${LSKIT_RENDER_SOURCES})
 target_link_libraries(lskit_render
   PUBLIC lskit_io
   PRIVATE PNG::PNG Freetype::Freetype Fontconfig::Fontconfig)
+
+# Position-independent copies of the three layers, for the Python module (a shared object) only:
+# lskit_core_pic, lskit_io_pic, lskit_render_pic, the same sources, definitions and links. Not
+# installed; the CLI, the tests and the installed libraries use the layers above (no -fPIC: one
+# compile of each source is shared with every other build through ccache).
+if(LSKIT_PYTHON)
+  function(lskit_add_pic_layer name)
+    cmake_parse_arguments(L "" "" "SOURCES" ${ARGN})
+    add_library(lskit_${name}_pic STATIC EXCLUDE_FROM_ALL ${L_SOURCES})
+    set_target_properties(lskit_${name}_pic PROPERTIES POSITION_INDEPENDENT_CODE ON)
+    target_include_directories(lskit_${name}_pic PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+    target_compile_definitions(lskit_${name}_pic PUBLIC GLM_FORCE_CXX17)
+    target_link_libraries(lskit_${name}_pic PRIVATE lskit_flags)
+    lskit_use_pch(lskit_${name}_pic)
+  endfunction()
+  lskit_add_pic_layer(core SOURCES ${LSKIT_CORE_SOURCES} ${LSKIT_CORE_PRIVATE_HEADERS})
+  target_compile_definitions(lskit_core_pic PRIVATE LSKIT_VERSION="${PROJECT_VERSION}")
+  target_link_libraries(lskit_core_pic PUBLIC OpenVDB::openvdb TBB::tbb glm::glm PRIVATE nlohmann_json::nlohmann_json)
+  lskit_add_pic_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h)
+  target_link_libraries(lskit_io_pic PUBLIC lskit_core_pic)
+  target_include_directories(lskit_io_pic PRIVATE ${LSKIT_NANOVDB_INCLUDE_DIR})
+  lskit_add_pic_layer(render SOURCES ${LSKIT_RENDER_SOURCES})
+  target_link_libraries(lskit_render_pic PUBLIC lskit_io_pic PRIVATE PNG::PNG Freetype::Freetype Fontconfig::Fontconfig)
+endif()
 
 # Everything at once (what the CLI, the benchmarks and the test suite link), for compatibility
 # with the single library of lskit 0.1: lskit::lskit.

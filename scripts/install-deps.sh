@@ -9,6 +9,9 @@ PACKAGES=(
   libglm-dev nlohmann-json3-dev libcli11-dev libpng-dev libfreetype-dev libfontconfig-dev fonts-dejavu-core
   libgtest-dev libgmock-dev
   libopenvdb-tools python3-openvdb python3-jsonschema
+  libnanovdb-dev libnanovdb-tools
+  pybind11-dev python3-dev python3-numpy python3-pytest
+  blender
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi

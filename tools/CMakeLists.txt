@@ -4,6 +4,7 @@ set(LSKIT_CLI_SOURCES
   lskit/accuracy.cpp
   lskit/analyze.cpp
   lskit/build.cpp
+  lskit/convert.cpp
   lskit/filter.cpp
   lskit/format.cpp
   lskit/glyphs.cpp

@@ -7,10 +7,13 @@
 
 #include "lskit/analyze.h"
 #include "lskit/build.h"
+#include "lskit/derived_grids.h"
 #include "lskit/error.h"
 #include "lskit/estimate.h"
+#include "lskit/level_set_file.h"
 #include "lskit/mesh.h"
 #include "lskit/mesh_io.h"
+#include "lskit/nanovdb_io.h"
 #include "lskit/operators.h"
 #include "lskit/output_set.h"
 #include "lskit/render.h"
@@ -169,6 +172,7 @@ struct BuildOptions {
     std::string codec = "blosc";
     bool half = false, fog = false;
     // --- end of file options ---
+    std::string nanovdb; ///< also write the file's grids as NanoVDB (.nvdb), "" for none (issue 17)
 };
 
 /// Step timings of a build, for the summary (issue 12: each step, rounded).
@@ -189,44 +193,6 @@ struct StepTimes {
     }
 };
 
-/// The derived grids of `grid` (its band as asked) when its band is too narrow for the stencils
-/// (issue 12): computed on a level set of the same scene built with a band wide enough
-/// (fullCoverageHalfWidth), then restricted to the voxels of `grid`, so that every voxel within one
-/// voxel of the surface has its values. Returns the half width of that wider band, 0 when the
-/// level set's own band was wide enough.
-int deriveGrids(openvdb::GridPtrVec& grids, const openvdb::FloatGrid::Ptr& grid, const Scene& scene,
-                const std::vector<Operator>& ops, const OperatorSettings& os, double voxelSize,
-                const RasterSettings::ProgressFn& onProgress)
-{
-    const double band = grid->background() / grid->voxelSize()[0];
-    const int need = fullCoverageHalfWidth(os.scheme, ops);
-    openvdb::FloatGrid::Ptr source = grid;
-    // The band is stored as a float background: 3 voxels may read 2.9999999 or 3.0000001.
-    const bool widen = band + 1e-3 < need;
-    if (widen) {
-        source = buildScene(scene, nullptr, voxelSize, double(need), interruptRequested, onProgress);
-        source->setName(grid->getName());
-    }
-    openvdb::GridPtrVec derived = computeOperators(*source, ops, os);
-    if (source != grid) {
-        for (auto& g : derived) {
-            if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) {
-                f->tree().topologyIntersection(grid->tree());
-                for (auto leaf = f->tree().beginLeaf(); leaf; ++leaf)
-                    for (auto it = leaf->beginValueOff(); it; ++it) leaf->setValueOnly(it.pos(), 0.0f);
-                openvdb::tools::pruneInactive(f->tree());
-            } else if (auto v = openvdb::gridPtrCast<openvdb::Vec3fGrid>(g)) {
-                v->tree().topologyIntersection(grid->tree());
-                for (auto leaf = v->tree().beginLeaf(); leaf; ++leaf)
-                    for (auto it = leaf->beginValueOff(); it; ++it) leaf->setValueOnly(it.pos(), openvdb::Vec3f(0.0f));
-                openvdb::tools::pruneInactive(v->tree());
-            }
-        }
-    }
-    addDerivedGrids(grids, derived, grid->getName());
-    return widen ? need : 0;
-}
-
 int runBuild(const BuildOptions& o, const Common& c)
 {
     const auto t0 = std::chrono::steady_clock::now();
@@ -243,6 +209,10 @@ int runBuild(const BuildOptions& o, const Common& c)
     outputs.add(o.output);
     if (!o.outputs.mesh.empty()) outputs.add(o.outputs.mesh);
     if (!o.outputs.preview.empty()) outputs.add(o.outputs.preview);
+    if (!o.nanovdb.empty()) {
+        requireExtension("--nanovdb", o.nanovdb, {".nvdb"});
+        outputs.add(o.nanovdb);
+    }
     StepTimes times;
     BuildStats stats;
     ProgressBar bar(ProgressBar::shouldShow(c.quiet));
@@ -259,7 +229,8 @@ int runBuild(const BuildOptions& o, const Common& c)
         os.interrupted = interruptRequested;
         if (bar.enabled()) bar.update(0, "derive");
         const double band = grid->background() / grid->voxelSize()[0];
-        const int used = deriveGrids(grids, grid, scene, prepared.ops, os, grid->voxelSize()[0], onProgress);
+        const int used = deriveSceneGrids(grids, grid, scene, prepared.ops, os, grid->voxelSize()[0],
+                                          interruptRequested, onProgress);
         if (used > 0)
             notes.push_back("derived grids computed on a band of ±" + std::to_string(used)
                             + " voxels (their stencils need it); the level set keeps its band of ±"
@@ -267,24 +238,31 @@ int runBuild(const BuildOptions& o, const Common& c)
         times.mark("derive");
     }
     // --- file options (file conventions, issue 5; write speed, issue 7) ---
-    VdbWriteOptions wo;
-    wo.codec = parseVdbCodec(o.codec);
-    wo.half = o.half;
-    if (o.fog) grids.push_back(makeFogVolume(*grid, "density"));
+    LevelSetFileOptions fo;
+    fo.vdb.codec = parseVdbCodec(o.codec);
+    fo.vdb.half = o.half;
+    fo.fog = o.fog;
+    const openvdb::GridCPtrVec out = levelSetFileGrids(grids, fo);
+    // The fog volume is also one of the grids the summary lists and the preview may colour by.
+    if (o.fog) grids.push_back(openvdb::ConstPtrCast<openvdb::GridBase>(out.back()));
     // --- end of file options ---
     WriteHooks hooks;
     hooks.interrupted = interruptRequested;
     if (bar.enabled()) hooks.progress = [&bar](double f) { bar.update(f, "write"); };
     hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
     try {
-        openvdb::GridCPtrVec out(grids.begin(), grids.end());
-        outputs.write(o.output, [&](const std::string& path) { writeVdb(path, out, openvdb::MetaMap(), wo, hooks); });
+        outputs.write(o.output, [&](const std::string& path) { writeVdb(path, out, openvdb::MetaMap(), fo.vdb, hooks); });
     } catch (...) {
         setPendingTempFile("");
         throw;
     }
     setPendingTempFile("");
     times.mark("write");
+    if (!o.nanovdb.empty()) {
+        outputs.write(o.nanovdb, [&](const std::string& path) { writeNanoVdb(path, out); });
+        notes.push_back("NanoVDB " + o.nanovdb + ": " + std::to_string(out.size()) + " grid(s), 32-bit floats");
+        times.mark("nanovdb");
+    }
     if (!o.outputs.mesh.empty()) {
         if (bar.enabled()) bar.update(0, "mesh");
         MeshSettings ms;
@@ -366,6 +344,9 @@ Action addBuild(CLI::App& app, Common& common)
     sub->add_flag("--fog", o->fog,
                   "Also write a fog volume grid named \"density\" (0 outside, ramp to 1 inside; for renderers)");
     // --- end of file options ---
+    sub->add_option("--nanovdb", o->nanovdb,
+                    "Also write the same grids as a NanoVDB file (.nvdb, 32-bit floats; see 'lskit convert' for "
+                    "quantized ones)");
     sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success (and no progress bar)");
     addLimitOptions(sub, o->limits);
     addOutputOptions(sub, o->outputs);
