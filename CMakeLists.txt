@@ -11,6 +11,27 @@ option(LSKIT_PCH "Precompile the OpenVDB/TBB headers once and reuse them in ever
 option(LSKIT_UNITY_BUILD "Compile the test and CLI sources in a few batches (unity build): faster fresh builds, slower edits of one test file" ON)
 option(LSKIT_CCACHE "Use ccache as the compiler launcher when it is installed" ON)
 
+# The Python module (python/): on by default when pybind11 and the system python3 (with its
+# development headers) are found. A Python extension is a shared object, so the static libraries
+# it links are compiled a second time, position-independent (lib/CMakeLists.txt: lskit_*_pic, with
+# their own precompiled header); the CLI, the tests and the installed libraries are unchanged.
+# Debian's /usr/bin/python3 is preferred over a python3 earlier on PATH (pyenv): numpy, pyopenvdb and
+# Blender's Python are the system one's.
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 3.8 QUIET COMPONENTS Interpreter Development.Module)
+set(_lskit_python_default OFF)
+if(Python3_FOUND)
+  set(PYBIND11_FINDPYTHON OFF)
+  set(PYTHON_EXECUTABLE ${Python3_EXECUTABLE})
+  find_package(pybind11 2.6 CONFIG QUIET)
+  if(pybind11_FOUND)
+    set(_lskit_python_default ON)
+  endif()
+endif()
+option(LSKIT_PYTHON "Build the Python module lskit (pybind11) into build/python" ${_lskit_python_default})
+
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -90,20 +111,38 @@ if(LSKIT_PCH)
   target_link_libraries(lskit_pch PRIVATE OpenVDB::openvdb TBB::tbb glm::glm lskit_flags)
   target_compile_definitions(lskit_pch PRIVATE GLM_FORCE_CXX17)
   target_compile_options(lskit_pch PRIVATE -Winvalid-pch)
-  target_precompile_headers(lskit_pch PRIVATE
+  set(LSKIT_PCH_HEADERS
     <openvdb/openvdb.h> <openvdb/tools/Prune.h> <openvdb/tools/Interpolation.h> <openvdb/tree/LeafManager.h>
     <tbb/blocked_range.h> <tbb/parallel_for.h> <tbb/parallel_reduce.h>
     <algorithm> <cmath> <functional> <memory> <string> <vector>)
+  target_precompile_headers(lskit_pch PRIVATE ${LSKIT_PCH_HEADERS})
+  if(LSKIT_PYTHON)
+    # The same header for the position-independent copies of the libraries (Python module).
+    add_library(lskit_pch_pic OBJECT ${PROJECT_BINARY_DIR}/lskit_pch.cpp)
+    set_target_properties(lskit_pch_pic PROPERTIES POSITION_INDEPENDENT_CODE ON)
+    target_link_libraries(lskit_pch_pic PRIVATE OpenVDB::openvdb TBB::tbb glm::glm lskit_flags)
+    target_compile_definitions(lskit_pch_pic PRIVATE GLM_FORCE_CXX17)
+    target_compile_options(lskit_pch_pic PRIVATE -Winvalid-pch)
+    target_precompile_headers(lskit_pch_pic PRIVATE ${LSKIT_PCH_HEADERS})
+  endif()
 endif()
 function(lskit_use_pch target)
   if(LSKIT_PCH)
-    target_precompile_headers(${target} REUSE_FROM lskit_pch)
+    get_target_property(_pic ${target} POSITION_INDEPENDENT_CODE)
+    if(_pic AND TARGET lskit_pch_pic)
+      target_precompile_headers(${target} REUSE_FROM lskit_pch_pic)
+    else()
+      target_precompile_headers(${target} REUSE_FROM lskit_pch)
+    endif()
     target_compile_options(${target} PRIVATE -Winvalid-pch)
   endif()
 endfunction()
 
 add_subdirectory(lib)
 add_subdirectory(tools)
+if(LSKIT_PYTHON)
+  add_subdirectory(python)
+endif()
 
 # Install and export: `cmake --install build --prefix P` puts the headers in P/include/lskit, the
 # three static libraries in P/lib, the lskit program in P/bin and the CMake package in

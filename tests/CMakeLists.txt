@@ -23,6 +23,7 @@ set(LSKIT_TEST_SOURCES
   mesh_io_test.cc
   mesh_solid_test.cc
   mesh_test.cc
+  nanovdb_io_test.cc
   operators_test.cc
   output_set_test.cc
   point_file_test.cc
@@ -44,6 +45,8 @@ add_executable(lskit_tests ${LSKIT_TEST_SOURCES} central4_derivation.h test_rand
 target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest GTest::gtest_main
   nlohmann_json::nlohmann_json lskit_flags)
 lskit_use_pch(lskit_tests)
+# nanovdb_io_test.cc reads the .nvdb files back with NanoVDB's own reader (header-only).
+target_include_directories(lskit_tests PRIVATE ${LSKIT_NANOVDB_INCLUDE_DIR})
 # Every test file includes OpenVDB and instantiates much of it again; compiled in a few batches
 # (unity build) the shared part is compiled once per batch instead of once per file. The files of
 # one batch share one translation unit, so their file-local helpers must not share a name (kPi,
@@ -111,3 +114,41 @@ add_test(NAME Install.ConsumerProject
           -DWORK_DIR=${PROJECT_BINARY_DIR}/consumer-test -DGENERATOR=${CMAKE_GENERATOR}
           -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(Install.ConsumerProject PROPERTIES TIMEOUT 900 RESOURCE_LOCK lskit_build_dir)
+
+# The Python module (python/): the pytest files of tests/python, one ctest each, with the module
+# from build/python and the CLI they compare against (Debian's python3-pytest, python3-numpy,
+# python3-jsonschema, python3-openvdb).
+set(LSKIT_PYTHON_TESTS
+  build
+  nanovdb
+  shapes)
+if(LSKIT_PYTHON)
+  foreach(t ${LSKIT_PYTHON_TESTS})
+    add_test(NAME Python.${t}
+             COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python/test_${t}.py)
+    set_tests_properties(Python.${t} PROPERTIES TIMEOUT 600 ENVIRONMENT
+      "PYTHONPATH=${PROJECT_BINARY_DIR}/python;LSKIT_CLI=$<TARGET_FILE:lskit_cli>;LSKIT_SOURCE_DIR=${PROJECT_SOURCE_DIR};PYTHONDONTWRITEBYTECODE=1")
+  endforeach()
+endif()
+
+# The Blender add-on (tools/blender/lskit_blender.py), headless, one Blender start: import a scene,
+# check the surface's bounds against the scene's within a voxel, and the error report.
+find_program(LSKIT_BLENDER blender)
+if(LSKIT_BLENDER)
+  add_test(NAME Blender.ImportScene
+           COMMAND ${LSKIT_BLENDER} --background --factory-startup --python-exit-code 1
+                   --python ${CMAKE_CURRENT_SOURCE_DIR}/blender/import_check.py --
+                   ${PROJECT_SOURCE_DIR}/tools/blender/lskit_blender.py $<TARGET_FILE:lskit_cli>
+                   ${CMAKE_CURRENT_BINARY_DIR}/blender-test
+                   ${PROJECT_SOURCE_DIR}/data/scenes/spheres_union.json
+                   ${PROJECT_SOURCE_DIR}/data/scenes/bad/negative_radius.json)
+  set_tests_properties(Blender.ImportScene PROPERTIES TIMEOUT 300
+    ENVIRONMENT "HOME=${CMAKE_CURRENT_BINARY_DIR}/blender-home"
+    FIXTURES_REQUIRED lskit_blender_dirs)
+  add_test(NAME Blender.MakeDirs COMMAND ${CMAKE_COMMAND} -E make_directory
+           ${CMAKE_CURRENT_BINARY_DIR}/blender-test ${CMAKE_CURRENT_BINARY_DIR}/blender-home)
+  set_tests_properties(Blender.MakeDirs PROPERTIES FIXTURES_SETUP lskit_blender_dirs)
+else()
+  add_test(NAME Blender.ImportScene COMMAND ${CMAKE_COMMAND} -E echo "blender is not installed (Debian: apt-get install blender): the add-on test is skipped")
+  set_tests_properties(Blender.ImportScene PROPERTIES SKIP_REGULAR_EXPRESSION "is not installed")
+endif()
