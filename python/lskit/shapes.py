@@ -125,7 +125,7 @@ class Shape:
         if t is None:
             d["transform"] = {key: value}
             return Shape(d)
-        if "matrix" not in t and key not in t and all(
+        if key != "matrix" and "matrix" not in t and key not in t and all(
             _TRS_ORDER.index(k) < _TRS_ORDER.index(key) for k in t
         ):
             t[key] = value  # still scale → rotate → translate

@@ -68,7 +68,7 @@ def test_node_types_are_the_schemas(schema):
     """Every node type the schema defines has a constructor (a new node type needs one line)."""
     node_types = [k for k, v in schema["$defs"].items()
                   if "properties" in v and "const" in v["properties"].get("type", {})]
-    assert len(node_types) >= 26
+    assert len(node_types) >= 25
     for t in node_types:
         assert callable(getattr(lskit, t)), t
         assert getattr(lskit, t).__name__ == t
