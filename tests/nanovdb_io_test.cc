@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <string>
 
 namespace {
@@ -104,8 +105,12 @@ TEST(NanoVdbIo, QuantizedWithinTheirBound)
             for (auto leaf = grid->tree().cbeginLeaf(); leaf; ++leaf) {
                 float lo = 1e30f, hi = -1e30f;
                 for (auto v = leaf->cbeginValueAll(); v; ++v) lo = std::min(lo, *v), hi = std::max(hi, *v);
-                // + 1 ulp of the range: the dequantization min + q * (range / levels) rounds once more.
-                const double bound = lskit::nanoVdbQuantizationBound(codec, lo, hi) + 1e-7 * double(hi - lo) + 1e-9;
+                // + the float rounding of the dequantized value min + q * (range / levels), computed in
+                // float: two roundings at the magnitude of the leaf's values (matters for Fp16 only,
+                // whose half level, ~1.4e-8 here, is about one float ulp of a value of 0.15).
+                const double mag = std::max(std::abs(double(lo)), std::abs(double(hi)));
+                const double bound = lskit::nanoVdbQuantizationBound(codec, lo, hi)
+                                     + 2 * double(std::numeric_limits<float>::epsilon()) * mag;
                 for (auto v = leaf->cbeginValueOn(); v; ++v) {
                     const nanovdb::Coord c(v.getCoord().x(), v.getCoord().y(), v.getCoord().z());
                     const double err = std::abs(double(acc.getValue(c)) - double(*v));

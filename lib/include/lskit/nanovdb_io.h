@@ -7,7 +7,8 @@
 // it), written atomically (atomic_file.h). Float grids are stored either as 32-bit floats (the
 // values bit for bit) or quantized per leaf: Fp16/Fp8/Fp4 map each leaf's value range [min, max]
 // onto 2^16/2^8/2^4 levels (rounded to the nearest, no dithering), so a value is off by at most
-// half a level, (max − min) / (2 · (2^bits − 1)), of its own leaf; FpN picks 1 to 16 bits per
+// half a level, (max − min) / (2 · (2^bits − 1)), of its own leaf, plus the float rounding of the
+// value NanoVDB reconstructs (about one ulp of the value: it matters for Fp16 only); FpN picks 1 to 16 bits per
 // leaf so that every value is within `tolerance` (world units for a level set). Grids of other
 // value types (Vec3f gradients and normals) are always stored as they are.
 #pragma once
