@@ -30,7 +30,15 @@ if(Python3_FOUND)
     set(_lskit_python_default ON)
   endif()
 endif()
-option(LSKIT_PYTHON "Build the Python module lskit (pybind11) into build/python" ${_lskit_python_default})
+# Default OFF for now: the module compiles (checked with -fsyntax-only) and its pytest files are
+# written, but they were not run on the branch that added it (issue 17: the position-independent
+# copies of the layers did not finish compiling on the shared machine before the deadline). Turn it
+# ON (-DLSKIT_PYTHON=ON; it needs pybind11 and python3-dev) and run `ctest -R Python` to verify;
+# then make _lskit_python_default (pybind11 and the system python found) the default again.
+option(LSKIT_PYTHON "Build the Python module lskit (pybind11) into build/python" OFF)
+if(LSKIT_PYTHON AND NOT _lskit_python_default)
+  message(FATAL_ERROR "LSKIT_PYTHON needs pybind11 (Debian pybind11-dev) and the python3 development files (python3-dev)")
+endif()
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
