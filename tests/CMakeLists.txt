@@ -131,6 +131,16 @@ if(LSKIT_PYTHON)
   endforeach()
 endif()
 
+# NanoVDB files against NanoVDB's own tools (libnanovdb-tools) and vdb_print: the CLI side of
+# tests/python/test_nanovdb.py (with LSKIT_PYTHON it also compares the module's files: Python.nanovdb).
+find_program(LSKIT_NANOVDB_PRINT nanovdb_print)
+if(LSKIT_SYSTEM_PYTHON AND LSKIT_NANOVDB_PRINT AND NOT LSKIT_PYTHON)
+  add_test(NAME NanoVdb.CliAgainstNanoVdbTools
+           COMMAND ${LSKIT_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python/test_nanovdb.py)
+  set_tests_properties(NanoVdb.CliAgainstNanoVdbTools PROPERTIES TIMEOUT 600 ENVIRONMENT
+    "LSKIT_CLI=$<TARGET_FILE:lskit_cli>;LSKIT_SOURCE_DIR=${PROJECT_SOURCE_DIR};PYTHONDONTWRITEBYTECODE=1")
+endif()
+
 # The Blender add-on (tools/blender/lskit_blender.py), headless, one Blender start: import a scene,
 # check the surface's bounds against the scene's within a voxel, and the error report.
 find_program(LSKIT_BLENDER blender)

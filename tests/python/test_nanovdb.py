@@ -9,8 +9,12 @@ import subprocess
 
 import pytest
 
-import lskit
 from conftest import run_cli
+
+try:  # the Python module is optional here: without it, only the CLI is checked
+    import lskit
+except ImportError:
+    lskit = None
 
 pytestmark = pytest.mark.skipif(not shutil.which("nanovdb_print"), reason="libnanovdb-tools is not installed")
 
@@ -66,6 +70,11 @@ def test_convert(tmp_path, scenes, flag, type_name):
     (row,) = nvdb_grids(out)
     assert row == ("classic_csg", type_name, vdb_counts(vdb)["classic_csg"])
     assert validated(out) == (["classic_csg"], False)
+    # Every grid by default.
+    run_cli("convert", vdb, "-o", tmp_path / "all.nvdb", "-q")
+    assert [n for n, _, _ in nvdb_grids(tmp_path / "all.nvdb")] == ["classic_csg", "mean_curvature"]
+    if lskit is None:
+        return
     # The Python module writes the same bytes (NanoVDB files have no random parts).
     codec = {"float": "float", "Float16": "fp16", "Float8": "fp8", "Float4": "fp4", "FloatN": "fpn"}[type_name]
     tol = 0.001 if codec == "fpn" else 0.0
@@ -73,9 +82,6 @@ def test_convert(tmp_path, scenes, flag, type_name):
     assert (tmp_path / "p.nvdb").read_bytes() == out.read_bytes()
     lskit.read(str(vdb)).write_nanovdb(str(tmp_path / "g.nvdb"), codec=codec, tolerance=tol)
     assert (tmp_path / "g.nvdb").read_bytes() == out.read_bytes()
-    # Every grid by default.
-    run_cli("convert", vdb, "-o", tmp_path / "all.nvdb", "-q")
-    assert [n for n, _, _ in nvdb_grids(tmp_path / "all.nvdb")] == ["classic_csg", "mean_curvature"]
 
 
 def test_convert_errors(tmp_path, scenes):
