@@ -12,9 +12,11 @@ option(LSKIT_UNITY_BUILD "Compile the test and CLI sources in a few batches (uni
 option(LSKIT_CCACHE "Use ccache as the compiler launcher when it is installed" ON)
 
 # The Python module (python/): on by default when pybind11 and the system python3 (with its
-# development headers) are found. A Python extension is a shared object, so the static libraries
-# it links are compiled a second time, position-independent (lib/CMakeLists.txt: lskit_*_pic, with
-# their own precompiled header); the CLI, the tests and the installed libraries are unchanged.
+# development headers) are found. A Python extension is a shared object, so with the module on every
+# lskit target is compiled position-independent (-fPIC, through lskit_flags, so that the shared
+# precompiled header and every target agree): one compile of each source serves the CLI, the tests,
+# the installed libraries and the module. -fPIC changes no arithmetic (the files lskit writes are the
+# same bytes).
 # Debian's /usr/bin/python3 is preferred over a python3 earlier on PATH (pyenv): numpy, pyopenvdb and
 # Blender's Python are the system one's.
 if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
@@ -30,12 +32,7 @@ if(Python3_FOUND)
     set(_lskit_python_default ON)
   endif()
 endif()
-# Default OFF for now: the module compiles (checked with -fsyntax-only) and its pytest files are
-# written, but they were not run on the branch that added it (issue 17: the position-independent
-# copies of the layers did not finish compiling on the shared machine before the deadline). Turn it
-# ON (-DLSKIT_PYTHON=ON; it needs pybind11 and python3-dev) and run `ctest -R Python` to verify;
-# then make _lskit_python_default (pybind11 and the system python found) the default again.
-option(LSKIT_PYTHON "Build the Python module lskit (pybind11) into build/python" OFF)
+option(LSKIT_PYTHON "Build the Python module lskit (pybind11) into build/python" ${_lskit_python_default})
 if(LSKIT_PYTHON AND NOT _lskit_python_default)
   message(FATAL_ERROR "LSKIT_PYTHON needs pybind11 (Debian pybind11-dev) and the python3 development files (python3-dev)")
 endif()
@@ -88,6 +85,9 @@ find_package(Threads REQUIRED)
 # Flags for lskit's own targets only.
 add_library(lskit_flags INTERFACE)
 target_compile_options(lskit_flags INTERFACE -Wall -Wextra -ffp-contract=off -fno-math-errno)
+if(LSKIT_PYTHON)
+  target_compile_options(lskit_flags INTERFACE -fPIC)
+endif()
 if(LSKIT_STRICT)
   target_compile_options(lskit_flags INTERFACE -Werror)
 endif()
@@ -124,24 +124,10 @@ if(LSKIT_PCH)
     <tbb/blocked_range.h> <tbb/parallel_for.h> <tbb/parallel_reduce.h>
     <algorithm> <cmath> <functional> <memory> <string> <vector>)
   target_precompile_headers(lskit_pch PRIVATE ${LSKIT_PCH_HEADERS})
-  if(LSKIT_PYTHON)
-    # The same header for the position-independent copies of the libraries (Python module).
-    add_library(lskit_pch_pic OBJECT ${PROJECT_BINARY_DIR}/lskit_pch.cpp)
-    set_target_properties(lskit_pch_pic PROPERTIES POSITION_INDEPENDENT_CODE ON)
-    target_link_libraries(lskit_pch_pic PRIVATE OpenVDB::openvdb TBB::tbb glm::glm lskit_flags)
-    target_compile_definitions(lskit_pch_pic PRIVATE GLM_FORCE_CXX17)
-    target_compile_options(lskit_pch_pic PRIVATE -Winvalid-pch)
-    target_precompile_headers(lskit_pch_pic PRIVATE ${LSKIT_PCH_HEADERS})
-  endif()
 endif()
 function(lskit_use_pch target)
   if(LSKIT_PCH)
-    get_target_property(_pic ${target} POSITION_INDEPENDENT_CODE)
-    if(_pic AND TARGET lskit_pch_pic)
-      target_precompile_headers(${target} REUSE_FROM lskit_pch_pic)
-    else()
-      target_precompile_headers(${target} REUSE_FROM lskit_pch)
-    endif()
+    target_precompile_headers(${target} REUSE_FROM lskit_pch)
     target_compile_options(${target} PRIVATE -Winvalid-pch)
   endif()
 endfunction()

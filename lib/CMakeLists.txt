@@ -146,30 +146,6 @@ target_link_libraries(lskit_render
   PUBLIC lskit_io
   PRIVATE PNG::PNG Freetype::Freetype Fontconfig::Fontconfig)
 
-# Position-independent copies of the three layers, for the Python module (a shared object) only:
-# lskit_core_pic, lskit_io_pic, lskit_render_pic, the same sources, definitions and links. Not
-# installed; the CLI, the tests and the installed libraries use the layers above (no -fPIC: one
-# compile of each source is shared with every other build through ccache).
-if(LSKIT_PYTHON)
-  function(lskit_add_pic_layer name)
-    cmake_parse_arguments(L "" "" "SOURCES" ${ARGN})
-    add_library(lskit_${name}_pic STATIC EXCLUDE_FROM_ALL ${L_SOURCES})
-    set_target_properties(lskit_${name}_pic PROPERTIES POSITION_INDEPENDENT_CODE ON)
-    target_include_directories(lskit_${name}_pic PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-    target_compile_definitions(lskit_${name}_pic PUBLIC GLM_FORCE_CXX17)
-    target_link_libraries(lskit_${name}_pic PRIVATE lskit_flags)
-    lskit_use_pch(lskit_${name}_pic)
-  endfunction()
-  lskit_add_pic_layer(core SOURCES ${LSKIT_CORE_SOURCES} ${LSKIT_CORE_PRIVATE_HEADERS})
-  target_compile_definitions(lskit_core_pic PRIVATE LSKIT_VERSION="${PROJECT_VERSION}")
-  target_link_libraries(lskit_core_pic PUBLIC OpenVDB::openvdb TBB::tbb glm::glm PRIVATE nlohmann_json::nlohmann_json)
-  lskit_add_pic_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h)
-  target_link_libraries(lskit_io_pic PUBLIC lskit_core_pic)
-  target_include_directories(lskit_io_pic PRIVATE ${LSKIT_NANOVDB_INCLUDE_DIR})
-  lskit_add_pic_layer(render SOURCES ${LSKIT_RENDER_SOURCES})
-  target_link_libraries(lskit_render_pic PUBLIC lskit_io_pic PRIVATE PNG::PNG Freetype::Freetype Fontconfig::Fontconfig)
-endif()
-
 # Everything at once (what the CLI, the benchmarks and the test suite link), for compatibility
 # with the single library of lskit 0.1: lskit::lskit.
 add_library(lskit_all INTERFACE)

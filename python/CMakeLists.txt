@@ -9,7 +9,7 @@ set(LSKIT_PYTHON_DIR ${PROJECT_BINARY_DIR}/python/lskit)
 
 pybind11_add_module(lskit_python MODULE NO_EXTRAS src/lskit_module.cpp)
 set_target_properties(lskit_python PROPERTIES OUTPUT_NAME _lskit LIBRARY_OUTPUT_DIRECTORY ${LSKIT_PYTHON_DIR})
-target_link_libraries(lskit_python PRIVATE lskit_render_pic lskit_io_pic lskit_core_pic lskit_flags)
+target_link_libraries(lskit_python PRIVATE lskit_render lskit_io lskit_core lskit_flags)
 set_target_properties(lskit_python PROPERTIES POSITION_INDEPENDENT_CODE ON)
 lskit_use_pch(lskit_python)
 
