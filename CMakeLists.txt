@@ -11,6 +11,32 @@ option(LSKIT_PCH "Precompile the OpenVDB/TBB headers once and reuse them in ever
 option(LSKIT_UNITY_BUILD "Compile the test and CLI sources in a few batches (unity build): faster fresh builds, slower edits of one test file" ON)
 option(LSKIT_CCACHE "Use ccache as the compiler launcher when it is installed" ON)
 
+# The Python module (python/): on by default when pybind11 and the system python3 (with its
+# development headers) are found. A Python extension is a shared object, so with the module on every
+# lskit target is compiled position-independent (-fPIC, through lskit_flags, so that the shared
+# precompiled header and every target agree): one compile of each source serves the CLI, the tests,
+# the installed libraries and the module. -fPIC changes no arithmetic (the files lskit writes are the
+# same bytes).
+# Debian's /usr/bin/python3 is preferred over a python3 earlier on PATH (pyenv): numpy, pyopenvdb and
+# Blender's Python are the system one's.
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 3.8 QUIET COMPONENTS Interpreter Development.Module)
+set(_lskit_python_default OFF)
+if(Python3_FOUND)
+  set(PYBIND11_FINDPYTHON OFF)
+  set(PYTHON_EXECUTABLE ${Python3_EXECUTABLE})
+  find_package(pybind11 2.6 CONFIG QUIET)
+  if(pybind11_FOUND)
+    set(_lskit_python_default ON)
+  endif()
+endif()
+option(LSKIT_PYTHON "Build the Python module lskit (pybind11) into build/python" ${_lskit_python_default})
+if(LSKIT_PYTHON AND NOT _lskit_python_default)
+  message(FATAL_ERROR "LSKIT_PYTHON needs pybind11 (Debian pybind11-dev) and the python3 development files (python3-dev)")
+endif()
+
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -59,6 +85,9 @@ find_package(Threads REQUIRED)
 # Flags for lskit's own targets only.
 add_library(lskit_flags INTERFACE)
 target_compile_options(lskit_flags INTERFACE -Wall -Wextra -ffp-contract=off -fno-math-errno)
+if(LSKIT_PYTHON)
+  target_compile_options(lskit_flags INTERFACE -fPIC)
+endif()
 if(LSKIT_STRICT)
   target_compile_options(lskit_flags INTERFACE -Werror)
 endif()
@@ -90,10 +119,11 @@ if(LSKIT_PCH)
   target_link_libraries(lskit_pch PRIVATE OpenVDB::openvdb TBB::tbb glm::glm lskit_flags)
   target_compile_definitions(lskit_pch PRIVATE GLM_FORCE_CXX17)
   target_compile_options(lskit_pch PRIVATE -Winvalid-pch)
-  target_precompile_headers(lskit_pch PRIVATE
+  set(LSKIT_PCH_HEADERS
     <openvdb/openvdb.h> <openvdb/tools/Prune.h> <openvdb/tools/Interpolation.h> <openvdb/tree/LeafManager.h>
     <tbb/blocked_range.h> <tbb/parallel_for.h> <tbb/parallel_reduce.h>
     <algorithm> <cmath> <functional> <memory> <string> <vector>)
+  target_precompile_headers(lskit_pch PRIVATE ${LSKIT_PCH_HEADERS})
 endif()
 function(lskit_use_pch target)
   if(LSKIT_PCH)
@@ -104,6 +134,9 @@ endfunction()
 
 add_subdirectory(lib)
 add_subdirectory(tools)
+if(LSKIT_PYTHON)
+  add_subdirectory(python)
+endif()
 
 # Install and export: `cmake --install build --prefix P` puts the headers in P/include/lskit, the
 # three static libraries in P/lib, the lskit program in P/bin and the CMake package in

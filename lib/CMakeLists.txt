@@ -18,6 +18,7 @@ set(LSKIT_CORE_SOURCES
   src/build.cpp
   src/colormap.cpp
   src/csg.cpp
+  src/derived_grids.cpp
   src/edit_distance.cpp
   src/error.cpp
   src/estimate.cpp
@@ -50,10 +51,12 @@ set(LSKIT_CORE_PRIVATE_HEADERS
 # lskit::io — reading, validating and writing .vdb files; mesh file formats; atomic writes.
 set(LSKIT_IO_SOURCES
   src/atomic_file.cpp
+  src/level_set_file.cpp
   src/mesh_io.cpp
   src/mesh_obj.cpp
   src/mesh_ply.cpp
   src/mesh_stl.cpp
+  src/nanovdb_io.cpp
   src/output_set.cpp
   src/vdb_io.cpp
   src/vdb_validate.cpp)
@@ -77,17 +80,20 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/build.h
   include/lskit/colormap.h
   include/lskit/csg.h
+  include/lskit/derived_grids.h
   include/lskit/edit_distance.h
   include/lskit/error.h
   include/lskit/estimate.h
   include/lskit/function_operators.h
   include/lskit/glyphs.h
   include/lskit/image.h
+  include/lskit/level_set_file.h
   include/lskit/level_set_ops.h
   include/lskit/level_set_ops_accuracy.h
   include/lskit/mesh.h
   include/lskit/mesh_io.h
   include/lskit/mesh_solid.h
+  include/lskit/nanovdb_io.h
   include/lskit/openvdb_init.h
   include/lskit/operators.h
   include/lskit/output_set.h
@@ -133,6 +139,9 @@ target_link_libraries(lskit_core
 
 lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h)
 target_link_libraries(lskit_io PUBLIC lskit_core)
+# NanoVDB (Debian libnanovdb-dev) is header-only; only nanovdb_io.cpp includes it.
+find_path(LSKIT_NANOVDB_INCLUDE_DIR nanovdb/NanoVDB.h REQUIRED)
+target_include_directories(lskit_io PRIVATE ${LSKIT_NANOVDB_INCLUDE_DIR})
 
 lskit_add_layer(render SOURCES ${LSKIT_RENDER_SOURCES})
 target_link_libraries(lskit_render
