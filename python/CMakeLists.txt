@@ -4,6 +4,7 @@
 # `PYTHONPATH=build/python python3 -c "import lskit"` works from the build tree.
 set(LSKIT_PYTHON_SOURCES
   lskit/__init__.py
+  lskit/profiles.py
   lskit/shapes.py)
 set(LSKIT_PYTHON_DIR ${PROJECT_BINARY_DIR}/python/lskit)
 

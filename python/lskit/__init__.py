@@ -39,8 +39,10 @@ from ._lskit import (  # noqa: E402
 )
 from .shapes import *  # noqa: E402,F401,F403
 from .shapes import __all__ as _shape_names  # noqa: E402
+from .profiles import *  # noqa: E402,F401,F403
+from .profiles import __all__ as _profile_names  # noqa: E402
 
 __all__ = [
     "BBox", "BadFileError", "Error", "FontError", "Grid", "InputError", "InputFileError", "InvalidShape",
     "IoError", "Mesh", "SceneError", "accuracy", "build", "convert_nanovdb", "read", "read_all", "version",
-] + list(_shape_names)
+] + list(_shape_names) + list(_profile_names)

@@ -17,6 +17,9 @@ import copy
 import json
 import math
 
+from .profiles import Profile
+from .profiles import csg as _profile_csg
+
 __all__ = ["Shape", "node", "union", "intersection", "difference"]
 
 
@@ -196,8 +199,10 @@ def node(type, **params):
 
 
 def _csg(type, shapes, blend):
-    if len(shapes) == 1 and not isinstance(shapes[0], Shape):
+    if len(shapes) == 1 and not isinstance(shapes[0], (Shape, Profile)):
         shapes = tuple(shapes[0])  # union([a, b, c])
+    if shapes and all(isinstance(s, Profile) for s in shapes):
+        return _profile_csg(type, shapes, blend)  # 2-D CSG of profiles (profiles.py)
     for s in shapes:
         if not isinstance(s, Shape):
             raise TypeError("%s: expected lskit shapes, got %r" % (type, s))
@@ -231,7 +236,8 @@ def difference(*shapes, blend=None):
 
 # ---- the node table: JSON type, kind, parameter names in positional order ----------------------
 # kind "leaf": parameters only; "unary": parameters then `child` (a Shape, also as the first
-# positional argument). A new node type of the format is one line here.
+# positional argument); "profile": parameters then `profile` (a 2-D Profile, profiles.py, also as
+# the first positional argument). A new node type of the format is one line here.
 _NODES = [
     ("sphere", "leaf", ["radius", "center"]),
     ("box", "leaf", ["size", "center", "rounding"]),
@@ -255,6 +261,11 @@ _NODES = [
     ("open", "unary", ["radius"]),
     ("close", "unary", ["radius"]),
     ("smooth", "unary", ["filter", "iterations", "width"]),
+    ("mirror", "unary", ["axes"]),
+    ("repeat", "unary", ["spacing", "count"]),
+    ("radial_repeat", "unary", ["count"]),
+    ("extrude", "profile", ["height"]),
+    ("revolve", "profile", ["offset"]),
 ]
 
 
@@ -266,13 +277,19 @@ def _make(type, kind, names):
                 kw.setdefault("child", args.pop(0))
             if not isinstance(kw.get("child"), Shape):
                 raise TypeError("%s(): needs a child shape" % type)
+        if kind == "profile":
+            if args and isinstance(args[0], Profile):
+                kw.setdefault("profile", args.pop(0))
+            if not isinstance(kw.get("profile"), Profile):
+                raise TypeError("%s(): needs a 2-D profile (lskit.circle, rectangle, ellipse, polygon)" % type)
+            kw["profile"] = kw["profile"].to_dict()
         if len(args) > len(names):
             raise TypeError("%s() takes at most %d positional parameters (%s)" % (type, len(names), ", ".join(names)))
         for n, v in zip(names, args):
             if n in kw:
                 raise TypeError("%s(): %s given twice" % (type, n))
             kw[n] = v
-        allowed = set(names) | ({"child"} if kind == "unary" else set())
+        allowed = set(names) | ({"child"} if kind == "unary" else {"profile"} if kind == "profile" else set())
         unknown = sorted(set(kw) - allowed)
         if unknown:
             raise TypeError("%s(): unknown parameter %s (expected %s)" % (type, ", ".join(unknown), ", ".join(sorted(allowed))))
@@ -282,7 +299,7 @@ def _make(type, kind, names):
 
     make.__name__ = type
     make.__doc__ = "The scene node {\"type\": \"%s\"} with parameters %s (docs/scene-format.md)." % (
-        type, ", ".join(names + (["child"] if kind == "unary" else [])))
+        type, ", ".join(names + (["child"] if kind == "unary" else ["profile"] if kind == "profile" else [])))
     return make
 
 

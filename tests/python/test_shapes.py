@@ -50,6 +50,17 @@ def every_node():
         lskit.intersection(s, lskit.box(1), blend=0.05),
         lskit.difference(s, lskit.box(1), blend=0.05),
         s.offset(-0.1).shell(0.02).open(0.01).close(0.01).smooth("mean"),
+        lskit.mirror(s.translate([1, 0, 0]), "xy"),
+        lskit.repeat(s, spacing=[2, 2, 2], count=[3, 1, 2]),
+        lskit.radial_repeat(s.translate([2, 0, 0]), 6),
+        lskit.extrude(lskit.circle(0.5, center=[0.1, 0]), height=1),
+        lskit.rectangle([1, 0.5], rounding=0.1).rotate(30).translate([0.2, 0]).extrude(0.3),
+        lskit.revolve(lskit.ellipse([0.3, 0.2]), offset=1),
+        lskit.revolve(lskit.polygon([[0, 0], [1, 0], [0, 1]]).scale(0.5), offset=0.5),
+        lskit.extrude(lskit.circle(1) | lskit.rectangle(1).translate([1, 0]), height=1),
+        lskit.extrude(lskit.circle(1) & lskit.rectangle(1.5), height=1),
+        lskit.extrude(lskit.circle(1) - lskit.circle(0.5), height=1),
+        lskit.extrude(lskit.union(lskit.circle(1), lskit.circle(1, center=[1, 0]), blend=0.2), height=1),
     ]
 
 
@@ -66,10 +77,12 @@ def test_every_node_validates(schema, shape):
 
 def test_node_types_are_the_schemas(schema):
     """Every node type the schema defines has a constructor (a new node type needs one line)."""
-    node_types = [k for k, v in schema["$defs"].items()
-                  if "properties" in v and "const" in v["properties"].get("type", {})]
-    assert len(node_types) >= 25
-    for t in node_types:
+    defs = [(k, v["properties"]["type"]["const"]) for k, v in schema["$defs"].items()
+            if "properties" in v and "const" in v["properties"].get("type", {})]
+    node_types = [t for k, t in defs if not k.startswith("profile_")]
+    profile_types = [t for k, t in defs if k.startswith("profile_")]
+    assert len(node_types) >= 30 and len(profile_types) >= 7
+    for t in node_types + profile_types:  # the 2-D CSG types are lskit.union etc. on profiles
         assert callable(getattr(lskit, t)), t
         assert getattr(lskit, t).__name__ == t
 
@@ -94,6 +107,26 @@ def test_parameters_and_errors():
     # The generic constructor, for node types added later.
     assert lskit.node("twist", rate=1.0, child=lskit.sphere(1)).to_dict() == {
         "type": "twist", "rate": 1.0, "child": {"type": "sphere", "radius": 1}}
+
+
+def test_profiles():
+    c = lskit.circle(1)
+    assert c.to_dict() == {"type": "circle", "radius": 1.0}
+    # Placement steps compose into one 2-D similarity (scale, rotate, translate).
+    p = c.translate([1, 0]).rotate(90).scale(2)
+    t = p.to_dict()["transform"]
+    assert t["scale"] == 2 and t["rotate"] == 90
+    assert t["translate"] == pytest.approx([0, 2], abs=1e-12)
+    assert lskit.circle(1).rotate(30).rotate(-30).to_dict() == c.to_dict()
+    u = lskit.union(c, lskit.rectangle(1), blend=0.1).to_dict()
+    assert u["type"] == "union" and u["blend"] == 0.1 and u["children"][1]["type"] == "rectangle"
+    with pytest.raises(TypeError, match="expected lskit"):
+        c | lskit.sphere(1)
+    with pytest.raises(ValueError, match="at least 3"):
+        lskit.polygon([[0, 0], [1, 0]])
+    with pytest.raises(TypeError, match="needs a 2-D profile"):
+        lskit.extrude(lskit.sphere(1), height=1)
+    assert lskit.extrude(c, 2).to_dict() == {"type": "extrude", "height": 2, "profile": {"type": "circle", "radius": 1.0}}
 
 
 def test_operators_flatten_sharp_chains():
