@@ -17,6 +17,7 @@ set(LSKIT_CORE_SOURCES
   src/analyze.cpp
   src/build.cpp
   src/colormap.cpp
+  src/content_uuid.cpp
   src/csg.cpp
   src/edit_distance.cpp
   src/error.cpp
@@ -36,6 +37,7 @@ set(LSKIT_CORE_SOURCES
   src/redistance.cpp
   src/scene.cpp
   src/shape.cpp
+  src/shard.cpp
   src/sphere_set.cpp
   src/transform.cpp
   src/union_raster.cpp)
@@ -54,7 +56,9 @@ set(LSKIT_IO_SOURCES
   src/mesh_ply.cpp
   src/mesh_stl.cpp
   src/output_set.cpp
+  src/vdb_archive.cpp
   src/vdb_io.cpp
+  src/vdb_merge.cpp
   src/vdb_validate.cpp)
 
 # lskit::render — pictures (libpng), text (FreeType, font found with fontconfig), previews,
@@ -75,6 +79,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/bounds.h
   include/lskit/build.h
   include/lskit/colormap.h
+  include/lskit/content_uuid.h
   include/lskit/csg.h
   include/lskit/edit_distance.h
   include/lskit/error.h
@@ -97,12 +102,14 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/redistance.h
   include/lskit/render.h
   include/lskit/sample.h
+  include/lskit/shard.h
   include/lskit/scene.h
   include/lskit/shape.h
   include/lskit/sphere_set.h
   include/lskit/transform.h
   include/lskit/union_raster.h
   include/lskit/vdb_io.h
+  include/lskit/vdb_merge.h
   include/lskit/vdb_validate.h)
 set(LSKIT_PUBLIC_HEADERS ${LSKIT_PUBLIC_HEADERS} PARENT_SCOPE)
 list(TRANSFORM LSKIT_PUBLIC_HEADERS PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/ OUTPUT_VARIABLE _lskit_headers_abs)
@@ -129,7 +136,7 @@ target_link_libraries(lskit_core
   PUBLIC OpenVDB::openvdb TBB::tbb glm::glm
   PRIVATE nlohmann_json::nlohmann_json)
 
-lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h)
+lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h src/vdb_archive.h)
 target_link_libraries(lskit_io PUBLIC lskit_core)
 
 lskit_add_layer(render SOURCES ${LSKIT_RENDER_SOURCES})

@@ -12,6 +12,7 @@ set(LSKIT_TEST_SOURCES
   cli_options_test.cc
   cli_test.cc
   colormap_test.cc
+  content_uuid_test.cc
   csg_test.cc
   estimate_test.cc
   filter_cli_test.cc

@@ -538,15 +538,15 @@ TEST(Determinism, ThreadsOneAndTwoGiveIdenticalGridsAndFiles)
         ASSERT_TRUE(a && b && c);
         expectIdenticalGrids(*a, *b);
         expectIdenticalGrids(*b, *c);
-        // The files are byte-identical except for the 36-character UUID OpenVDB writes into every
-        // file header (random per write): compare sizes and locate the differences.
-        const std::string fa = lskit_test::readFile(one), fb = lskit_test::readFile(two);
+        // The files are byte-identical, the header's UUID included (it is derived from the
+        // other bytes, content_uuid.h): three runs, two thread counts.
+        const std::string fa = lskit_test::readFile(one), fb = lskit_test::readFile(two),
+                          fc = lskit_test::readFile(again);
         ASSERT_EQ(fa.size(), fb.size());
-        const std::size_t uuidAt = fa.find_first_of("0123456789abcdef", 20);
-        std::size_t outside = 0;
+        std::size_t differ = 0;
         for (std::size_t i = 0; i < fa.size(); ++i)
-            if (fa[i] != fb[i] && (i < uuidAt || i >= uuidAt + 36)) ++outside;
-        EXPECT_EQ(outside, 0u) << "bytes differ outside the file UUID";
+            if (fa[i] != fb[i] || fb[i] != fc[i]) ++differ;
+        EXPECT_EQ(differ, 0u) << "the files of two builds differ in " << differ << " bytes";
     }
 }
 

@@ -10,6 +10,7 @@ set(LSKIT_CLI_SOURCES
   lskit/grids.cpp
   lskit/info.cpp
   lskit/main.cpp
+  lskit/merge.cpp
   lskit/mesh.cpp
   lskit/options.cpp
   lskit/progress.cpp

@@ -1,8 +1,10 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "lskit/vdb_io.h"
 
+#include "lskit/content_uuid.h"
 #include "lskit/error.h"
 #include "lskit/vdb_validate.h"
+#include "vdb_archive.h"
 
 #include <openvdb/io/Archive.h>
 #include <openvdb/io/Compression.h>
@@ -200,7 +202,32 @@ class ParallelArchive : public openvdb::io::Archive {
 public:
     explicit ParallelArchive(std::uint32_t compression) { setCompression(compression); }
 
+    /// Writes the archive with a content UUID (content_uuid.h) in its header. In the seekable
+    /// layout (grid descriptors with offsets, patched as io::Archive does) the bytes are written
+    /// as they come and the caller sets the UUID afterwards (detail::setContentUuid).
     void writeAll(std::ostream& os, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta) const
+    {
+        if (mSeekable) {
+            writeHeader(os, /*seekable=*/true);
+            writeBody(os, grids, meta);
+            return;
+        }
+        if (os.tellp() == std::streampos(-1)) {
+            std::stringstream buffer(std::ios::in | std::ios::out | std::ios::binary);
+            writeAll(buffer, grids, meta);
+            os << buffer.rdbuf();
+            return;
+        }
+        std::ostringstream hs(std::ios::binary);
+        writeHeader(hs, /*seekable=*/false);
+        detail::writeWithContentUuid(os, std::move(hs).str(), [&](std::ostream& out) { writeBody(out, grids, meta); });
+    }
+
+    bool mSeekable = false;
+
+private:
+    /// Everything after the header.
+    void writeBody(std::ostream& os, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta) const
     {
         using namespace openvdb;
         // Instanced trees (two grids sharing one tree) are left to OpenVDB.
@@ -212,9 +239,16 @@ public:
             ++count;
             ++names[g->getName()];
             if (!trees.insert(&g->baseTree()).second) {
-                io::Stream s(os);
+                // OpenVDB's own writer, less the header it writes (ours is already out).
+                std::ostringstream whole(std::ios::binary);
+                io::Stream s(whole);
                 s.setCompression(compression());
                 s.write(grids, meta);
+                const std::string bytes = std::move(whole).str();
+                std::ostringstream hs(std::ios::binary);
+                writeHeader(hs, /*seekable=*/false);
+                const std::size_t headerBytes = hs.str().size();
+                os.write(bytes.data() + headerBytes, std::streamsize(bytes.size() - headerBytes));
                 return;
             }
         }
@@ -225,7 +259,6 @@ public:
         }
         io::setDataCompression(os, compression());
         io::setWriteGridStatsMetadata(os, isGridStatsMetadataEnabled());
-        writeHeader(os, /*seekable=*/false);
         meta.writeMeta(os);
         const std::int32_t n = count;
         os.write(reinterpret_cast<const char*>(&n), sizeof n);
@@ -243,8 +276,7 @@ public:
         }
     }
 
-private:
-    void writeOneGrid(const openvdb::io::GridDescriptor& gd, const openvdb::GridBase& grid, std::ostream& os,
+    void writeOneGrid(const openvdb::io::GridDescriptor& descriptor, const openvdb::GridBase& grid, std::ostream& os,
                       openvdb::io::StreamMetadata::Ptr& fileMeta) const
     {
         using namespace openvdb;
@@ -259,8 +291,11 @@ private:
             ~Restore() { io::setStreamMetadataPtr(os, meta, /*transfer=*/false); }
         } restore{os, fileMeta};
 
+        io::GridDescriptor gd = descriptor;
         gd.writeHeader(os);
-        gd.writeStreamPos(os); // (zeros: the stream is not seekable)
+        const std::streampos offsetPos = os.tellp();
+        gd.writeStreamPos(os); // (zeros unless seekable: patched below)
+        if (mSeekable) gd.setGridPos(os.tellp());
         setGridCompression(os, grid);
         if (io::getWriteGridStatsMetadata(os)) {
             GridBase::Ptr copy = ConstPtrCast<GridBase>(grid.copyGrid()); // shallow
@@ -276,8 +311,15 @@ private:
         // leaf. Readers do not need it, so it is not written.)
         grid.writeTransform(os);
         grid.writeTopology(os);
+        if (mSeekable) gd.setBlockPos(os.tellp());
         if (const auto* fg = dynamic_cast<const FloatGrid*>(&grid)) writeLeafBuffers(*fg, os, gridMeta);
         else grid.writeBuffers(os);
+        if (mSeekable) {
+            gd.setEndPos(os.tellp());
+            os.seekp(offsetPos);
+            gd.writeStreamPos(os);
+            gd.seekToEnd(os);
+        }
     }
 
     /// FloatGrid::writeBuffers(os), in parallel: chunks of leaves are serialised into strings by
@@ -339,7 +381,24 @@ void writeVdbStream(std::ostream& os, const openvdb::GridCPtrVec& grids, const o
 {
     initializeOpenVdb();
     try {
-        ParallelArchive(codecFlags(options.codec)).writeAll(os, withOptions(grids, options), meta);
+        ParallelArchive archive(codecFlags(options.codec));
+        archive.mSeekable = options.seekable;
+        if (options.seekable) {
+            // Positions relative to the file's start, and the UUID set from the finished bytes.
+            std::stringstream buffer(std::ios::in | std::ios::out | std::ios::binary);
+            archive.writeAll(buffer, withOptions(grids, options), meta);
+            std::string bytes = std::move(buffer).str();
+            const std::size_t h = detail::ArchiveGlue().header(true).size();
+            ContentDigest d;
+            d.update(bytes.data(), h - detail::kUuidChars);
+            d.update(bytes.data() + h, bytes.size() - h);
+            std::uint8_t b[16];
+            d.digest(b);
+            bytes.replace(h - detail::kUuidChars, detail::kUuidChars, contentUuid(b));
+            os.write(bytes.data(), std::streamsize(bytes.size()));
+            return;
+        }
+        archive.writeAll(os, withOptions(grids, options), meta);
     } catch (const openvdb::Exception& e) {
         throw IoError("<stream>", std::string("cannot write: ") + e.what());
     }
@@ -361,7 +420,9 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
         if (hooks.progress) hooks.progress(0.0);
         int err = 0;
         try {
-            ParallelArchive(codecFlags(options.codec)).writeAll(os, withOptions(grids, options), meta);
+            ParallelArchive archive(codecFlags(options.codec));
+            archive.mSeekable = options.seekable;
+            archive.writeAll(os, withOptions(grids, options), meta);
             os.flush();
         } catch (const Interrupted&) {
             throw;
@@ -373,6 +434,7 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
         }
         if (!buf.close() || err != 0 || os.fail())
             throw IoError(path, std::string("cannot write (disk full?)") + (err ? std::string(": ") + std::strerror(err) : ""));
+        if (options.seekable) detail::setContentUuid(tmp, detail::ArchiveGlue().header(true).size());
         if (hooks.progress) hooks.progress(1.0);
     });
 }

@@ -15,6 +15,7 @@
 #include "lskit/output_set.h"
 #include "lskit/render.h"
 #include "lskit/scene.h"
+#include "lskit/shard.h"
 #include "lskit/vdb_io.h"
 
 #include <openvdb/openvdb.h>
@@ -169,6 +170,7 @@ struct BuildOptions {
     std::string codec = "blosc";
     bool half = false, fog = false;
     // --- end of file options ---
+    std::string shard; ///< "I/N": build piece I of N (issue 18), "" for the whole grid
 };
 
 /// Step timings of a build, for the summary (issue 12: each step, rounded).
@@ -227,8 +229,65 @@ int deriveGrids(openvdb::GridPtrVec& grids, const openvdb::FloatGrid::Ptr& grid,
     return widen ? need : 0;
 }
 
+// ---- Pieces (issue 18): --shard I/N. ------------------------------------------------------------
+/// The words of the write options every piece of one build must share (in lskit_shard_key).
+std::string writeOptionWords(const BuildOptions& o)
+{
+    return std::string("codec=") + o.codec + (o.half ? " half" : "") + (o.fog ? " fog" : "");
+}
+
+/// lskit build --shard I/N: piece I of N (shard.h), written in the seekable layout for the merge.
+int runShardBuild(const BuildOptions& o, const Common& c)
+{
+    const auto t0 = std::chrono::steady_clock::now();
+    const ShardSpec spec = parseShardSpec(o.shard);
+    if (o.output.empty()) throw InputError("--output is required (the piece .vdb file to write)");
+    requireExtension("--output", o.output, {".vdb"});
+    if (!o.outputs.grids.empty() || !o.outputs.mesh.empty() || !o.outputs.preview.empty())
+        throw InputError("--shard builds a piece of the level set (and --fog): --grids, --mesh and --preview are not "
+                         "available for pieces (build them from the merged file)");
+    const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
+    if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
+    const VdbCodec codec = parseVdbCodec(o.codec);
+    ProgressBar bar(ProgressBar::shouldShow(c.quiet));
+    RasterSettings::ProgressFn onProgress;
+    if (bar.enabled()) onProgress = [&bar](double f, const char* step) { bar.update(f, step); };
+    BuildStats stats;
+    const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
+    openvdb::FloatGrid::Ptr grid =
+        buildShard(scene, spec, key, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
+    if (interruptRequested()) throw Interrupted();
+    openvdb::GridCPtrVec grids{grid};
+    if (o.fog) grids.push_back(makeFogVolume(*grid, "density"));
+    VdbWriteOptions wo;
+    wo.codec = codec;
+    wo.half = o.half;
+    wo.seekable = true;
+    WriteHooks hooks;
+    hooks.interrupted = interruptRequested;
+    if (bar.enabled()) hooks.progress = [&bar](double f) { bar.update(f, "write"); };
+    hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
+    try {
+        writeVdb(o.output, grids, openvdb::MetaMap(), wo, hooks);
+    } catch (...) {
+        setPendingTempFile("");
+        throw;
+    }
+    setPendingTempFile("");
+    bar.clear();
+    if (!c.quiet)
+        std::cout << "lskit build: wrote piece " << spec.str() << " to " << o.output << ": " << grid->activeVoxelCount()
+                  << " active voxels in " << grid->tree().leafCount() << " leaves, "
+                  << grid->tree().root().childCount() << " root node(s); "
+                  << formatSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count())
+                  << " (merge the " << spec.count << " pieces with lskit merge)\n";
+    return 0;
+}
+// ---- end of Pieces ----------------------------------------------------------------------------
+
 int runBuild(const BuildOptions& o, const Common& c)
 {
+    if (!o.shard.empty()) return runShardBuild(o, c);
     const auto t0 = std::chrono::steady_clock::now();
     if (o.output.empty() && !o.limits.dryRun)
         throw InputError("--output is required (the .vdb file to write), except with --dry-run");
@@ -366,6 +425,9 @@ Action addBuild(CLI::App& app, Common& common)
     sub->add_flag("--fog", o->fog,
                   "Also write a fog volume grid named \"density\" (0 outside, ramp to 1 inside; for renderers)");
     // --- end of file options ---
+    sub->add_option("--shard", o->shard,
+                    "Build only piece I of N (0-based, e.g. 0/4): whole VDB root nodes, balanced by the estimate; "
+                    "merge the N pieces with lskit merge (docs/scale-out.md)");
     sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success (and no progress bar)");
     addLimitOptions(sub, o->limits);
     addOutputOptions(sub, o->outputs);

@@ -35,6 +35,7 @@ Action addMesh(CLI::App& app, Common& common);
 Action addGlyphs(CLI::App& app, Common& common);
 Action addRender(CLI::App& app, Common& common);
 Action addFilter(CLI::App& app, Common& common);
+Action addMerge(CLI::App& app, Common& common);
 
 /// Set by SIGINT / SIGTERM; the library polls it through interruptRequested().
 extern std::atomic<int> gSignal;

@@ -121,6 +121,7 @@ int main(int argc, char** argv)
     add(addGlyphs);
     add(addRender);
     add(addFilter);
+    add(addMerge);
 
     // An unknown verb gets a clear message (CLI11 alone says "A subcommand is required", and
     // `lskit typo --help` would print the top-level help and exit 0).

@@ -68,9 +68,16 @@ struct VdbWriteOptions {
     /// shallow copies: the caller's grids are not modified). Relative rounding error ≤ 2⁻¹¹ of
     /// each value (normal halves; level-set values are a few voxels, far from half's limits).
     bool half = false;
+    /// OpenVDB's seekable layout (io::File's): each grid descriptor holds the byte offsets of its
+    /// grid, its leaf buffers and its end. Pieces of a build (shard.h) are written so, for the
+    /// merge (vdb_merge.h) to find their parts without decoding them; writeVdbStream() needs a
+    /// seekable stream for it. The header UUID is the content UUID all the same.
+    bool seekable = false;
 };
 
-/// Writes `grids` (and file metadata) to `path` atomically, in OpenVDB's standard file format:
+/// Writes `grids` (and file metadata) to `path` atomically, in OpenVDB's standard file format,
+/// reproducibly: the header's UUID is the content UUID (content_uuid.h) of the file's other
+/// bytes instead of OpenVDB's random one, so the same grids and options give the same bytes:
 /// the bytes io::Stream writes, except that the optional "file_delayed_load" grid metadata (a
 /// reader-side shortcut that costs the writer a second compression of every leaf) is left out.
 /// Every grid gets the statistics metadata that readers show without loading voxels

@@ -1,0 +1,41 @@
+// SPDX-License-Identifier: Apache-2.0
+// lskit/vdb_merge.h — one .vdb file from the pieces of a sharded build (shard.h), streamed.
+//
+// A .vdb grid is its metadata, its transform, its topology (the root's table, then each root
+// child's masks and tile values, in root-table order) and its leaf buffers (in the same order).
+// The pieces of a build hold disjoint runs of the root table, so the whole grid's topology is a
+// root record made from the pieces' (background, tile and child counts, tiles) followed by the
+// pieces' child records as they are, and its leaf buffers are the pieces' buffers one after the
+// other. The merge copies those byte ranges (found through the pieces' grid offsets: they are
+// written in OpenVDB's seekable layout), writes the glue (header, descriptors, the metadata with
+// the whole grid's statistics) and gets the same bytes as the one-process write of the whole
+// grid, content UUID included. It holds a buffer of 1 MiB, not a grid: its memory does not
+// grow with the pieces.
+#pragma once
+
+#include "lskit/vdb_io.h"
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace lskit {
+
+struct MergeStats {
+    std::size_t pieces = 0;
+    std::size_t grids = 0;
+    std::uint64_t activeVoxels = 0; ///< of the first grid (the level set)
+    std::uint64_t bytes = 0;        ///< of the output file
+};
+
+/// Merges the pieces `pieces` (any order) of one sharded build into `output`, atomically.
+/// Every piece must carry, in each grid's metadata, `lskit_shard` = "I/N" and the same
+/// `lskit_shard_key` (shard.h), the same grids (names, types, half floats, codec), transforms and
+/// other metadata; together they must be pieces 0 … N−1, each once. Each piece's header UUID must
+/// be the content UUID of its bytes (a damaged piece fails that check). Throws BadFileError naming
+/// the piece and what is wrong (missing or duplicate pieces, another build's piece, a damaged or
+/// truncated one, a file that is not a piece), IoError for the output, Interrupted when
+/// hooks.interrupted says so; nothing is written then (an existing output keeps its bytes).
+MergeStats mergeVdbPieces(const std::vector<std::string>& pieces, const std::string& output, const WriteHooks& hooks = {});
+
+} // namespace lskit

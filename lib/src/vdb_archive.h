@@ -1,0 +1,42 @@
+// SPDX-License-Identifier: Apache-2.0
+// Private: the parts of OpenVDB's archive format that io::Archive keeps protected (the header,
+// the per-grid compression word), and writing a file with a content UUID (content_uuid.h).
+#pragma once
+
+#include <openvdb/io/Archive.h>
+
+#include <cstddef>
+#include <functional>
+#include <iosfwd>
+#include <string>
+
+namespace lskit::detail {
+
+/// io::Archive's protected header functions, opened up.
+class ArchiveGlue : public openvdb::io::Archive {
+public:
+    /// The header OpenVDB writes (magic, file format and library versions, the grid-offsets flag,
+    /// a random UUID as its last 36 bytes).
+    std::string header(bool seekable) const;
+    /// Reads a header (OpenVDB's readHeader: sets the stream's format version); false when the
+    /// stream does not start with one (throws openvdb::IoError for a bad magic number).
+    bool read(std::istream& is) { return readHeader(is), true; }
+    bool hasGridOffsets() const { return inputHasGridOffsets(); }
+    /// The per-grid compression word (sets the stream's compression for the grid's data).
+    static void readCompression(std::istream& is) { readGridCompression(is); }
+};
+
+/// Bytes of the UUID at the end of the header.
+constexpr std::size_t kUuidChars = 36;
+
+/// Writes `header` (ArchiveGlue::header) then `body`, and writes over the header's random UUID
+/// the content UUID of every other byte. `os` must be able to seek back (the body is written
+/// through a digesting stream that copies `os`'s format state, OpenVDB's stream metadata included).
+void writeWithContentUuid(std::ostream& os, const std::string& header, const std::function<void(std::ostream&)>& body);
+
+/// Reads the .vdb file at `path` (written with `header` of `headerBytes` bytes) and writes its
+/// content UUID over the UUID in its header: for files written with seeks (the seekable layout),
+/// which cannot be digested while they are written. Throws IoError.
+void setContentUuid(const std::string& path, std::size_t headerBytes);
+
+} // namespace lskit::detail

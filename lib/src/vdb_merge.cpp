@@ -1,0 +1,334 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "lskit/vdb_merge.h"
+
+#include "lskit/content_uuid.h"
+#include "lskit/error.h"
+#include "lskit/shard.h"
+#include "lskit/vdb_validate.h"
+#include "vdb_archive.h"
+
+#include <openvdb/io/GridDescriptor.h>
+#include <openvdb/io/io.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+namespace lskit {
+
+namespace {
+
+using openvdb::GridBase;
+namespace io = openvdb::io;
+
+const char* const kShardMeta = "lskit_shard";
+const char* const kShardKeyMeta = "lskit_shard_key";
+
+/// The parts of one grid of one piece: the glue (copied or merged) and the byte ranges copied.
+struct GridPart {
+    io::GridDescriptor gd;
+    GridBase::Ptr grid; ///< metadata and transform only
+    std::string compression, transform, background, tiles; ///< raw bytes
+    std::uint32_t tileCount = 0, childCount = 0;
+    std::int64_t childStart = 0; ///< the first child record of the root
+    std::string sameAcrossPieces; ///< what every piece must share (descriptor, metadata, transform, ...)
+    std::uint64_t voxels = 0, memBytes = 0, emptyTreeBytes = 0;
+    openvdb::CoordBBox bbox;
+};
+
+struct Piece {
+    std::string path;
+    std::uint64_t size = 0;
+    std::string uuid;
+    std::size_t headerBytes = 0;
+    std::string fileMeta; ///< raw: the file metadata and the grid count
+    std::vector<GridPart> grids;
+    ShardSpec spec;
+    std::string key;
+};
+
+std::size_t valueBytes(const std::string& valueType, const std::string& path)
+{
+    static const std::map<std::string, std::size_t> sizes = {
+        {"float", 4}, {"double", 8}, {"int32", 4}, {"int64", 8}, {"vec3s", 12}, {"vec3d", 24}, {"vec3i", 12}};
+    const auto it = sizes.find(valueType);
+    if (it == sizes.end()) throw BadFileError(path, "holds a grid of " + valueType + " values, which the merge does not handle");
+    return it->second;
+}
+
+std::string readRaw(std::istream& is, std::size_t n, const std::string& path)
+{
+    std::string s(n, '\0');
+    is.read(s.data(), std::streamsize(n));
+    if (std::size_t(is.gcount()) != n) throw BadFileError(path, "truncated (a piece's topology ends early)");
+    return s;
+}
+
+std::string metaBytes(const openvdb::MetaMap& m)
+{
+    std::ostringstream os(std::ios::binary);
+    m.writeMeta(os);
+    return std::move(os).str();
+}
+
+template <typename MetaT>
+auto metaValue(const GridBase& g, const char* name, const std::string& path)
+{
+    const auto m = g.getMetadata<MetaT>(name);
+    if (!m) throw BadFileError(path, std::string("grid \"") + g.getName() + "\" has no " + name + " metadata: not a piece of lskit build --shard");
+    return m->value();
+}
+
+Piece readPiece(const std::string& path)
+{
+    validateVdbLayout(path); // truncation and impossible lengths, with the offending offset
+    Piece p;
+    p.path = path;
+    std::ifstream is(path, std::ios::binary);
+    if (!is) throw InputFileError(path, std::string("cannot open: ") + std::strerror(errno));
+    is.seekg(0, std::ios::end);
+    p.size = std::uint64_t(is.tellg());
+    is.seekg(0);
+    try {
+        detail::ArchiveGlue archive;
+        archive.read(is);
+        io::setVersion(is, archive.libraryVersion(), archive.fileVersion());
+        if (!archive.hasGridOffsets())
+            throw BadFileError(path, "not a piece of a sharded build (no grid offsets; pieces are written by lskit build --shard)");
+        p.uuid = archive.getUniqueTag();
+        p.headerBytes = std::size_t(is.tellg());
+        openvdb::MetaMap fileMeta;
+        fileMeta.readMeta(is);
+        std::int32_t count = 0;
+        is.read(reinterpret_cast<char*>(&count), sizeof count);
+        const std::int64_t metaEnd = is.tellg();
+        if (!is || count < 1 || count > 1024) throw BadFileError(path, "truncated or corrupt (grid count)");
+        is.seekg(std::streamoff(p.headerBytes));
+        p.fileMeta = readRaw(is, std::size_t(metaEnd - std::int64_t(p.headerBytes)), path);
+        for (int k = 0; k < count; ++k) {
+            GridPart part;
+            part.grid = part.gd.read(is);
+            if (!part.grid || part.gd.isInstance()) throw BadFileError(path, "holds an instanced grid, which the merge does not handle");
+            const std::int64_t gridPos = part.gd.getGridPos(), blockPos = part.gd.getBlockPos(), endPos = part.gd.getEndPos();
+            if (!(std::int64_t(p.headerBytes) < gridPos && gridPos <= blockPos && blockPos <= endPos && endPos <= std::int64_t(p.size)))
+                throw BadFileError(path, "corrupt grid offsets in the descriptor of grid \"" + part.gd.uniqueName() + "\"");
+            part.emptyTreeBytes = part.grid->memUsage();
+            is.seekg(gridPos);
+            part.compression = readRaw(is, 4, path);
+            is.seekg(gridPos);
+            detail::ArchiveGlue::readCompression(is);
+            part.grid->readMeta(is);
+            const std::int64_t transformStart = is.tellg();
+            part.grid->readTransform(is);
+            const std::int64_t topologyStart = is.tellg();
+            is.seekg(transformStart);
+            part.transform = readRaw(is, std::size_t(topologyStart - transformStart), path);
+            std::int32_t buffers = 0;
+            is.read(reinterpret_cast<char*>(&buffers), sizeof buffers);
+            if (buffers != 1) throw BadFileError(path, "corrupt topology (buffer count " + std::to_string(buffers) + ")");
+            const std::size_t vb = valueBytes(part.grid->baseTree().valueType(), path);
+            part.background = readRaw(is, vb, path);
+            is.read(reinterpret_cast<char*>(&part.tileCount), 4);
+            is.read(reinterpret_cast<char*>(&part.childCount), 4);
+            const std::uint64_t tileBytes = std::uint64_t(part.tileCount) * (12 + vb + 1);
+            if (!is || tileBytes > std::uint64_t(blockPos - std::int64_t(is.tellg())))
+                throw BadFileError(path, "corrupt root record of grid \"" + part.gd.uniqueName() + "\"");
+            part.tiles = readRaw(is, std::size_t(tileBytes), path);
+            part.childStart = is.tellg();
+            // Statistics (written by every lskit write) and the shard's identity.
+            part.voxels = std::uint64_t(metaValue<openvdb::Int64Metadata>(*part.grid, GridBase::META_FILE_VOXEL_COUNT, path));
+            part.memBytes = std::uint64_t(metaValue<openvdb::Int64Metadata>(*part.grid, GridBase::META_FILE_MEM_BYTES, path));
+            const openvdb::Vec3i bmin = metaValue<openvdb::Vec3IMetadata>(*part.grid, GridBase::META_FILE_BBOX_MIN, path);
+            const openvdb::Vec3i bmax = metaValue<openvdb::Vec3IMetadata>(*part.grid, GridBase::META_FILE_BBOX_MAX, path);
+            part.bbox = openvdb::CoordBBox(openvdb::Coord(bmin), openvdb::Coord(bmax));
+            const std::string shard = metaValue<openvdb::StringMetadata>(*part.grid, kShardMeta, path);
+            const std::string key = metaValue<openvdb::StringMetadata>(*part.grid, kShardKeyMeta, path);
+            try {
+                const ShardSpec spec = parseShardSpec(shard);
+                if (k == 0) p.spec = spec, p.key = key;
+                else if (spec.str() != p.spec.str() || key != p.key) throw InputError("");
+            } catch (const InputError&) {
+                throw BadFileError(path, "grid \"" + part.gd.uniqueName() + "\" has a bad lskit_shard \"" + shard + "\"");
+            }
+            openvdb::MetaMap same(*part.grid);
+            for (const char* name : {kShardMeta, kShardKeyMeta, GridBase::META_FILE_VOXEL_COUNT, GridBase::META_FILE_MEM_BYTES,
+                                     GridBase::META_FILE_BBOX_MIN, GridBase::META_FILE_BBOX_MAX})
+                same.removeMeta(name);
+            part.sameAcrossPieces = part.gd.uniqueName() + '\0' + part.gd.gridType() + '\0' + char('0' + part.gd.saveFloatAsHalf())
+                                    + '\0' + part.compression + part.transform + part.background + metaBytes(same);
+            p.grids.push_back(std::move(part));
+            is.seekg(endPos);
+        }
+    } catch (const BadFileError&) {
+        throw;
+    } catch (const Error&) {
+        throw;
+    } catch (const std::exception& e) {
+        throw BadFileError(path, std::string("not a readable piece (truncated or corrupt?): ") + e.what());
+    }
+    return p;
+}
+
+/// Reads one piece front to back, digesting every byte (for the UUID check) and copying the
+/// ranges asked for.
+class PieceReader {
+public:
+    PieceReader(const Piece& p, std::vector<char>& buffer, const WriteHooks& hooks)
+        : mPiece(p), mIs(p.path, std::ios::binary), mBuf(buffer), mHooks(hooks)
+    {
+        if (!mIs) throw InputFileError(p.path, std::string("cannot open: ") + std::strerror(errno));
+        std::string header = readRaw(mIs, p.headerBytes, p.path);
+        mDigest.update(header.data(), header.size() - detail::kUuidChars);
+        mPos = std::int64_t(p.headerBytes);
+    }
+    /// Reads on to byte `to`, writing what it reads to `out` when given.
+    void pass(std::int64_t to, std::ostream* out)
+    {
+        while (mPos < to) {
+            if (mHooks.interrupted && mHooks.interrupted()) throw Interrupted();
+            const std::size_t n = std::size_t(std::min<std::int64_t>(std::int64_t(mBuf.size()), to - mPos));
+            mIs.read(mBuf.data(), std::streamsize(n));
+            if (std::size_t(mIs.gcount()) != n) throw BadFileError(mPiece.path, "truncated (it ends at byte " + std::to_string(mPos + mIs.gcount()) + ")");
+            mDigest.update(mBuf.data(), n);
+            if (out) out->write(mBuf.data(), std::streamsize(n));
+            mPos += std::int64_t(n);
+        }
+    }
+    /// Reads to the end and checks the UUID.
+    void finish()
+    {
+        pass(std::int64_t(mPiece.size), nullptr);
+        std::uint8_t d[16];
+        mDigest.digest(d);
+        if (contentUuid(d) != mPiece.uuid)
+            throw BadFileError(mPiece.path, "damaged: its bytes do not match the content UUID in its header (" + mPiece.uuid + ")");
+    }
+
+private:
+    const Piece& mPiece;
+    std::ifstream mIs;
+    std::vector<char>& mBuf;
+    const WriteHooks& mHooks;
+    ContentDigest mDigest;
+    std::int64_t mPos = 0;
+};
+
+void checkPieces(std::vector<Piece>& pieces)
+{
+    if (pieces.empty()) throw InputError("no pieces to merge");
+    std::sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) { return a.spec.index < b.spec.index; });
+    const Piece& first = pieces.front();
+    for (const Piece& p : pieces) {
+        if (p.spec.count != first.spec.count)
+            throw BadFileError(p.path, "is piece " + p.spec.str() + " but " + first.path + " is piece " + first.spec.str()
+                                           + ": pieces of different splits");
+        if (p.key != first.key)
+            throw BadFileError(p.path, "is a piece of another build than " + first.path
+                                           + " (lskit_shard_key differs: another scene, voxel size, band or write options)");
+        if (p.fileMeta != first.fileMeta || p.grids.size() != first.grids.size())
+            throw BadFileError(p.path, "does not hold the same grids and file metadata as " + first.path);
+        for (std::size_t g = 0; g < p.grids.size(); ++g)
+            if (p.grids[g].sameAcrossPieces != first.grids[g].sameAcrossPieces)
+                throw BadFileError(p.path, "grid \"" + p.grids[g].gd.uniqueName() + "\" differs from " + first.path
+                                               + "'s (name, type, codec, transform or metadata): another build?");
+    }
+    for (std::size_t i = 1; i < pieces.size(); ++i)
+        if (pieces[i].spec.index == pieces[i - 1].spec.index)
+            throw BadFileError(pieces[i].path, "is piece " + pieces[i].spec.str() + ", as " + pieces[i - 1].path + " is: a duplicate");
+    if (int(pieces.size()) != first.spec.count) {
+        std::string missing;
+        std::size_t j = 0;
+        for (int i = 0; i < first.spec.count && missing.size() < 200; ++i) {
+            if (j < pieces.size() && pieces[j].spec.index == i) ++j;
+            else missing += (missing.empty() ? "" : ", ") + ShardSpec{i, first.spec.count}.str();
+        }
+        throw InputError("cannot merge: piece(s) " + missing + " missing (" + std::to_string(pieces.size()) + " of "
+                         + std::to_string(first.spec.count) + " given)");
+    }
+    std::uint64_t voxels = 0;
+    for (const Piece& p : pieces) voxels += p.grids.front().voxels;
+    if (voxels == 0) throw InputError("cannot merge: the pieces hold no active voxels (the level set would be empty)");
+}
+
+} // namespace
+
+MergeStats mergeVdbPieces(const std::vector<std::string>& paths, const std::string& output, const WriteHooks& hooks)
+{
+    initializeOpenVdb();
+    std::vector<Piece> pieces;
+    for (const std::string& path : paths) pieces.push_back(readPiece(path));
+    checkPieces(pieces);
+    MergeStats stats;
+    stats.pieces = pieces.size();
+    stats.grids = pieces.front().grids.size();
+    for (const Piece& p : pieces) stats.activeVoxels += p.grids.front().voxels;
+    writeAtomically(output, [&](const std::string& tmp) {
+        if (hooks.tempFile) hooks.tempFile(tmp);
+        std::filebuf fb;
+        if (!fb.open(tmp, std::ios::out | std::ios::binary | std::ios::trunc))
+            throw IoError(output, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));
+        std::ostream os(&fb);
+        std::vector<char> buffer(1 << 20);
+        std::vector<std::unique_ptr<PieceReader>> readers;
+        for (const Piece& p : pieces) readers.push_back(std::make_unique<PieceReader>(p, buffer, hooks));
+        detail::writeWithContentUuid(os, detail::ArchiveGlue().header(false), [&](std::ostream& out) {
+            const Piece& first = pieces.front();
+            out.write(first.fileMeta.data(), std::streamsize(first.fileMeta.size()));
+            for (std::size_t g = 0; g < first.grids.size(); ++g) {
+                const GridPart& fp = first.grids[g];
+                // The descriptor of a stream (no offsets), as the one-process write makes it.
+                io::GridDescriptor gd(fp.gd.uniqueName(), fp.gd.gridType(), fp.gd.saveFloatAsHalf());
+                gd.writeHeader(out);
+                gd.writeStreamPos(out);
+                out.write(fp.compression.data(), 4);
+                // The metadata with the whole grid's statistics (as Grid::addStatsMetadata makes them):
+                // the union of the boxes, the sums of the counts, and the memory of one tree (each
+                // piece's count includes an empty tree's root and tree objects).
+                openvdb::MetaMap meta(*fp.grid);
+                meta.removeMeta(kShardMeta);
+                meta.removeMeta(kShardKeyMeta);
+                openvdb::CoordBBox box;
+                std::uint64_t voxels = 0, mem = 0;
+                std::uint32_t tiles = 0, children = 0;
+                for (const Piece& p : pieces) {
+                    const GridPart& part = p.grids[g];
+                    box.expand(part.bbox);
+                    voxels += part.voxels;
+                    mem += part.memBytes;
+                    tiles += part.tileCount;
+                    children += part.childCount;
+                }
+                mem -= (pieces.size() - 1) * fp.emptyTreeBytes;
+                meta.insertMeta(GridBase::META_FILE_BBOX_MIN, openvdb::Vec3IMetadata(box.min().asVec3i()));
+                meta.insertMeta(GridBase::META_FILE_BBOX_MAX, openvdb::Vec3IMetadata(box.max().asVec3i()));
+                meta.insertMeta(GridBase::META_FILE_MEM_BYTES, openvdb::Int64Metadata(openvdb::Int64(mem)));
+                meta.insertMeta(GridBase::META_FILE_VOXEL_COUNT, openvdb::Int64Metadata(openvdb::Int64(voxels)));
+                meta.writeMeta(out);
+                out.write(fp.transform.data(), std::streamsize(fp.transform.size()));
+                // The topology: the root record (RootNode::writeTopology's layout), then the
+                // pieces' child records; then the pieces' leaf buffers.
+                const std::int32_t one = 1;
+                out.write(reinterpret_cast<const char*>(&one), sizeof one);
+                out.write(fp.background.data(), std::streamsize(fp.background.size()));
+                out.write(reinterpret_cast<const char*>(&tiles), 4);
+                out.write(reinterpret_cast<const char*>(&children), 4);
+                for (const Piece& p : pieces) out.write(p.grids[g].tiles.data(), std::streamsize(p.grids[g].tiles.size()));
+                for (std::size_t i = 0; i < pieces.size(); ++i) {
+                    readers[i]->pass(pieces[i].grids[g].childStart, nullptr);
+                    readers[i]->pass(pieces[i].grids[g].gd.getBlockPos(), &out);
+                }
+                for (std::size_t i = 0; i < pieces.size(); ++i) readers[i]->pass(pieces[i].grids[g].gd.getEndPos(), &out);
+            }
+        });
+        for (auto& r : readers) r->finish();
+        os.flush();
+        stats.bytes = std::uint64_t(os.tellp());
+        if (!os || !fb.close()) throw IoError(output, std::string("cannot write (disk full?): ") + std::strerror(errno));
+    });
+    return stats;
+}
+
+} // namespace lskit
