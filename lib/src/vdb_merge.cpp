@@ -14,6 +14,7 @@
 #include <cerrno>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -26,6 +27,8 @@ namespace io = openvdb::io;
 
 const char* const kShardMeta = "lskit_shard";
 const char* const kShardKeyMeta = "lskit_shard_key";
+const char* const kFogMinTileMeta = "lskit_shard_fog_min_tile";
+const char* const kFogMinVoxelMeta = "lskit_shard_fog_min_voxel";
 
 /// The parts of one grid of one piece: the glue (copied or merged) and the byte ranges copied.
 struct GridPart {
@@ -37,6 +40,8 @@ struct GridPart {
     std::string sameAcrossPieces; ///< what every piece must share (descriptor, metadata, transform, ...)
     std::uint64_t voxels = 0, memBytes = 0, emptyTreeBytes = 0;
     openvdb::CoordBBox bbox;
+    bool fog = false; ///< a piece's fog volume (makePieceFogVolume)
+    float fogMinTile = 0, fogMinVoxel = 0;
 };
 
 struct Piece {
@@ -153,8 +158,13 @@ Piece readPiece(const std::string& path)
             } catch (const InputError&) {
                 throw BadFileError(path, "grid \"" + part.gd.uniqueName() + "\" has a bad lskit_shard \"" + shard + "\"");
             }
+            if (const auto t = part.grid->getMetadata<openvdb::FloatMetadata>(kFogMinTileMeta)) {
+                part.fog = true;
+                part.fogMinTile = t->value();
+                part.fogMinVoxel = metaValue<openvdb::FloatMetadata>(*part.grid, kFogMinVoxelMeta, path);
+            }
             openvdb::MetaMap same(*part.grid);
-            for (const char* name : {kShardMeta, kShardKeyMeta, GridBase::META_FILE_VOXEL_COUNT, GridBase::META_FILE_MEM_BYTES,
+            for (const char* name : {kShardMeta, kShardKeyMeta, kFogMinTileMeta, kFogMinVoxelMeta, GridBase::META_FILE_VOXEL_COUNT, GridBase::META_FILE_MEM_BYTES,
                                      GridBase::META_FILE_BBOX_MIN, GridBase::META_FILE_BBOX_MAX})
                 same.removeMeta(name);
             part.sameAcrossPieces = part.gd.uniqueName() + '\0' + part.gd.gridType() + '\0' + char('0' + part.gd.saveFloatAsHalf())
@@ -248,12 +258,48 @@ void checkPieces(std::vector<Piece>& pieces)
         throw InputError("cannot merge: piece(s) " + missing + " missing (" + std::to_string(pieces.size()) + " of "
                          + std::to_string(first.spec.count) + " given)");
     }
+    // Fog volumes: each piece's scale (sdfToFogVolume's minimum) must be the whole grid's.
+    for (std::size_t g = 0; g < first.grids.size(); ++g) {
+        if (!first.grids[g].fog) continue;
+        float minTile = std::numeric_limits<float>::max(), minVoxel = minTile;
+        for (const Piece& p : pieces) {
+            minTile = std::min(minTile, p.grids[g].fogMinTile);
+            minVoxel = std::min(minVoxel, p.grids[g].fogMinVoxel);
+        }
+        const auto scale = [](float tile, float voxel) { return tile > 0 ? std::min(tile, voxel) : tile; };
+        const float whole = scale(minTile, minVoxel);
+        for (const Piece& p : pieces) {
+            const GridPart& part = p.grids[g];
+            if (part.voxels > 0 && scale(part.fogMinTile, part.fogMinVoxel) != whole)
+                throw BadFileError(p.path, "its fog volume \"" + part.gd.uniqueName() + "\" cannot be merged: OpenVDB scales a fog "
+                                               "volume by the whole level set's minimum value (" + std::to_string(whole)
+                                               + "; this piece's is " + std::to_string(scale(part.fogMinTile, part.fogMinVoxel))
+                                               + ": a thin shape with no interior tiles here); build the pieces without --fog");
+        }
+    }
     std::uint64_t voxels = 0;
     for (const Piece& p : pieces) voxels += p.grids.front().voxels;
     if (voxels == 0) throw InputError("cannot merge: the pieces hold no active voxels (the level set would be empty)");
 }
 
 } // namespace
+
+openvdb::FloatGrid::Ptr makePieceFogVolume(const openvdb::FloatGrid& piece, const std::string& name)
+{
+    // The two minima sdfToFogVolume takes (tile values of the 128³ nodes; voxel values of the leaves).
+    using Node1 = openvdb::FloatTree::RootNodeType::NodeChainType::Get<1>;
+    float minTile = std::numeric_limits<float>::max(), minVoxel = minTile;
+    std::vector<const Node1*> nodes;
+    piece.tree().getNodes(nodes);
+    for (const Node1* n : nodes)
+        for (auto it = n->cbeginValueAll(); it; ++it) minTile = std::min(minTile, *it);
+    for (auto leaf = piece.tree().cbeginLeaf(); leaf; ++leaf)
+        for (openvdb::Index i = 0; i < leaf->SIZE; ++i) minVoxel = std::min(minVoxel, leaf->buffer().data()[i]);
+    openvdb::FloatGrid::Ptr fog = makeFogVolume(piece, name);
+    fog->insertMeta(kFogMinTileMeta, openvdb::FloatMetadata(minTile));
+    fog->insertMeta(kFogMinVoxelMeta, openvdb::FloatMetadata(minVoxel));
+    return fog;
+}
 
 MergeStats mergeVdbPieces(const std::vector<std::string>& paths, const std::string& output, const WriteHooks& hooks)
 {
@@ -290,6 +336,8 @@ MergeStats mergeVdbPieces(const std::vector<std::string>& paths, const std::stri
                 openvdb::MetaMap meta(*fp.grid);
                 meta.removeMeta(kShardMeta);
                 meta.removeMeta(kShardKeyMeta);
+                meta.removeMeta(kFogMinTileMeta);
+                meta.removeMeta(kFogMinVoxelMeta);
                 openvdb::CoordBBox box;
                 std::uint64_t voxels = 0, mem = 0;
                 std::uint32_t tiles = 0, children = 0;

@@ -17,6 +17,7 @@
 #include "lskit/scene.h"
 #include "lskit/shard.h"
 #include "lskit/vdb_io.h"
+#include "lskit/vdb_merge.h"
 
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Prune.h>
@@ -258,7 +259,7 @@ int runShardBuild(const BuildOptions& o, const Common& c)
         buildShard(scene, spec, key, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
     if (interruptRequested()) throw Interrupted();
     openvdb::GridCPtrVec grids{grid};
-    if (o.fog) grids.push_back(makeFogVolume(*grid, "density"));
+    if (o.fog) grids.push_back(makePieceFogVolume(*grid, "density"));
     VdbWriteOptions wo;
     wo.codec = codec;
     wo.half = o.half;

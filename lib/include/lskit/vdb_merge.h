@@ -28,13 +28,21 @@ struct MergeStats {
     std::uint64_t bytes = 0;        ///< of the output file
 };
 
+/// The fog volume of a piece (makeFogVolume), with what the merge needs to check it: OpenVDB's
+/// sdfToFogVolume scales the fog by the grid's minimum value (the least tile value of its 128³
+/// nodes when one is ≤ 0, else the least voxel value), which for a thin shape (a shell, no
+/// interior tiles) is a property of the whole grid, not of a piece. The piece's two minima are
+/// kept as metadata (lskit_shard_fog_min_tile, lskit_shard_fog_min_voxel), and the merge refuses
+/// pieces whose fog was scaled by another minimum than the whole grid's.
+openvdb::FloatGrid::Ptr makePieceFogVolume(const openvdb::FloatGrid& piece, const std::string& name = "density");
+
 /// Merges the pieces `pieces` (any order) of one sharded build into `output`, atomically.
 /// Every piece must carry, in each grid's metadata, `lskit_shard` = "I/N" and the same
 /// `lskit_shard_key` (shard.h), the same grids (names, types, half floats, codec), transforms and
 /// other metadata; together they must be pieces 0 … N−1, each once. Each piece's header UUID must
 /// be the content UUID of its bytes (a damaged piece fails that check). Throws BadFileError naming
 /// the piece and what is wrong (missing or duplicate pieces, another build's piece, a damaged or
-/// truncated one, a file that is not a piece), IoError for the output, Interrupted when
+/// truncated one, a file that is not a piece, fog volumes scaled by another minimum), IoError for the output, Interrupted when
 /// hooks.interrupted says so; nothing is written then (an existing output keeps its bytes).
 MergeStats mergeVdbPieces(const std::vector<std::string>& pieces, const std::string& output, const WriteHooks& hooks = {});
 
