@@ -35,6 +35,7 @@ set(LSKIT_TEST_SOURCES
   robust_test.cc
   sample_test.cc
   scene_test.cc
+  shard_test.cc
   transform_test.cc
   union_raster_test.cc
   vdb_io_test.cc

@@ -72,21 +72,18 @@ Bounds sceneRegion(const Scene& scene)
 
 } // namespace
 
-ShardPlan planShards(const Scene& scene, int count, double vsOverride, double hwOverride)
+namespace {
+
+/// The first and last candidate slot origins of `scene`; false when there is none.
+bool slotRange(const Scene& scene, double vs, double hw, openvdb::Coord& lo, openvdb::Coord& hi)
 {
-    const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
-    ShardPlan plan;
-    plan.count = std::max(1, count);
     const Bounds region = sceneRegion(scene);
-    if (region.isEmpty()) {
-        return plan;
-    }
+    if (region.isEmpty()) return false;
     if (!region.isFinite())
         throw SceneError(scene.fileName, "/shape", "the shape is unbounded: a sharded build needs a \"domain\"");
     // Every slot the band can touch: the region grown by the band and a generous margin (smooth
     // blends and offsets widen their children's bands; a leaf reaches 7 voxels past its voxels).
     const double grow = (hw + 2.0 * kShardMarginVoxels) * vs;
-    openvdb::Coord lo, hi;
     for (int a = 0; a < 3; ++a) {
         const double l = std::floor((region.min[a] - grow) / vs), h = std::ceil((region.max[a] + grow) / vs);
         if (!(std::fabs(l) < 2e9 && std::fabs(h) < 2e9))
@@ -94,6 +91,27 @@ ShardPlan planShards(const Scene& scene, int count, double vsOverride, double hw
         lo[a] = int(std::floor(l / kShardSlotVoxels)) * kShardSlotVoxels;
         hi[a] = int(std::floor(h / kShardSlotVoxels)) * kShardSlotVoxels;
     }
+    return true;
+}
+
+} // namespace
+
+std::size_t shardSlotCount(const Scene& scene, double vsOverride, double hwOverride)
+{
+    openvdb::Coord lo, hi;
+    if (!slotRange(scene, resolved(vsOverride, scene.voxelSize), resolved(hwOverride, scene.halfWidth), lo, hi)) return 0;
+    double n = 1;
+    for (int a = 0; a < 3; ++a) n *= double(hi[a] - lo[a]) / kShardSlotVoxels + 1;
+    return n > 1e15 ? std::size_t(1e15) : std::size_t(n);
+}
+
+ShardPlan planShards(const Scene& scene, int count, double vsOverride, double hwOverride)
+{
+    const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
+    ShardPlan plan;
+    plan.count = std::max(1, count);
+    openvdb::Coord lo, hi;
+    if (!slotRange(scene, vs, hw, lo, hi)) return plan;
     const double slotsTotal = double(hi[0] - lo[0] + kShardSlotVoxels) * double(hi[1] - lo[1] + kShardSlotVoxels)
                               * double(hi[2] - lo[2] + kShardSlotVoxels) / std::pow(double(kShardSlotVoxels), 3);
     if (slotsTotal > 1e6)
@@ -128,6 +146,15 @@ ShardPlan planShards(const Scene& scene, int count, double vsOverride, double hw
     return plan;
 }
 
+Bounds shardBuildDomain(const Scene& scene, const ShardPlan& plan, int index, double vsOverride)
+{
+    const double vs = resolved(vsOverride, scene.voxelSize);
+    Bounds box;
+    for (const openvdb::Coord& o : plan.slotsOf(index)) box = box.united(slotBounds(o, vs, kShardMarginVoxels));
+    if (box.isEmpty()) return box;
+    return scene.domain ? scene.domain->intersected(box) : box;
+}
+
 openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, const std::string& settingsKey,
                                    BuildStats* stats, double vsOverride, double hwOverride,
                                    std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
@@ -138,12 +165,10 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
     openvdb::FloatGrid::Ptr out;
     BuildStats local;
     if (!mine.empty()) {
-        Bounds box;
-        for (const openvdb::Coord& o : mine) box = box.united(slotBounds(o, vs, kShardMarginVoxels));
         RasterSettings s;
         s.voxelSize = vs;
         s.halfWidth = hw;
-        s.domain = scene.domain ? scene.domain->intersected(box) : box;
+        s.domain = shardBuildDomain(scene, plan, spec.index, vs);
         s.interrupted = std::move(interrupted);
         s.progress = std::move(progress);
         openvdb::FloatGrid::Ptr g;

@@ -6,6 +6,7 @@
 #include "progress.h"
 
 #include "lskit/analyze.h"
+#include "lskit/atomic_file.h"
 #include "lskit/build.h"
 #include "lskit/error.h"
 #include "lskit/estimate.h"
@@ -27,7 +28,9 @@
 #include <cmath>
 #include <cstdint>
 #include <iostream>
+#include <cstdio>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 namespace lskit::cli {
@@ -48,8 +51,9 @@ void addLimitOptions(CLI::App* sub, LimitOptions& l)
     sub->add_flag("--dry-run", l.dryRun,
                   "Print the estimated active voxels, leaves and peak memory, and write nothing (no -o needed)");
     sub->add_option("--max-memory", l.maxMemory,
-                    "Refuse a build whose estimated peak memory exceeds SIZE (e.g. 500M, 8G; "
-                    "default: 80% of the available memory)");
+                    "Memory limit, SIZE (e.g. 500M, 8G; default: 80% of the available memory): a build whose "
+                    "estimated peak exceeds it is built out of core, piece by piece into the one output "
+                    "(byte-identical), or refused when one piece (a 4096^3 root node) would exceed it");
 }
 
 struct MemoryLimit {
@@ -284,6 +288,107 @@ int runShardBuild(const BuildOptions& o, const Common& c)
                   << " (merge the " << spec.count << " pieces with lskit merge)\n";
     return 0;
 }
+
+/// Out of core (issue 18): when the whole build's estimate exceeds the memory limit, the fewest
+/// pieces (shard.h) each of whose estimates fits it, or nothing when the whole build fits (or
+/// cannot be split: checkLimits() then refuses it as before). Throws InputError when even one
+/// root node's piece would exceed the limit.
+std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene)
+{
+    const BuildEstimate e = estimateScene(scene, o.voxelSize, o.halfWidth);
+    const MemoryLimit limit = memoryLimit(o.limits);
+    if (limit.bytes <= 0 || !(e.peakBytes > limit.bytes) || !std::isfinite(e.peakBytes) || e.peakBytes > 1e300)
+        return std::nullopt;
+    if (!o.outputs.grids.empty() || !o.outputs.mesh.empty() || !o.outputs.preview.empty()) return std::nullopt;
+    const double vs = o.voxelSize > 0 ? o.voxelSize : scene.voxelSize, hw = o.halfWidth > 0 ? o.halfWidth : scene.halfWidth;
+    // Planning estimates every root slot: only for grids of at most kMaxSlots of them (a 16k³
+    // grid has 64); beyond, the build is refused as before.
+    constexpr std::size_t kMaxSlots = 4096;
+    if (shardSlotCount(scene, vs, hw) > kMaxSlots) return std::nullopt;
+    // A piece's peak: the process baseline plus the rest of the whole build's, in proportion to
+    // the piece's estimated grid, plus 10 % for the margin it builds around its slots
+    // (kShardMarginVoxels of 4096 on each side).
+    ShardPlan plan = planShards(scene, 1, vs, hw);
+    double total = 0;
+    std::size_t nonEmpty = 0;
+    for (double c : plan.cost) total += c, nonEmpty += c > 0 ? 1 : 0;
+    double worst = 0;
+    for (int n = std::max(2, int(std::ceil(e.peakBytes / limit.bytes))); total > 0 && n <= int(kMaxSlots); n = std::max(n + 1, int(n * 1.25))) {
+        plan = planShards(scene, n, vs, hw);
+        worst = 0;
+        for (int i = 0; i < n; ++i)
+            worst = std::max(worst, kProcessBaselineBytes + 1.1 * (e.peakBytes - kProcessBaselineBytes) * plan.costOf(i) / total);
+        if (worst <= limit.bytes) return plan;
+        if (std::size_t(n) >= nonEmpty) break; // one root node per piece already
+    }
+    throw InputError(scene.fileName + ": the build would need " + describeEstimate(e) + ", more than the limit of "
+                     + formatBytes(limit.bytes) + " (" + limit.source + "), and built out of core piece by piece its "
+                     + "largest piece (a 4096³ root node) would still need " + formatBytes(worst)
+                     + "; use a larger voxel_size, a smaller domain, or raise --max-memory");
+}
+
+/// Builds the pieces of `plan` one at a time into piece files beside the output and merges them
+/// into the output (byte-identical to the in-memory build); the piece files are removed.
+int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene, const ShardPlan& plan)
+{
+    const auto t0 = std::chrono::steady_clock::now();
+    requireExtension("--output", o.output, {".vdb"});
+    resolveOutputTarget(o.output); // the output's directory exists, the target is a file: before any work
+    const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
+    std::vector<std::string> pieces;
+    const auto removePieces = [&] {
+        for (const std::string& p : pieces) {
+            std::remove(p.c_str());
+            trackStagingFile(p, false);
+        }
+    };
+    ProgressBar bar(ProgressBar::shouldShow(c.quiet));
+    std::uint64_t voxels = 0;
+    try {
+        VdbWriteOptions wo;
+        wo.codec = parseVdbCodec(o.codec);
+        wo.half = o.half;
+        wo.seekable = true;
+        for (int i = 0; i < plan.count; ++i) {
+            const std::string path = o.output + ".piece-" + std::to_string(i) + "-of-" + std::to_string(plan.count) + ".vdb";
+            RasterSettings::ProgressFn onProgress;
+            if (bar.enabled())
+                onProgress = [&bar, i, &plan](double f, const char*) {
+                    bar.update((i + f) / plan.count, ("piece " + std::to_string(i + 1) + "/" + std::to_string(plan.count)).c_str());
+                };
+            openvdb::FloatGrid::Ptr grid =
+                buildShard(scene, {i, plan.count}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
+            if (interruptRequested()) throw Interrupted();
+            voxels += grid->activeVoxelCount();
+            openvdb::GridCPtrVec grids{grid};
+            if (o.fog) grids.push_back(makePieceFogVolume(*grid, "density"));
+            pieces.push_back(path);
+            trackStagingFile(path, true);
+            WriteHooks hooks;
+            hooks.interrupted = interruptRequested;
+            writeVdb(path, grids, openvdb::MetaMap(), wo, hooks);
+        }
+        if (bar.enabled()) bar.update(0.99, "merge");
+        WriteHooks hooks;
+        hooks.interrupted = interruptRequested;
+        hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
+        mergeVdbPieces(pieces, o.output, hooks);
+        setPendingTempFile("");
+    } catch (...) {
+        setPendingTempFile("");
+        removePieces();
+        throw;
+    }
+    removePieces();
+    bar.clear();
+    if (!c.quiet)
+        std::cout << "lskit build: wrote " << o.output << " out of core, in " << plan.count << " pieces (the estimate exceeds "
+                  << memoryLimit(o.limits).source << ")\n  level set \"" << scene.name << "\": " << voxels
+                  << " active voxels; "
+                  << formatSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count())
+                  << " in all\n";
+    return 0;
+}
 // ---- end of Pieces ----------------------------------------------------------------------------
 
 int runBuild(const BuildOptions& o, const Common& c)
@@ -295,6 +400,8 @@ int runBuild(const BuildOptions& o, const Common& c)
     if (!o.output.empty()) requireExtension("--output", o.output, {".vdb"});
     const PreparedOutputs prepared = prepareOutputs(o.outputs);
     const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
+    if (!o.limits.dryRun)
+        if (const std::optional<ShardPlan> plan = outOfCorePlan(o, scene)) return runOutOfCoreBuild(o, c, scene, *plan);
     if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
     // Every output path is checked before any work, and the files are committed together at the
     // end: all of them, or none (an existing output keeps its bytes when a later one fails).

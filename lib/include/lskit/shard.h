@@ -52,9 +52,17 @@ struct ShardPlan {
     double costOf(int index) const;
 };
 
+/// The number of candidate root slots of `scene` (what planShards() would estimate), without
+/// estimating them: cheap, for deciding whether a plan is worth making.
+std::size_t shardSlotCount(const Scene& scene, double voxelSize = 0, double halfWidth = 0);
+
 /// Plans `count` pieces of `scene` at voxel size `voxelSize` and band `halfWidth` (voxels; ≤ 0:
 /// the scene's). Deterministic. Throws SceneError when the shape is unbounded and has no domain.
 ShardPlan planShards(const Scene& scene, int count, double voxelSize = 0, double halfWidth = 0);
+
+/// The box piece `index` of `plan` is built in: its slots grown by kShardMarginVoxels, within
+/// the scene's domain (world units; empty for a piece without slots). For estimates of a piece.
+Bounds shardBuildDomain(const Scene& scene, const ShardPlan& plan, int index, double voxelSize = 0);
 
 /// Builds piece `spec` of `scene`: the level set of buildScene() restricted to the root slots of
 /// the piece, voxel for voxel the same values, tiles and topology there as the whole build

@@ -1,0 +1,281 @@
+// SPDX-License-Identifier: Apache-2.0
+// Tests of pieces of a build (lskit/shard.h) and their streaming merge (lskit/vdb_merge.h): the
+// union of the pieces is the one-process build voxel for voxel, and `lskit merge` of the pieces
+// is byte for byte (cmp) the file `lskit build` writes; bad sets of pieces are refused.
+#include "test_util.h"
+
+#include "lskit/build.h"
+#include "lskit/error.h"
+#include "lskit/mesh_io.h"
+#include "lskit/scene.h"
+#include "lskit/shard.h"
+#include "lskit/vdb_io.h"
+#include "lskit/vdb_merge.h"
+
+#include <gtest/gtest.h>
+#include <openvdb/openvdb.h>
+
+#include <cstring>
+#include <fstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+using lskit_test::contains;
+using lskit_test::describe;
+using lskit_test::runCli;
+
+std::string scenePath(const std::string& name) { return lskit_test::sourcePath("data/scenes/" + name).string(); }
+
+lskit::Scene loadTestScene(const std::string& name)
+{
+    lskit::initializeOpenVdb();
+    return lskit::loadScene(scenePath(name), [](const std::string& p) { return lskit::readMesh(p); });
+}
+
+TEST(ShardSpec, ParsesIOfNAndRefusesTheRest)
+{
+    const lskit::ShardSpec s = lskit::parseShardSpec("2/5");
+    EXPECT_EQ(s.index, 2);
+    EXPECT_EQ(s.count, 5);
+    EXPECT_EQ(s.str(), "2/5");
+    for (const char* bad : {"5/5", "1", "/3", "1/", "-1/3", "a/3", "1/0", "1/3x", "1/99999999"})
+        EXPECT_THROW(lskit::parseShardSpec(bad), lskit::InputError) << bad;
+}
+
+TEST(ShardPlan, SlotsAreSortedDisjointConsecutiveAndBalanced)
+{
+    // The r = 1 sphere at voxel 1/1024 touches the 8 root slots around the origin equally.
+    lskit::Scene scene = lskit::parseScene(
+        R"({"lskit": 1, "voxel_size": 0.0009765625, "half_width": 3, "shape": {"type": "sphere", "radius": 1}})", "s.json");
+    for (int n : {1, 2, 3, 4, 8}) {
+        const lskit::ShardPlan plan = lskit::planShards(scene, n);
+        ASSERT_EQ(plan.slots.size(), plan.owner.size());
+        for (std::size_t i = 1; i < plan.slots.size(); ++i) {
+            EXPECT_TRUE(plan.slots[i - 1] < plan.slots[i]) << "root-table order";
+            EXPECT_LE(plan.owner[i - 1], plan.owner[i]) << "consecutive runs";
+        }
+        double total = 0;
+        std::size_t withCost = 0;
+        for (std::size_t i = 0; i < plan.slots.size(); ++i) {
+            total += plan.cost[i];
+            if (plan.cost[i] > 0) ++withCost;
+            for (int a = 0; a < 3; ++a) EXPECT_EQ(plan.slots[i][a] % lskit::kShardSlotVoxels, 0);
+        }
+        EXPECT_EQ(withCost, 8u);
+        // 8 about equal slots (the voxel planes through 0 belong to the positive slots: they
+        // differ by ~0.05 %): N = 1, 2, 4, 8 split them evenly; N = 3 gives 3, 3, 2 (within 1/8
+        // of the total).
+        for (int p = 0; p < n; ++p)
+            EXPECT_NEAR(plan.costOf(p), total / n, (n == 3 ? 0.126 : 2e-3) * total) << "N " << n << " piece " << p;
+    }
+}
+
+/// Every active voxel of the pieces is the whole build's, with the same value, and there are
+/// as many: the union is the whole grid.
+void expectUnionIsTheWholeBuild(const std::string& name, int n)
+{
+    const lskit::Scene scene = loadTestScene(name);
+    const openvdb::FloatGrid::Ptr whole = lskit::buildScene(scene);
+    auto acc = whole->getConstAccessor();
+    openvdb::Index64 voxels = 0;
+    for (int i = 0; i < n; ++i) {
+        const openvdb::FloatGrid::Ptr piece = lskit::buildShard(scene, {i, n}, "key");
+        EXPECT_EQ(piece->getName(), whole->getName());
+        EXPECT_EQ(piece->transform(), whole->transform());
+        EXPECT_EQ(piece->background(), whole->background());
+        const auto shard = piece->getMetadata<openvdb::StringMetadata>("lskit_shard");
+        ASSERT_TRUE(shard);
+        EXPECT_EQ(shard->value(), std::to_string(i) + "/" + std::to_string(n));
+        std::size_t differ = 0;
+        for (auto it = piece->cbeginValueOn(); it; ++it) {
+            const float w = acc.getValue(it.getCoord());
+            const float v = *it;
+            if (!acc.isValueOn(it.getCoord()) || std::memcmp(&w, &v, sizeof v) != 0) ++differ;
+        }
+        EXPECT_EQ(differ, 0u) << name << " piece " << i << "/" << n;
+        voxels += piece->activeVoxelCount();
+    }
+    EXPECT_EQ(voxels, whole->activeVoxelCount()) << name << ": the pieces' voxels are not the whole grid's";
+}
+
+TEST(ShardBuild, UnionOfThePiecesIsTheWholeBuildVoxelForVoxel)
+{
+    expectUnionIsTheWholeBuild("classic_csg.json", 3);
+    expectUnionIsTheWholeBuild("smooth_blend.json", 2);
+    expectUnionIsTheWholeBuild("quadric_gallery.json", 4);
+}
+
+struct Built {
+    lskit_test::TempDir dir;
+    std::string whole;
+    std::vector<std::string> pieces;
+};
+
+/// `lskit build` of `scene` in one process and as `n` pieces, with `options`.
+void buildBoth(Built& b, const std::string& scene, int n, const std::vector<std::string>& options)
+{
+    b.whole = (b.dir.path() / "whole.vdb").string();
+    std::vector<std::string> args{"build", scenePath(scene), "-o", b.whole, "-q"};
+    args.insert(args.end(), options.begin(), options.end());
+    const auto r = runCli(args);
+    ASSERT_EQ(r.exitCode, 0) << describe(r);
+    b.pieces.clear();
+    for (int i = 0; i < n; ++i) {
+        const std::string p = (b.dir.path() / ("piece" + std::to_string(i) + ".vdb")).string();
+        std::vector<std::string> a{"build", scenePath(scene), "-o", p, "-q", "--shard", std::to_string(i) + "/" + std::to_string(n)};
+        a.insert(a.end(), options.begin(), options.end());
+        const auto rp = runCli(a);
+        ASSERT_EQ(rp.exitCode, 0) << describe(rp);
+        b.pieces.push_back(p);
+    }
+}
+
+lskit_test::RunResult merge(const std::vector<std::string>& pieces, const std::string& out)
+{
+    std::vector<std::string> args{"merge"};
+    args.insert(args.end(), pieces.begin(), pieces.end());
+    args.insert(args.end(), {"-o", out, "-q"});
+    return runCli(args);
+}
+
+TEST(ShardMerge, MergeIsByteIdenticalToTheOneProcessBuild)
+{
+    struct Case {
+        const char* scene;
+        int n;
+        std::vector<std::string> options;
+    };
+    const std::vector<Case> cases = {
+        {"classic_csg.json", 3, {}},
+        {"classic_csg.json", 2, {"--half", "--fog"}},
+        {"smooth_blend.json", 3, {"--codec", "none"}},
+        {"quadric_gallery.json", 4, {"--codec", "zip"}},
+        {"spheres_union.json", 2, {"--codec", "active", "--fog"}},
+        {"mesh_csg.json", 3, {}},
+        {"transforms.json", 8, {"--half"}},
+    };
+    for (const Case& c : cases) {
+        Built b;
+        buildBoth(b, c.scene, c.n, c.options);
+        const std::string merged = (b.dir.path() / "merged.vdb").string();
+        std::vector<std::string> reversed(b.pieces.rbegin(), b.pieces.rend()); // any order
+        const auto r = merge(reversed, merged);
+        ASSERT_EQ(r.exitCode, 0) << describe(r);
+        const std::string want = lskit_test::readFile(b.whole), got = lskit_test::readFile(merged);
+        EXPECT_EQ(got.size(), want.size()) << c.scene;
+        EXPECT_TRUE(got == want) << c.scene << " N " << c.n << ": the merged file differs from the one-process build";
+    }
+}
+
+TEST(ShardMerge, PiecesAreValidVdbFilesWithTheirShardMetadata)
+{
+    Built b;
+    buildBoth(b, "classic_csg.json", 2, {"--fog"});
+    for (std::size_t i = 0; i < b.pieces.size(); ++i) {
+        const lskit::VdbContents c = lskit::readVdb(b.pieces[i]);
+        ASSERT_EQ(c.grids.size(), 2u);
+        const auto shard = c.grids[0]->getMetadata<openvdb::StringMetadata>("lskit_shard");
+        ASSERT_TRUE(shard);
+        EXPECT_EQ(shard->value(), std::to_string(i) + "/2");
+        EXPECT_TRUE(c.grids[0]->getMetadata<openvdb::StringMetadata>("lskit_shard_key"));
+        EXPECT_EQ(c.grids[0]->getGridClass(), openvdb::GRID_LEVEL_SET);
+    }
+    const std::string vdbPrint = "/usr/bin/vdb_print";
+    if (std::ifstream(vdbPrint).good()) {
+        const auto r = lskit_test::run(vdbPrint, {"-l", b.pieces[0]});
+        EXPECT_EQ(r.exitCode, 0) << describe(r);
+        EXPECT_TRUE(contains(r.out, "lskit_shard: 0/2")) << describe(r);
+    }
+}
+
+TEST(ShardMerge, RefusesMissingDuplicateForeignDamagedPiecesAndWritesNothing)
+{
+    Built b;
+    buildBoth(b, "classic_csg.json", 3, {});
+    const std::string out = (b.dir.path() / "out.vdb").string();
+    lskit_test::writeFile(out, "keep me");
+    const auto refused = [&](const std::vector<std::string>& pieces, const std::string& expect) {
+        const auto r = merge(pieces, out);
+        EXPECT_EQ(r.exitCode, 2) << describe(r);
+        EXPECT_TRUE(contains(r.err, expect)) << "expected \"" << expect << "\"\n" << describe(r);
+        EXPECT_EQ(lskit_test::readFile(out), "keep me") << "the output was touched";
+    };
+    refused({b.pieces[0], b.pieces[2]}, "piece(s) 1/3 missing");
+    refused({b.pieces[0], b.pieces[1], b.pieces[1]}, "a duplicate");
+    // Another N.
+    Built two;
+    buildBoth(two, "classic_csg.json", 2, {});
+    refused({b.pieces[0], b.pieces[1], two.pieces[1]}, "pieces of different splits");
+    // Another build: other options, another scene.
+    Built half;
+    buildBoth(half, "classic_csg.json", 3, {"--half"});
+    refused({b.pieces[0], half.pieces[1], b.pieces[2]}, "another build");
+    Built other;
+    buildBoth(other, "smooth_blend.json", 3, {});
+    refused({b.pieces[0], b.pieces[1], other.pieces[2]}, "another build");
+    // Not a piece: a one-process build.
+    refused({b.pieces[0], b.whole, b.pieces[2]}, "not a piece");
+    // Damaged: one byte changed in the leaf data (the length fields still hold).
+    std::string bytes = lskit_test::readFile(b.pieces[1]);
+    const std::string damaged = (b.dir.path() / "damaged.vdb").string();
+    bytes[bytes.size() - 100] = char(bytes[bytes.size() - 100] ^ 0x10);
+    lskit_test::writeFile(damaged, bytes);
+    refused({b.pieces[0], damaged, b.pieces[2]}, "damaged");
+    // Truncated.
+    const std::string cut = (b.dir.path() / "cut.vdb").string();
+    lskit_test::writeFile(cut, lskit_test::readFile(b.pieces[1]).substr(0, bytes.size() / 2));
+    refused({b.pieces[0], cut, b.pieces[2]}, "cut.vdb");
+    // And the good set merges over it.
+    const auto ok = merge(b.pieces, out);
+    EXPECT_EQ(ok.exitCode, 0) << describe(ok);
+    EXPECT_TRUE(lskit_test::readFile(out) == lskit_test::readFile(b.whole));
+}
+
+std::string writeSceneFile(const lskit_test::TempDir& dir, const std::string& text)
+{
+    const std::string path = (dir.path() / "s.json").string();
+    lskit_test::writeFile(path, text);
+    return path;
+}
+
+TEST(OutOfCore, OverTheLimitBuildsPieceByPieceTheSameBytes)
+{
+    // r = 1 at 1/200: 8 root nodes around the origin; the whole build's estimate is over the
+    // limit and an eighth fits it. The file is the in-memory build's, byte for byte, and no piece
+    // file is left beside it.
+    lskit_test::TempDir dir;
+    const std::string scene = writeSceneFile(dir, R"({"lskit": 1, "voxel_size": 0.005, "shape": {"type": "sphere", "radius": 1}})");
+    const std::string limit = "48M";
+    const auto dry = runCli({"build", scene, "--dry-run", "--max-memory", limit});
+    ASSERT_TRUE(contains(dry.out, "would be refused")) << "the test needs a build over the limit\n" << describe(dry);
+    const auto whole = dir.path() / "whole.vdb", ooc = dir.path() / "ooc.vdb";
+    const auto a = runCli({"build", scene, "-o", whole.string(), "-q"});
+    ASSERT_EQ(a.exitCode, 0) << describe(a);
+    const auto b = runCli({"build", scene, "-o", ooc.string(), "--max-memory", limit});
+    ASSERT_EQ(b.exitCode, 0) << describe(b);
+    EXPECT_TRUE(contains(b.out, "out of core, in ")) << describe(b);
+    EXPECT_TRUE(lskit_test::readFile(whole) == lskit_test::readFile(ooc)) << "the out-of-core file differs";
+    EXPECT_EQ(dir.list(), (std::vector<std::string>{"ooc.vdb", "s.json", "whole.vdb"}));
+    // Refused when one root node cannot fit (a limit below the process baseline), nothing written.
+    const auto r = runCli({"build", scene, "-o", (dir.path() / "no.vdb").string(), "--max-memory", "10M"});
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "its largest piece")) << describe(r);
+    EXPECT_EQ(dir.list(), (std::vector<std::string>{"ooc.vdb", "s.json", "whole.vdb"}));
+}
+
+TEST(ShardBuild, RefusesBadShardOptions)
+{
+    lskit_test::TempDir dir;
+    const std::string out = (dir.path() / "p.vdb").string();
+    auto r = runCli({"build", scenePath("classic_csg.json"), "-o", out, "--shard", "3/3"});
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "I must be less than N")) << describe(r);
+    r = runCli({"build", scenePath("classic_csg.json"), "-o", out, "--shard", "0/2", "--grids", "normal"});
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--grids")) << describe(r);
+    EXPECT_FALSE(std::ifstream(out).good());
+}
+
+} // namespace
