@@ -12,6 +12,7 @@ set(LSKIT_TEST_SOURCES
   cli_options_test.cc
   cli_test.cc
   colormap_test.cc
+  content_uuid_test.cc
   csg_test.cc
   estimate_test.cc
   filter_cli_test.cc
@@ -37,6 +38,7 @@ set(LSKIT_TEST_SOURCES
   robust_test.cc
   sample_test.cc
   scene_test.cc
+  shard_test.cc
   transform_test.cc
   union_raster_test.cc
   vdb_io_test.cc

@@ -11,6 +11,7 @@ set(LSKIT_CLI_SOURCES
   lskit/grids.cpp
   lskit/info.cpp
   lskit/main.cpp
+  lskit/merge.cpp
   lskit/mesh.cpp
   lskit/options.cpp
   lskit/progress.cpp
