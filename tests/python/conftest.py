@@ -11,19 +11,6 @@ import pytest
 SOURCE_DIR = Path(os.environ.get("LSKIT_SOURCE_DIR", Path(__file__).resolve().parents[2]))
 CLI = os.environ.get("LSKIT_CLI", str(SOURCE_DIR / "build" / "bin" / "lskit"))
 
-# The OpenVDB file header: magic (8 bytes), file version (4), library version (4 + 4), a grid
-# offsets flag (1), then the file's UUID as 36 ASCII characters, random per file.
-UUID_OFFSET, UUID_LENGTH = 21, 36
-
-
-def masked_vdb_bytes(path):
-    """The file's bytes with the random header UUID blanked (OpenVDB writes a new one per file)."""
-    b = bytearray(Path(path).read_bytes())
-    assert b[:8] == bytes.fromhex("20 42 44 56 00 00 00 00".replace(" ", "")), "not a VDB file"
-    b[UUID_OFFSET:UUID_OFFSET + UUID_LENGTH] = b"-" * UUID_LENGTH
-    return bytes(b)
-
-
 def run_cli(*args, check=True):
     r = subprocess.run([CLI, *map(str, args)], capture_output=True, text=True)
     if check and r.returncode != 0:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import lskit
-from conftest import CLI, SOURCE_DIR, masked_vdb_bytes, run_cli
+from conftest import CLI, SOURCE_DIR, run_cli
 
 SPHERE = {"lskit": 1, "voxel_size": 0.05, "half_width": 3, "name": "ball",
           "shape": {"type": "sphere", "radius": 1, "center": [0.1, 0, 0]}}
@@ -120,8 +120,8 @@ def test_render(ball, tmp_path):
     {"codec": "active", "fog": True, "grids": ["mean_curvature", "normal"], "order": 4},
 ])
 def test_from_a_path_same_bytes_as_the_cli(tmp_path, scenes, options):
-    """build(path).write(...) writes the bytes `lskit build` writes with the same options (the
-    header's random UUID masked: OpenVDB writes a new one per file)."""
+    """build(path).write(...) writes the bytes `lskit build` writes with the same options, all of
+    them (lskit's files are reproducible: the header UUID is derived from the content)."""
     scene = scenes / "smooth_blend.json"
     args = ["--codec", options.get("codec", "blosc")]
     if options.get("half"):
@@ -132,7 +132,7 @@ def test_from_a_path_same_bytes_as_the_cli(tmp_path, scenes, options):
         args += ["--grids", ",".join(options["grids"]), "--order", str(options.get("order", 2))]
     run_cli("build", scene, "-o", tmp_path / "cli.vdb", "-q", *args)
     lskit.build(str(scene)).write(str(tmp_path / "py.vdb"), **options)
-    assert masked_vdb_bytes(tmp_path / "py.vdb") == masked_vdb_bytes(tmp_path / "cli.vdb")
+    assert (tmp_path / "py.vdb").read_bytes() == (tmp_path / "cli.vdb").read_bytes()
     # A pathlib.Path and the overrides work the same way.
     g = lskit.build(scene, voxel_size=0.05, half_width=2)
     assert g.voxel_size == pytest.approx(0.05) and g.background == pytest.approx(0.1)
