@@ -239,11 +239,9 @@ TEST(LevelSetOpNodes, OffsetOfSharpCsgIsExact)
 // (D_U from the closed form below); on the symmetry plane x = 0 near the inner crease circle
 // (radius ρ = √(1 − h²)) the eroded solid's surface is the torus of radius r around that circle,
 // so there the distance is r − dist(p, circle) — where min/max − (−r) would be wrong.
-// Known defect, issue 14 stays open: the crease part holds (4e-5 voxel), but deep inside the
-// eroded union redistanceToField's foot-point search picks a far foot at the concave junction
-// (up to 1.19 voxel off; the 0.1 baseline shows the same on a wide-band smooth union). Disabled,
-// not loosened: run it with --gtest_also_run_disabled_tests.
-TEST(LevelSetOpNodes, DISABLED_ErosionOfUnionOfSpheresIsExactAtTheCrease)
+// Inside, the foot of a voxel behind the junction is on the crease circle itself (redistance.h's
+// crease solve): the test fails when that solve or its neighbour re-seeding is missing.
+TEST(LevelSetOpNodes, ErosionOfUnionOfSpheresIsExactAtTheCrease)
 {
     const double h = 0.5, R = 1, r = 0.15, rho = std::sqrt(R * R - h * h), vs = 0.025;
     const lskit::Scene s = scene(R"({"type": "offset", "distance": -0.15, "child": {"type": "union", "children": [
@@ -368,10 +366,7 @@ TEST(LevelSetOpNodes, EstimateCoversTheNewNodes)
 
 // The accuracy-report measurement: every case compares voxels and is within 0.01 voxel of its
 // closed form; the scene offsets of a primitive (rasterized from the analytic field) within 1e-3.
-// Known defect, issue 14 stays open: fails on the same eroded-union row as above and on "offset of
-// box ∩ big sphere" through the grid path (0.013 voxel at voxel 1/40 against 0.01). Disabled, not
-// loosened: run it with --gtest_also_run_disabled_tests.
-TEST(LevelSetOpAccuracy, DISABLED_EveryOperationIsNearItsExactAnswer)
+TEST(LevelSetOpAccuracy, EveryOperationIsNearItsExactAnswer)
 {
     const auto rows = lskit::measureLevelSetOpAccuracy(0.025);
     ASSERT_GE(rows.size(), 14u);

@@ -162,6 +162,26 @@ struct Poller {
     }
 };
 
+/// True when the lower bound |c − v| of the distance from p (exact input distance v) to the level
+/// set {D = c} of the input's exact distance D is attained: the point x = p + (c − v)·∇D(p), on
+/// the ray through p's foot point on the input surface (the zero set of `field`), has D(x) = c to
+/// 1e-4 voxel. Then x is on the level set at distance |c − v|, which no point of it can beat.
+bool lowerBoundAttained(const Field& field, const glm::dvec3& p, double v, double c, double vs)
+{
+    glm::dvec3 y;
+    if (!footPoint(field, p, vs, y)) return false;
+    const double dp = glm::length(p - y);
+    // p's own foot must give the input's value (else it is not the nearest one) and a direction.
+    if (!(dp > 1e-3 * vs) || std::abs(dp - std::abs(v)) > 1e-3 * vs) return false;
+    const glm::dvec3 n = (v < 0 ? -1.0 : 1.0) * (p - y) / dp; // ∇D(p), outward
+    const glm::dvec3 x = p + (c - v) * n;
+    glm::dvec3 yx;
+    if (!footPoint(field, x, vs, yx)) return false;
+    const double fx = field(x);
+    const double dx = (fx < 0 ? -1.0 : 1.0) * glm::length(x - yx);
+    return std::abs(dx - c) < 1e-4 * vs;
+}
+
 /// The distance of every active voxel of `grid` (band covering the levels) to the boundary of
 /// {φ̃ ≤ c} (shell = false, c = level) or of the wall {|φ̃| ≤ c} (shell = true, c = t/2 > 0).
 openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double level, bool shell,
@@ -197,6 +217,10 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                     continue;
                 }
                 const glm::dvec3 p = worldOf(xf, it.getCoord());
+                if (exactInput && settings.inputField && lowerBoundAttained(settings.inputField, p, v, c, vs)) {
+                    data[it.pos()] = float(e);
+                    continue;
+                }
                 glm::dvec3 x;
                 if (projectToLevel(f, p, c, p, x)) {
                     data[it.pos()] = float(std::copysign(glm::length(p - x), e));
@@ -523,6 +547,7 @@ openvdb::FloatGrid::Ptr twoStage(const openvdb::FloatGrid& grid, double first, c
     openvdb::FloatGrid::Ptr a = offsetLevelSet(grid, first, wide);
     LevelSetOpSettings second = s;
     second.exactInput = true;
+    second.inputField = nullptr; // the second stage's input is the first stage's grid
     return offsetLevelSet(*a, -first, second);
 }
 } // namespace
@@ -567,6 +592,7 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     // Renormalize exactly: the distance to the filtered zero set at every band voxel.
     LevelSetOpSettings renorm = s;
     renorm.exactInput = false;
+    renorm.inputField = nullptr;
     openvdb::FloatGrid::Ptr wide = covered(*g, 0, 0, renorm);
     openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, 0.0, false, renorm);
     requireSurface(*out, "the smoothing leaves no surface in the grid");

@@ -76,14 +76,25 @@ bool exactGrid(const Shape& c) { return c.isLeaf() || c.isLevelSetOp() || c.blen
 /// True when the operation only reads the side of a sharp-CSG child where its min/max field is
 /// already the exact distance: outside a union (dilations, closings), inside an intersection or
 /// difference (erosions, openings). Then the child is not redistanced: the projection onto the
-/// new level set only needs that side, and redistancing deep inside a concave junction is the
-/// weak spot of redistanceToField (see docs/scene-format.md).
+/// new level set only needs that side (and skipping the redistancing saves its cost).
 bool exactSideSuffices(const Shape& c, const LevelSetOp& op)
 {
     if (c.isLeaf() || c.isLevelSetOp() || c.blend > 0) return false;
     const bool grows = (op.kind == LevelSetOp::Kind::Offset && op.amount > 0) || op.kind == LevelSetOp::Kind::Close;
     const bool shrinks = (op.kind == LevelSetOp::Kind::Offset && op.amount < 0) || op.kind == LevelSetOp::Kind::Open;
     return c.op() == CsgOp::Union ? grows : shrinks;
+}
+
+/// True when the zero set of `c.evaluate()` is the child's surface, so that foot points on it are
+/// the child's: no level-set operation below (their fields only approximate their results) and
+/// no mesh (its distance is a grid lookup).
+bool fieldIsSurface(const Shape& c)
+{
+    if (c.isLevelSetOp()) return false;
+    if (c.isLeaf()) return !std::holds_alternative<MeshSolid>(c.leaf().primitive);
+    for (const Shape& k : c.children)
+        if (!fieldIsSurface(k)) return false;
+    return true;
 }
 
 [[noreturn]] void rethrow(const Shape& s, const std::exception& e)
@@ -168,6 +179,9 @@ openvdb::FloatGrid::Ptr buildLevelSetOp(const Shape& s, const RasterSettings& se
         redistanceToField(*g, [&child](const glm::dvec3& x) { return child.evaluate(x); }, cs.halfWidth,
                           settings.interrupted);
     if (progress) progress(0.6);
+    if ((op.kind == LevelSetOp::Kind::Offset || op.kind == LevelSetOp::Kind::Shell || op.kind == LevelSetOp::Kind::Open ||
+         op.kind == LevelSetOp::Kind::Close) && fieldIsSurface(child))
+        os.inputField = [&child](const glm::dvec3& x) { return child.evaluate(x); };
     try {
         openvdb::FloatGrid::Ptr out = applyLevelSetOp(*g, op, os);
         if (progress) progress(1.0);

@@ -9,6 +9,8 @@
 #include <openvdb/tree/LeafManager.h>
 
 #include <atomic>
+#include <cmath>
+#include <limits>
 #include <mutex>
 
 namespace lskit {
@@ -55,10 +57,20 @@ bool newton(const Field& f, glm::dvec3& x, double h, double tol, int steps)
 
 } // namespace
 
-bool footPoint(const Field& f, const glm::dvec3& p, double scale, glm::dvec3& x)
+namespace {
+
+/// The smooth foot-point iteration from `seed`: Newton onto f = 0, then tangential steps toward p
+/// alternated with Newton. On failure, `a` and `b` are the two of the last iterates (all on the
+/// zero set) whose normals differ most: across a crease they lie on its two sheets.
+bool smoothFoot(const Field& f, const glm::dvec3& p, const glm::dvec3& seed, double scale, glm::dvec3& x,
+                glm::dvec3& a, glm::dvec3& b)
 {
     const double h = 1e-4 * scale, tol = 1e-9 * scale;
-    x = p;
+    constexpr int kKeep = 6;
+    glm::dvec3 xs[kKeep], ns[kKeep];
+    int kept = 0;
+    x = seed;
+    a = b = x;
     if (!newton(f, x, h, tol, 20)) return false;
     for (int it = 0; it < 30; ++it) {
         const glm::dvec3 g = gradient(f, x, h);
@@ -69,10 +81,111 @@ bool footPoint(const Field& f, const glm::dvec3& p, double scale, glm::dvec3& x)
         // The distance error of a foot point off by a tangential t is about |t|²/(2·distance):
         // 1e-5 of a voxel in t is far below float resolution.
         if (glm::length(t) < 1e-5 * scale) return true;
+        xs[kept % kKeep] = x;
+        ns[kept % kKeep] = n;
+        ++kept;
         x += t;
         if (!newton(f, x, h, tol, 20)) return false;
     }
+    double lowest = 2;
+    for (int i = 0; i < std::min(kept, kKeep); ++i)
+        for (int j = i + 1; j < std::min(kept, kKeep); ++j) {
+            const double c = glm::dot(ns[i], ns[j]);
+            if (c < lowest) {
+                lowest = c;
+                a = xs[i];
+                b = xs[j];
+            }
+        }
     return false;
+}
+
+// Beyond what redistance.h says: where the closest point is on a crease of the zero set (two smooth
+// sheets meeting at an angle: the junction of two children of a sharp union or intersection), the
+// smooth iteration oscillates between the sheets and creaseFoot() solves for the crease point; in
+// pass 2 a voxel whose foot is farther than a neighbour's, or that has none, searches again from
+// that neighbour's foot. Only voxels where no search converges (corners where three sheets meet)
+// keep the first-order estimate.
+
+/// The closest point to p of a crease of the zero set: a curve where two smooth sheets of it meet
+/// at an angle (the junction of two children of a sharp union or intersection). There the smooth
+/// iteration oscillates between the sheets, `a` on one and `b` on the other. Each step models
+/// both sheets by their tangent planes at points δ to either side of the current crease estimate,
+/// takes the point of the planes' intersection line nearest p, and repeats until it stops moving.
+/// The field is only evaluated, so this works for any kinked field (min/max of smooth ones).
+bool creaseFoot(const Field& f, const glm::dvec3& p, glm::dvec3 a, glm::dvec3 b, double scale, glm::dvec3& x)
+{
+    const double h = 1e-4 * scale, tol = 1e-9 * scale, minDelta = 2e-3 * scale;
+    glm::dvec3 na = gradient(f, a, h), nb = gradient(f, b, h);
+    if (!(glm::length(na) > 1e-12) || !(glm::length(nb) > 1e-12)) return false;
+    na = glm::normalize(na);
+    nb = glm::normalize(nb);
+    // δ shrinks with the steps (the planes are a good model of the sheets near the crease: the
+    // crease estimate is off by about curvature·δ²), but not below minDelta, where the
+    // difference gradients (step h) still see one sheet only.
+    double delta = std::max(minDelta, 0.25 * glm::length(a - b));
+    glm::dvec3 y = 0.5 * (a + b);
+    for (int it = 0; it < 40; ++it) {
+        const glm::dvec3 t = glm::cross(na, nb);
+        const double s2 = glm::dot(t, t);
+        if (!(s2 > 1e-8)) return false; // the sheets are (nearly) tangent: not a crease
+        // Nearest point to p on {na·(y − a) = 0} ∩ {nb·(y − b) = 0}: p − (λa na + λb nb).
+        const double ab = glm::dot(na, nb);
+        const double ra = glm::dot(na, p - a), rb = glm::dot(nb, p - b);
+        const double det = 1 - ab * ab;
+        const double la = (ra - ab * rb) / det, lb = (rb - ab * ra) / det;
+        const glm::dvec3 yn = p - la * na - lb * nb;
+        const double moved = glm::length(yn - y);
+        y = yn;
+        if (moved < 1e-7 * scale && delta <= minDelta) {
+            x = y;
+            // On the zero set (both sheets pass through it) to well below a voxel's float resolution.
+            return std::abs(f(x)) < 1e-6 * scale;
+        }
+        delta = std::max(minDelta, std::min(delta, 2 * moved));
+        // Fresh points on either sheet, δ from y in each sheet's plane, away from the other
+        // sheet; each must land on its own sheet (its normal nearer to that sheet's), else δ
+        // is doubled.
+        const glm::dvec3 tu = t / std::sqrt(s2);
+        glm::dvec3 ua = glm::cross(tu, na), ub = glm::cross(tu, nb);
+        if (glm::dot(ua, a - b) < 0) ua = -ua;
+        if (glm::dot(ub, b - a) < 0) ub = -ub;
+        bool found = false;
+        for (int k = 0; k < 8 && !found; ++k, delta *= 2) {
+            glm::dvec3 a2 = y + delta * ua, b2 = y + delta * ub;
+            if (!newton(f, a2, h, tol, 20) || !newton(f, b2, h, tol, 20)) continue;
+            glm::dvec3 ga = gradient(f, a2, h), gb = gradient(f, b2, h);
+            if (!(glm::length(ga) > 1e-12) || !(glm::length(gb) > 1e-12)) continue;
+            ga = glm::normalize(ga);
+            gb = glm::normalize(gb);
+            if (!(glm::dot(ga, na) > glm::dot(ga, nb)) || !(glm::dot(gb, nb) > glm::dot(gb, na))) continue;
+            a = a2;
+            b = b2;
+            na = ga;
+            nb = gb;
+            found = true;
+        }
+        if (!found) return false;
+        delta *= 0.5; // undo the last doubling
+    }
+    return false;
+}
+
+/// The foot point from `seed`: the smooth iteration, and where it oscillates across a crease, the
+/// crease solve.
+bool footPointFrom(const Field& f, const glm::dvec3& p, const glm::dvec3& seed, double scale, glm::dvec3& x)
+{
+    glm::dvec3 a, b;
+    if (smoothFoot(f, p, seed, scale, x, a, b)) return true;
+    if (glm::length(a - b) > 0 && creaseFoot(f, p, a, b, scale, x)) return true;
+    return false;
+}
+
+} // namespace
+
+bool footPoint(const Field& f, const glm::dvec3& p, double scale, glm::dvec3& x)
+{
+    return footPointFrom(f, p, p, scale, x);
 }
 
 void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double halfWidth,
@@ -140,9 +253,11 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
             }
         });
     }
-    // Pass 2: the iteration finds a closest point that is only locally nearest near creases
-    // (two candidate feet). A neighbour's foot point is also on the surface, so the distance is
-    // at most |p − x_q| for each of the 26 neighbours q: take the minimum.
+    // Pass 2: the iteration can find a closest point that is only locally nearest (near creases
+    // and the medial axis there are several candidate feet), or none. A neighbour's foot point is
+    // also on the surface, so the distance is at most |p − x_q| for each of the 26 neighbours q;
+    // when one is nearer than the voxel's own foot (or the voxel has none), the iteration is run
+    // again from it, which finds the foot on that neighbour's sheet or crease.
     if (stop) throw Interrupted();
     openvdb::FloatTree result(grid.tree());
     {
@@ -157,7 +272,10 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
                 const float v = data[it.pos()];
                 if (!(std::abs(v) < bg)) continue;
                 const openvdb::Coord c = it.getCoord();
-                double best = std::abs(double(v));
+                openvdb::Vec3f own;
+                const bool hasOwn = facc.probeValue(c, own);
+                double best = hasOwn ? std::abs(double(v)) : std::numeric_limits<double>::infinity();
+                glm::dvec3 bestOff(0.0);
                 for (int dx = -1; dx <= 1; ++dx)
                     for (int dy = -1; dy <= 1; ++dy)
                         for (int dz = -1; dz <= 1; ++dz) {
@@ -166,8 +284,25 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
                             openvdb::Vec3f off;
                             if (!facc.probeValue(q, off)) continue;
                             const glm::dvec3 r(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z());
-                            best = std::min(best, glm::length(r));
+                            const double d = glm::length(r);
+                            if (d < best) {
+                                best = d;
+                                bestOff = r;
+                            }
                         }
+                if (!std::isfinite(best)) continue; // no foot near: keep the first-order estimate
+                // Re-run from the nearer neighbour's foot when it beats the own one by more
+                // than float noise (1e-4 voxel), or when the voxel has none.
+                if (!hasOwn || best < std::abs(double(v)) - 1e-4 * vs) {
+                    const glm::dvec3 p = worldOf(c);
+                    glm::dvec3 x;
+                    if (footPointFrom(field, p, p + bestOff, vs, x)) best = std::min(best, glm::length(p - x));
+                    // Without a converged foot of its own or from the neighbour's, the voxel keeps
+                    // its first-order estimate f/|∇f| (exact where the field is a distance, e.g.
+                    // off a box's corner, where three sheets meet); a neighbour's foot alone is
+                    // only an upper bound.
+                    else if (!hasOwn) continue;
+                }
                 data[it.pos()] = float(std::copysign(best, double(v)));
             }
         });

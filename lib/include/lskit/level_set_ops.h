@@ -28,6 +28,7 @@
 #pragma once
 
 #include "lskit/error.h"
+#include "lskit/redistance.h"
 
 #include <openvdb/openvdb.h>
 
@@ -83,6 +84,13 @@ struct LevelSetOpSettings {
     bool exactInput = true;
     /// Polled once per leaf in every pass; when it returns true the operation throws Interrupted.
     std::function<bool()> interrupted;
+    /// Optional (scene nodes): an analytic field whose zero set is the input's surface (1-Lipschitz,
+    /// callable from many threads; footPoint() of redistance.h is run on it). With it, a voxel on
+    /// the side of the new surface where φ − d is only a lower bound takes that bound when it is
+    /// attained — when the point p + (d − φ)·∇φ, reached along the ray from p's own foot, is at
+    /// distance d from the input surface — and is projected onto the interpolant only where it is
+    /// not (near the new surface's creases). Offset and shell only; exactInput must be true.
+    Field inputField;
 };
 
 /// The exact signed distance of the offset solid {φ ≤ d} (see the file comment). The input must
