@@ -231,6 +231,71 @@ TEST(AccuracyReport, JsonParsesBack)
     }
 }
 
+// The level-set operations' section in all three formats, from hand-made rows (the measurement
+// itself is LevelSetOpAccuracy.EveryOperationIsNearItsExactAnswer in level_set_ops_test.cc).
+TEST(AccuracyReport, LevelSetOpsInEveryFormat)
+{
+    lskit::AccuracyReport r = handMadeReport();
+    lskit::LevelSetOpAccuracy a;
+    a.operation = "offset +0.1";
+    a.shape = "sphere r=0.5";
+    a.path = "scene";
+    a.exact = "|p| − 0.6";
+    a.voxelSize = 0.025;
+    a.voxels = 1234;
+    a.maxError = 3.5e-4;
+    a.meanError = 1.25e-4;
+    a.rmsError = 2.5e-4;
+    r.levelSetOps.push_back(a);
+    a.path = "grid";
+    a.maxError = 7e-3;
+    r.levelSetOps.push_back(a);
+
+    const std::string md = lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Markdown);
+    EXPECT_TRUE(lskit_test::contains(md, "## Level-set operations against their exact answers")) << md;
+    EXPECT_TRUE(lskit_test::contains(md, "at voxel size 0.025"));
+    EXPECT_TRUE(lskit_test::contains(md, "| offset +0.1 | sphere r=0.5 | scene | |p| − 0.6 | 1234 | 3.50e-04 | 1.25e-04 | 2.50e-04 |"))
+        << md;
+    EXPECT_TRUE(lskit_test::contains(md, "| offset +0.1 | sphere r=0.5 | grid | |p| − 0.6 | 1234 | 7.00e-03 |"));
+
+    std::istringstream csv(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Csv));
+    std::string line;
+    std::vector<std::vector<std::string>> ops;
+    while (std::getline(csv, line))
+        if (line.find("level_set_op_") != std::string::npos) ops.push_back(splitCsv(line));
+    ASSERT_EQ(ops.size(), 2u);
+    for (const auto& f : ops) ASSERT_EQ(f.size(), 12u);
+    EXPECT_EQ(ops[0][0], "sphere r=0.5");
+    EXPECT_EQ(ops[0][1], "offset +0.1");
+    EXPECT_EQ(ops[0][2], "level_set_op_scene");
+    EXPECT_EQ(ops[1][2], "level_set_op_grid");
+    EXPECT_DOUBLE_EQ(std::stod(ops[0][3]), 0.025);
+    EXPECT_EQ(ops[0][4], "1234");
+    EXPECT_EQ(ops[0][6], "distance");
+    EXPECT_EQ(ops[0][7], "voxel");
+    EXPECT_DOUBLE_EQ(std::stod(ops[0][8]), 3.5e-4);
+    EXPECT_DOUBLE_EQ(std::stod(ops[0][9]), 2.5e-4);
+    EXPECT_TRUE(ops[0][10].empty() && ops[0][11].empty());
+
+    const auto j = nlohmann::json::parse(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Json));
+    ASSERT_EQ(j["level_set_ops"].size(), 2u);
+    const auto& o = j["level_set_ops"][0];
+    EXPECT_EQ(o["operation"], "offset +0.1");
+    EXPECT_EQ(o["shape"], "sphere r=0.5");
+    EXPECT_EQ(o["path"], "scene");
+    EXPECT_EQ(o["exact"], "|p| − 0.6");
+    EXPECT_EQ(o["voxels"], 1234);
+    EXPECT_DOUBLE_EQ(o["voxel_size"].get<double>(), 0.025);
+    EXPECT_DOUBLE_EQ(o["max"].get<double>(), 3.5e-4);
+    EXPECT_DOUBLE_EQ(o["mean"].get<double>(), 1.25e-4);
+    EXPECT_DOUBLE_EQ(o["rms"].get<double>(), 2.5e-4);
+
+    // Without rows, no section (and an empty JSON array).
+    r.levelSetOps.clear();
+    EXPECT_FALSE(lskit_test::contains(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Markdown), "Level-set operations"));
+    EXPECT_TRUE(nlohmann::json::parse(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Json))["level_set_ops"].empty());
+}
+
 TEST(AccuracyPlot, OneMarkerPerOperatorAndForm)
 {
     std::set<lskit::PlotMarker> seen;
@@ -257,6 +322,7 @@ TEST(AccuracyPlot, SlopeLabelsCoverNoData)
     s.surfaces = {TestSurface::Sphere, TestSurface::Ellipsoid, TestSurface::Torus};
     s.epsilons = {1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6};
     s.functionSamples = 40;
+    s.levelSetOps = false;
     const auto plot = lskit::drawAccuracyPlot(lskit::runAccuracy(s));
     const lskit::Image& img = plot.image;
     EXPECT_EQ(img.width(), 1580);

@@ -37,6 +37,7 @@ const lskit::AccuracyReport& defaultLevelsReport()
     // The default voxel sizes (0.125 … 1/128), sphere and ellipsoid, the two central schemes.
     static const lskit::AccuracyReport r = [] {
         lskit::AccuracySettings s;
+        s.levelSetOps = false; // measured by AccuracyCli.LevelSetOpsSection
         s.surfaces = {TestSurface::Sphere, TestSurface::Ellipsoid};
         s.methods = {AccuracyMethod::Central2, AccuracyMethod::Central4};
         return lskit::runAccuracy(s);
@@ -106,6 +107,7 @@ TEST(Accuracy, AbsoluteErrorBoundsAtTheFinestDefaultLevel)
 TEST(Accuracy, FunctionOperatorsLaplacianFormOnlyForADistance)
 {
     lskit::AccuracySettings s;
+    s.levelSetOps = false; // measured by AccuracyCli.LevelSetOpsSection
     s.levels = 1;
     s.coarsest = 0.25;
     s.surfaces = {TestSurface::Sphere, TestSurface::Ellipsoid, TestSurface::Torus};
@@ -138,6 +140,7 @@ TEST(Accuracy, FunctionOperatorsLaplacianFormOnlyForADistance)
 TEST(Accuracy, ReportStructure)
 {
     lskit::AccuracySettings s;
+    s.levelSetOps = false; // measured by AccuracyCli.LevelSetOpsSection
     s.levels = 2;
     s.coarsest = 0.25;
     s.surfaces = {TestSurface::Torus, TestSurface::EllipticCone, TestSurface::Torus};
@@ -186,6 +189,7 @@ TEST(Accuracy, BadSettingsAreInputErrors)
 {
     auto run = [](auto edit) {
         lskit::AccuracySettings s;
+        s.levelSetOps = false; // measured by AccuracyCli.LevelSetOpsSection
         s.levels = 1;
         s.coarsest = 0.25;
         s.surfaces = {TestSurface::Sphere};
@@ -202,6 +206,8 @@ TEST(Accuracy, BadSettingsAreInputErrors)
     EXPECT_THROW(run([](auto& s) { s.methods.clear(); }), lskit::InputError);
     EXPECT_THROW(run([](auto& s) { s.epsilons = {1e-3, -1}; }), lskit::InputError);
     EXPECT_THROW(run([](auto& s) { s.epsilons.clear(); }), lskit::InputError);
+    EXPECT_THROW(run([](auto& s) { s.levelSetOps = true, s.levelSetOpVoxelSize = 0; }), lskit::InputError);
+    EXPECT_THROW(run([](auto& s) { s.levelSetOps = true, s.levelSetOpVoxelSize = std::nan(""); }), lskit::InputError);
     EXPECT_THROW(run([](auto& s) { s.interrupted = [] { return true; }; }), lskit::Interrupted);
     EXPECT_THROW(lskit::parseTestSurface("cube"), lskit::InputError);
     try {
@@ -217,7 +223,7 @@ TEST(Accuracy, BadSettingsAreInputErrors)
 
 namespace {
 const std::vector<std::string> kSmall = {"accuracy", "--levels", "2", "--coarsest", "0.25", "--surfaces", "sphere,torus",
-                                         "--eps", "0.01,0.001"};
+                                         "--eps", "0.01,0.001", "--no-level-set-ops"};
 std::vector<std::string> small(std::vector<std::string> extra)
 {
     std::vector<std::string> a = kSmall;
@@ -311,6 +317,29 @@ TEST(AccuracyCli, PlotIsWrittenAndNotBlank)
     EXPECT_EQ(dir.list(), std::vector<std::string>{"plot.png"}); // no temporary left behind
 }
 
+// The level-set operations' section of a real run (coarse voxels, for speed: the accuracy itself
+// is checked at 1/40 by LevelSetOpAccuracy.EveryOperationIsNearItsExactAnswer).
+TEST(AccuracyCli, LevelSetOpsSection)
+{
+    const auto r = runCli({"accuracy", "--levels", "1", "--coarsest", "0.25", "--surfaces", "sphere", "--operators",
+                           "central2", "--eps", "0.01", "--level-set-op-voxel", "0.05", "--json"});
+    ASSERT_EQ(r.exitCode, 0) << lskit_test::describe(r);
+    const auto j = nlohmann::json::parse(r.out);
+    ASSERT_GE(j["level_set_ops"].size(), 14u);
+    std::set<std::string> paths, ops;
+    for (const auto& o : j["level_set_ops"]) {
+        paths.insert(o["path"].get<std::string>());
+        ops.insert(o["operation"].get<std::string>().substr(0, 5));
+        EXPECT_DOUBLE_EQ(o["voxel_size"].get<double>(), 0.05);
+        EXPECT_GT(o["voxels"].get<int>(), 10) << o.dump();
+        EXPECT_GE(o["max"].get<double>(), o["mean"].get<double>()) << o.dump();
+        EXPECT_GE(o["max"].get<double>(), o["rms"].get<double>()) << o.dump();
+        EXPECT_LT(o["max"].get<double>(), 0.5) << o.dump(); // within half a voxel even at 1/20
+    }
+    EXPECT_EQ(paths, (std::set<std::string>{"grid", "scene"}));
+    EXPECT_EQ(ops, (std::set<std::string>{"close", "offse", "open ", "shell"}));
+}
+
 TEST(AccuracyCli, UsageErrors)
 {
     struct Case {
@@ -325,6 +354,8 @@ TEST(AccuracyCli, UsageErrors)
         {{"accuracy", "--coarsest", "1"}, "coarsest"},
         {{"accuracy", "--eps", "0.1,x"}, "x"},
         {{"accuracy", "--csv", "--json"}, "json"},
+        {{"accuracy", "--level-set-op-voxel", "0"}, "level-set operations' voxel size"},
+        {{"accuracy", "--level-set-op-voxel", "0.5"}, "level-set operations' voxel size"},
     };
     for (const Case& c : cases) {
         const auto r = runCli(c.args);
@@ -334,6 +365,7 @@ TEST(AccuracyCli, UsageErrors)
     }
     const auto h = runCli({"accuracy", "--help"});
     EXPECT_EQ(h.exitCode, 0);
-    for (const char* opt : {"--levels", "--coarsest", "--surfaces", "--operators", "--csv", "--json", "--plot", "--output"})
+    for (const char* opt : {"--levels", "--coarsest", "--surfaces", "--operators", "--csv", "--json", "--plot", "--output",
+                            "--no-level-set-ops", "--level-set-op-voxel"})
         EXPECT_TRUE(lskit_test::contains(h.out, opt)) << opt;
 }

@@ -398,6 +398,9 @@ void validate(const AccuracySettings& s)
     if (s.surfaces.empty()) throw InputError("accuracy: no test surface selected");
     if (s.methods.empty()) throw InputError("accuracy: no operator selected");
     if (s.epsilons.empty()) throw InputError("accuracy: no finite-difference step given");
+    if (s.levelSetOps && !(s.levelSetOpVoxelSize > 0 && s.levelSetOpVoxelSize <= 0.1))
+        throw InputError("accuracy: the level-set operations' voxel size must be > 0 and <= 0.1 (world units), got "
+                         + std::to_string(s.levelSetOpVoxelSize));
     for (double e : s.epsilons)
         if (!(e > 0) || !std::isfinite(e))
             throw InputError("accuracy: finite-difference steps must be finite and > 0, got " + std::to_string(e));
@@ -539,6 +542,10 @@ AccuracyReport runAccuracy(const AccuracySettings& in)
             fillOrders(s);
             report.series.push_back(std::move(s));
         }
+    }
+    if (S.levelSetOps) {
+        poll();
+        report.levelSetOps = measureLevelSetOpAccuracy(S.levelSetOpVoxelSize);
     }
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return report;

@@ -161,6 +161,18 @@ void writeAccuracyMarkdown(std::ostream& o, const AccuracyReport& r)
             }
         }
     }
+    if (!r.levelSetOps.empty()) {
+        o << "## Level-set operations against their exact answers\n\n";
+        o << "Each operation on a shape with a closed-form result, at voxel size " << stepLabel(r.levelSetOps.front().voxelSize)
+          << ", compared at every active voxel of the result (|φ − exact|, in voxels). Path `scene`: the scene node"
+             " (`lskit build`); `grid`: the grid operation on a rasterized level set (`lskit filter`).\n\n";
+        o << "| operation | shape | path | exact answer | voxels | max (voxels) | mean (voxels) | RMS (voxels) |\n"
+             "|---|---|---|---|---|---|---|---|\n";
+        for (const LevelSetOpAccuracy& a : r.levelSetOps)
+            o << "| " << a.operation << " | " << a.shape << " | " << a.path << " | " << a.exact << " | " << a.voxels
+              << " | " << sci(a.maxError) << " | " << sci(a.meanError) << " | " << sci(a.rmsError) << " |\n";
+        o << "\n";
+    }
     if (!fn.empty()) {
         o << "## Function operators (step ε, double precision, at " << fn.front()->levels.front().samples
           << " surface points or fewer per surface)\n\n";
@@ -193,6 +205,11 @@ void writeAccuracyCsv(std::ostream& o, const AccuracyReport& r)
                   << l.missing << "," << quantityName(q) << "," << quantityUnit(q) << "," << num(l.error[qi].max) << ","
                   << num(l.error[qi].rms) << "," << num(l.order[qi].max) << "," << num(l.order[qi].rms) << "\n";
             }
+    // The level-set operations: surface = the shape, operator = the operation, kind =
+    // level_set_op_scene / level_set_op_grid, step = the voxel size, quantity distance in voxels.
+    for (const LevelSetOpAccuracy& a : r.levelSetOps)
+        o << a.shape << "," << a.operation << ",level_set_op_" << a.path << "," << num(a.voxelSize) << "," << a.voxels
+          << ",0,distance,voxel," << num(a.maxError) << "," << num(a.rmsError) << ",,\n";
 }
 
 namespace {
@@ -244,6 +261,17 @@ void writeAccuracyJson(std::ostream& o, const AccuracyReport& r)
         }
         j["series"].push_back(js);
     }
+    j["level_set_ops"] = json::array();
+    for (const LevelSetOpAccuracy& a : r.levelSetOps)
+        j["level_set_ops"].push_back({{"operation", a.operation},
+                                      {"shape", a.shape},
+                                      {"path", a.path},
+                                      {"exact", a.exact},
+                                      {"voxel_size", a.voxelSize},
+                                      {"voxels", a.voxels},
+                                      {"max", a.maxError},
+                                      {"mean", a.meanError},
+                                      {"rms", a.rmsError}});
     o << j.dump(2) << "\n";
 }
 

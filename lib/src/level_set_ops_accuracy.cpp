@@ -25,7 +25,7 @@ LevelSetOpAccuracy measure(const openvdb::FloatGrid& g, const Exact& exact, cons
 {
     LevelSetOpAccuracy r;
     const double vs = g.voxelSize()[0];
-    double sum = 0;
+    double sum = 0, sum2 = 0;
     for (auto it = g.cbeginValueOn(); it; ++it) {
         const openvdb::Vec3d w = g.transform().indexToWorld(it.getCoord());
         const glm::dvec3 p(w.x(), w.y(), w.z());
@@ -33,9 +33,11 @@ LevelSetOpAccuracy measure(const openvdb::FloatGrid& g, const Exact& exact, cons
         const double e = std::abs(*it - exact(p)) / vs;
         r.maxError = std::max(r.maxError, e);
         sum += e;
+        sum2 += e * e;
         ++r.voxels;
     }
     r.meanError = r.voxels ? sum / double(r.voxels) : 0;
+    r.rmsError = r.voxels ? std::sqrt(sum2 / double(r.voxels)) : 0;
     r.voxelSize = vs;
     return r;
 }

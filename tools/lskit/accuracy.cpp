@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 // lskit accuracy [--levels N] [--coarsest H] [--surfaces ...] [--operators ...] [--eps ...]
-//                [--csv | --json] [--plot FILE.png] [-o FILE] — the stencil accuracy report.
+//                [--no-level-set-ops] [--level-set-op-voxel H]
+//                [--csv | --json] [--plot FILE.png] [-o FILE] — the stencil accuracy report, and the
+//                level-set operations against their exact answers.
 // The sweep is lskit::runAccuracy (accuracy.h), the text accuracy_report.h, the plot
 // accuracy_plot.h: this file parses the options, calls them and writes the outputs.
 #include "cli.h"
@@ -29,6 +31,8 @@ struct AccuracyOptions {
     std::vector<std::string> surfaces, operators; ///< words checked by the CLI's parsing layer
     std::vector<double> eps;
     bool csv = false, json = false;
+    bool noLevelSetOps = false;
+    double levelSetOpVoxel = 0.025;
     std::string plot, output;
 };
 
@@ -52,6 +56,8 @@ int runAccuracyVerb(const AccuracyOptions& o, const Common& c)
             if (!(e > 0)) throw InputError("--eps: " + formatNumber(e) + " is not > 0");
         s.epsilons = o.eps;
     }
+    s.levelSetOps = !o.noLevelSetOps;
+    s.levelSetOpVoxelSize = o.levelSetOpVoxel;
     // Both outputs are checked before the (long) run and committed together: all or none.
     OutputSet outputs;
     if (!o.plot.empty()) {
@@ -97,6 +103,11 @@ Action addAccuracy(CLI::App& app, Common& common)
     addNumberList(sub, "--eps", o->eps, 1, 64,
                   "Comma-separated finite-difference steps of the function operators "
                   "(default 1e-1,1e-2,1e-3,1e-4,1e-5,1e-6)");
+    sub->add_flag("--no-level-set-ops", o->noLevelSetOps,
+                  "Skip the section measuring the level-set operations (offset, shell, open, close) against their "
+                  "exact answers (a few seconds)");
+    sub->add_option("--level-set-op-voxel", o->levelSetOpVoxel,
+                    "Voxel size of the level-set operations' section, world units (0 < H <= 0.1; default 0.025)");
     auto* csv = sub->add_flag("--csv", o->csv, "Print CSV (one row per surface, operator, step and quantity)");
     auto* json = sub->add_flag("--json", o->json, "Print JSON");
     csv->excludes(json);

@@ -24,6 +24,8 @@
 // The library computes; the CLI (`lskit accuracy`) formats and plots.
 #pragma once
 
+#include "lskit/level_set_ops_accuracy.h"
+
 #include <array>
 #include <cstddef>
 #include <functional>
@@ -119,6 +121,10 @@ struct AccuracySettings {
     std::vector<double> epsilons = {1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6};
     /// At most this many surface points for the function operators (≥ 1).
     std::size_t functionSamples = 400;
+    /// Also measure the level-set operations (offset, shell, open, close) against their exact
+    /// answers (level_set_ops_accuracy.h), at `levelSetOpVoxelSize` (world units, 0 < h ≤ 0.1).
+    bool levelSetOps = true;
+    double levelSetOpVoxelSize = 0.025;
     /// Polled between steps; when it returns true runAccuracy throws Interrupted.
     std::function<bool()> interrupted;
 };
@@ -127,6 +133,8 @@ struct AccuracyReport {
     AccuracySettings settings;          ///< as run (interrupted cleared)
     std::vector<double> voxelSizes;     ///< the grid steps, coarsest first
     std::vector<AccuracySeries> series; ///< surface-major, methods in settings order
+    /// The level-set operations' errors (empty when settings.levelSetOps is false).
+    std::vector<LevelSetOpAccuracy> levelSetOps;
     double seconds = 0;                 ///< total wall time
 
     /// The series of (surface, method), or nullptr when it was not run.

@@ -6,13 +6,18 @@
 // of the max mean-curvature error of central2 and central4 per surface and voxel size (each cell
 // "central2 / central4 (ratio central2 ÷ central4)"); for the grid operators the sample counts and,
 // per quantity, an L∞ and an RMS table; for the function operators an L∞ table per quantity.
+// Then, when measured, the level-set operations against their exact answers (one row per case:
+// operation, shape, path, exact answer, voxels, max / mean / RMS error in voxels).
 // Errors are printed as %.2e, observed orders as %.2f in parentheses, "—" where not measured.
 //
 // CSV: header `surface,operator,kind,step,samples,missing,quantity,unit,max,rms,order_max,order_rms`
 // and one row per series, level and quantity (in report order); numbers as %.9g, empty where not
-// measured (NaN). JSON: {creator, seconds, settings{levels, coarsest, voxel_sizes, epsilons,
+// measured (NaN); the level-set operations follow as rows with surface = the shape, operator = the
+// operation, kind level_set_op_scene or level_set_op_grid, step = the voxel size, samples = the
+// voxels compared, quantity `distance`, unit `voxel` (max and RMS; no orders). JSON: {creator, seconds, settings{levels, coarsest, voxel_sizes, epsilons,
 // function_samples, surfaces, operators}, series[{surface, description, operator, kind,
-// levels[{step, samples, missing, seconds, errors{<quantity>: {max, rms, order_max, order_rms}}}]}]},
+// levels[{step, samples, missing, seconds, errors{<quantity>: {max, rms, order_max, order_rms}}}]}],
+// level_set_ops[{operation, shape, path, exact, voxel_size, voxels, max, mean, rms}] (voxels)},
 // null where not measured, indented by 2.
 #pragma once
 

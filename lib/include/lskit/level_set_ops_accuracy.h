@@ -20,6 +20,7 @@ struct LevelSetOpAccuracy {
     std::size_t voxels = 0; ///< active voxels compared
     double maxError = 0;    ///< largest |φ − exact| over them, voxels
     double meanError = 0;   ///< mean |φ − exact|, voxels
+    double rmsError = 0;    ///< root mean square of φ − exact, voxels
 };
 
 /// Builds every case at `voxelSize` (world units; the shapes are about 1 unit across) and
