@@ -207,6 +207,18 @@ TEST(SpheresNode, BitIdenticalToSphereNodesInAUnion)
     }
 }
 
+// The build summary counts the spheres of a spheres node (one leaf) as primitives.
+TEST(SpheresNode, BuildStatsCountEverySphere)
+{
+    lskit::BuildStats stats;
+    lskit::buildScene(lskit::parseScene(sceneWith(R"({"type": "union", "children": [
+        {"type": "spheres", "centers": [[0, 0, 0], [0.2, 0, 0], [0, 0.3, 0]], "radius": 0.1},
+        {"type": "sphere", "radius": 0.1, "center": [0, 0, 0.3]}]})")),
+                      &stats);
+    EXPECT_EQ(stats.leafShapes, 4u);
+    EXPECT_EQ(stats.csgOperations, 1u);
+}
+
 TEST(SpheresNode, SceneErrorsNameThePlace)
 {
     TempDir dir;

@@ -76,6 +76,18 @@ void poll(const RasterSettings& s)
     if (s.interrupted && s.interrupted()) throw Interrupted();
 }
 
+/// Primitives rasterized: leaves, a `spheres` node counting each of its spheres (it is one leaf).
+std::size_t primitiveCount(const Shape& s)
+{
+    if (s.isLeaf()) {
+        if (const auto* set = std::get_if<SphereSet>(&s.leaf().primitive)) return set->size();
+        return 1;
+    }
+    std::size_t n = 0;
+    for (const Shape& c : s.children) n += primitiveCount(c);
+    return n;
+}
+
 std::size_t csgOperationCount(const Shape& s)
 {
     if (s.isLeaf()) return 0;
@@ -256,7 +268,7 @@ openvdb::FloatGrid::Ptr buildLevelSet(const Shape& shape, const RasterSettings& 
     Tracker tracker(settings.progress, workUnits(shape));
     openvdb::FloatGrid::Ptr g = compose(shape, settings, tracker);
     g->setGridClass(openvdb::GRID_LEVEL_SET);
-    local.leafShapes = shape.leafCount();
+    local.leafShapes = primitiveCount(shape);
     local.csgOperations = csgOperationCount(shape);
     local.redistanced = shape.needsRedistance();
     local.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

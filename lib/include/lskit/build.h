@@ -18,7 +18,7 @@ namespace lskit {
 
 /// What a build did (for reports; nothing here changes the result).
 struct BuildStats {
-    std::size_t leafShapes = 0;     ///< primitives rasterized
+    std::size_t leafShapes = 0;     ///< primitives rasterized (each sphere of a `spheres` node counts)
     std::size_t csgOperations = 0;  ///< grid composites applied
     bool redistanced = false;       ///< true when fast sweeping ran on some part of the tree
     double seconds = 0;             ///< wall time of the build
