@@ -3,7 +3,7 @@
 """scripts/bench.py — lskit side by side with vdb_tool and OpenVDB.
 
   scripts/bench.py [--quick] [--thorough] [--build DIR] [--out DIR] [--tmp DIR] [--keep]
-                   [--no-profile] [--no-wait]
+                   [--no-profile] [--no-wait] [--only LIST]
 
 Runs the benchmark suite and prints a Markdown table (task, lskit time, anchor time, ratio
 lskit/anchor, peak RSS of both, target, met?) with the machine it ran on. Writes the same report
@@ -26,6 +26,15 @@ minute) while other processes are runnable, and records how many were.
   --keep        keep the scratch directory
   --no-profile  do not run perf on the many-primitives task when it misses its target
   --no-wait     do not wait for other processes to finish before a task
+  --only LIST   run only these tasks, e.g. --only 8,9 (tasks 1-7 run as one block); the report goes
+                to bench/results-only.md / .json and the README is left alone
+
+Task 8 (issue 14): `lskit filter` --offset 0.1, --open/--close 0.03, --smooth mean:2, gaussian:2,
+median:1 on the r = 0.5 sphere at voxel 1/100 against vdb_tool's -dilate radius=10, -open/-close
+radius=3, -mean iter=2, -gauss iter=2, -median iter=1 on the same .vdb; and a scene's offset node
+against building the bigger sphere. Task 9 (issue 15): 1 M particles (scripts/make_particles.py)
+in-process against ParticlesToLevelSet (bin/bench_particles), end to end against
+vdb_tool -points2ls, and the fitted exponent of time vs particle count 10^3-10^6.
 
 Needs: python3, vdb_tool and vdb_print (libopenvdb-tools), perf (optional, for the profile).
 """
@@ -55,8 +64,16 @@ def parse_args(argv=None):
                    help="do not run perf on the many-primitives task when it misses its target")
     p.add_argument("--no-wait", dest="wait", action="store_false",
                    help="do not wait for other processes to finish before a task")
+    p.add_argument("--only", metavar="LIST", default=None,
+                   help="comma-separated tasks to run, e.g. 8,9 (tasks 1-7 run together as one block: any of them "
+                        "runs all seven; 8: the level-set operations, 9: the particles)")
     a = p.parse_args(argv)
-    return {"quick": a.quick, "thorough": a.thorough, "keep": a.keep, "profile": a.profile, "wait": a.wait,
+    only = None
+    if a.only:
+        only = set(t.strip() for t in a.only.split(",") if t.strip())
+        bad = only - set(str(k) for k in range(1, 10))
+        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 9")
+    return {"quick": a.quick, "thorough": a.thorough, "keep": a.keep, "profile": a.profile, "wait": a.wait, "only": only,
             "build": os.path.abspath(a.build), "out": os.path.abspath(a.out),
             "tmp": os.path.abspath(a.tmp) if a.tmp else None}
 
@@ -66,14 +83,18 @@ def main(argv=None):
     if opt["quick"]:
         CFG = dict(mode="quick", repeats=2, warmup=1, t1_n=256, csg_n=128, mesh_n=128, sizes=[64, 128, 256],
                    many_count=500, many_n=256, many_repeats=2, many_warmup=0, many_sub=None, many_sub_repeats=0,
-                   split_count=500, profile_count=500)
+                   split_count=500, profile_count=500, ops_n=50, ops_repeats=1, particles=100000,
+                   particle_sizes=[1000, 10000, 100000], particle_repeats=2)
     else:
         CFG = dict(mode="full", repeats=5, warmup=1, t1_n=512, csg_n=256, mesh_n=256, sizes=[128, 256, 512, 1024],
                    many_count=10000, many_n=512, many_repeats=1, many_warmup=0, many_sub=1000, many_sub_repeats=5,
-                   split_count=2000, profile_count=2000)
+                   split_count=2000, profile_count=2000, ops_n=100, ops_repeats=2, particles=1000000,
+                   particle_sizes=[1000, 10000, 100000, 1000000], particle_repeats=3)
         if opt["thorough"]:
             CFG.update(mode="thorough", many_repeats=5, many_warmup=1)
     R, W = CFG["repeats"], CFG["warmup"]
+    want = lambda k: opt["only"] is None or str(k) in opt["only"]
+    want_old = any(want(k) for k in range(1, 8))
     SEED = 20240611
     HALF_WIDTH = 3
 
@@ -358,257 +379,375 @@ def main(argv=None):
                      "lskit_error": lskit.get("err") if lskit and not lskit.get("ok") else None,
                      "anchor_error": anchor.get("err") if anchor and not anchor.get("ok") else None})
 
-    # --- 1. sphere r = 1, end to end and in-process -----------------------------------------------
-    n1 = CFG["t1_n"]
-    scene1 = sphere_scene(n1)
-    l_out, v_out = tmp("t1_lskit.vdb"), tmp("t1_vdbtool.vdb")
-    A = {"cmd": [LSKIT, "build", scene1, "-o", l_out, "--quiet"], "out": [l_out]}
-    B = {"cmd": [VDB_TOOL] + vt_sphere(n1) + ["-write", v_out], "out": [v_out]}
-    la, vb, meta = measure_pair(f"1. sphere r=1 at 1/{n1}, end to end", A, B)
-    li, vi = vdb_info(l_out), vdb_info(v_out)
-    raw["1_sphere_end_to_end"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi}
-    add_row("1", f"sphere r=1, voxel 1/{n1}, band ±3: build + write .vdb (end to end)", la, "vdb_tool -sphere -write",
-            vb, 0.5, voxels=(li.get("active_voxels"), vi.get("active_voxels")), short="sphere end to end")
-    # One more run of each, not timed, for the tools' own split of the time (build vs write).
-    def parse_ms(text, what):
-        m = re.search(re.escape(what) + r"[^\n]*? \.\.\. completed in ([^\n]*)", text)
-        if not m: return None
-        t = m.group(1)
-        m2 = re.search(r"\(([\d.]+)ms\)", t) or re.search(r"^([\d.]+) milliseconds", t)
-        return float(m2.group(1)) / 1000 if m2 else None
-    lv = capture([LSKIT, "build", scene1, "-o", l_out])
-    vv = capture(B["cmd"])
-    vv.stdout += vv.stderr
-    m = re.search(r"built in ([\d.eE+-]+) s, ([\d.eE+-]+) s", lv.stdout)
-    t1split = {"lskit_build_s": float(m.group(1)) if m else None, "lskit_total_s": float(m.group(2)) if m else None,
-               "vdb_tool_sphere_s": parse_ms(vv.stdout, "Create sphere"), "vdb_tool_write_s": parse_ms(vv.stdout, "Writing VDB grid(s) to file named")}
-    raw["1_sphere_end_to_end"]["self_reported_split"] = t1split
-    split_note = ""
-    if t1split["lskit_build_s"] is not None and t1split["vdb_tool_write_s"] is not None:
-        split_note = (f"as the tools report it (one extra run): lskit builds in {t1split['lskit_build_s']:.2f} s and spends "
-                      f"{t1split['lskit_total_s'] - t1split['lskit_build_s']:.2f} s reading the scene and writing; vdb_tool: sphere "
-                      f"{t1split['vdb_tool_sphere_s']:.2f} s, write {t1split['vdb_tool_write_s']:.2f} s")
-        rows[-1]["note"] = split_note
-    codec_l, codec_v = li.get("compression", "?"), vi.get("compression", "?")
-    notes.append(f"File codec (vdb_print -l, file_compression): lskit writes **{codec_l}** (its default, OpenVDB's default codec), "
-                 f"vdb_tool -write writes **{codec_v}** (its default codec); "
-                 + ("the same codec on both sides." if codec_l == codec_v else "**they differ**: compare with care.")
-                 + f" File sizes for task 1: lskit {li.get('bytes', 0) / 2**20:.1f} MiB, vdb_tool {vi.get('bytes', 0) / 2**20:.1f} MiB.")
+    scaling, fits = [], {}
+    if want_old:
+        # --- 1. sphere r = 1, end to end and in-process -----------------------------------------------
+        n1 = CFG["t1_n"]
+        scene1 = sphere_scene(n1)
+        l_out, v_out = tmp("t1_lskit.vdb"), tmp("t1_vdbtool.vdb")
+        A = {"cmd": [LSKIT, "build", scene1, "-o", l_out, "--quiet"], "out": [l_out]}
+        B = {"cmd": [VDB_TOOL] + vt_sphere(n1) + ["-write", v_out], "out": [v_out]}
+        la, vb, meta = measure_pair(f"1. sphere r=1 at 1/{n1}, end to end", A, B)
+        li, vi = vdb_info(l_out), vdb_info(v_out)
+        raw["1_sphere_end_to_end"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi}
+        add_row("1", f"sphere r=1, voxel 1/{n1}, band ±3: build + write .vdb (end to end)", la, "vdb_tool -sphere -write",
+                vb, 0.5, voxels=(li.get("active_voxels"), vi.get("active_voxels")), short="sphere end to end")
+        # One more run of each, not timed, for the tools' own split of the time (build vs write).
+        def parse_ms(text, what):
+            m = re.search(re.escape(what) + r"[^\n]*? \.\.\. completed in ([^\n]*)", text)
+            if not m: return None
+            t = m.group(1)
+            m2 = re.search(r"\(([\d.]+)ms\)", t) or re.search(r"^([\d.]+) milliseconds", t)
+            return float(m2.group(1)) / 1000 if m2 else None
+        lv = capture([LSKIT, "build", scene1, "-o", l_out])
+        vv = capture(B["cmd"])
+        vv.stdout += vv.stderr
+        m = re.search(r"built in ([\d.eE+-]+) s, ([\d.eE+-]+) s", lv.stdout)
+        t1split = {"lskit_build_s": float(m.group(1)) if m else None, "lskit_total_s": float(m.group(2)) if m else None,
+                   "vdb_tool_sphere_s": parse_ms(vv.stdout, "Create sphere"), "vdb_tool_write_s": parse_ms(vv.stdout, "Writing VDB grid(s) to file named")}
+        raw["1_sphere_end_to_end"]["self_reported_split"] = t1split
+        split_note = ""
+        if t1split["lskit_build_s"] is not None and t1split["vdb_tool_write_s"] is not None:
+            split_note = (f"as the tools report it (one extra run): lskit builds in {t1split['lskit_build_s']:.2f} s and spends "
+                          f"{t1split['lskit_total_s'] - t1split['lskit_build_s']:.2f} s reading the scene and writing; vdb_tool: sphere "
+                          f"{t1split['vdb_tool_sphere_s']:.2f} s, write {t1split['vdb_tool_write_s']:.2f} s")
+            rows[-1]["note"] = split_note
+        codec_l, codec_v = li.get("compression", "?"), vi.get("compression", "?")
+        notes.append(f"File codec (vdb_print -l, file_compression): lskit writes **{codec_l}** (its default, OpenVDB's default codec), "
+                     f"vdb_tool -write writes **{codec_v}** (its default codec); "
+                     + ("the same codec on both sides." if codec_l == codec_v else "**they differ**: compare with care.")
+                     + f" File sizes for task 1: lskit {li.get('bytes', 0) / 2**20:.1f} MiB, vdb_tool {vi.get('bytes', 0) / 2**20:.1f} MiB.")
 
-    # 1c. The same with the uncompressed active-values codec on both sides (lskit build --codec active,
-    # vdb_tool -write codec=active): full-precision level-set values barely compress (their low mantissa
-    # bits are noise), so this is the codec that costs least to write; compared like with like.
-    l_out_c, v_out_c = tmp("t1c_lskit.vdb"), tmp("t1c_vdbtool.vdb")
-    A = {"cmd": [LSKIT, "build", scene1, "-o", l_out_c, "--quiet", "--codec", "active"], "out": [l_out_c]}
-    B = {"cmd": [VDB_TOOL] + vt_sphere(n1) + ["-write", "codec=active", v_out_c], "out": [v_out_c]}
-    la, vb, meta = measure_pair(f"1c. sphere r=1 at 1/{n1}, end to end, codec active both sides", A, B)
-    lic, vic = vdb_info(l_out_c), vdb_info(v_out_c)
-    raw["1c_sphere_end_to_end_codec_active"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": lic,
-                                                "vdb_tool_file": vic}
-    add_row("1c", f"sphere r=1, voxel 1/{n1}, band ±3, end to end, both writing codec \"active\" (no blosc)", la,
-            "vdb_tool -sphere -write codec=active", vb, 0.5, voxels=(lic.get("active_voxels"), vic.get("active_voxels")),
-            short="sphere end to end, codec active",
-            note=f"file codec {lic.get('compression', '?')} / {vic.get('compression', '?')}; sizes "
-                 f"{lic.get('bytes', 0) / 2**20:.1f} / {vic.get('bytes', 0) / 2**20:.1f} MiB")
+        # 1c. The same with the uncompressed active-values codec on both sides (lskit build --codec active,
+        # vdb_tool -write codec=active): full-precision level-set values barely compress (their low mantissa
+        # bits are noise), so this is the codec that costs least to write; compared like with like.
+        l_out_c, v_out_c = tmp("t1c_lskit.vdb"), tmp("t1c_vdbtool.vdb")
+        A = {"cmd": [LSKIT, "build", scene1, "-o", l_out_c, "--quiet", "--codec", "active"], "out": [l_out_c]}
+        B = {"cmd": [VDB_TOOL] + vt_sphere(n1) + ["-write", "codec=active", v_out_c], "out": [v_out_c]}
+        la, vb, meta = measure_pair(f"1c. sphere r=1 at 1/{n1}, end to end, codec active both sides", A, B)
+        lic, vic = vdb_info(l_out_c), vdb_info(v_out_c)
+        raw["1c_sphere_end_to_end_codec_active"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": lic,
+                                                    "vdb_tool_file": vic}
+        add_row("1c", f"sphere r=1, voxel 1/{n1}, band ±3, end to end, both writing codec \"active\" (no blosc)", la,
+                "vdb_tool -sphere -write codec=active", vb, 0.5, voxels=(lic.get("active_voxels"), vic.get("active_voxels")),
+                short="sphere end to end, codec active",
+                note=f"file codec {lic.get('compression', '?')} / {vic.get('compression', '?')}; sizes "
+                     f"{lic.get('bytes', 0) / 2**20:.1f} / {vic.get('bytes', 0) / 2**20:.1f} MiB")
 
-    busy = wait_quiet()
-    log(f"1. sphere in-process: bench_sphere {n1} {R} --json")
-    r = capture([BENCH_SPHERE, str(n1), str(R), "--json"])
-    try:
-        bs = json.loads(r.stdout.strip().splitlines()[-1])
-    except Exception:
-        bs = {"error": (r.stderr or r.stdout)[-500:]}
-    bs["cmd"] = shlex.join([BENCH_SPHERE, str(n1), str(R), "--json"])
-    bs["others_runnable_at_start"] = busy
-    raw["1_sphere_in_process"] = bs
-    if "lskit_s" in bs:
-        add_row("1b", f"sphere r=1, voxel 1/{n1}, in-process: lskit::rasterize vs tools::createLevelSetSphere",
-                {"ok": True, "median_s": bs["lskit_s"]}, "createLevelSetSphere", {"ok": True, "median_s": bs["openvdb_s"]},
-                0.2, voxels=(bs.get("lskit_voxels"), bs.get("openvdb_voxels")),
-                note=f"bench_sphere, median of {R} after a warm-up; largest value difference {bs.get('max_diff_voxels', 0):.1e} voxel",
-                short="sphere in-process")
+        busy = wait_quiet()
+        log(f"1. sphere in-process: bench_sphere {n1} {R} --json")
+        r = capture([BENCH_SPHERE, str(n1), str(R), "--json"])
+        try:
+            bs = json.loads(r.stdout.strip().splitlines()[-1])
+        except Exception:
+            bs = {"error": (r.stderr or r.stdout)[-500:]}
+        bs["cmd"] = shlex.join([BENCH_SPHERE, str(n1), str(R), "--json"])
+        bs["others_runnable_at_start"] = busy
+        raw["1_sphere_in_process"] = bs
+        if "lskit_s" in bs:
+            add_row("1b", f"sphere r=1, voxel 1/{n1}, in-process: lskit::rasterize vs tools::createLevelSetSphere",
+                    {"ok": True, "median_s": bs["lskit_s"]}, "createLevelSetSphere", {"ok": True, "median_s": bs["openvdb_s"]},
+                    0.2, voxels=(bs.get("lskit_voxels"), bs.get("openvdb_voxels")),
+                    note=f"bench_sphere, median of {R} after a warm-up; largest value difference {bs.get('max_diff_voxels', 0):.1e} voxel",
+                    short="sphere in-process")
 
-    # --- 2. union and difference of two overlapping spheres --------------------------------------
-    n2 = CFG["csg_n"]
-    left, right = vt_sphere(n2, 1.0, (-0.5, 0.0, 0.0)), vt_sphere(n2, 1.0, (0.5, 0.0, 0.0))
-    for no2, op, vt_op in (("2a", "union", ["-union", "vdb=1,0", "rebuild=0"]), ("2b", "difference", ["-difference", "vdb=1,0", "rebuild=0"])):
-        sc = two_sphere_scene(op, n2)
-        lo, vo = tmp(f"t2_{op}_lskit.vdb"), tmp(f"t2_{op}_vdbtool.vdb")
-        A = {"cmd": [LSKIT, "build", sc, "-o", lo, "--quiet"], "out": [lo]}
-        B = {"cmd": [VDB_TOOL] + left + right + vt_op + ["-write", vo], "out": [vo]}
-        la, vb, meta = measure_pair(f"2. {op} of two spheres at 1/{n2}", A, B)
-        li, vi = vdb_info(lo), vdb_info(vo)
-        raw[f"2_{op}"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi}
-        add_row(no2, f"{op} of two r=1 spheres at x=∓0.5, voxel 1/{n2} (end to end)", la,
-                f"vdb_tool -{op} rebuild=0", vb, 0.5, voxels=(li.get("active_voxels"), vi.get("active_voxels")), short=op)
-        if op == "union":
-            ro = tmp("t2_union_rebuild.vdb")
-            C = {"cmd": [VDB_TOOL] + left + right + ["-union", "vdb=1,0", "-write", ro], "out": [ro]}
-            rb, meta = measure_one("2. union, vdb_tool default rebuild=1 (reference)", C)
-            ri = vdb_info(ro)
-            raw["2_union_vdb_tool_rebuild1"] = {"vdb_tool": rb, "meta": meta, "file": ri}
-            if rb.get("ok") and vb.get("ok"):
-                same = ri.get("active_voxels") == vi.get("active_voxels")
-                notes.append(f"vdb_tool's CSG rebuilds the level set by default (`rebuild=true`). For the union of task 2 "
-                             f"that took {rb['median_s']:.3f} s against {vb['median_s']:.3f} s with `rebuild=0` "
-                             f"({rb['median_s'] / vb['median_s']:.1f}×), and the result had "
-                             f"{'the same' if same else 'a different'} active voxel count "
-                             f"({fmt_vox(ri.get('active_voxels'))} vs {fmt_vox(vi.get('active_voxels'))}). The anchor is timed "
-                             f"with `rebuild=0`. `vdb=1,0` makes the first sphere A (vdb_tool's default `vdb=0,1` "
-                             f"subtracts the older grid from the newer).")
-
-    # --- 3. and 4. mesh to PLY, mean curvature -----------------------------------------------------
-    nm = CFG["mesh_n"]
-    mesh_in = tmp(f"mesh_input_{nm}.vdb")
-    capture([LSKIT, "build", sphere_scene(nm), "-o", mesh_in, "--quiet"])
-    for no, verb, label, vt_args, ext, lskit_cmd in (
-            ("3", "mesh", "mesh to PLY (positions and faces, as vdb_tool)", ["-ls2mesh"], "ply", LSKIT_MESH),
-            ("3b", "mesh", "mesh to PLY with lskit's gradient normals", ["-ls2mesh"], "ply", LSKIT_MESH_NORMALS),
-            ("4", "analyze", "mean curvature", ["-curvature"], "vdb", LSKIT_CURVATURE)):
-        has, probe = lskit_has_verb(verb)
-        vo = tmp(f"t{no}_vdbtool.{ext}")
-        B = {"cmd": [VDB_TOOL, "-read", mesh_in] + vt_args + ["-write", vo], "out": [vo]}
-        task = f"{label} of the r=1 sphere at 1/{nm} (read .vdb, write .{ext})"
-        if has:
-            lo = tmp(f"t{no}_lskit.{ext}")
-            A = {"cmd": lskit_cmd(mesh_in, lo), "out": [lo]}
-            la, vb, meta = measure_pair(f"{no}. {label}", A, B)
-            raw[f"{no}_{verb}"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "probe": probe}
-            note = "" if la.get("ok") else (f"`lskit {verb}` exists but `{la['cmd']}` failed: adjust LSKIT_"
-                                            f"{'MESH' if verb == 'mesh' else 'CURVATURE'} in scripts/bench.py")
-            add_row(no, task, la, f"vdb_tool {' '.join(vt_args)}", vb, 1.0, note=note)
-        else:
-            vb, meta = measure_one(f"{no}. {label} (vdb_tool only: no `lskit {verb}` yet)", B)
-            raw[f"{no}_{verb}"] = {"vdb_tool": vb, "meta": meta, "probe": probe}
-            add_row(no, task, None, f"vdb_tool {' '.join(vt_args)}", vb, None, lskit_text=f"not yet implemented in lskit (`lskit {verb}`)",
-                    note="measured automatically once the verb exists")
-
-    # --- 5. scaling --------------------------------------------------------------------------------
-    scaling = []
-    for n in CFG["sizes"]:
-        if n == n1 and raw["1_sphere_end_to_end"]["lskit"].get("ok"):
-            t1 = raw["1_sphere_end_to_end"]
-            la, vb, li, vi = t1["lskit"], t1["vdb_tool"], t1["lskit_file"], t1["vdb_tool_file"]
-            log(f"5. scaling 1/{n}: reusing task 1")
-        else:
-            sc = sphere_scene(n)
-            lo, vo = tmp(f"t5_{n}_lskit.vdb"), tmp(f"t5_{n}_vdbtool.vdb")
+        # --- 2. union and difference of two overlapping spheres --------------------------------------
+        n2 = CFG["csg_n"]
+        left, right = vt_sphere(n2, 1.0, (-0.5, 0.0, 0.0)), vt_sphere(n2, 1.0, (0.5, 0.0, 0.0))
+        for no2, op, vt_op in (("2a", "union", ["-union", "vdb=1,0", "rebuild=0"]), ("2b", "difference", ["-difference", "vdb=1,0", "rebuild=0"])):
+            sc = two_sphere_scene(op, n2)
+            lo, vo = tmp(f"t2_{op}_lskit.vdb"), tmp(f"t2_{op}_vdbtool.vdb")
             A = {"cmd": [LSKIT, "build", sc, "-o", lo, "--quiet"], "out": [lo]}
-            B = {"cmd": [VDB_TOOL] + vt_sphere(n) + ["-write", vo], "out": [vo]}
-            la, vb, meta = measure_pair(f"5. scaling: sphere at 1/{n}", A, B)
+            B = {"cmd": [VDB_TOOL] + left + right + vt_op + ["-write", vo], "out": [vo]}
+            la, vb, meta = measure_pair(f"2. {op} of two spheres at 1/{n2}", A, B)
             li, vi = vdb_info(lo), vdb_info(vo)
-            for f in (lo, vo):
-                if os.path.exists(f): os.remove(f)
-        scaling.append({"n": n, "voxel_size": 1.0 / n, "lskit": la, "vdb_tool": vb,
-                        "lskit_voxels": li.get("active_voxels"), "vdb_tool_voxels": vi.get("active_voxels")})
+            raw[f"2_{op}"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi}
+            add_row(no2, f"{op} of two r=1 spheres at x=∓0.5, voxel 1/{n2} (end to end)", la,
+                    f"vdb_tool -{op} rebuild=0", vb, 0.5, voxels=(li.get("active_voxels"), vi.get("active_voxels")), short=op)
+            if op == "union":
+                ro = tmp("t2_union_rebuild.vdb")
+                C = {"cmd": [VDB_TOOL] + left + right + ["-union", "vdb=1,0", "-write", ro], "out": [ro]}
+                rb, meta = measure_one("2. union, vdb_tool default rebuild=1 (reference)", C)
+                ri = vdb_info(ro)
+                raw["2_union_vdb_tool_rebuild1"] = {"vdb_tool": rb, "meta": meta, "file": ri}
+                if rb.get("ok") and vb.get("ok"):
+                    same = ri.get("active_voxels") == vi.get("active_voxels")
+                    notes.append(f"vdb_tool's CSG rebuilds the level set by default (`rebuild=true`). For the union of task 2 "
+                                 f"that took {rb['median_s']:.3f} s against {vb['median_s']:.3f} s with `rebuild=0` "
+                                 f"({rb['median_s'] / vb['median_s']:.1f}×), and the result had "
+                                 f"{'the same' if same else 'a different'} active voxel count "
+                                 f"({fmt_vox(ri.get('active_voxels'))} vs {fmt_vox(vi.get('active_voxels'))}). The anchor is timed "
+                                 f"with `rebuild=0`. `vdb=1,0` makes the first sphere A (vdb_tool's default `vdb=0,1` "
+                                 f"subtracts the older grid from the newer).")
 
-    def slope(xs, ys):
-        lx, ly = [math.log(x) for x in xs], [math.log(y) for y in ys]
-        mx, my = statistics.mean(lx), statistics.mean(ly)
-        return sum((a - mx) * (b - my) for a, b in zip(lx, ly)) / sum((a - mx) ** 2 for a in lx)
+        # --- 3. and 4. mesh to PLY, mean curvature -----------------------------------------------------
+        nm = CFG["mesh_n"]
+        mesh_in = tmp(f"mesh_input_{nm}.vdb")
+        capture([LSKIT, "build", sphere_scene(nm), "-o", mesh_in, "--quiet"])
+        for no, verb, label, vt_args, ext, lskit_cmd in (
+                ("3", "mesh", "mesh to PLY (positions and faces, as vdb_tool)", ["-ls2mesh"], "ply", LSKIT_MESH),
+                ("3b", "mesh", "mesh to PLY with lskit's gradient normals", ["-ls2mesh"], "ply", LSKIT_MESH_NORMALS),
+                ("4", "analyze", "mean curvature", ["-curvature"], "vdb", LSKIT_CURVATURE)):
+            has, probe = lskit_has_verb(verb)
+            vo = tmp(f"t{no}_vdbtool.{ext}")
+            B = {"cmd": [VDB_TOOL, "-read", mesh_in] + vt_args + ["-write", vo], "out": [vo]}
+            task = f"{label} of the r=1 sphere at 1/{nm} (read .vdb, write .{ext})"
+            if has:
+                lo = tmp(f"t{no}_lskit.{ext}")
+                A = {"cmd": lskit_cmd(mesh_in, lo), "out": [lo]}
+                la, vb, meta = measure_pair(f"{no}. {label}", A, B)
+                raw[f"{no}_{verb}"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "probe": probe}
+                note = "" if la.get("ok") else (f"`lskit {verb}` exists but `{la['cmd']}` failed: adjust LSKIT_"
+                                                f"{'MESH' if verb == 'mesh' else 'CURVATURE'} in scripts/bench.py")
+                add_row(no, task, la, f"vdb_tool {' '.join(vt_args)}", vb, 1.0, note=note)
+            else:
+                vb, meta = measure_one(f"{no}. {label} (vdb_tool only: no `lskit {verb}` yet)", B)
+                raw[f"{no}_{verb}"] = {"vdb_tool": vb, "meta": meta, "probe": probe}
+                add_row(no, task, None, f"vdb_tool {' '.join(vt_args)}", vb, None, lskit_text=f"not yet implemented in lskit (`lskit {verb}`)",
+                        note="measured automatically once the verb exists")
 
-    fits = {}
-    ok = [s for s in scaling if s["lskit"].get("ok") and s["vdb_tool"].get("ok")]
-    if len(ok) >= 2:
-        for side in ("lskit", "vdb_tool"):
-            ns = [s["n"] for s in ok]
-            ts = [s[side]["median_s"] for s in ok]
-            vox = [s[f"{side}_voxels"] or 1 for s in ok]
-            rss = [s[side]["median_rss_kib"] for s in ok]
-            fits[side] = {"time_vs_resolution": slope(ns, ts), "time_vs_voxels": slope(vox, ts),
-                          "rss_vs_voxels": slope(vox, rss),
-                          "time_vs_resolution_top_two": slope(ns[-2:], ts[-2:])}
-    raw["5_scaling"] = {"sizes": scaling, "fits": fits}
-    if fits:
-        e = fits["lskit"]["time_vs_resolution"]
-        rows.append({"no": "5", "short": "scaling exponent", "task": f"scaling: sphere at voxel 1/{', 1/'.join(str(s['n']) for s in ok)}, fitted exponent of "
-                     f"time vs resolution (least squares of log t vs log N)", "lskit_s": None, "anchor": "vdb_tool -sphere",
-                     "anchor_s": None, "ratio": None, "target": 2.2, "met": e <= 2.2, "lskit_rss_kib": None,
-                     "anchor_rss_kib": None, "voxels": [None, None], "note": "exponent, not a ratio; see the scaling table",
-                     "lskit_text": f"exponent {e:.2f}", "anchor_text": f"exponent {fits['vdb_tool']['time_vs_resolution']:.2f}",
-                     "exponent_target": True})
+        # --- 5. scaling --------------------------------------------------------------------------------
+        scaling = []
+        for n in CFG["sizes"]:
+            if n == n1 and raw["1_sphere_end_to_end"]["lskit"].get("ok"):
+                t1 = raw["1_sphere_end_to_end"]
+                la, vb, li, vi = t1["lskit"], t1["vdb_tool"], t1["lskit_file"], t1["vdb_tool_file"]
+                log(f"5. scaling 1/{n}: reusing task 1")
+            else:
+                sc = sphere_scene(n)
+                lo, vo = tmp(f"t5_{n}_lskit.vdb"), tmp(f"t5_{n}_vdbtool.vdb")
+                A = {"cmd": [LSKIT, "build", sc, "-o", lo, "--quiet"], "out": [lo]}
+                B = {"cmd": [VDB_TOOL] + vt_sphere(n) + ["-write", vo], "out": [vo]}
+                la, vb, meta = measure_pair(f"5. scaling: sphere at 1/{n}", A, B)
+                li, vi = vdb_info(lo), vdb_info(vo)
+                for f in (lo, vo):
+                    if os.path.exists(f): os.remove(f)
+            scaling.append({"n": n, "voxel_size": 1.0 / n, "lskit": la, "vdb_tool": vb,
+                            "lskit_voxels": li.get("active_voxels"), "vdb_tool_voxels": vi.get("active_voxels")})
 
-    # --- 6. many primitives --------------------------------------------------------------------------
-    count, n6 = CFG["many_count"], CFG["many_n"]
-    spheres = random_spheres(count)
-    scene6, cfg6 = many_inputs(spheres, n6, str(count))
-    lo, vo = tmp("t6_lskit.vdb"), tmp("t6_vdbtool.vdb")
-    A = {"cmd": [LSKIT, "build", scene6, "-o", lo, "--quiet"], "out": [lo]}
-    B = {"cmd": [VDB_TOOL, "-config", cfg6, "-write", vo], "out": [vo]}
-    la, vb, meta = measure_pair(f"6. union of {count:,} random spheres at 1/{n6}", A, B,
-                                repeats=CFG["many_repeats"], warmup=CFG["many_warmup"])
-    li, vi = vdb_info(lo), vdb_info(vo)
-    raw["6_many"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi,
-                     "seed": SEED, "count": count}
-    runs_note = ("" if CFG["mode"] != "full" else
-                 f"{CFG['many_repeats']} run per side, no warm-up: one run takes minutes (--thorough: {R} after a warm-up)")
-    add_row("6", f"union of {count:,} random spheres (r 0.02–0.05 in the unit cube, seed {SEED}), voxel 1/{n6}", la,
-            "vdb_tool -config (sphere, union rebuild=0 per sphere)", vb, 0.2, voxels=(li.get("active_voxels"), vi.get("active_voxels")),
-            note=runs_note, short=f"{count:,} spheres")
-    if CFG["many_sub"]:
-        sub = CFG["many_sub"]
-        scene6s, cfg6s = many_inputs(spheres[:sub], n6, str(sub))
-        lo2, vo2 = tmp("t6s_lskit.vdb"), tmp("t6s_vdbtool.vdb")
-        A2 = {"cmd": [LSKIT, "build", scene6s, "-o", lo2, "--quiet"], "out": [lo2]}
-        B2 = {"cmd": [VDB_TOOL, "-config", cfg6s, "-write", vo2], "out": [vo2]}
-        la2, vb2, meta2 = measure_pair(f"6b. union of the first {sub:,} of those spheres", A2, B2, repeats=CFG["many_sub_repeats"])
-        li2, vi2 = vdb_info(lo2), vdb_info(vo2)
-        raw["6b_many_subset"] = {"lskit": la2, "vdb_tool": vb2, "meta": meta2, "lskit_file": li2, "vdb_tool_file": vi2, "count": sub}
-        add_row("6b", f"the same, first {sub:,} spheres only", la2, "vdb_tool -config", vb2, 0.2,
-                voxels=(li2.get("active_voxels"), vi2.get("active_voxels")), short=f"{sub:,} spheres")
+        def slope(xs, ys):
+            lx, ly = [math.log(x) for x in xs], [math.log(y) for y in ys]
+            mx, my = statistics.mean(lx), statistics.mean(ly)
+            return sum((a - mx) * (b - my) for a, b in zip(lx, ly)) / sum((a - mx) ** 2 for a in lx)
 
-    # Where lskit's time goes: split (bench_scene --split) and, on a miss, perf.
-    sc_split = many_inputs(spheres[:CFG["split_count"]], n6, f"split{CFG['split_count']}")[0]
-    busy = wait_quiet()
-    log(f"6. split of the build of {CFG['split_count']:,} spheres: bench_scene --split")
-    r = capture([BENCH_SCENE, sc_split, "1", "--split", "--json"])
-    try:
-        split = json.loads(r.stdout.strip().splitlines()[-1])
-    except Exception:
-        split = {"error": (r.stderr or r.stdout)[-500:]}
-    split["cmd"] = shlex.join([BENCH_SCENE, sc_split, "1", "--split", "--json"])
-    split["others_runnable_at_start"] = busy
-    raw["6_split"] = split
-    missed6 = any(row["no"] in ("6", "6b") and row["met"] is False for row in rows)
-    if opt["profile"] and missed6:
-        sc_prof = many_inputs(spheres[:CFG["profile_count"]], n6, f"prof{CFG['profile_count']}")[0]
-        raw["6_profile"] = perf_profile([LSKIT, "build", sc_prof, "-o", tmp("t6_prof.vdb"), "--quiet", "--threads", "1"],
-                                        f"6. profile of lskit build, {CFG['profile_count']:,} spheres")
+        fits = {}
+        ok = [s for s in scaling if s["lskit"].get("ok") and s["vdb_tool"].get("ok")]
+        if len(ok) >= 2:
+            for side in ("lskit", "vdb_tool"):
+                ns = [s["n"] for s in ok]
+                ts = [s[side]["median_s"] for s in ok]
+                vox = [s[f"{side}_voxels"] or 1 for s in ok]
+                rss = [s[side]["median_rss_kib"] for s in ok]
+                fits[side] = {"time_vs_resolution": slope(ns, ts), "time_vs_voxels": slope(vox, ts),
+                              "rss_vs_voxels": slope(vox, rss),
+                              "time_vs_resolution_top_two": slope(ns[-2:], ts[-2:])}
+        raw["5_scaling"] = {"sizes": scaling, "fits": fits}
+        if fits:
+            e = fits["lskit"]["time_vs_resolution"]
+            rows.append({"no": "5", "short": "scaling exponent", "task": f"scaling: sphere at voxel 1/{', 1/'.join(str(s['n']) for s in ok)}, fitted exponent of "
+                         f"time vs resolution (least squares of log t vs log N)", "lskit_s": None, "anchor": "vdb_tool -sphere",
+                         "anchor_s": None, "ratio": None, "target": 2.2, "met": e <= 2.2, "lskit_rss_kib": None,
+                         "anchor_rss_kib": None, "voxels": [None, None], "note": "exponent, not a ratio; see the scaling table",
+                         "lskit_text": f"exponent {e:.2f}", "anchor_text": f"exponent {fits['vdb_tool']['time_vs_resolution']:.2f}",
+                         "exponent_target": True})
 
-    # --- 7. lskit only: the ellipsoid and the quadric gallery ---------------------------------------
-    if "ellipsoid_s" in bs:
-        add_row("7", f"ellipsoid (1, 0.7, 0.4), voxel 1/{n1}, exact quadric distance, in-process", {"ok": True, "median_s": bs["ellipsoid_s"]},
-                voxels=(bs.get("ellipsoid_voxels"), None),
-                note=f"{bs['ellipsoid_voxels'] / bs['ellipsoid_s'] / 1e6:.1f} M voxels/s; SIMD {bs.get('quadric_simd', '?')}; bench_sphere")
-        # Issue 3's targets are per active voxel: against lskit's sphere and against createLevelSetSphere.
-        ns = bs["ns_per_voxel"]
-        for no, anchor_name, key, target in (("7a", "lskit sphere, per voxel", "lskit_sphere", 2.0),
-                                             ("7b", "createLevelSetSphere, per voxel", "openvdb_sphere", 1.0)):
-            add_row(no, f"ellipsoid (1, 0.7, 0.4) at 1/{n1}: time per active voxel", {"ok": True, "median_s": ns["lskit_ellipsoid"] * 1e-9},
-                    anchor_name, {"ok": True, "median_s": ns[key] * 1e-9}, target,
-                    lskit_text=f"{ns['lskit_ellipsoid']:.1f} ns", anchor_text=f"{ns[key]:.1f} ns",
-                    note="the same bench_sphere run", short=f"ellipsoid per voxel vs {anchor_name.split(',')[0]}")
-    gallery = os.path.join(ROOT, "data", "scenes", "quadric_gallery.json")
-    busy = wait_quiet()
-    log(f"7. quadric gallery in-process: bench_scene {gallery} {R} --json")
-    r = capture([BENCH_SCENE, gallery, str(R), "--json"])
-    try:
-        gq = json.loads(r.stdout.strip().splitlines()[-1])
-    except Exception:
-        gq = {"error": (r.stderr or r.stdout)[-500:]}
-    gq["cmd"] = shlex.join([BENCH_SCENE, gallery, str(R), "--json"])
-    gq["others_runnable_at_start"] = busy
-    go = tmp("t7_gallery.vdb")
-    ge, meta = measure_one("7. quadric gallery end to end", {"cmd": [LSKIT, "build", gallery, "-o", go, "--quiet"], "out": [go]})
-    raw["7_quadric_gallery"] = {"in_process": gq, "end_to_end": ge, "meta": meta}
-    if "build_s" in gq:
-        add_row("7", f"quadric_gallery.json at its own voxel size {gq['voxel_size']:g}, in-process buildScene",
-                {"ok": True, "median_s": gq["build_s"]}, voxels=(int(gq["active_voxels"]), None),
-                note=f"{gq['voxels_per_s'] / 1e6:.1f} M voxels/s; {gq['leaf_shapes']} shapes, {gq['csg_operations']} CSG ops; bench_scene")
-    if ge.get("ok"):
-        add_row("7", "quadric_gallery.json, `lskit build` end to end", ge,
-                voxels=(int(gq["active_voxels"]) if "active_voxels" in gq else None, None),
-                note=(f"{gq['active_voxels'] / ge['median_s'] / 1e6:.1f} M voxels/s end to end" if "active_voxels" in gq else ""))
+        # --- 6. many primitives --------------------------------------------------------------------------
+        count, n6 = CFG["many_count"], CFG["many_n"]
+        spheres = random_spheres(count)
+        scene6, cfg6 = many_inputs(spheres, n6, str(count))
+        lo, vo = tmp("t6_lskit.vdb"), tmp("t6_vdbtool.vdb")
+        A = {"cmd": [LSKIT, "build", scene6, "-o", lo, "--quiet"], "out": [lo]}
+        B = {"cmd": [VDB_TOOL, "-config", cfg6, "-write", vo], "out": [vo]}
+        la, vb, meta = measure_pair(f"6. union of {count:,} random spheres at 1/{n6}", A, B,
+                                    repeats=CFG["many_repeats"], warmup=CFG["many_warmup"])
+        li, vi = vdb_info(lo), vdb_info(vo)
+        raw["6_many"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi,
+                         "seed": SEED, "count": count}
+        runs_note = ("" if CFG["mode"] != "full" else
+                     f"{CFG['many_repeats']} run per side, no warm-up: one run takes minutes (--thorough: {R} after a warm-up)")
+        add_row("6", f"union of {count:,} random spheres (r 0.02–0.05 in the unit cube, seed {SEED}), voxel 1/{n6}", la,
+                "vdb_tool -config (sphere, union rebuild=0 per sphere)", vb, 0.2, voxels=(li.get("active_voxels"), vi.get("active_voxels")),
+                note=runs_note, short=f"{count:,} spheres")
+        if CFG["many_sub"]:
+            sub = CFG["many_sub"]
+            scene6s, cfg6s = many_inputs(spheres[:sub], n6, str(sub))
+            lo2, vo2 = tmp("t6s_lskit.vdb"), tmp("t6s_vdbtool.vdb")
+            A2 = {"cmd": [LSKIT, "build", scene6s, "-o", lo2, "--quiet"], "out": [lo2]}
+            B2 = {"cmd": [VDB_TOOL, "-config", cfg6s, "-write", vo2], "out": [vo2]}
+            la2, vb2, meta2 = measure_pair(f"6b. union of the first {sub:,} of those spheres", A2, B2, repeats=CFG["many_sub_repeats"])
+            li2, vi2 = vdb_info(lo2), vdb_info(vo2)
+            raw["6b_many_subset"] = {"lskit": la2, "vdb_tool": vb2, "meta": meta2, "lskit_file": li2, "vdb_tool_file": vi2, "count": sub}
+            add_row("6b", f"the same, first {sub:,} spheres only", la2, "vdb_tool -config", vb2, 0.2,
+                    voxels=(li2.get("active_voxels"), vi2.get("active_voxels")), short=f"{sub:,} spheres")
+
+        # Where lskit's time goes: split (bench_scene --split) and, on a miss, perf.
+        sc_split = many_inputs(spheres[:CFG["split_count"]], n6, f"split{CFG['split_count']}")[0]
+        busy = wait_quiet()
+        log(f"6. split of the build of {CFG['split_count']:,} spheres: bench_scene --split")
+        r = capture([BENCH_SCENE, sc_split, "1", "--split", "--json"])
+        try:
+            split = json.loads(r.stdout.strip().splitlines()[-1])
+        except Exception:
+            split = {"error": (r.stderr or r.stdout)[-500:]}
+        split["cmd"] = shlex.join([BENCH_SCENE, sc_split, "1", "--split", "--json"])
+        split["others_runnable_at_start"] = busy
+        raw["6_split"] = split
+        missed6 = any(row["no"] in ("6", "6b") and row["met"] is False for row in rows)
+        if opt["profile"] and missed6:
+            sc_prof = many_inputs(spheres[:CFG["profile_count"]], n6, f"prof{CFG['profile_count']}")[0]
+            raw["6_profile"] = perf_profile([LSKIT, "build", sc_prof, "-o", tmp("t6_prof.vdb"), "--quiet", "--threads", "1"],
+                                            f"6. profile of lskit build, {CFG['profile_count']:,} spheres")
+
+        # --- 7. lskit only: the ellipsoid and the quadric gallery ---------------------------------------
+        if "ellipsoid_s" in bs:
+            add_row("7", f"ellipsoid (1, 0.7, 0.4), voxel 1/{n1}, exact quadric distance, in-process", {"ok": True, "median_s": bs["ellipsoid_s"]},
+                    voxels=(bs.get("ellipsoid_voxels"), None),
+                    note=f"{bs['ellipsoid_voxels'] / bs['ellipsoid_s'] / 1e6:.1f} M voxels/s; SIMD {bs.get('quadric_simd', '?')}; bench_sphere")
+            # Issue 3's targets are per active voxel: against lskit's sphere and against createLevelSetSphere.
+            ns = bs["ns_per_voxel"]
+            for no, anchor_name, key, target in (("7a", "lskit sphere, per voxel", "lskit_sphere", 2.0),
+                                                 ("7b", "createLevelSetSphere, per voxel", "openvdb_sphere", 1.0)):
+                add_row(no, f"ellipsoid (1, 0.7, 0.4) at 1/{n1}: time per active voxel", {"ok": True, "median_s": ns["lskit_ellipsoid"] * 1e-9},
+                        anchor_name, {"ok": True, "median_s": ns[key] * 1e-9}, target,
+                        lskit_text=f"{ns['lskit_ellipsoid']:.1f} ns", anchor_text=f"{ns[key]:.1f} ns",
+                        note="the same bench_sphere run", short=f"ellipsoid per voxel vs {anchor_name.split(',')[0]}")
+        gallery = os.path.join(ROOT, "data", "scenes", "quadric_gallery.json")
+        busy = wait_quiet()
+        log(f"7. quadric gallery in-process: bench_scene {gallery} {R} --json")
+        r = capture([BENCH_SCENE, gallery, str(R), "--json"])
+        try:
+            gq = json.loads(r.stdout.strip().splitlines()[-1])
+        except Exception:
+            gq = {"error": (r.stderr or r.stdout)[-500:]}
+        gq["cmd"] = shlex.join([BENCH_SCENE, gallery, str(R), "--json"])
+        gq["others_runnable_at_start"] = busy
+        go = tmp("t7_gallery.vdb")
+        ge, meta = measure_one("7. quadric gallery end to end", {"cmd": [LSKIT, "build", gallery, "-o", go, "--quiet"], "out": [go]})
+        raw["7_quadric_gallery"] = {"in_process": gq, "end_to_end": ge, "meta": meta}
+        if "build_s" in gq:
+            add_row("7", f"quadric_gallery.json at its own voxel size {gq['voxel_size']:g}, in-process buildScene",
+                    {"ok": True, "median_s": gq["build_s"]}, voxels=(int(gq["active_voxels"]), None),
+                    note=f"{gq['voxels_per_s'] / 1e6:.1f} M voxels/s; {gq['leaf_shapes']} shapes, {gq['csg_operations']} CSG ops; bench_scene")
+        if ge.get("ok"):
+            add_row("7", "quadric_gallery.json, `lskit build` end to end", ge,
+                    voxels=(int(gq["active_voxels"]) if "active_voxels" in gq else None, None),
+                    note=(f"{gq['active_voxels'] / ge['median_s'] / 1e6:.1f} M voxels/s end to end" if "active_voxels" in gq else ""))
+
+    # --- 8. level-set operations (issue 14) on the sphere r = 0.5 at voxel 1/ops_n ------------------
+    # One input .vdb for both tools (lskit build of the sphere); each lskit filter option against the
+    # vdb_tool command of the same radius in voxels, in the same run. vdb_tool's morphology takes
+    # seconds a run, so these rows use ops_repeats runs a side after no warm-up.
+    if want(8):
+        no = CFG["ops_n"]
+        ops_in = tmp(f"t8_sphere_{no}.vdb")
+        capture([LSKIT, "build", write_json(f"t8_sphere_{no}.json", {"lskit": 1, "voxel_size": 1.0 / no, "half_width": HALF_WIDTH,
+                 "name": "surface", "shape": {"type": "sphere", "radius": 0.5}}), "-o", ops_in, "--quiet"])
+        vox = lambda world: round(world * no)  # vdb_tool's radii are in voxels
+        for no8, label, lskit_ops, vt_ops, target in (
+                ("8a", "offset 0.1 (10 voxels)", ["--offset", "0.1"], ["-dilate", f"radius={vox(0.1)}"], 0.05),
+                ("8b", "open 0.03 (3 voxels)", ["--open", "0.03"], ["-open", f"radius={vox(0.03)}"], 0.1),
+                ("8c", "close 0.03 (3 voxels)", ["--close", "0.03"], ["-close", f"radius={vox(0.03)}"], 0.1),
+                ("8d", "smooth mean:2", ["--smooth", "mean:2"], ["-mean", "iter=2"], 0.5),
+                ("8e", "smooth gaussian:2", ["--smooth", "gaussian:2"], ["-gauss", "iter=2"], 0.5),
+                ("8f", "smooth median:1", ["--smooth", "median:1"], ["-median", "iter=1"], 0.5)):
+            lo, vo = tmp(f"t{no8}_lskit.vdb"), tmp(f"t{no8}_vdbtool.vdb")
+            A = {"cmd": [LSKIT, "filter", ops_in, "-o", lo, "--quiet"] + lskit_ops, "out": [lo]}
+            B = {"cmd": [VDB_TOOL, "-read", ops_in] + vt_ops + ["-write", vo], "out": [vo]}
+            la, vb, meta = measure_pair(f"{no8}. {label} of the r=0.5 sphere at 1/{no}", A, B,
+                                        repeats=CFG["ops_repeats"], warmup=0)
+            li, vi = vdb_info(lo), vdb_info(vo)
+            raw[f"{no8}_level_set_op"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi}
+            add_row(no8, f"`lskit filter {' '.join(lskit_ops)}` of the r=0.5 sphere at 1/{no} (read, filter, write)", la,
+                    f"vdb_tool {' '.join(vt_ops)}", vb, target, voxels=(li.get("active_voxels"), vi.get("active_voxels")),
+                    note=f"{CFG['ops_repeats']} run(s) a side, no warm-up", short=label)
+        # In a scene: the offset node of a primitive against building the offset primitive directly.
+        sc_off = write_json("t8g_offset.json", {"lskit": 1, "voxel_size": 1.0 / no, "half_width": HALF_WIDTH, "name": "surface",
+                            "shape": {"type": "offset", "distance": 0.1, "child": {"type": "sphere", "radius": 0.5}}})
+        sc_big = write_json("t8g_big.json", {"lskit": 1, "voxel_size": 1.0 / no, "half_width": HALF_WIDTH, "name": "surface",
+                            "shape": {"type": "sphere", "radius": 0.6}})
+        lo, bo = tmp("t8g_offset.vdb"), tmp("t8g_big.vdb")
+        la, lb, meta = measure_pair(f"8g. scene offset 0.1 of a sphere vs the r=0.6 sphere at 1/{no}",
+                                    {"cmd": [LSKIT, "build", sc_off, "-o", lo, "--quiet"], "out": [lo]},
+                                    {"cmd": [LSKIT, "build", sc_big, "-o", bo, "--quiet"], "out": [bo]})
+        li, bi = vdb_info(lo), vdb_info(bo)
+        raw["8g_scene_offset"] = {"lskit": la, "vdb_tool": lb, "meta": meta, "lskit_file": li, "anchor_file": bi}
+        add_row("8g", f"scene: offset 0.1 of the r=0.5 sphere vs building the r=0.6 sphere, 1/{no} (end to end)", la,
+                "lskit build (sphere r=0.6)", lb, 1.3, voxels=(li.get("active_voxels"), bi.get("active_voxels")),
+                short="scene offset vs the bigger sphere")
+
+    # --- 9. particles (issue 15): 1 M spheres from a binary PLY -------------------------------------
+    # make_particles.py writes the particles (radius 1.5-3 voxels of 1/1024, in a ball of radius
+    # 0.3); bench_particles times lskit's one-pass union against ParticlesToLevelSet in-process;
+    # end to end `lskit build` of a spheres node against vdb_tool -points2ls (one radius: the mean
+    # 2.25 voxels; vdb_tool reads x y z only); the scaling fit over particle counts (in-process).
+    BENCH_PARTICLES = os.path.join(BIN, "bench_particles")
+    if want(9) and not os.access(BENCH_PARTICLES, os.X_OK):
+        notes.append(f"Task 9 skipped: {BENCH_PARTICLES} is missing (build the bench_particles target).")
+    elif want(9):
+        vs9 = 1.0 / 1024
+        make = os.path.join(ROOT, "scripts", "make_particles.py")
+        def particles(count, xyz=False):
+            path = tmp(f"pts_{count}{'_xyz' if xyz else ''}.ply")
+            if not os.path.exists(path):
+                capture([sys.executable, make, str(count), path] + (["--no-radius"] if xyz else []))
+            return path
+        def bench_particles(path, repeats, skip_openvdb=False):
+            cmd = [BENCH_PARTICLES, path, "--voxel", repr(vs9), "--half-width", str(HALF_WIDTH), "--repeats", str(repeats)]
+            if skip_openvdb: cmd.append("--skip-openvdb")
+            busy = wait_quiet()
+            log(f"9. {shlex.join(cmd)}")
+            r = capture(cmd)
+            try:
+                out = json.loads(r.stdout[r.stdout.index("{"):])
+            except Exception:
+                out = {"error": (r.stderr or r.stdout)[-500:]}
+            out["cmd"], out["others_runnable_at_start"] = shlex.join(cmd), busy
+            return out
+        count = CFG["particles"]
+        pts, pts_xyz = particles(count), particles(count, xyz=True)
+        bp = bench_particles(pts, CFG["particle_repeats"])
+        raw["9_particles_in_process"] = bp
+        if "lskit_s" in bp:
+            add_row("9a", f"{count:,} particles (r 1.5–3 voxels, ball r=0.3), voxel 1/1024, in-process: one-pass union vs "
+                    f"ParticlesToLevelSet", {"ok": True, "median_s": bp["lskit_s"]}, "ParticlesToLevelSet",
+                    {"ok": True, "median_s": bp["openvdb_s"]}, 0.25, voxels=(bp.get("lskit_active"), bp.get("openvdb_active")),
+                    note=f"bench_particles, median of {CFG['particle_repeats']} after a warm-up; ParticlesToLevelSet skipped "
+                         f"{bp.get('openvdb_skipped_small', '?')} small particle(s); lskit grid {bp['lskit_mem_bytes'] / 2**20:.0f} MiB",
+                    short=f"{count:,} particles in-process")
+        sc9 = write_json(f"t9_particles_{count}.json", {"lskit": 1, "voxel_size": vs9, "half_width": HALF_WIDTH, "name": "particles",
+                         "shape": {"type": "spheres", "file": pts, "radius": 2.25 * vs9}})
+        lo, vo = tmp("t9_lskit.vdb"), tmp("t9_vdbtool.vdb")
+        A = {"cmd": [LSKIT, "build", sc9, "-o", lo, "--quiet"], "out": [lo]}
+        B = {"cmd": [VDB_TOOL, "-read", pts_xyz, "-points2ls", f"voxel={vs9!r}", "radius=2.25", f"width={HALF_WIDTH}",
+                     "-write", vo], "out": [vo]}
+        la, vb, meta = measure_pair(f"9b. {count:,} particles end to end", A, B, repeats=CFG["particle_repeats"], warmup=0)
+        li, vi = vdb_info(lo), vdb_info(vo)
+        raw["9b_particles_end_to_end"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi}
+        mem_note = ""
+        if la.get("ok") and "lskit_mem_bytes" in bp:
+            mem_note = (f"; lskit peak RSS {la['median_rss_kib'] * 1024 / bp['lskit_mem_bytes']:.2f}× its grid's memory "
+                        f"(target ≤ 2×)")
+        add_row("9b", f"{count:,} particles from a binary PLY, `lskit build` (spheres node) end to end", la,
+                "vdb_tool -read -points2ls radius=2.25 -write", vb, 0.5, voxels=(li.get("active_voxels"), vi.get("active_voxels")),
+                note=f"vdb_tool: one radius (the mean, 2.25 voxels) for all, x y z only{mem_note}; "
+                     f"{CFG['particle_repeats']} run(s) a side, no warm-up", short=f"{count:,} particles end to end")
+        sizes, times = [], []
+        for n in CFG["particle_sizes"]:
+            b = bench_particles(particles(n), CFG["particle_repeats"], skip_openvdb=True)
+            raw.setdefault("9c_particle_scaling", []).append(dict(b, count=n))
+            if "lskit_s" in b and b["lskit_s"] > 0:
+                sizes.append(n)
+                times.append(b["lskit_s"])
+        if len(sizes) >= 2:
+            lx, ly = [math.log(x) for x in sizes], [math.log(y) for y in times]
+            mx, my = statistics.mean(lx), statistics.mean(ly)
+            e = sum((a - mx) * (b - my) for a, b in zip(lx, ly)) / sum((a - mx) ** 2 for a in lx)
+            rows.append({"no": "9c", "short": "particle scaling exponent",
+                         "task": f"particles: in-process time vs count {sizes[0]:,}–{sizes[-1]:,} at voxel 1/1024, fitted exponent",
+                         "lskit_s": None, "anchor": "—", "anchor_s": None, "ratio": None, "target": 1.1, "met": e <= 1.1,
+                         "lskit_rss_kib": None, "anchor_rss_kib": None, "voxels": [None, None],
+                         "note": "times " + ", ".join(f"{n:,}: {t:.3f} s" for n, t in zip(sizes, times)),
+                         "lskit_text": f"exponent {e:.2f}", "anchor_text": "—", "exponent_target": True})
 
     # ---------------------------------------------------------------------------------------------
     # Report
@@ -773,7 +912,7 @@ Scratch directory: `{TMP}`{' (kept)' if opt['keep'] or opt['tmp'] else ' (remove
 
 {commands_section()}
 """
-    suffix = "-quick" if opt["quick"] else ""
+    suffix = "-quick" if opt["quick"] else ("-only" if opt["only"] else "")
     with open(os.path.join(opt["out"], f"results{suffix}.md"), "w") as f: f.write(md)
     with open(os.path.join(opt["out"], f"results{suffix}.json"), "w") as f:
         json.dump({"generated": when, "elapsed_s": elapsed, "config": CFG, "options": opt, "machine": MACHINE,
@@ -782,7 +921,7 @@ Scratch directory: `{TMP}`{' (kept)' if opt['keep'] or opt['tmp'] else ' (remove
     log(f"wrote {os.path.join(opt['out'], f'results{suffix}.md')} and results{suffix}.json")
     # A full run also regenerates the summary in the README, between its bench:begin/end markers.
     readme = os.path.join(ROOT, "README.md")
-    if not opt["quick"] and os.path.exists(readme):
+    if not opt["quick"] and not opt["only"] and os.path.exists(readme):
         text = open(readme, encoding="utf-8").read()
         b, e = "<!-- bench:begin (generated by scripts/bench.sh) -->", "<!-- bench:end -->"
         if b in text and e in text:
