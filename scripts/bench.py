@@ -73,6 +73,7 @@ def parse_args(argv=None):
         only = set(t.strip() for t in a.only.split(",") if t.strip())
         bad = only - set(str(k) for k in range(1, 10))
         if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 9")
+        only = sorted(only)  # a list: the options are stored in results.json
     return {"quick": a.quick, "thorough": a.thorough, "keep": a.keep, "profile": a.profile, "wait": a.wait, "only": only,
             "build": os.path.abspath(a.build), "out": os.path.abspath(a.out),
             "tmp": os.path.abspath(a.tmp) if a.tmp else None}
@@ -102,6 +103,7 @@ def main(argv=None):
     LSKIT, BENCH_SPHERE, BENCH_SCENE = (os.path.join(BIN, n) for n in ("lskit", "bench_sphere", "bench_scene"))
     VDB_TOOL, VDB_PRINT, PERF = shutil.which("vdb_tool"), shutil.which("vdb_print"), shutil.which("perf")
     for p, what in ((LSKIT, "lskit"), (BENCH_SPHERE, "bench_sphere"), (BENCH_SCENE, "bench_scene")):
+        if what != "lskit" and not want_old: continue  # tasks 8 and 9 need lskit (and bench_particles) only
         if not os.access(p, os.X_OK):
             sys.exit(f"bench.py: {p} is missing: build first (cmake -S {ROOT} -B {opt['build']} -G Ninja "
                      f"-DCMAKE_BUILD_TYPE=Release && cmake --build {opt['build']}) or pass --build DIR")
