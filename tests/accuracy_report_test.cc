@@ -254,9 +254,9 @@ TEST(AccuracyReport, LevelSetOpsInEveryFormat)
     const std::string md = lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Markdown);
     EXPECT_TRUE(lskit_test::contains(md, "## Level-set operations against their exact answers")) << md;
     EXPECT_TRUE(lskit_test::contains(md, "at voxel size 0.025"));
-    EXPECT_TRUE(lskit_test::contains(md, "| offset +0.1 | sphere r=0.5 | scene | |p| − 0.6 | 1234 | 3.50e-04 | 1.25e-04 | 2.50e-04 |"))
+    EXPECT_TRUE(lskit_test::contains(md, R"(| offset +0.1 | sphere r=0.5 | scene | \|p\| − 0.6 | 1234 | 3.50e-04 | 1.25e-04 | 2.50e-04 |)"))
         << md;
-    EXPECT_TRUE(lskit_test::contains(md, "| offset +0.1 | sphere r=0.5 | grid | |p| − 0.6 | 1234 | 7.00e-03 |"));
+    EXPECT_TRUE(lskit_test::contains(md, R"(| offset +0.1 | sphere r=0.5 | grid | \|p\| − 0.6 | 1234 | 7.00e-03 |)"));
 
     std::istringstream csv(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Csv));
     std::string line;

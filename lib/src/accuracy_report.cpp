@@ -14,6 +14,18 @@ namespace lskit {
 
 namespace {
 
+/// Text for a Markdown table cell: a '|' inside it would end the cell (the exact answers read
+/// "|p| − 0.6"), so it is escaped as "\\|".
+std::string cell(const std::string& text)
+{
+    std::string out;
+    for (char ch : text) {
+        if (ch == '|') out += '\\';
+        out += ch;
+    }
+    return out;
+}
+
 std::string sci(double v)
 {
     if (std::isnan(v)) return "—";
@@ -169,7 +181,7 @@ void writeAccuracyMarkdown(std::ostream& o, const AccuracyReport& r)
         o << "| operation | shape | path | exact answer | voxels | max (voxels) | mean (voxels) | RMS (voxels) |\n"
              "|---|---|---|---|---|---|---|---|\n";
         for (const LevelSetOpAccuracy& a : r.levelSetOps)
-            o << "| " << a.operation << " | " << a.shape << " | " << a.path << " | " << a.exact << " | " << a.voxels
+            o << "| " << cell(a.operation) << " | " << cell(a.shape) << " | " << cell(a.path) << " | " << cell(a.exact) << " | " << a.voxels
               << " | " << sci(a.maxError) << " | " << sci(a.meanError) << " | " << sci(a.rmsError) << " |\n";
         o << "\n";
     }
