@@ -12,6 +12,12 @@ pybind11_add_module(lskit_python MODULE NO_EXTRAS src/lskit_module.cpp)
 set_target_properties(lskit_python PROPERTIES OUTPUT_NAME _lskit LIBRARY_OUTPUT_DIRECTORY ${LSKIT_PYTHON_DIR})
 target_link_libraries(lskit_python PRIVATE lskit_render lskit_io lskit_core lskit_flags)
 set_target_properties(lskit_python PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# Default symbol visibility, not pybind11's hidden preset: OpenVDB's header-defined template
+# statics (Tree::sTreeTypeName, the grid registry's entries …) must be the one copy libopenvdb.so
+# shares with its clients (GCC makes them unique symbols), as in the lskit program. Hidden in the
+# module they became a second private copy, and the interpreter's exit freed memory the other copy
+# owned ("free(): invalid pointer").
+set_target_properties(lskit_python PROPERTIES CXX_VISIBILITY_PRESET default VISIBILITY_INLINES_HIDDEN OFF)
 lskit_use_pch(lskit_python)
 
 # The .py files are copied (not configured) whenever they change.

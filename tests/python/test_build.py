@@ -98,8 +98,10 @@ def test_mesh(ball, tmp_path):
     assert np.max(np.abs(r - 1)) < 0.05 * 0.1
     assert np.max(np.linalg.norm(n - (v - [0.1, 0, 0]) / r[:, None], axis=1)) < 0.01
     assert f.min() >= 0 and f.max() < len(v)
-    t = ball.mesh(adaptivity=0.5)
-    assert t.faces.shape[1] == 3 and len(t.vertices) < len(v)
+    a = ball.mesh(adaptivity=0.5)  # adaptive: fewer vertices (quads, and triangles where volumeToMesh splits)
+    assert len(a.vertices) < len(v) and a.faces.shape[1] in (3, 4) and a.faces.max() < len(a.vertices)
+    t = ball.mesh(triangles=True)  # every quad split: (F, 3), twice the quads
+    assert t.faces.shape == (2 * len(f), 3) and len(t.vertices) == len(v)
     m.write(tmp_path / "ball.ply" if False else str(tmp_path / "ball.ply"))
     assert (tmp_path / "ball.ply").read_bytes().startswith(b"ply\n")
     with pytest.raises(lskit.InputError):
@@ -166,7 +168,7 @@ def test_scene_error_matches_the_cli(tmp_path):
         lskit.build(str(bad))
     err = e.value
     assert err.pointer == "/shape/children/0/radius"
-    assert err.line == 7 and err.column > 0
+    assert err.line == 9 and err.column > 0  # the line of "radius": -1 in the indented file
     assert err.file == str(bad)
     r = run_cli("build", bad, "-o", tmp_path / "x.vdb", check=False)
     assert r.returncode == 2
