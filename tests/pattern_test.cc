@@ -7,6 +7,7 @@
 #include "lskit/error.h"
 #include "lskit/scene.h"
 
+#include "grid_compare.h"
 #include "test_util.h"
 
 #include <gtest/gtest.h>
@@ -34,22 +35,11 @@ std::string num17(double v)
     return o.str();
 }
 
-/// Same active set, same float bits at every voxel, same values of every tile.
+/// Same active set, same float bits at every voxel, same tiles (grid_compare.h).
 void expectBitIdentical(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b)
 {
     ASSERT_GT(a.activeVoxelCount(), 0u);
-    ASSERT_EQ(a.activeVoxelCount(), b.activeVoxelCount());
-    ASSERT_EQ(a.tree().leafCount(), b.tree().leafCount());
-    for (auto it = a.tree().cbeginLeaf(); it; ++it) {
-        const auto* lb = b.tree().probeConstLeaf(it->origin());
-        ASSERT_TRUE(lb) << it->origin();
-        ASSERT_TRUE(it->getValueMask() == lb->getValueMask()) << it->origin();
-        ASSERT_EQ(std::memcmp(it->buffer().data(), lb->buffer().data(), sizeof(float) * it->SIZE), 0) << it->origin();
-    }
-    for (auto it = a.tree().cbeginValueAll(); it; ++it)
-        if (!it.isVoxelValue()) {
-            ASSERT_EQ(*it, b.tree().getValue(it.getCoord())) << it.getCoord();
-        }
+    EXPECT_EQ(lskit_test::compareExactly(a, b), "");
 }
 
 openvdb::FloatGrid::Ptr build(const std::string& shape, double vs = 0.02)

@@ -6,6 +6,7 @@
 #include "lskit/point_file.h"
 #include "lskit/scene.h"
 
+#include "grid_compare.h"
 #include "test_random.h"
 #include "test_util.h"
 
@@ -163,16 +164,7 @@ std::string num(double v)
 
 void expectSameGrid(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b)
 {
-    ASSERT_EQ(a.activeVoxelCount(), b.activeVoxelCount());
-    ASSERT_EQ(a.tree().leafCount(), b.tree().leafCount());
-    for (auto it = a.tree().cbeginLeaf(); it; ++it) {
-        const auto* lb = b.tree().probeConstLeaf(it->origin());
-        ASSERT_TRUE(lb) << it->origin();
-        ASSERT_TRUE(it->getValueMask() == lb->getValueMask()) << it->origin();
-        ASSERT_EQ(std::memcmp(it->buffer().data(), lb->buffer().data(), sizeof(float) * it->SIZE), 0) << it->origin();
-    }
-    for (auto it = a.tree().cbeginValueAll(); it; ++it)
-        if (!it.isVoxelValue()) ASSERT_EQ(*it, b.tree().getValue(it.getCoord())) << it.getCoord();
+    EXPECT_EQ(lskit_test::compareExactly(a, b), "");
 }
 
 } // namespace

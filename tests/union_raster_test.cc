@@ -9,6 +9,7 @@
 #include "lskit/scene.h"
 #include "lskit/union_raster.h"
 
+#include "grid_compare.h"
 #include "test_random.h"
 
 #include <gtest/gtest.h>
@@ -27,12 +28,7 @@ using lskit_test::Rng;
 
 namespace {
 
-std::string str(const openvdb::Coord& c)
-{
-    std::ostringstream o;
-    o << c;
-    return o.str();
-}
+using lskit_test::compareExactly;
 
 Shape leafShape(const PlacedPrimitive& p)
 {
@@ -61,38 +57,6 @@ Shape unionOf(const std::vector<Shape>& kids, bool wrap, double blend = 0)
     return u;
 }
 
-/// Exact comparison of two level sets: same tree structure, same leaves (values by bits, masks),
-/// same tiles (value and state). Returns "" when equal, else the first difference.
-std::string compareExactly(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b)
-{
-    if (a.background() != b.background()) return "backgrounds differ";
-    if (a.activeVoxelCount() != b.activeVoxelCount())
-        return "active voxels " + std::to_string(a.activeVoxelCount()) + " vs " + std::to_string(b.activeVoxelCount());
-    if (a.tree().leafCount() != b.tree().leafCount())
-        return "leaves " + std::to_string(a.tree().leafCount()) + " vs " + std::to_string(b.tree().leafCount());
-    if (a.tree().nonLeafCount() != b.tree().nonLeafCount())
-        return "internal nodes " + std::to_string(a.tree().nonLeafCount()) + " vs " +
-               std::to_string(b.tree().nonLeafCount());
-    for (auto it = a.tree().cbeginLeaf(); it; ++it) {
-        const auto* lb = b.tree().probeConstLeaf(it->origin());
-        if (!lb) return "no leaf at " + str(it->origin()) + " in the second grid";
-        if (it->getValueMask() != lb->getValueMask()) return "active masks differ in the leaf at " + str(it->origin());
-        if (std::memcmp(it->buffer().data(), lb->buffer().data(), sizeof(float) * it->SIZE) != 0) {
-            for (openvdb::Index n = 0; n < it->SIZE; ++n)
-                if (std::memcmp(&it->buffer().data()[n], &lb->buffer().data()[n], sizeof(float)) != 0)
-                    return "value at " + str(it->offsetToGlobalCoord(n)) + ": " + std::to_string(it->getValue(n)) +
-                           " vs " + std::to_string(lb->getValue(n));
-        }
-    }
-    for (auto it = a.tree().cbeginValueAll(); it; ++it) {
-        if (it.isVoxelValue()) continue;
-        const openvdb::Coord c = it.getCoord();
-        if (b.tree().getValueDepth(c) != int(it.getDepth())) return "tile depth differs at " + str(c);
-        if (std::memcmp(&*it, &b.tree().getValue(c), sizeof(float)) != 0 || b.tree().isValueOn(c) != it.isValueOn())
-            return "tile at " + str(c) + ": " + std::to_string(*it) + " vs " + std::to_string(b.tree().getValue(c));
-    }
-    return "";
-}
 
 enum class Mix { Spheres, Boxes, Quadrics, Mixed };
 
