@@ -19,22 +19,6 @@ using lskit_test::contains;
 
 namespace {
 
-std::string patternScene(const std::string& shape, double vs = 0.02)
-{
-    std::ostringstream o;
-    o.precision(17);
-    o << R"({"lskit": 1, "voxel_size": )" << vs << R"(, "shape": )" << shape << "}";
-    return o.str();
-}
-
-std::string num17(double v)
-{
-    std::ostringstream o;
-    o.precision(17);
-    o << v;
-    return o.str();
-}
-
 /// Same active set, same float bits at every voxel, same tiles (grid_compare.h).
 void expectBitIdentical(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b)
 {
@@ -44,7 +28,7 @@ void expectBitIdentical(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b
 
 openvdb::FloatGrid::Ptr build(const std::string& shape, double vs = 0.02)
 {
-    return lskit::buildScene(lskit::parseScene(patternScene(shape, vs)));
+    return lskit::buildScene(lskit::parseScene(lskit_test::sceneText(shape, vs)));
 }
 
 /// `child` (a JSON object without its closing brace) with `transform` added.
@@ -109,8 +93,8 @@ TEST(RepeatNode, BitIdenticalToTheTranslatedCopiesEvenWhenTheyOverlap)
             for (int i = 0; i < n[0]; ++i) {
                 const double t[3] = {(double(i) - 0.5 * (n[0] - 1)) * sp[0], (double(j) - 0.5 * (n[1] - 1)) * sp[1],
                                      (double(k) - 0.5 * (n[2] - 1)) * sp[2]};
-                copies.push_back(withTransform(sphere, R"({"translate": [)" + num17(t[0]) + "," + num17(t[1]) + "," +
-                                                           num17(t[2]) + "]}"));
+                copies.push_back(withTransform(sphere, R"({"translate": [)" + lskit_test::num17(t[0]) + "," + lskit_test::num17(t[1]) + "," +
+                                                           lskit_test::num17(t[2]) + "]}"));
             }
     const auto ref = build(unionOf(copies));
     const auto got = build(R"({"type": "repeat", "spacing": [0.1, 0.13, 0.1], "count": [3, 2, 4], "child": )" + sphere + "}}");
@@ -123,7 +107,7 @@ TEST(RepeatNode, CopiesOfACsgChildMatchWrittenOutCopies)
     const std::string kids = R"("children": [{"type": "box", "size": [0.16, 0.16, 0.16]}, {"type": "sphere", "radius": 0.1}]})";
     std::vector<std::string> copies;
     for (int i = 0; i < 3; ++i)
-        copies.push_back(R"({"type": "difference", "transform": {"translate": [)" + num17((i - 1.0) * 0.15) +
+        copies.push_back(R"({"type": "difference", "transform": {"translate": [)" + lskit_test::num17((i - 1.0) * 0.15) +
                          R"(, 0, 0]}, )" + kids);
     const auto ref = build(unionOf(copies));
     const auto got = build(R"({"type": "repeat", "spacing": [0.15, 1, 1], "count": [3, 1, 1], "child": {"type": "difference", )" +
@@ -137,7 +121,7 @@ TEST(RadialRepeatNode, BitIdenticalToTheRotatedCopies)
     for (int count : {2, 5}) {
         std::vector<std::string> copies;
         for (int k = 0; k < count; ++k)
-            copies.push_back(withTransform(box, R"({"rotate": [0, 0, )" + num17(360.0 * k / count) + "]}"));
+            copies.push_back(withTransform(box, R"({"rotate": [0, 0, )" + lskit_test::num17(360.0 * k / count) + "]}"));
         const auto ref = build(unionOf(copies));
         const auto got = build(R"({"type": "radial_repeat", "count": )" + std::to_string(count) + R"(, "child": )" + box + "}}");
         SCOPED_TRACE(count);
@@ -149,8 +133,8 @@ TEST(RadialRepeatNode, BitIdenticalToTheRotatedCopies)
 
 TEST(PatternNodes, CopiesOfALeafAreOneUnionOfLeaves)
 {
-    const lskit::Scene s = lskit::parseScene(patternScene(
-        R"({"type": "repeat", "spacing": [1, 1, 1], "count": [4, 5, 6], "child": {"type": "sphere", "radius": 0.4}})"));
+    const lskit::Scene s = lskit::parseScene(lskit_test::sceneText(
+        R"({"type": "repeat", "spacing": [1, 1, 1], "count": [4, 5, 6], "child": {"type": "sphere", "radius": 0.4}})", 0.02));
     ASSERT_FALSE(s.shape.isLeaf());
     EXPECT_EQ(s.shape.op(), lskit::CsgOp::Union);
     EXPECT_EQ(s.shape.children.size(), 120u);
@@ -161,7 +145,7 @@ TEST(PatternNodes, CopiesOfALeafAreOneUnionOfLeaves)
 TEST(PatternNodes, ErrorsAreLocated)
 {
     const std::string sphere = R"({"type": "sphere", "radius": 0.1})";
-    auto scene = [&](const std::string& shape) { return patternScene(shape); };
+    auto scene = [&](const std::string& shape) { return lskit_test::sceneText(shape, 0.02); };
     std::string e = errorOf(scene(R"({"type": "mirror", "axes": "xyw", "child": )" + sphere + "}"));
     EXPECT_TRUE(contains(e, "p.json:1:62: /shape/axes: unknown axes \"xyw\" (did you mean \"xy\"?)")) << e;
     e = errorOf(scene(R"({"type": "mirror", "axes": 3, "child": )" + sphere + "}"));
@@ -199,7 +183,7 @@ TEST(PatternNodes, CliBadPatternExitsTwoAndWritesNothing)
 {
     lskit_test::TempDir dir;
     lskit_test::writeFile(dir / "scene.json",
-                          patternScene(R"({"type": "repeat", "spacing": [1, -1, 1], "count": [2, 2, 2], "child": {"type": "sphere", "radius": 0.1}})"));
+                          lskit_test::sceneText(R"({"type": "repeat", "spacing": [1, -1, 1], "count": [2, 2, 2], "child": {"type": "sphere", "radius": 0.1}})", 0.02));
     const auto r = lskit_test::runCli({"build", (dir / "scene.json").string(), "-o", (dir / "out.vdb").string()});
     EXPECT_EQ(r.exitCode, 2) << lskit_test::describe(r);
     EXPECT_TRUE(contains(r.err, "/shape/spacing/1: must be > 0, got -1")) << lskit_test::describe(r);

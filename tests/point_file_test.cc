@@ -146,22 +146,6 @@ TEST(PointFile, LocatedErrors)
 
 namespace {
 
-std::string sceneWith(const std::string& shape, double vs = 0.01)
-{
-    std::ostringstream o;
-    o.precision(17);
-    o << R"({"lskit": 1, "voxel_size": )" << vs << R"(, "shape": )" << shape << "}";
-    return o.str();
-}
-
-std::string num(double v)
-{
-    std::ostringstream o;
-    o.precision(17);
-    o << v;
-    return o.str();
-}
-
 void expectSameGrid(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b)
 {
     EXPECT_EQ(lskit_test::compareExactly(a, b), "");
@@ -179,21 +163,21 @@ TEST(SpheresNode, BitIdenticalToSphereNodesInAUnion)
         const double rad = r.uni(0.02, 0.12);
         pts.push_back({double(float(c.x)), double(float(c.y)), double(float(c.z)), double(float(rad))});
         const glm::dvec4& p = pts.back();
-        centers += std::string(i ? "," : "") + "[" + num(p.x) + "," + num(p.y) + "," + num(p.z) + "]";
-        radii += std::string(i ? "," : "") + num(p.w);
-        separate += std::string(i ? "," : "") + R"({"type": "sphere", "radius": )" + num(p.w) + R"(, "center": [)" +
-                    num(p.x) + "," + num(p.y) + "," + num(p.z) + "]}";
+        centers += std::string(i ? "," : "") + "[" + lskit_test::num17(p.x) + "," + lskit_test::num17(p.y) + "," + lskit_test::num17(p.z) + "]";
+        radii += std::string(i ? "," : "") + lskit_test::num17(p.w);
+        separate += std::string(i ? "," : "") + R"({"type": "sphere", "radius": )" + lskit_test::num17(p.w) + R"(, "center": [)" +
+                    lskit_test::num17(p.x) + "," + lskit_test::num17(p.y) + "," + lskit_test::num17(p.z) + "]}";
     }
     for (const std::string transform : {std::string(), std::string(R"(, "transform": {"translate": [0.1, 0, -0.2], "rotate": [10, 20, 30], "scale": 1.5})")}) {
         const auto ref = lskit::buildScene(lskit::parseScene(
-            sceneWith(R"({"type": "union")" + transform + R"(, "children": [)" + separate + "]}")));
+            lskit_test::sceneText(R"({"type": "union")" + transform + R"(, "children": [)" + separate + "]}", 0.01)));
         const auto inl = lskit::buildScene(lskit::parseScene(
-            sceneWith(R"({"type": "spheres")" + transform + R"(, "centers": [)" + centers + "], \"radii\": [" + radii + "]}")));
+            lskit_test::sceneText(R"({"type": "spheres")" + transform + R"(, "centers": [)" + centers + "], \"radii\": [" + radii + "]}", 0.01)));
         expectSameGrid(*inl, *ref);
         TempDir dir;
         writeFile(dir / "pts.ply", binaryPly(pts, true, "radius"));
         const auto file = lskit::buildScene(lskit::parseScene(
-            sceneWith(R"({"type": "spheres")" + transform + R"(, "file": "pts.ply", "radius": 5})"),
+            lskit_test::sceneText(R"({"type": "spheres")" + transform + R"(, "file": "pts.ply", "radius": 5})", 0.01),
             (dir / "scene.json").string()));
         expectSameGrid(*file, *ref);
     }
@@ -203,9 +187,9 @@ TEST(SpheresNode, BitIdenticalToSphereNodesInAUnion)
 TEST(SpheresNode, BuildStatsCountEverySphere)
 {
     lskit::BuildStats stats;
-    lskit::buildScene(lskit::parseScene(sceneWith(R"({"type": "union", "children": [
+    lskit::buildScene(lskit::parseScene(lskit_test::sceneText(R"({"type": "union", "children": [
         {"type": "spheres", "centers": [[0, 0, 0], [0.2, 0, 0], [0, 0.3, 0]], "radius": 0.1},
-        {"type": "sphere", "radius": 0.1, "center": [0, 0, 0.3]}]})")),
+        {"type": "sphere", "radius": 0.1, "center": [0, 0, 0.3]}]})", 0.01)),
                       &stats);
     EXPECT_EQ(stats.leafShapes, 4u);
     EXPECT_EQ(stats.csgOperations, 1u);
@@ -218,7 +202,7 @@ TEST(SpheresNode, SceneErrorsNameThePlace)
     const std::string scenePath = (dir / "scene.json").string();
     auto error = [&](const std::string& shape) -> std::string {
         try {
-            lskit::parseScene(sceneWith(shape), scenePath);
+            lskit::parseScene(lskit_test::sceneText(shape, 0.01), scenePath);
         } catch (const lskit::SceneError& e) {
             return e.what();
         }
@@ -244,7 +228,7 @@ TEST(SpheresNode, CliBadPointFileExitsTwoAndWritesNothing)
 {
     TempDir dir;
     writeFile(dir / "pts.csv", "0,0,0,0.1\n0.1,0.2,inf,0.1\n");
-    writeFile(dir / "scene.json", sceneWith(R"({"type": "spheres", "file": "pts.csv"})", 0.02));
+    writeFile(dir / "scene.json", lskit_test::sceneText(R"({"type": "spheres", "file": "pts.csv"})", 0.02));
     const auto r = lskit_test::runCli({"build", (dir / "scene.json").string(), "-o", (dir / "out.vdb").string()});
     EXPECT_EQ(r.exitCode, 2) << lskit_test::describe(r);
     EXPECT_TRUE(contains(r.err, "pts.csv:2: point 1: z = inf is not a finite number")) << lskit_test::describe(r);

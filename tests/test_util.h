@@ -167,6 +167,22 @@ inline std::string describe(const RunResult& r)
 /// True when `s` contains `part`.
 inline bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
+/// A number as scene JSON text with every digit a double needs (17 significant digits), so that
+/// a value written into a scene reads back as the same double.
+inline std::string num17(double v)
+{
+    std::ostringstream o;
+    o.precision(17);
+    o << v;
+    return o.str();
+}
+
+/// The text of a scene file (format version 1) with voxel size `vs` and `shape` (JSON text).
+inline std::string sceneText(const std::string& shape, double vs)
+{
+    return R"({"lskit": 1, "voxel_size": )" + num17(vs) + R"(, "shape": )" + shape + "}";
+}
+
 
 /// Waits (up to 5 s) until process `pid` has installed a handler for signal `sig` (bit sig−1 of
 /// SigCgt in /proc/PID/status). On a loaded machine, loading the shared libraries alone can take
