@@ -81,6 +81,19 @@ find_package(PNG REQUIRED)
 find_package(Freetype REQUIRED)
 find_package(Fontconfig REQUIRED)
 find_package(Threads REQUIRED)
+# MPI (Debian's libopenmpi-dev, openmpi-bin) for `mpirun -np N lskit build`: optional; only the
+# CLI's tools/lskit/mpi_world.cpp (target lskit_cli_mpi) includes or links it.
+# FindMPI's C component needs the C language (the C API is what mpi_world.cpp calls, from C++).
+include(CheckLanguage)
+check_language(C)
+if(CMAKE_C_COMPILER)
+  enable_language(C)
+  find_package(MPI QUIET COMPONENTS C)
+endif()
+option(LSKIT_MPI "Build lskit build's MPI path (mpirun -np N lskit build; needs MPI, e.g. libopenmpi-dev)" ${MPI_C_FOUND})
+if(LSKIT_MPI AND NOT MPI_C_FOUND)
+  message(FATAL_ERROR "LSKIT_MPI needs an MPI implementation with its C bindings (Debian: libopenmpi-dev openmpi-bin)")
+endif()
 
 # Flags for lskit's own targets only.
 add_library(lskit_flags INTERFACE)

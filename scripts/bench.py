@@ -68,13 +68,13 @@ def parse_args(argv=None):
                    help="do not wait for other processes to finish before a task")
     p.add_argument("--only", metavar="LIST", default=None,
                    help="comma-separated tasks to run, e.g. 8,9,10 (tasks 1-7 run together as one block: any of them "
-                        "runs all seven; 8: the level-set operations, 9: the particles, 10: a repeat node)")
+                        "runs all seven; 8: the level-set operations, 9: the particles, 10: a repeat node, 11: MPI ranks)")
     a = p.parse_args(argv)
     only = None
     if a.only:
         only = set(t.strip() for t in a.only.split(",") if t.strip())
-        bad = only - set(str(k) for k in range(1, 11))
-        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 10")
+        bad = only - set(str(k) for k in range(1, 12))
+        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 11")
         only = sorted(only)  # a list: the options are stored in results.json
     return {"quick": a.quick, "thorough": a.thorough, "keep": a.keep, "profile": a.profile, "wait": a.wait, "only": only,
             "build": os.path.abspath(a.build), "out": os.path.abspath(a.out),
@@ -87,12 +87,14 @@ def main(argv=None):
         CFG = dict(mode="quick", repeats=2, warmup=1, t1_n=256, csg_n=128, mesh_n=128, sizes=[64, 128, 256],
                    many_count=500, many_n=256, many_repeats=2, many_warmup=0, many_sub=None, many_sub_repeats=0,
                    split_count=500, profile_count=500, ops_n=50, ops_repeats=1, particles=100000,
-                   particle_sizes=[1000, 10000, 100000], particle_repeats=2, repeat_count=6, repeat_n=128)
+                   particle_sizes=[1000, 10000, 100000], particle_repeats=2, repeat_count=6, repeat_n=128,
+                   mpi_n=256, mpi_many=500, mpi_repeats=1)
     else:
         CFG = dict(mode="full", repeats=5, warmup=1, t1_n=512, csg_n=256, mesh_n=256, sizes=[128, 256, 512, 1024],
                    many_count=10000, many_n=512, many_repeats=1, many_warmup=0, many_sub=1000, many_sub_repeats=5,
                    split_count=2000, profile_count=2000, ops_n=100, ops_repeats=2, particles=1000000,
-                   particle_sizes=[1000, 10000, 100000, 1000000], particle_repeats=3, repeat_count=20, repeat_n=512)
+                   particle_sizes=[1000, 10000, 100000, 1000000], particle_repeats=3, repeat_count=20, repeat_n=512,
+                   mpi_n=1024, mpi_many=10000, mpi_repeats=3)
         if opt["thorough"]:
             CFG.update(mode="thorough", many_repeats=5, many_warmup=1)
     R, W = CFG["repeats"], CFG["warmup"]
@@ -105,7 +107,7 @@ def main(argv=None):
     LSKIT, BENCH_SPHERE, BENCH_SCENE = (os.path.join(BIN, n) for n in ("lskit", "bench_sphere", "bench_scene"))
     VDB_TOOL, VDB_PRINT, PERF = shutil.which("vdb_tool"), shutil.which("vdb_print"), shutil.which("perf")
     for p, what in ((LSKIT, "lskit"), (BENCH_SPHERE, "bench_sphere"), (BENCH_SCENE, "bench_scene")):
-        if what != "lskit" and not want_old: continue  # tasks 8 to 10 need lskit (and bench_particles) only
+        if what != "lskit" and not want_old: continue  # tasks 8 to 11 need lskit (and bench_particles) only
         if not os.access(p, os.X_OK):
             sys.exit(f"bench.py: {p} is missing: build first (cmake -S {ROOT} -B {opt['build']} -G Ninja "
                      f"-DCMAKE_BUILD_TYPE=Release && cmake --build {opt['build']}) or pass --build DIR")
@@ -774,6 +776,54 @@ def main(argv=None):
         add_row("10", f"repeat of {rc}×{rc}×{rc} spheres (r {radius:g}, spacing {spacing:g}), voxel 1/{rn}: end to end", la,
                 "lskit, the same spheres as one union node", ub, 1.2, voxels=(li.get("active_voxels"), ui.get("active_voxels")),
                 short="repeat vs union")
+
+    # --- 11. MPI (issue 18): `mpirun -np 2 lskit build` against one process ---------------------------
+    # 2 ranks of --threads 1 against 1 process of --threads 1 (the distribution's efficiency) and of
+    # --threads 2 (the same cores used by threads instead of ranks), end to end (mpirun's start-up
+    # included), loopback only; the split (rasterization on the ranks, the serial gather and write
+    # on rank 0) from one more run's summary. The 10,000-sphere scene of task 6 lies in the unit
+    # cube, inside one 4096³ root node at 1/512: one piece holds it all (shard.h's pieces are whole
+    # root nodes), so the same spheres centred on the origin (8 root nodes) are measured too.
+    MPIRUN = shutil.which("mpirun")
+    if want(11) and not MPIRUN:
+        notes.append("Task 11 skipped: mpirun is missing (Debian: apt-get install openmpi-bin libopenmpi-dev, then rebuild).")
+    elif want(11):
+        mpi = [MPIRUN, "--oversubscribe", "--allow-run-as-root", "--mca", "btl", "self,tcp", "--mca", "btl_tcp_if_include", "lo"]
+        n11, reps = CFG["mpi_n"], CFG["mpi_repeats"]
+        spheres11 = random_spheres(CFG["mpi_many"])
+        centred = [(r, tuple(round(x - 0.5, 6) for x in c)) for r, c in spheres11]
+        scenes11 = (("11a", f"sphere r=1, voxel 1/{n11}", sphere_scene(n11), f"sphere 1/{n11}"),
+                    ("11b", f"union of {len(spheres11):,} random spheres of task 6 (unit cube: one root node), voxel 1/512",
+                     many_inputs(spheres11, 512, f"mpi{len(spheres11)}")[0], f"{len(spheres11):,} spheres"),
+                    ("11c", f"the same {len(spheres11):,} spheres centred on the origin (8 root nodes), voxel 1/512",
+                     many_inputs(centred, 512, f"mpic{len(spheres11)}")[0], f"{len(spheres11):,} centred spheres"))
+        def split_of(cmd):
+            r = capture(cmd)
+            m = re.search(r"time: build ([\d.]+) (ms|s) \(slowest rank\), serialize ([\d.]+) (ms|s) \(slowest rank\), "
+                          r"gather and write ([\d.]+) (ms|s)", r.stdout)
+            if not m: return {"error": (r.stderr or r.stdout)[-500:]}
+            sec = lambda v, u: float(v) / (1000 if u == "ms" else 1)
+            return {"build_s": sec(m[1], m[2]), "serialize_s": sec(m[3], m[4]), "write_s": sec(m[5], m[6]), "summary": r.stdout.strip()}
+        for no, label, scene, short in scenes11:
+            mo, oo = tmp(f"t{no}_mpi.vdb"), tmp(f"t{no}_one.vdb")
+            A = {"cmd": mpi + ["-np", "2", LSKIT, "build", scene, "-o", mo, "--quiet", "--threads", "1"], "out": [mo]}
+            B1 = {"cmd": [LSKIT, "build", scene, "-o", oo, "--quiet", "--threads", "1"], "out": [oo]}
+            B2 = {"cmd": [LSKIT, "build", scene, "-o", oo, "--quiet", "--threads", "2"], "out": [oo]}
+            la, b1, meta1 = measure_pair(f"{no}. {label}: 2 ranks x 1 thread vs 1 process x 1 thread", A, B1, repeats=reps, warmup=0)
+            same = os.path.exists(mo) and os.path.exists(oo) and open(mo, "rb").read() == open(oo, "rb").read()
+            la2, b2, meta2 = measure_pair(f"{no}. {label}: 2 ranks x 1 thread vs 1 process x 2 threads", A, B2, repeats=reps, warmup=0)
+            split = split_of([c for c in A["cmd"] if c != "--quiet"])
+            li = vdb_info(mo)
+            raw[f"{no}_mpi"] = {"mpi": la, "one_thread": b1, "mpi_again": la2, "two_threads": b2, "meta": [meta1, meta2],
+                                "split": split, "identical": same, "file": li}
+            sp = (f"split (one more run): build {split['build_s']:.2f} s on the slowest rank, serialize {split['serialize_s']:.2f} s, "
+                  f"gather and write on rank 0 {split['write_s']:.2f} s" if "build_s" in split else "split: not parsed")
+            add_row(f"{no}", f"{label}: `mpirun -np 2` × `--threads 1` vs 1 process `--threads 1`, end to end", la,
+                    "lskit build --threads 1", b1, 0.6, voxels=(li.get("active_voxels"), None),
+                    note=f"{reps} run(s) a side; files {'identical (cmp)' if same else 'DIFFER'}; {sp}", short=f"MPI 2×1 vs 1×1, {short}")
+            add_row(f"{no}′", f"{label}: `mpirun -np 2` × `--threads 1` vs 1 process `--threads 2`, end to end", la2,
+                    "lskit build --threads 2", b2, 1.1, voxels=(li.get("active_voxels"), None),
+                    note=f"{reps} run(s) a side", short=f"MPI 2×1 vs 1×2, {short}")
 
     # ---------------------------------------------------------------------------------------------
     # Report

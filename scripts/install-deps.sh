@@ -10,6 +10,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev
   libopenvdb-tools python3-openvdb python3-jsonschema
   libnanovdb-dev libnanovdb-tools
+  libopenmpi-dev openmpi-bin
   pybind11-dev python3-dev python3-numpy python3-pytest
   blender
 )

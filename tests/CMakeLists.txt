@@ -24,6 +24,7 @@ set(LSKIT_TEST_SOURCES
   mesh_io_test.cc
   mesh_solid_test.cc
   mesh_test.cc
+  mpi_build_test.cc
   nanovdb_io_test.cc
   operators_test.cc
   output_set_test.cc
@@ -80,6 +81,12 @@ endif()
 target_compile_definitions(lskit_tests PRIVATE
   LSKIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   LSKIT_CLI="$<TARGET_FILE:lskit_cli>")
+# mpi_build_test.cc runs `mpirun -np K lskit build` when lskit is built with MPI (else it skips).
+if(LSKIT_MPI AND MPIEXEC_EXECUTABLE)
+  # On this one file only: a target-wide definition would recompile every test file.
+  set_source_files_properties(mpi_build_test.cc TARGET_DIRECTORY lskit_tests PROPERTIES
+    COMPILE_DEFINITIONS LSKIT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+endif()
 add_dependencies(lskit_tests lskit_cli)
 gtest_discover_tests(lskit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 

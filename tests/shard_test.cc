@@ -17,6 +17,8 @@
 
 #include <cstring>
 #include <fstream>
+#include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -231,6 +233,44 @@ TEST(ShardMerge, RefusesMissingDuplicateForeignDamagedPiecesAndWritesNothing)
     const auto ok = merge(b.pieces, out);
     EXPECT_EQ(ok.exitCode, 0) << describe(ok);
     EXPECT_TRUE(lskit_test::readFile(out) == lskit_test::readFile(b.whole));
+}
+
+TEST(ShardMerge, StreamsMergeAsFilesDoAndAreCheckedTheSame)
+{
+    // mergeVdbPieceStreams (what the MPI build runs on rank 0) over pieces held in memory: the
+    // one-process bytes; a damaged stream or a truncated one is refused by the name it was given.
+    Built b;
+    buildBoth(b, "smooth_blend.json", 3, {"--fog"});
+    std::vector<std::string> held;
+    for (const std::string& p : b.pieces) held.push_back(lskit_test::readFile(p));
+    const auto streamsOf = [](const std::vector<std::string>& bytes) {
+        std::vector<lskit::PieceStream> streams;
+        for (std::size_t i = 0; i < bytes.size(); ++i)
+            streams.push_back({"held piece " + std::to_string(i), [&bytes, i] {
+                                   return std::unique_ptr<std::istream>(
+                                       std::make_unique<std::istringstream>(bytes[i], std::ios::in | std::ios::binary));
+                               }});
+        return streams;
+    };
+    const std::string out = (b.dir.path() / "streamed.vdb").string();
+    const lskit::MergeStats s = lskit::mergeVdbPieceStreams(streamsOf(held), out);
+    EXPECT_EQ(s.pieces, 3u);
+    EXPECT_EQ(s.grids, 2u);
+    EXPECT_TRUE(lskit_test::readFile(out) == lskit_test::readFile(b.whole)) << "the streamed merge differs";
+    std::vector<std::string> damaged = held;
+    damaged[2][damaged[2].size() - 100] = char(damaged[2][damaged[2].size() - 100] ^ 0x10);
+    const std::string out2 = (b.dir.path() / "no.vdb").string();
+    try {
+        lskit::mergeVdbPieceStreams(streamsOf(damaged), out2);
+        ADD_FAILURE() << "a damaged stream was merged";
+    } catch (const lskit::BadFileError& e) {
+        EXPECT_TRUE(contains(e.what(), "held piece 2")) << e.what();
+        EXPECT_TRUE(contains(e.what(), "damaged")) << e.what();
+    }
+    std::vector<std::string> cut = held;
+    cut[1].resize(cut[1].size() / 2);
+    EXPECT_THROW(lskit::mergeVdbPieceStreams(streamsOf(cut), out2), lskit::BadFileError);
+    EXPECT_FALSE(std::ifstream(out2).good()) << "nothing written";
 }
 
 std::string writeSceneFile(const lskit_test::TempDir& dir, const std::string& text)

@@ -16,10 +16,18 @@ set(LSKIT_CLI_SOURCES
   lskit/options.cpp
   lskit/progress.cpp
   lskit/render.cpp)
-add_executable(lskit_cli ${LSKIT_CLI_SOURCES} lskit/cli.h lskit/options.h lskit/progress.h)
+# The MPI side of lskit build in its own target, so that nothing else includes or links MPI;
+# without LSKIT_MPI the same file is a world of one process.
+add_library(lskit_cli_mpi STATIC lskit/mpi_world.cpp lskit/mpi_world.h)
+target_link_libraries(lskit_cli_mpi PRIVATE lskit_flags)
+if(LSKIT_MPI)
+  target_link_libraries(lskit_cli_mpi PRIVATE MPI::MPI_C)
+  target_compile_definitions(lskit_cli_mpi PRIVATE LSKIT_HAVE_MPI=1)
+endif()
+add_executable(lskit_cli ${LSKIT_CLI_SOURCES} lskit/cli.h lskit/mpi_world.h lskit/options.h lskit/progress.h)
 set_target_properties(lskit_cli PROPERTIES OUTPUT_NAME lskit RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
-target_link_libraries(lskit_cli PRIVATE lskit::core lskit::io lskit::render CLI11::CLI11 nlohmann_json::nlohmann_json
-  lskit_flags)
+target_link_libraries(lskit_cli PRIVATE lskit::core lskit::io lskit::render lskit_cli_mpi CLI11::CLI11
+  nlohmann_json::nlohmann_json lskit_flags)
 target_compile_definitions(lskit_cli PRIVATE LSKIT_VERSION="${PROJECT_VERSION}")
 lskit_use_pch(lskit_cli)
 if(LSKIT_UNITY_BUILD)

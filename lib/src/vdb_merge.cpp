@@ -46,6 +46,7 @@ struct GridPart {
 
 struct Piece {
     std::string path;
+    const PieceStream* source = nullptr;
     std::uint64_t size = 0;
     std::string uuid;
     std::size_t headerBytes = 0;
@@ -87,15 +88,18 @@ auto metaValue(const GridBase& g, const char* name, const std::string& path)
     return m->value();
 }
 
-Piece readPiece(const std::string& path)
+Piece readPiece(const PieceStream& source)
 {
-    validateVdbLayout(path); // truncation and impossible lengths, with the offending offset
+    const std::string& path = source.name;
     Piece p;
     p.path = path;
-    std::ifstream is(path, std::ios::binary);
-    if (!is) throw InputFileError(path, std::string("cannot open: ") + std::strerror(errno));
+    p.source = &source;
+    const std::unique_ptr<std::istream> in = source.open();
+    std::istream& is = *in;
     is.seekg(0, std::ios::end);
-    p.size = std::uint64_t(is.tellg());
+    const std::streamoff size = is.tellg();
+    if (!is || size < 0) throw BadFileError(path, "cannot be read (its stream fails)");
+    p.size = std::uint64_t(size);
     is.seekg(0);
     try {
         detail::ArchiveGlue archive;
@@ -187,9 +191,8 @@ Piece readPiece(const std::string& path)
 class PieceReader {
 public:
     PieceReader(const Piece& p, std::vector<char>& buffer, const WriteHooks& hooks)
-        : mPiece(p), mIs(p.path, std::ios::binary), mBuf(buffer), mHooks(hooks)
+        : mPiece(p), mStream(p.source->open()), mIs(*mStream), mBuf(buffer), mHooks(hooks)
     {
-        if (!mIs) throw InputFileError(p.path, std::string("cannot open: ") + std::strerror(errno));
         std::string header = readRaw(mIs, p.headerBytes, p.path);
         mDigest.update(header.data(), header.size() - detail::kUuidChars);
         mPos = std::int64_t(p.headerBytes);
@@ -219,7 +222,8 @@ public:
 
 private:
     const Piece& mPiece;
-    std::ifstream mIs;
+    std::unique_ptr<std::istream> mStream;
+    std::istream& mIs;
     std::vector<char>& mBuf;
     const WriteHooks& mHooks;
     ContentDigest mDigest;
@@ -304,8 +308,23 @@ openvdb::FloatGrid::Ptr makePieceFogVolume(const openvdb::FloatGrid& piece, cons
 MergeStats mergeVdbPieces(const std::vector<std::string>& paths, const std::string& output, const WriteHooks& hooks)
 {
     initializeOpenVdb();
+    std::vector<PieceStream> sources;
+    for (const std::string& path : paths) {
+        validateVdbLayout(path); // truncation and impossible lengths, with the offending offset
+        sources.push_back({path, [path] {
+                               auto is = std::make_unique<std::ifstream>(path, std::ios::binary);
+                               if (!*is) throw InputFileError(path, std::string("cannot open: ") + std::strerror(errno));
+                               return std::unique_ptr<std::istream>(std::move(is));
+                           }});
+    }
+    return mergeVdbPieceStreams(sources, output, hooks);
+}
+
+MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& sources, const std::string& output, const WriteHooks& hooks)
+{
+    initializeOpenVdb();
     std::vector<Piece> pieces;
-    for (const std::string& path : paths) pieces.push_back(readPiece(path));
+    for (const PieceStream& source : sources) pieces.push_back(readPiece(source));
     checkPieces(pieces);
     MergeStats stats;
     stats.pieces = pieces.size();

@@ -2,6 +2,7 @@
 // lskit build SCENE.json -o OUT.vdb — the main job.
 #include "cli.h"
 
+#include "mpi_world.h"
 #include "options.h"
 #include "progress.h"
 
@@ -35,6 +36,7 @@
 #include <memory>
 #include <optional>
 #include <sstream>
+#include <streambuf>
 
 namespace lskit::cli {
 
@@ -356,10 +358,155 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
                   << " in all\n";
     return 0;
 }
+
+/// A seekable stream over bytes in memory, without copying them (rank 0's own piece).
+class MemoryStream : public std::istream {
+public:
+    explicit MemoryStream(const std::string& bytes) : std::istream(nullptr), mBuf(bytes) { rdbuf(&mBuf); }
+
+private:
+    struct Buf : std::streambuf {
+        explicit Buf(const std::string& b)
+        {
+            char* p = const_cast<char*>(b.data()); // read only: the get area is never written
+            setg(p, p, p + b.size());
+        }
+        pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode which) override
+        {
+            const off_type base = dir == std::ios_base::beg ? 0 : dir == std::ios_base::cur ? gptr() - eback() : egptr() - eback();
+            return seekpos(pos_type(base + off), which);
+        }
+        pos_type seekpos(pos_type pos, std::ios_base::openmode) override
+        {
+            if (off_type(pos) < 0 || off_type(pos) > egptr() - eback()) return pos_type(off_type(-1));
+            setg(eback(), eback() + off_type(pos), egptr());
+            return pos;
+        }
+    } mBuf;
+};
+
+/// mpirun -np N lskit build (issue 18): rank r builds piece r of N (shard.h) and serializes it
+/// in memory; when every rank has succeeded, rank 0 reads the pieces over MPI and streams the
+/// one file through the merge (vdb_merge.h): the bytes of the one-process build. A failure on
+/// any rank makes every rank return its exit code, rank 0 printing what failed where; nothing is
+/// written (rank 0 writes atomically, and only after every rank succeeded).
+int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
+{
+    const auto t0 = std::chrono::steady_clock::now();
+    std::string bytes; // this rank's piece, a .vdb in the seekable layout
+    double voxels = 0, buildSeconds = 0, serializeSeconds = 0;
+    int code = 0;
+    std::string message;
+    try {
+        if (!o.shard.empty())
+            throw InputError("--shard cannot be used under mpirun: each of the " + std::to_string(world.size)
+                             + " ranks builds its own piece (rank/" + std::to_string(world.size) + ")");
+        if (o.limits.dryRun) throw InputError("--dry-run is for one process: run it without mpirun");
+        if (!o.outputs.grids.empty() || !o.outputs.mesh.empty() || !o.outputs.preview.empty() || !o.nanovdb.empty())
+            throw InputError("--grids, --mesh, --preview and --nanovdb are not available under mpirun (they need the whole "
+                             "grid in one process): make them from the written file (lskit filter, mesh, render, convert)");
+        if (o.output.empty()) throw InputError("--output is required (the .vdb file rank 0 writes)");
+        requireExtension("--output", o.output, {".vdb"});
+        if (world.rank == 0) resolveOutputTarget(o.output); // the output's directory exists: before any work
+        const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
+        const double vs = o.voxelSize > 0 ? o.voxelSize : scene.voxelSize, hw = o.halfWidth > 0 ? o.halfWidth : scene.halfWidth;
+        // This rank's share of the whole build's estimated peak (as the out-of-core build counts
+        // a piece's), against this rank's memory limit.
+        const BuildEstimate e = estimateScene(scene, vs, hw);
+        const MemoryLimit limit = memoryLimit(o.limits);
+        if (limit.bytes > 0 && std::isfinite(e.peakBytes)) {
+            const ShardPlan plan = planShards(scene, world.size, vs, hw);
+            double total = 0;
+            for (double cost : plan.cost) total += cost;
+            const double share = total > 0 ? plan.costOf(world.rank) / total : 0;
+            const double peak = kProcessBaselineBytes + 1.1 * std::max(0.0, e.peakBytes - kProcessBaselineBytes) * share;
+            if (peak > limit.bytes)
+                throw InputError(scene.fileName + ": piece " + ShardSpec{world.rank, world.size}.str() + " of the build would need "
+                                 + formatBytes(peak) + " (" + formatNumber(100 * share) + " % of " + describeEstimate(e)
+                                 + "), more than this rank's limit of " + formatBytes(limit.bytes) + " (" + limit.source
+                                 + "); run more ranks, use a larger voxel_size, or raise --max-memory");
+        }
+        const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
+        openvdb::FloatGrid::Ptr grid =
+            buildShard(scene, {world.rank, world.size}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, {});
+        if (interruptRequested()) throw Interrupted();
+        voxels = double(grid->activeVoxelCount());
+        const auto t1 = std::chrono::steady_clock::now();
+        buildSeconds = std::chrono::duration<double>(t1 - t0).count();
+        openvdb::GridCPtrVec grids{grid};
+        if (o.fog) grids.push_back(makePieceFogVolume(*grid, "density"));
+        VdbWriteOptions wo;
+        wo.codec = parseVdbCodec(o.codec);
+        wo.half = o.half;
+        wo.seekable = true;
+        std::stringstream piece(std::ios::in | std::ios::out | std::ios::binary);
+        writeVdbStream(piece, grids, openvdb::MetaMap(), wo);
+        grids.clear();
+        grid.reset(); // the grid's memory back before the bytes travel
+        bytes = std::move(piece).str();
+        serializeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+    } catch (...) {
+        code = failureExitCode(std::current_exception(), message);
+        bytes.clear();
+    }
+    const mpi::Outcome agreed = mpi::agree(code, message);
+    if (agreed.code != 0) {
+        if (world.rank == 0) {
+            for (const auto& [ranks, m] : agreed.messages) {
+                std::istringstream lines(m);
+                for (std::string line; std::getline(lines, line);) std::cerr << "lskit: error: " << ranks << ": " << line << "\n";
+            }
+            std::cerr << "lskit: nothing written: " << (agreed.messages.size() == 1 ? agreed.messages.front().first : "several ranks")
+                      << " failed\n";
+        }
+        return agreed.code;
+    }
+    const std::vector<double> all = mpi::gather({double(bytes.size()), voxels, buildSeconds, serializeSeconds});
+    if (world.rank != 0) return mpi::serve(bytes);
+    // Rank 0: the one file, streamed from the pieces.
+    const auto tw = std::chrono::steady_clock::now();
+    MergeStats merged;
+    try {
+        std::vector<PieceStream> streams;
+        streams.push_back({"rank 0's piece", [&bytes] { return std::unique_ptr<std::istream>(std::make_unique<MemoryStream>(bytes)); }});
+        for (int r = 1; r < world.size; ++r) {
+            const std::uint64_t size = std::uint64_t(all[std::size_t(4 * r)]);
+            streams.push_back({"rank " + std::to_string(r) + "'s piece", [r, size] { return mpi::remoteStream(r, size); }});
+        }
+        WriteHooks hooks;
+        hooks.interrupted = interruptRequested;
+        hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
+        merged = mergeVdbPieceStreams(streams, o.output, hooks);
+        setPendingTempFile("");
+    } catch (...) {
+        setPendingTempFile("");
+        std::string m;
+        mpi::release(failureExitCode(std::current_exception(), m));
+        throw;
+    }
+    mpi::release(0);
+    if (!c.quiet) {
+        double slowest = 0, serialize = 0, pieceBytes = 0;
+        for (int r = 0; r < world.size; ++r) {
+            slowest = std::max(slowest, all[std::size_t(4 * r + 2)]);
+            serialize = std::max(serialize, all[std::size_t(4 * r + 3)]);
+            pieceBytes += all[std::size_t(4 * r)];
+        }
+        const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
+        std::cout << "lskit build: wrote " << o.output << " from " << world.size << " MPI ranks (one piece each)\n"
+                  << "  level set: " << merged.activeVoxels << " active voxels, " << formatBytes(double(merged.bytes))
+                  << " (" << formatBytes(pieceBytes) << " of pieces sent to rank 0)\n"
+                  << "  time: build " << formatSeconds(slowest) << " (slowest rank), serialize " << formatSeconds(serialize)
+                  << " (slowest rank), gather and write " << formatSeconds(writeSeconds) << " (rank 0); "
+                  << formatSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()) << " in all\n";
+    }
+    return 0;
+}
 // ---- end of Pieces ----------------------------------------------------------------------------
 
 int runBuild(const BuildOptions& o, const Common& c)
 {
+    if (const mpi::World world = mpi::world(); world.size > 1) return runMpiBuild(o, c, world);
     if (!o.shard.empty()) return runShardBuild(o, c);
     const auto t0 = std::chrono::steady_clock::now();
     if (o.output.empty() && !o.limits.dryRun)

@@ -6,6 +6,7 @@
 #include <CLI/CLI.hpp>
 
 #include <atomic>
+#include <exception>
 #include <functional>
 #include <string>
 
@@ -37,6 +38,10 @@ Action addRender(CLI::App& app, Common& common);
 Action addFilter(CLI::App& app, Common& common);
 Action addConvert(CLI::App& app, Common& common);
 Action addMerge(CLI::App& app, Common& common);
+
+/// The exit code and message of a failure (what main() prints): 2 bad input (InputError,
+/// InputFileError), 130/143 interrupted (message "interrupted"), 1 anything else.
+int failureExitCode(const std::exception_ptr& failure, std::string& message);
 
 /// Set by SIGINT / SIGTERM; the library polls it through interruptRequested().
 extern std::atomic<int> gSignal;

@@ -51,6 +51,39 @@ void trackStagingFile(const std::string& path, bool exists)
     else gStagingFiles.erase(path);
 }
 
+int failureExitCode(const std::exception_ptr& failure, std::string& message)
+{
+    const auto interrupted = [&] {
+        message = "interrupted";
+        return gSignal.load() == SIGTERM ? 143 : 130;
+    };
+    try {
+        std::rethrow_exception(failure);
+    } catch (const lskit::Interrupted&) {
+        return interrupted();
+    } catch (const lskit::InputFileError& e) {
+        // An input that cannot be opened (missing, unreadable, a directory) is bad input: 2.
+        if (interruptRequested()) return interrupted();
+        message = e.what();
+        return 2;
+    } catch (const lskit::InputError& e) {
+        if (interruptRequested()) return interrupted();
+        message = e.what();
+        return 2;
+    } catch (const std::bad_alloc&) {
+        if (interruptRequested()) return interrupted();
+        message = "out of memory (use a larger voxel_size, a smaller domain, or --max-memory to build out of core)";
+        return 1;
+    } catch (const std::exception& e) {
+        if (interruptRequested()) return interrupted();
+        message = e.what();
+        return 1;
+    } catch (...) {
+        message = "unknown failure";
+        return 1;
+    }
+}
+
 } // namespace lskit::cli
 
 namespace {
@@ -173,20 +206,11 @@ int main(int argc, char** argv)
         for (auto& [sub, action] : actions)
             if (sub->parsed()) return action();
         return 2;
-    } catch (const lskit::Interrupted&) {
-        return interruptedExit();
-    } catch (const lskit::InputFileError& e) {
-        // An input that cannot be opened (missing, unreadable, a directory) is bad input: 2.
-        if (interruptRequested()) return interruptedExit();
-        printError(e.what());
-        return 2;
-    } catch (const lskit::InputError& e) {
-        if (interruptRequested()) return interruptedExit();
-        printError(e.what());
-        return 2;
-    } catch (const std::exception& e) {
-        if (interruptRequested()) return interruptedExit();
-        printError(e.what());
-        return 1;
+    } catch (...) {
+        std::string message;
+        const int code = failureExitCode(std::current_exception(), message);
+        if (code == 130 || code == 143) return interruptedExit();
+        printError(message);
+        return code;
     }
 }

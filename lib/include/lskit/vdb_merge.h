@@ -16,6 +16,9 @@
 #include "lskit/vdb_io.h"
 
 #include <cstdint>
+#include <functional>
+#include <istream>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -45,5 +48,22 @@ openvdb::FloatGrid::Ptr makePieceFogVolume(const openvdb::FloatGrid& piece, cons
 /// truncated one, a file that is not a piece, fog volumes scaled by another minimum), IoError for the output, Interrupted when
 /// hooks.interrupted says so; nothing is written then (an existing output keeps its bytes).
 MergeStats mergeVdbPieces(const std::vector<std::string>& pieces, const std::string& output, const WriteHooks& hooks = {});
+
+/// Where the merge reads one piece's bytes (a .vdb file as lskit build --shard writes it) from
+/// when they are not a file: memory, or another process (the MPI build sends each rank's piece
+/// to rank 0 through such a stream, so that no file system is shared).
+struct PieceStream {
+    std::string name; ///< how errors name the piece ("rank 2 of 3's piece", a path)
+    /// A new stream over the piece's bytes, positioned at byte 0. It must seek (seekg, tellg,
+    /// also to the end) and read; the merge opens it twice: once to find the piece's parts, once
+    /// to read it front to back. A stream that cannot read its bytes sets failbit or throws.
+    std::function<std::unique_ptr<std::istream>()> open;
+};
+
+/// mergeVdbPieces() over streams: the same checks (except validateVdbLayout's, which needs a
+/// file: a truncated or damaged stream fails the content-UUID check), the same bytes, the same
+/// errors, naming the pieces by PieceStream::name. Memory: a 1 MiB buffer, and whatever the
+/// streams hold.
+MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& pieces, const std::string& output, const WriteHooks& hooks = {});
 
 } // namespace lskit

@@ -1,0 +1,209 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "mpi_world.h"
+
+#include <algorithm>
+#include <cstdlib>
+#include <map>
+#include <stdexcept>
+#include <streambuf>
+
+#ifdef LSKIT_HAVE_MPI
+// The C API only: not OpenMPI's or MPICH's (deprecated) C++ bindings, which need their own library.
+#define OMPI_SKIP_MPICXX 1
+#define MPICH_SKIP_MPICXX 1
+#include <mpi.h>
+#endif
+
+namespace lskit::cli::mpi {
+
+#ifdef LSKIT_HAVE_MPI
+
+namespace {
+
+constexpr int kTagRequest = 18001; ///< rank 0 → rank r: {offset, length} (length < 0: release, offset = code)
+constexpr int kTagData = 18002;    ///< rank r → rank 0: the bytes asked for
+/// Bytes rank 0 asks for at once: large enough that the round trip is small beside the copy.
+constexpr std::int64_t kBlockBytes = 4 << 20;
+
+bool launchedByMpi()
+{
+    for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
+        if (std::getenv(name)) return true;
+    return false;
+}
+
+void finalize()
+{
+    int done = 0;
+    MPI_Finalized(&done);
+    if (!done) MPI_Finalize();
+}
+
+/// Reads a rank's bytes block by block; seeks move within the block or start a new one.
+class RemoteBuf : public std::streambuf {
+public:
+    RemoteBuf(int rank, std::int64_t size) : mRank(rank), mSize(size), mBuf(std::size_t(kBlockBytes))
+    {
+        setg(mBuf.data(), mBuf.data(), mBuf.data());
+    }
+
+protected:
+    int_type underflow() override
+    {
+        if (gptr() < egptr()) return traits_type::to_int_type(*gptr());
+        const std::int64_t pos = position();
+        if (pos >= mSize) return traits_type::eof();
+        std::int64_t request[2] = {pos, std::min(kBlockBytes, mSize - pos)};
+        MPI_Send(request, 2, MPI_INT64_T, mRank, kTagRequest, MPI_COMM_WORLD);
+        MPI_Status status;
+        MPI_Recv(mBuf.data(), int(request[1]), MPI_BYTE, mRank, kTagData, MPI_COMM_WORLD, &status);
+        int got = 0;
+        MPI_Get_count(&status, MPI_BYTE, &got);
+        mStart = pos;
+        setg(mBuf.data(), mBuf.data(), mBuf.data() + got);
+        return got > 0 ? traits_type::to_int_type(*gptr()) : traits_type::eof();
+    }
+    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override
+    {
+        const std::int64_t base = dir == std::ios_base::beg ? 0 : dir == std::ios_base::cur ? position() : mSize;
+        return seekTo(base + std::int64_t(off));
+    }
+    pos_type seekpos(pos_type pos, std::ios_base::openmode) override { return seekTo(std::int64_t(pos)); }
+
+private:
+    std::int64_t position() const { return mStart + (gptr() - eback()); }
+    pos_type seekTo(std::int64_t pos)
+    {
+        if (pos < 0 || pos > mSize) return pos_type(off_type(-1));
+        if (pos >= mStart && pos <= mStart + (egptr() - eback())) {
+            setg(eback(), eback() + (pos - mStart), egptr());
+        } else {
+            mStart = pos;
+            setg(mBuf.data(), mBuf.data(), mBuf.data());
+        }
+        return pos_type(off_type(pos));
+    }
+    int mRank;
+    std::int64_t mSize, mStart = 0;
+    std::vector<char> mBuf;
+};
+
+class RemoteStream : public std::istream {
+public:
+    RemoteStream(int rank, std::int64_t size) : std::istream(nullptr), mBuf(rank, size) { rdbuf(&mBuf); }
+
+private:
+    RemoteBuf mBuf;
+};
+
+std::string rankList(const std::vector<int>& ranks, int size)
+{
+    std::string s = ranks.size() == 1 ? "rank " : "ranks ";
+    for (std::size_t i = 0; i < ranks.size(); ++i)
+        s += (i == 0 ? "" : i + 1 == ranks.size() ? " and " : ", ") + std::to_string(ranks[i]);
+    return s + " of " + std::to_string(size);
+}
+
+} // namespace
+
+bool available() { return true; }
+
+World world()
+{
+    static const World w = [] {
+        World r;
+        if (!launchedByMpi()) return r;
+        int provided = 0;
+        MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided);
+        std::atexit(finalize);
+        MPI_Comm_rank(MPI_COMM_WORLD, &r.rank);
+        MPI_Comm_size(MPI_COMM_WORLD, &r.size);
+        return r;
+    }();
+    return w;
+}
+
+Outcome agree(int code, const std::string& message)
+{
+    const World w = world();
+    std::vector<int> codes(std::size_t(w.size), 0);
+    MPI_Allgather(&code, 1, MPI_INT, codes.data(), 1, MPI_INT, MPI_COMM_WORLD);
+    Outcome out;
+    for (int r = 0; r < w.size && out.rank < 0; ++r)
+        if (codes[std::size_t(r)] != 0) out.rank = r, out.code = codes[std::size_t(r)];
+    if (out.code == 0) return out;
+    // The messages to rank 0: their lengths, then their bytes.
+    const std::string mine = code != 0 ? message : std::string();
+    int length = int(mine.size());
+    std::vector<int> lengths(std::size_t(w.size), 0), offsets(std::size_t(w.size), 0);
+    MPI_Gather(&length, 1, MPI_INT, lengths.data(), 1, MPI_INT, 0, MPI_COMM_WORLD);
+    int total = 0;
+    for (int r = 0; r < w.size; ++r) offsets[std::size_t(r)] = total, total += lengths[std::size_t(r)];
+    std::string all(std::size_t(std::max(total, 1)), '\0');
+    MPI_Gatherv(mine.data(), length, MPI_CHAR, all.data(), lengths.data(), offsets.data(), MPI_CHAR, 0, MPI_COMM_WORLD);
+    if (w.rank != 0) return out;
+    std::vector<std::pair<std::string, std::vector<int>>> distinct; // in the order of their first rank
+    for (int r = 0; r < w.size; ++r) {
+        if (codes[std::size_t(r)] == 0) continue;
+        const std::string m = all.substr(std::size_t(offsets[std::size_t(r)]), std::size_t(lengths[std::size_t(r)]));
+        auto it = std::find_if(distinct.begin(), distinct.end(), [&](const auto& d) { return d.first == m; });
+        if (it == distinct.end()) distinct.push_back({m, {r}});
+        else it->second.push_back(r);
+    }
+    for (const auto& [m, ranks] : distinct) out.messages.push_back({rankList(ranks, w.size), m});
+    return out;
+}
+
+std::vector<double> gather(const std::vector<double>& values)
+{
+    const World w = world();
+    std::vector<double> all(w.rank == 0 ? values.size() * std::size_t(w.size) : 0);
+    MPI_Gather(values.data(), int(values.size()), MPI_DOUBLE, all.data(), int(values.size()), MPI_DOUBLE, 0, MPI_COMM_WORLD);
+    return all;
+}
+
+int serve(const std::string& bytes)
+{
+    for (;;) {
+        std::int64_t request[2] = {0, 0};
+        MPI_Recv(request, 2, MPI_INT64_T, 0, kTagRequest, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+        if (request[1] < 0) return int(request[0]);
+        const std::int64_t size = std::int64_t(bytes.size());
+        const std::int64_t from = std::clamp<std::int64_t>(request[0], 0, size);
+        const std::int64_t n = std::clamp<std::int64_t>(request[1], 0, size - from);
+        MPI_Send(bytes.data() + from, int(n), MPI_BYTE, 0, kTagData, MPI_COMM_WORLD);
+    }
+}
+
+std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size)
+{
+    return std::make_unique<RemoteStream>(rank, std::int64_t(size));
+}
+
+void release(int code)
+{
+    const World w = world();
+    for (int r = 1; r < w.size; ++r) {
+        std::int64_t request[2] = {code, -1};
+        MPI_Send(request, 2, MPI_INT64_T, r, kTagRequest, MPI_COMM_WORLD);
+    }
+}
+
+#else // without MPI: a world of one process
+
+bool available() { return false; }
+World world() { return {}; }
+Outcome agree(int code, const std::string& message)
+{
+    Outcome out;
+    if (code != 0) out = {code, 0, {{"rank 0 of 1", message}}};
+    return out;
+}
+std::vector<double> gather(const std::vector<double>& values) { return values; }
+int serve(const std::string&) { throw std::logic_error("mpi::serve without MPI"); }
+std::unique_ptr<std::istream> remoteStream(int, std::uint64_t) { throw std::logic_error("mpi::remoteStream without MPI"); }
+void release(int) {}
+
+#endif
+
+} // namespace lskit::cli::mpi

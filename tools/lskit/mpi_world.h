@@ -1,0 +1,62 @@
+// SPDX-License-Identifier: Apache-2.0
+// The MPI side of `mpirun -np N lskit build` (issue 18): whether this process is one of N ranks,
+// and the few messages the distributed build exchanges. mpi_world.cpp is the only file that
+// includes <mpi.h> (its own target, lskit_cli_mpi, is the only one that links MPI); built
+// without MPI (LSKIT_MPI off) it is a world of one process and the other calls are never made.
+//
+// The exchange: every rank builds its piece and serializes it in memory; agree() tells every
+// rank whether all of them succeeded (and rank 0 what failed where); then rank 0 reads the other
+// ranks' pieces through remoteStream() — blocks of a few MiB it asks for, which the rank
+// answers from its bytes in serve() — and writes the one file; release() ends the serving.
+// Nothing needs a shared file system. All calls are made from the main thread.
+#pragma once
+
+#include <cstdint>
+#include <istream>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace lskit::cli::mpi {
+
+struct World {
+    int rank = 0;
+    int size = 1; ///< > 1: lskit runs as one of `size` ranks under mpirun
+};
+
+/// True when lskit was built with MPI.
+bool available();
+
+/// This process's world. MPI is initialized (once; finalized at exit) only when a launcher's
+/// environment is present (OMPI_COMM_WORLD_SIZE, PMIX_RANK, PMI_RANK or PMI_SIZE: mpirun,
+/// mpiexec, srun) — a plain `lskit build` does not pay OpenMPI's singleton start-up (≈ 1.7 s
+/// here) — and MPI's own world size then decides: 1 is the one-process build.
+World world();
+
+/// What agree() found: `code` 0 when every rank succeeded, else the exit code of the lowest
+/// failing rank `rank`; on rank 0 the failures' messages, one per distinct message with the
+/// ranks that had it ("ranks 0, 1 and 2 of 3").
+struct Outcome {
+    int code = 0;
+    int rank = -1;
+    std::vector<std::pair<std::string, std::string>> messages; ///< (which ranks, message), rank 0 only
+};
+
+/// Collective: every rank passes its exit code (0: success) and, when it failed, its message.
+Outcome agree(int code, const std::string& message);
+
+/// Collective: every rank's `values` (the same count on each), concatenated in rank order on
+/// rank 0 (empty elsewhere).
+std::vector<double> gather(const std::vector<double>& values);
+
+/// On a rank > 0: answers rank 0's reads of `bytes` until rank 0 calls release(); returns the
+/// code it released with (0: the file is written).
+int serve(const std::string& bytes);
+
+/// On rank 0: a seekable stream over the `size` bytes rank `rank` serves.
+std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size);
+
+/// On rank 0: ends every other rank's serve() with `code`.
+void release(int code);
+
+} // namespace lskit::cli::mpi
