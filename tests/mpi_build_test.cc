@@ -38,16 +38,17 @@ lskit_test::RunResult runMpi(int ranks, const std::vector<std::string>& args)
 }
 
 /// The scenes and options the rank counts are checked on: sharp and smooth CSG, a quadric, a
-/// mesh node; the write options (half, fog, codecs) travel through the pieces too.
+/// mesh node; the write options (half, fog, codecs) travel through the pieces too. The smooth
+/// blend and the mesh at coarser voxels than their scenes' (4× and 2×): a second or two each.
 struct Case {
     const char* scene;
     std::vector<std::string> options;
 };
 const std::vector<Case> kCases = {
     {"classic_csg.json", {}},
-    {"smooth_blend.json", {"--codec", "none"}},
+    {"smooth_blend.json", {"--codec", "none", "--voxel-size", "0.08"}},
     {"quadric_gallery.json", {"--half", "--fog"}},
-    {"mesh_csg.json", {}},
+    {"mesh_csg.json", {"--voxel-size", "0.03"}},
 };
 
 void expectRanksWriteTheOneProcessFile(int ranks)
