@@ -109,7 +109,7 @@ TEST(MpiBuild, AFailingRankStopsEveryRankAndNothingIsWritten)
     EXPECT_TRUE(contains(r.err, "no-such-dir")) << describe(r);
     // Rank 1 alone fails (over its memory limit): a sphere with 1/6 of its surface in the root
     // node of piece 0/2 (x < 0) and 5/6 in piece 1/2's; the limit is between the two pieces'
-    // estimated peaks (about 44 and 59 MiB: the 40 MiB process baseline plus 1.1 × the piece's share of the
+    // estimated peaks (about 44 and 58 MiB: the 40 MiB process baseline plus 1.1 × the piece's share of the
     // whole build's 20.7 MiB over it; the whole build: 60.7 MiB).
     const std::string scene = (dir.path() / "s.json").string();
     lskit_test::writeFile(scene, R"({"lskit": 1, "voxel_size": 0.005, "shape": {"type": "sphere", "radius": 0.75, "center": [0.5, 1, 1]}})");
