@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <memory>
 #include <sstream>
 
 namespace lskit {
@@ -57,24 +58,29 @@ public:
             dw[a][2] = 0.5 * (-9 * t2 + 8 * t + 1);
             dw[a][3] = 0.5 * (3 * t2 - 2 * t);
         }
+        // The 4×4×4 taps lie in at most 2×2×2 leaves: look each up once (s[a] taps along axis a
+        // are in the first leaf), then read the buffers directly; a missing leaf is a tile or the
+        // background, read through the accessor.
+        int s[3];
+        for (int a = 0; a < 3; ++a) s[a] = 8 - (i0[a] & 7);
+        const float* leafData[2][2][2] = {};
+        for (int a = 0; a < (s[0] < 4 ? 2 : 1); ++a)
+            for (int b = 0; b < (s[1] < 4 ? 2 : 1); ++b)
+                for (int c = 0; c < (s[2] < 4 ? 2 : 1); ++c) {
+                    const Coord o(i0[0] + a * s[0], i0[1] + b * s[1], i0[2] + c * s[2]);
+                    if (const TreeT::LeafNodeType* leaf = mAcc.probeConstLeaf(o)) leafData[a][b][c] = leaf->buffer().data();
+                }
         double v = 0, gx = 0, gy = 0, gz = 0;
-        // z is the fastest index of a leaf: fetch the 4 values of a row at once when they lie in
-        // one leaf (5 times in 8), else one by one.
-        const bool rowInLeaf = (i0[2] & 7) <= 4;
         for (int i = 0; i < 4; ++i) {
+            const int x = i0[0] + i, lx = (x & 7) << 6, a = i >= s[0];
             double vi = 0, gyi = 0, gzi = 0;
             for (int j = 0; j < 4; ++j) {
+                const int y = i0[1] + j, lxy = lx | ((y & 7) << 3), b = j >= s[1];
                 double row[4];
-                const Coord c0(i0[0] + i, i0[1] + j, i0[2]);
-                const TreeT::LeafNodeType* leaf = rowInLeaf ? mAcc.probeConstLeaf(c0) : nullptr;
-                if (leaf) {
-                    const float* d = leaf->buffer().data() + TreeT::LeafNodeType::coordToOffset(c0);
-                    row[0] = d[0];
-                    row[1] = d[1];
-                    row[2] = d[2];
-                    row[3] = d[3];
-                } else {
-                    for (int k = 0; k < 4; ++k) row[k] = mAcc.getValue(c0.offsetBy(0, 0, k));
+                for (int k = 0; k < 4; ++k) {
+                    const int z = i0[2] + k;
+                    const float* d = leafData[a][b][k >= s[2]];
+                    row[k] = d ? d[lxy | (z & 7)] : mAcc.getValue(Coord(x, y, z));
                 }
                 double vj = 0, gzj = 0;
                 for (int k = 0; k < 4; ++k) {
@@ -107,8 +113,8 @@ bool projectToLevel(Interpolant& f, const glm::dvec3& p, double c, const glm::dv
 {
     // One interpolant evaluation per step: the Newton correction onto the level and the
     // tangential step toward p together. Done when x is on the level to 1e-6 voxel and p − x is
-    // normal to it to 1e-4 voxel (a tangential error t changes the distance by about
-    // t²/(2·distance): far below float resolution).
+    // normal to it to 1e-4 voxel, or so nearly that the distance is off by less than 1e-5 voxel
+    // (a tangential error t changes the distance by about t²/(2·distance)).
     const double vs = f.voxelSize(), tol = 1e-6 * vs, ttol = 1e-4 * vs;
     x = seed;
     const double reach2 = glm::dot(p - seed, p - seed) + 16 * vs * vs;
@@ -120,7 +126,10 @@ bool projectToLevel(Interpolant& f, const glm::dvec3& p, double c, const glm::dv
         const glm::dvec3 n = g / std::sqrt(g2), r = p - x;
         const glm::dvec3 t = r - glm::dot(r, n) * n;
         const bool onLevel = std::abs(v) < tol;
-        if (onLevel && glm::length(t) < ttol) return true;
+        // Done when the tangential error t is below ttol, or when the distance error it makes,
+        // about t²/(2|p − x|), is below 1e-5 voxel (far from the surface a looser t suffices).
+        const double t2 = glm::dot(t, t);
+        if (onLevel && (t2 < ttol * ttol || t2 < 2e-5 * vs * std::sqrt(glm::dot(r, r)))) return true;
         x -= (v / g2) * g;
         // Tangential steps only once near the level (far from it the normal is not yet right).
         if (std::abs(v) < 0.5 * vs) x += t;
@@ -182,6 +191,21 @@ bool lowerBoundAttained(const Field& field, const glm::dvec3& p, double v, doubl
     return std::abs(dx - c) < 1e-4 * vs;
 }
 
+/// lowerBoundAttained() on the grid itself, for an exact input without an analytic field: the
+/// direction of ∇D at p from the interpolant, x = p + (c − v)·∇D/|∇D|, attained when φ̃(x) = c to
+/// 1e-3 voxel (then the distance to {φ̃ = c} is |c − v| within that: the lower bound is met). Two
+/// interpolant evaluations instead of a projection; false (project) near creases, where φ̃ falls
+/// below c along the ray.
+bool lowerBoundAttainedOnGrid(Interpolant& f, const glm::dvec3& p, double v, double c, double vs)
+{
+    glm::dvec3 g;
+    f.value(p, g);
+    const double gl = glm::length(g);
+    if (!(gl > 0.5)) return false;
+    const glm::dvec3 x = p + ((c - v) / gl) * g;
+    return std::abs(f.value(x, g) - c) < 1e-3 * vs;
+}
+
 /// The distance of every active voxel of `grid` (band covering the levels) to the boundary of
 /// {φ̃ ≤ c} (shell = false, c = level) or of the wall {|φ̃| ≤ c} (shell = true, c = t/2 > 0).
 openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double level, bool shell,
@@ -192,18 +216,18 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
     const float bg = bandBackground(vs, settings.halfWidth);
     const openvdb::math::Transform& xf = grid.transform();
     openvdb::FloatGrid::Ptr out = grid.deepCopy();
-    VecTreeT feet(out->tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
     Poller poll{settings.interrupted};
     const bool exactInput = settings.exactInput;
+    // The feet of the projected voxels, per leaf (most voxels are not projected: a sparse list,
+    // gathered into a tree afterwards, costs far less than a foot tree over the whole band).
+    openvdb::tree::LeafManager<TreeT> leaves(out->tree());
+    std::vector<std::vector<std::pair<openvdb::Index, openvdb::Vec3f>>> leafFeet(leaves.leafCount());
     {
-        openvdb::tree::LeafManager<TreeT> leaves(out->tree());
-        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t n) {
             if (poll()) return;
             Interpolant f(grid.tree(), vs);
             float* data = leaf.buffer().data();
-            VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
             for (auto it = leaf.beginValueOn(); it; ++it) {
-                fl->setValueOff(it.pos());
                 const double v = data[it.pos()];
                 const double c = shell ? std::copysign(level, v) : level;
                 const double s = shell ? (c < 0 ? -1.0 : 1.0) : 1.0;
@@ -221,11 +245,15 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                     data[it.pos()] = float(e);
                     continue;
                 }
+                if (exactInput && !settings.inputField && lowerBoundAttainedOnGrid(f, p, v, c, vs)) {
+                    data[it.pos()] = float(e);
+                    continue;
+                }
                 glm::dvec3 x;
                 if (projectToLevel(f, p, c, p, x)) {
                     data[it.pos()] = float(std::copysign(glm::length(p - x), e));
                     const glm::dvec3 off = x - p;
-                    fl->setValueOn(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
+                    leafFeet[n].emplace_back(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
                 } else {
                     data[it.pos()] = float(e);
                 }
@@ -233,18 +261,27 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
         });
     }
     poll.check();
-    // Near edges and creases the projection can find a foot that is only locally nearest; any
-    // neighbour's foot is also on the boundary, so the distance is at most |p − x_q|.
-    TreeT result(out->tree());
+    VecTreeT feet(openvdb::Vec3f(0.f));
     {
-        openvdb::tree::LeafManager<TreeT> leaves(result);
-        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+        openvdb::tree::ValueAccessor<VecTreeT> facc(feet);
+        for (std::size_t n = 0; n < leafFeet.size(); ++n) {
+            const Coord o = leaves.leaf(n).origin();
+            for (const auto& [pos, off] : leafFeet[n]) facc.setValueOn(o + TreeT::LeafNodeType::offsetToLocalCoord(pos), off);
+        }
+    }
+    leafFeet.clear();
+    // Near edges and creases the projection can find a foot that is only locally nearest; any
+    // neighbour's foot is also on the boundary, so the distance is at most |p − x_q|. (Only the
+    // projected voxels: reads the feet, writes each voxel's own value.)
+    if (!feet.empty()) {
+        openvdb::tree::LeafManager<VecTreeT> footLeaves(feet);
+        footLeaves.foreach([&](VecTreeT::LeafNodeType& own, size_t) {
             if (poll()) return;
             openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
-            const VecTreeT::LeafNodeType* own = feet.probeConstLeaf(leaf.origin());
-            float* data = leaf.buffer().data();
-            for (auto it = leaf.beginValueOn(); it; ++it) {
-                if (!own || !own->isValueOn(it.pos())) continue;
+            TreeT::LeafNodeType* leaf = out->tree().probeLeaf(own.origin());
+            if (!leaf) return;
+            float* data = leaf->buffer().data();
+            for (auto it = own.cbeginValueOn(); it; ++it) {
                 const float v = data[it.pos()];
                 const Coord c = it.getCoord();
                 double best = std::abs(double(v));
@@ -262,8 +299,6 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
         });
     }
     poll.check();
-    out->tree().clear();
-    out->tree().merge(result);
     if (shell) {
         // Deeper inside than the input's band is the cavity of the wall: outside.
         for (auto it = out->tree().beginValueOff(); it; ++it)
@@ -417,33 +452,40 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
     if (feet.activeVoxelCount() == 0) throw EmptyResult("the level set has no surface to extend the band from");
 
     // Carry the feet outward one layer at a time: each new voxel takes the nearest of its 26
-    // neighbours' feet. Voxels beyond the range wanted (plus two voxels) are dropped.
+    // neighbours' feet. Voxels beyond the range wanted (plus two voxels) are dropped. Only the
+    // frontier (the voxels reached in the last layer) is dilated and visited per layer, so the
+    // cost is the number of voxels reached, not layers × the whole band.
     const double keepLo = std::min(lo, 0.0) - 2 * vs, keepHi = std::max(hi, 0.0) + 2 * vs;
     const int layers = int(std::ceil((std::max(std::abs(lo), std::abs(hi)) - double(bgIn)) / vs)) + 4;
+    openvdb::MaskTree known(feet, false, openvdb::TopologyCopy());
+    auto frontier = std::make_unique<openvdb::MaskTree>(known);
     openvdb::MaskTree everNew(false);
     for (int layer = 0; layer < layers; ++layer) {
-        openvdb::MaskTree prev(feet, false, openvdb::TopologyCopy());
-        openvdb::tools::dilateActiveValues(feet, 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
-                                           openvdb::tools::IGNORE_TILES);
-        std::atomic<std::size_t> added{0};
-        openvdb::tree::LeafManager<VecTreeT> leaves(feet);
-        leaves.foreach([&](VecTreeT::LeafNodeType& leaf, size_t) {
+        auto nextPtr = std::make_unique<openvdb::MaskTree>(*frontier);
+        openvdb::MaskTree& next = *nextPtr;
+        openvdb::tools::dilateActiveValues(next, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
+        next.topologyDifference(known);
+        openvdb::tools::pruneInactive(next);
+        if (next.empty()) break;
+        // Allocate the new voxels' leaves first: the parallel pass below writes only into them
+        // (each leaf of `next` by one task) and reads only voxels already known.
+        feet.topologyUnion(next);
+        openvdb::tree::LeafManager<openvdb::MaskTree> leaves(next);
+        leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
             if (poll()) return;
-            openvdb::tree::ValueAccessor<const openvdb::MaskTree> known(prev);
+            openvdb::tree::ValueAccessor<const openvdb::MaskTree> kacc(known);
             openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
             openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
-            std::vector<std::pair<openvdb::Index, openvdb::Vec3f>> set;
-            std::vector<openvdb::Index> drop;
+            VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const Coord c = it.getCoord();
-                if (known.isValueOn(c)) continue;
                 double best = std::numeric_limits<double>::infinity();
                 openvdb::Vec3f bestOff(0.f);
                 for (int dx = -1; dx <= 1; ++dx)
                     for (int dy = -1; dy <= 1; ++dy)
                         for (int dz = -1; dz <= 1; ++dz) {
                             const Coord q = c.offsetBy(dx, dy, dz);
-                            if (!(dx | dy | dz) || !known.isValueOn(q)) continue;
+                            if (!(dx | dy | dz) || !kacc.isValueOn(q)) continue;
                             const openvdb::Vec3f o = facc.getValue(q);
                             const openvdb::Vec3f r(float(dx * vs) + o.x(), float(dy * vs) + o.y(),
                                                    float(dz * vs) + o.z());
@@ -456,20 +498,17 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
                 // but carries a foot for its neighbours; others only within the range wanted.
                 const bool inBand = acc.isValueOn(c);
                 if (!std::isfinite(best) || (!inBand && (est < keepLo || est > keepHi))) {
-                    drop.push_back(it.pos());
+                    fl->setValueOff(it.pos());
+                    leaf.setValueOff(it.pos());
                     continue;
                 }
-                set.emplace_back(it.pos(), bestOff);
+                fl->setValueOnly(it.pos(), bestOff);
             }
-            for (auto& [pos, off] : set) leaf.setValueOnly(pos, off);
-            for (auto pos : drop) leaf.setValueOff(pos);
-            added += set.size();
         });
         poll.check();
-        openvdb::MaskTree grown(feet, false, openvdb::TopologyCopy());
-        grown.topologyDifference(prev);
-        everNew.topologyUnion(grown);
-        if (added == 0) break;
+        known.topologyUnion(next);
+        everNew.topologyUnion(next);
+        frontier = std::move(nextPtr);
     }
 
     // Refine every new voxel's foot on φ̃'s zero set and take its distance.
@@ -543,7 +582,7 @@ openvdb::FloatGrid::Ptr twoStage(const openvdb::FloatGrid& grid, double first, c
 {
     const double vs = grid.voxelSize()[0];
     LevelSetOpSettings wide = s;
-    wide.halfWidth = s.halfWidth + std::abs(first) / vs + 4;
+    wide.halfWidth = s.halfWidth + std::abs(first) / vs + 1.5;
     openvdb::FloatGrid::Ptr a = offsetLevelSet(grid, first, wide);
     LevelSetOpSettings second = s;
     second.exactInput = true;
@@ -593,7 +632,12 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     LevelSetOpSettings renorm = s;
     renorm.exactInput = false;
     renorm.inputField = nullptr;
-    openvdb::FloatGrid::Ptr wide = covered(*g, 0, 0, renorm);
+    // The band only needs one voxel beyond the result's: every voxel is projected onto the zero
+    // set from where it is, and only the first step reads the interpolant that far out (the
+    // steps near the zero set read within two voxels of it); the extension makes the band whole
+    // where the filter's band edge falls short of the result's.
+    const double w = s.halfWidth * g->voxelSize()[0] + g->voxelSize()[0];
+    openvdb::FloatGrid::Ptr wide = extendBand(*g, -w, w, s.interrupted);
     openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, 0.0, false, renorm);
     requireSurface(*out, "the smoothing leaves no surface in the grid");
     return out;
