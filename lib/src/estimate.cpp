@@ -11,10 +11,12 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <vector>
 
 namespace lskit {
 
@@ -159,6 +161,10 @@ struct NodeEstimate {
     double area = 0;
     double gridBytes = 0;
     double peakBytes = 0;
+    /// An upper bound of the node's leaves where one is known (a sphere set, and the CSG nodes
+    /// over such sets): leavesFor(area) assumes a thin band, which many overlapping spheres fill
+    /// solid. Infinite when unknown.
+    double leafCap = std::numeric_limits<double>::infinity();
 };
 
 double leavesFor(double area, double vs, double hw)
@@ -177,9 +183,10 @@ double nodesOverlapping(const Bounds& b, double vs, double dim)
     return n;
 }
 
-double bytesFor(double area, double vs, double hw, const Bounds& where)
+double bytesFor(double area, double vs, double hw, const Bounds& where,
+                double leafCap = std::numeric_limits<double>::infinity())
 {
-    const double leaves = leavesFor(area, vs, hw);
+    const double leaves = std::min(leavesFor(area, vs, hw), leafCap);
     const Bounds grown = where.expanded(hw * vs);
     // Internal nodes: those the surface needs by its area, but at least one for every node-sized
     // cube the shape's box straddles (a small shape around the origin touches eight of each), and
@@ -193,6 +200,49 @@ double bytesFor(double area, double vs, double hw, const Bounds& where)
     return leaves * kLeafBytes + int1 * kInt1Bytes + int2 * kInt2Bytes;
 }
 
+/// Leaves (8³ voxels) a sphere set's band can reach, counted on a bitmap of cells over `where`
+/// (the set's bounds ∩ the domain, grown by the band): every cell that some sphere's box grown by
+/// the band overlaps. The cells are leaves, or blocks of 2ᵏ leaves a side when the box would
+/// need more than 2²⁶ of them (each then counts as its 8ᵏ leaves): an upper bound of the leaves
+/// of the union that does not count a voxel twice where spheres overlap. Linear in the spheres.
+double sphereSetLeaves(const SphereSet& set, const Affine& toWorld, const Bounds& where, double vs, double hw)
+{
+    if (where.isEmpty() || !where.isFinite()) return std::numeric_limits<double>::infinity();
+    double cell = 8 * vs, perCell = 1;
+    std::int64_t lo[3], n[3];
+    for (;;) {
+        double cells = 1;
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::int64_t(std::floor(where.min[a] / cell));
+            n[a] = std::int64_t(std::floor(where.max[a] / cell)) - lo[a] + 1;
+            cells *= double(n[a]);
+        }
+        if (cells <= double(1 << 26)) break;
+        cell *= 2;
+        perCell *= 8;
+    }
+    std::vector<std::uint64_t> bits(std::size_t((n[0] * n[1] * n[2] + 63) / 64), 0);
+    const double grow = hw * vs;
+    for (const Sphere& sp : *set.spheres) {
+        const Bounds b = toWorld.apply(sp.bounds()).expanded(grow).intersected(where);
+        if (b.isEmpty()) continue;
+        std::int64_t c0[3], c1[3];
+        for (int a = 0; a < 3; ++a) {
+            c0[a] = std::clamp<std::int64_t>(std::int64_t(std::floor(b.min[a] / cell)) - lo[a], 0, n[a] - 1);
+            c1[a] = std::clamp<std::int64_t>(std::int64_t(std::floor(b.max[a] / cell)) - lo[a], 0, n[a] - 1);
+        }
+        for (std::int64_t x = c0[0]; x <= c1[0]; ++x)
+            for (std::int64_t y = c0[1]; y <= c1[1]; ++y)
+                for (std::int64_t z = c0[2]; z <= c1[2]; ++z) {
+                    const std::uint64_t i = std::uint64_t((x * n[1] + y) * n[2] + z);
+                    bits[i >> 6] |= std::uint64_t(1) << (i & 63);
+                }
+    }
+    double count = 0;
+    for (std::uint64_t w : bits) count += double(__builtin_popcountll(w));
+    return count * perCell;
+}
+
 NodeEstimate estimateNode(const Shape& s, const RasterSettings& st)
 {
     NodeEstimate out;
@@ -201,11 +251,14 @@ NodeEstimate estimateNode(const Shape& s, const RasterSettings& st)
         const PlacedPrimitive& p = s.leaf();
         out.area = estimatedArea(p, st.domain.expanded(hw * vs));
         const Bounds where = p.bounds().intersected(st.domain);
-        if (std::holds_alternative<SphereSet>(p.primitive) && where.isFinite()) {
-            // Overlapping spheres: the band cannot hold more voxels than their box.
-            out.area = std::min(out.area, boxVolume(where.expanded(hw * vs)) / (2 * hw * vs));
+        if (const auto* set = std::get_if<SphereSet>(&p.primitive); set && where.isFinite()) {
+            // Overlapping spheres: the band holds no more voxels than the leaves it reaches
+            // (each counted once), nor than the box of the set.
+            out.leafCap = sphereSetLeaves(*set, p.toWorld, where.expanded(hw * vs), vs, hw);
+            out.area = std::min({out.area, boxVolume(where.expanded(hw * vs)) / (2 * hw * vs),
+                                 out.leafCap * double(LeafT::SIZE) * vs * vs / (2 * hw)});
         }
-        out.gridBytes = bytesFor(out.area, vs, hw, where);
+        out.gridBytes = bytesFor(out.area, vs, hw, where, out.leafCap);
         out.peakBytes = out.gridBytes;
         if (!p.exact()) {
             // Redistancing a non-exact leaf: the rasterized bound (a band wider by the thickness
@@ -242,13 +295,16 @@ NodeEstimate estimateNode(const Shape& s, const RasterSettings& st)
     const Bounds roi = s.bounds().expanded((child.halfWidth + 2) * vs);
     child.domain = st.domain.intersected(roi);
     double sumBytes = 0, maxExtra = 0;
+    out.leafCap = 0;
     for (const Shape& c : s.children) {
         const NodeEstimate e = estimateNode(c, child);
         out.area += e.area;
+        out.leafCap += e.leafCap; // a sharp or smooth CSG result has no more leaves than its children
         sumBytes += e.gridBytes;
         maxExtra = std::max(maxExtra, e.peakBytes - e.gridBytes);
     }
-    out.gridBytes = bytesFor(out.area, vs, hw, s.bounds().intersected(st.domain));
+    if (s.blend > 0) out.leafCap = std::numeric_limits<double>::infinity(); // a blend widens the band
+    out.gridBytes = bytesFor(out.area, vs, hw, s.bounds().intersected(st.domain), out.leafCap);
     // Every child's grid may be alive at once (the parallel reduction, or the running
     // accumulator of a smooth chain), plus the largest transient of one child.
     out.peakBytes = sumBytes + maxExtra;
@@ -305,7 +361,7 @@ BuildEstimate estimateBuild(const Shape& shape, const RasterSettings& settings)
     BuildEstimate e;
     const double vs = settings.voxelSize, hw = settings.halfWidth;
     e.activeVoxels = n.area * 2 * hw / (vs * vs);
-    e.leaves = leavesFor(n.area, vs, hw);
+    e.leaves = std::min(leavesFor(n.area, vs, hw), n.leafCap);
     e.gridBytes = n.gridBytes;
     e.peakBytes = kProcessBaselineBytes + kRssPerGridByte * n.peakBytes;
     return e;

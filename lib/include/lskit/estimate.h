@@ -18,7 +18,10 @@
 // voxel) and a copy of the grid. Overlapping children are counted in full, so unions of
 // overlapping shapes are over-estimated: the estimate is meant to be an upper bound of the
 // order of magnitude, for refusing absurd jobs before allocating anything, not a prediction to
-// the byte.
+// the byte. A sphere set (a `spheres` node) is the exception: its leaves are counted once each
+// on a bitmap of the leaves its spheres' band-grown boxes reach, and its active voxels are at
+// most those leaves' voxels, so a dense cloud of overlapping particles is not counted sphere
+// by sphere.
 #pragma once
 
 #include "lskit/rasterize.h"
