@@ -7,10 +7,13 @@
 #include "lskit/error.h"
 #include "lskit/estimate.h"
 #include "lskit/scene.h"
+#include "lskit/sphere_set.h"
+#include "lskit/union_raster.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 #include <string>
 
 namespace {
@@ -94,6 +97,40 @@ TEST(Estimate, MatchesBuildsOfCurvedPrimitives)
     compareWithBuild(R"({"type": "ellipsoid", "radii": [1, 0.7, 0.4]})", 1.0 / 128, 0.02);
     compareWithBuild(R"({"type": "capsule", "a": [0, 0, 0], "b": [0.3, 0.4, 1], "radius": 0.3})", 1.0 / 128, 0.02);
     compareWithBuild(R"({"type": "sphere", "radius": 1, "transform": {"scale": [1, 0.7, 0.4]}})", 1.0 / 64, 0.03);
+}
+
+TEST(Estimate, DenseSphereSetIsAnUpperBoundNotASumOverSpheres)
+{
+    // 4,000 particles of radius 1.5–3 voxels in a ball of 25 voxels: their bands overlap into
+    // one solid block, which the sum over spheres would count about 5 times over.
+    const double vs = 1.0 / 128, hw = 3;
+    std::mt19937 rng(20261218);
+    std::uniform_real_distribution<double> u(-1, 1), ur(1.5, 3.0);
+    std::vector<lskit::Sphere> spheres;
+    double sumVoxels = 0;
+    while (spheres.size() < 4000) {
+        const glm::dvec3 c(u(rng), u(rng), u(rng));
+        if (glm::dot(c, c) > 1) continue;
+        const double r = ur(rng) * vs;
+        spheres.emplace_back(r, 25 * vs * c);
+        sumVoxels += 4 * kPi * r * r * 2 * hw / (vs * vs);
+    }
+    const lskit::PlacedPrimitive set{lskit::SphereSet(std::move(spheres)), lskit::Affine()};
+    lskit::RasterSettings rs;
+    rs.voxelSize = vs;
+    rs.halfWidth = hw;
+    const auto grid = lskit::rasterizeUnion({&set}, rs);
+    lskit::Shape shape;
+    shape.node = set;
+    const lskit::BuildEstimate e = lskit::estimateBuild(shape, rs);
+    const double active = double(grid->activeVoxelCount()), leaves = double(grid->tree().leafCount());
+    ASSERT_GT(sumVoxels, 3 * active); // the case is dense
+    EXPECT_GE(e.activeVoxels, active);
+    EXPECT_LE(e.activeVoxels, 2.0 * active);
+    EXPECT_GE(e.leaves, leaves);
+    EXPECT_LE(e.leaves, 2.0 * leaves);
+    EXPECT_GE(e.gridBytes, 0.9 * double(grid->memUsage()));
+    EXPECT_LE(e.gridBytes, 2.0 * double(grid->memUsage()));
 }
 
 TEST(Estimate, OverEstimatesGridAlignedFlatFaces)
