@@ -42,13 +42,16 @@ set(LSKIT_CORE_SOURCES
   src/shard.cpp
   src/sphere_set.cpp
   src/transform.cpp
-  src/union_raster.cpp)
+  src/union_raster.cpp
+  src/warp.cpp
+  src/warp_build.cpp)
 set(LSKIT_CORE_PRIVATE_HEADERS
   src/central4_stencils.h
   src/distance_functors.h
   src/level_set_ops_build.h
   src/quadric_batch.inc
-  src/rasterize_kernel.h)
+  src/rasterize_kernel.h
+  src/warp_build.h)
 
 # lskit::io — reading, validating and writing .vdb files; mesh file formats; atomic writes.
 set(LSKIT_IO_SOURCES
@@ -118,7 +121,8 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/union_raster.h
   include/lskit/vdb_io.h
   include/lskit/vdb_merge.h
-  include/lskit/vdb_validate.h)
+  include/lskit/vdb_validate.h
+  include/lskit/warp.h)
 set(LSKIT_PUBLIC_HEADERS ${LSKIT_PUBLIC_HEADERS} PARENT_SCOPE)
 list(TRANSFORM LSKIT_PUBLIC_HEADERS PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/ OUTPUT_VARIABLE _lskit_headers_abs)
 set(LSKIT_PUBLIC_HEADERS_ABS ${_lskit_headers_abs} PARENT_SCOPE)

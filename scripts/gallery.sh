@@ -87,5 +87,9 @@ pic lattice lattice "A lattice (lattice): a 6×6×3 repeat of a joint of three r
 pic revolved_vase revolved_vase "Revolved profiles (revolved_vase): a polygon crossing the axis, and a rounded rectangle off it" --view iso
 pic extruded_profile extruded_profile "Extruded profiles (extruded_profile): an ellipse minus a triangle, and a radial repeat of a rounded bar" --view iso
 
+echo "## Warps" >>"$md"; echo >>"$md"
+pic twisted_column twisted_column "A twisted column (twisted_column): a fluted column twisted by 90° over its height, redistanced to exact distances" --view iso
+pic bent_pipe bent_pipe "A bent pipe (bent_pipe): an extruded ring with revolved flanges, bent by about 90° (radius 0.9)" --view iso
+
 mv "$md" docs/gallery.md
 echo docs/gallery.md

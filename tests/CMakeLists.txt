@@ -43,7 +43,8 @@ set(LSKIT_TEST_SOURCES
   union_raster_test.cc
   vdb_io_test.cc
   vdb_validate_test.cc
-  vdb_write_test.cc)
+  vdb_write_test.cc
+  warp_test.cc)
 add_executable(lskit_tests ${LSKIT_TEST_SOURCES} central4_derivation.h grid_compare.h test_random.h test_util.h)
 # The suite covers all three layers and the CLI.
 target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest GTest::gtest_main

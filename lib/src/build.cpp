@@ -3,6 +3,7 @@
 
 #include "lskit/csg.h"
 #include "level_set_ops_build.h"
+#include "warp_build.h"
 #include "lskit/error.h"
 #include "lskit/redistance.h"
 #include "lskit/union_raster.h"
@@ -66,6 +67,7 @@ double workUnits(const Shape& s)
 {
     if (s.isLeaf()) return s.leaf().exact() ? 1 : 2;
     if (s.isLevelSetOp()) return 1 + workUnits(s.children.front());
+    if (s.isWarp()) return 2;
     double n = kCsgUnits * double(s.children.size() - 1) + (s.blend > 0 ? 1 : 0);
     for (const Shape& c : s.children) n += workUnits(c);
     return n;
@@ -91,7 +93,7 @@ std::size_t primitiveCount(const Shape& s)
 std::size_t csgOperationCount(const Shape& s)
 {
     if (s.isLeaf()) return 0;
-    if (s.isLevelSetOp()) return csgOperationCount(s.children.front());
+    if (s.isLevelSetOp() || s.isWarp()) return csgOperationCount(s.children.front());
     std::size_t n = s.children.size() - 1;
     for (const Shape& c : s.children) n += csgOperationCount(c);
     return n;
@@ -215,6 +217,13 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
         return detail::buildLevelSetOp(
             s, settings, [&](const RasterSettings& cs) { return compose(s.children.front(), cs, tracker); },
             tracker.unit(s.levelSetOp().kind == LevelSetOp::Kind::Smooth ? "smooth" : "offset"));
+    }
+    if (s.isWarp()) {
+        // Twist, bend, taper, elongate (warp.h): the warped field, rasterized and redistanced.
+        RasterSettings ws = settings;
+        if (auto unit = tracker.unit("rasterize")) ws.progress = [unit](double f, const char*) { unit(f); };
+        else ws.progress = nullptr;
+        return detail::buildWarp(s, ws, tracker.unit("redistance"));
     }
     RasterSettings childSettings = settings;
     if (s.blend > 0) {

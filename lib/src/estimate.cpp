@@ -237,6 +237,21 @@ NodeEstimate estimateNode(const Shape& s, const RasterSettings& st)
         out.peakBytes = std::max(e.peakBytes, 5 * e.gridBytes) + out.gridBytes;
         return out;
     }
+    if (s.isWarp()) {
+        // The child's area (warps here stretch it by at most their Lipschitz bound), rasterized
+        // with a band wider by that bound and redistanced (the grid, foot points and a copy).
+        RasterSettings child = st;
+        child.domain = Bounds::infinite();
+        const Warp& w = s.warp();
+        const NodeEstimate e = estimateNode(s.children.front(), child);
+        const double scale = w.toWorld.sigmaMax();
+        out.area = e.area * scale * scale * (w.kind == Warp::Kind::Elongate ? 1.5 : w.lipschitz());
+        const Bounds where = s.bounds().intersected(st.domain);
+        out.gridBytes = bytesFor(out.area, vs, hw, where);
+        out.peakBytes = std::max(e.peakBytes, w.needsRedistance() ? 5 * bytesFor(out.area, vs, hw * w.lipschitz(), where)
+                                                                  : out.gridBytes);
+        return out;
+    }
     RasterSettings child = st;
     if (s.blend > 0) child.halfWidth = hw + std::ceil(smoothBlendMargin(s.blend) / vs) + 1;
     const Bounds roi = s.bounds().expanded((child.halfWidth + 2) * vs);

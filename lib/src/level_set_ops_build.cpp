@@ -71,7 +71,7 @@ bool analyticExact(const PlacedPrimitive& p, const LevelSetOp& op)
 
 /// Grids from these children hold exact distances: leaves (inexact placements are redistanced by
 /// compose), operations, smooth blends (redistanced). Sharp CSG holds the min/max field.
-bool exactGrid(const Shape& c) { return c.isLeaf() || c.isLevelSetOp() || c.blend > 0; }
+bool exactGrid(const Shape& c) { return c.isLeaf() || c.isLevelSetOp() || c.isWarp() || c.blend > 0; }
 
 /// True when the operation only reads the side of a sharp-CSG child where its min/max field is
 /// already the exact distance: outside a union (dilations, closings), inside an intersection or
@@ -79,7 +79,7 @@ bool exactGrid(const Shape& c) { return c.isLeaf() || c.isLevelSetOp() || c.blen
 /// new level set only needs that side (and skipping the redistancing saves its cost).
 bool exactSideSuffices(const Shape& c, const LevelSetOp& op)
 {
-    if (c.isLeaf() || c.isLevelSetOp() || c.blend > 0) return false;
+    if (c.isLeaf() || c.isLevelSetOp() || c.isWarp() || c.blend > 0) return false;
     const bool grows = (op.kind == LevelSetOp::Kind::Offset && op.amount > 0) || op.kind == LevelSetOp::Kind::Close;
     const bool shrinks = (op.kind == LevelSetOp::Kind::Offset && op.amount < 0) || op.kind == LevelSetOp::Kind::Open;
     return c.op() == CsgOp::Union ? grows : shrinks;
@@ -87,10 +87,11 @@ bool exactSideSuffices(const Shape& c, const LevelSetOp& op)
 
 /// True when the zero set of `c.evaluate()` is the child's surface, so that foot points on it are
 /// the child's: no level-set operation below (their fields only approximate their results) and
-/// no mesh (its distance is a grid lookup).
+/// no mesh (its distance is a grid lookup), no warp (its field is 1-Lipschitz only in the
+/// culling's per-ball sense, warp.h).
 bool fieldIsSurface(const Shape& c)
 {
-    if (c.isLevelSetOp()) return false;
+    if (c.isLevelSetOp() || c.isWarp()) return false;
     if (c.isLeaf()) return !std::holds_alternative<MeshSolid>(c.leaf().primitive);
     for (const Shape& k : c.children)
         if (!fieldIsSurface(k)) return false;

@@ -581,13 +581,15 @@ public:
             "quadric", "plane", "elliptic_cylinder", "ellipsoid", "elliptic_cone",
             "elliptic_paraboloid", "hyperbolic_paraboloid", "hyperboloid", "mesh", "spheres",
             "union", "intersection", "difference", "offset", "shell", "open", "close", "smooth",
-            "mirror", "repeat", "radial_repeat", "extrude", "revolve"};
+            "mirror", "repeat", "radial_repeat", "extrude", "revolve", "twist", "bend", "taper", "elongate"};
         if (type == "union" || type == "intersection" || type == "difference")
             return csg(j, ptr, type, toWorld, depth);
         if (type == "mirror" || type == "repeat" || type == "radial_repeat")
             return pattern(j, ptr, type, toWorld, depth);
         if (type == "offset" || type == "shell" || type == "open" || type == "close" || type == "smooth")
             return levelSetOp(j, ptr, type, toWorld, depth);
+        if (type == "twist" || type == "bend" || type == "taper" || type == "elongate")
+            return warp(j, ptr, type, toWorld, depth);
 
         auto keys = [&](std::initializer_list<std::string> own) {
             std::vector<std::string> k{"type", "transform"};
@@ -1086,6 +1088,61 @@ public:
         out.pointer = ptr;
         out.node = op;
         out.children.push_back(node(c, child(ptr, "child"), toWorld, depth + 1));
+        return out;
+    }
+
+    /// A warp node (warp.h): twist, bend, taper or elongate of its one `child`, which is compiled
+    /// in the warp's own frame (its leaves placed relative to it); the node keeps the frame.
+    Shape warp(const json& j, const std::string& ptr, const std::string& type, const Affine& toWorld, int depth) const
+    {
+        Warp::Kind kind = Warp::Kind::Twist;
+        double amount = 0;
+        glm::dvec3 length(0.0);
+        std::string key; // the parameter's key
+        if (type == "twist") {
+            allowKeys(j, ptr, {"type", "transform", "angle", "child"});
+            key = "angle";
+            amount = number(require(j, ptr, key), child(ptr, key));
+        } else if (type == "bend") {
+            allowKeys(j, ptr, {"type", "transform", "radius", "child"});
+            kind = Warp::Kind::Bend;
+            key = "radius";
+            amount = positive(require(j, ptr, key), child(ptr, key));
+        } else if (type == "taper") {
+            allowKeys(j, ptr, {"type", "transform", "rate", "child"});
+            kind = Warp::Kind::Taper;
+            key = "rate";
+            amount = number(require(j, ptr, key), child(ptr, key));
+        } else {
+            allowKeys(j, ptr, {"type", "transform", "length", "child"});
+            kind = Warp::Kind::Elongate;
+            key = "length";
+            const json& l = require(j, ptr, key);
+            const std::string lp = child(ptr, key);
+            if (!l.is_array() || l.size() != 3) fail(lp, "must be an array of 3 numbers >= 0, got " + describe(l));
+            for (std::size_t a = 0; a < 3; ++a) {
+                length[int(a)] = number(l[a], child(lp, a));
+                if (length[int(a)] < 0) fail(child(lp, a), "must be >= 0, got " + show(length[int(a)]));
+            }
+        }
+        const json& c = require(j, ptr, "child");
+        Shape out;
+        out.pointer = ptr;
+        out.children.push_back(node(c, child(ptr, "child"), Affine(), depth + 1));
+        const Shape& kid = out.children.front();
+        try {
+            Warp w = Warp::make(kind, amount, length, toWorld, kid.bounds());
+            if (kind == Warp::Kind::Elongate && kid.isLeaf() && kid.leaf().exact()) {
+                // A sphere centred at the origin elongates to a capsule or rounded box: exact.
+                if (const auto* sp = std::get_if<Sphere>(&kid.leaf().primitive)) {
+                    const glm::dvec3 centre = kid.leaf().toWorld.apply(sp->center);
+                    w.exact = glm::length(centre) <= 1e-12 * sp->radius * kid.leaf().toWorld.scale();
+                }
+            }
+            out.node = w;
+        } catch (const InvalidShape& e) {
+            fail(ptr, e.what());
+        }
         return out;
     }
 

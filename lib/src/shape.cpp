@@ -52,6 +52,10 @@ const char* PlacedPrimitive::typeName() const
 double Shape::evaluate(const glm::dvec3& p) const
 {
     if (isLeaf()) return leaf().distance(p);
+    if (isWarp()) {
+        const Shape& c = children.front();
+        return warp().evaluate(p, [&c](const glm::dvec3& q) { return c.evaluate(q); });
+    }
     if (isLevelSetOp()) {
         const LevelSetOp& o = levelSetOp();
         const double v = children.front().evaluate(p);
@@ -67,6 +71,7 @@ double Shape::evaluate(const glm::dvec3& p) const
 Bounds Shape::bounds() const
 {
     if (isLeaf()) return leaf().bounds();
+    if (isWarp()) return warp().bounds();
     if (isLevelSetOp()) {
         // Offsets and shells grow by d and t/2; opening and closing stay inside the child's
         // box (a closing stays inside the convex hull); smoothing moves the surface by a few
@@ -91,6 +96,7 @@ bool Shape::needsRedistance() const
 {
     if (isLeaf()) return !leaf().exact();
     if (isLevelSetOp()) return false;
+    if (isWarp()) return warp().needsRedistance();
     if (blend > 0) return true;
     for (const Shape& c : children)
         if (c.needsRedistance()) return true;

@@ -266,6 +266,10 @@ _NODES = [
     ("radial_repeat", "unary", ["count"]),
     ("extrude", "profile", ["height"]),
     ("revolve", "profile", ["offset"]),
+    ("twist", "unary", ["angle"]),
+    ("bend", "unary", ["radius"]),
+    ("taper", "unary", ["rate"]),
+    ("elongate", "unary", ["length"]),
 ]
 
 

@@ -176,7 +176,7 @@ int main(int argc, char** argv)
 
     // --split: rasterize vs combine, and the other combination orders. One run of each.
     const lskit::Shape& root = scene.shape;
-    const bool flat = !root.isLeaf() && root.blend == 0 && !root.needsRedistance()
+    const bool flat = root.isCsg() && root.blend == 0 && !root.needsRedistance()
                       && std::all_of(root.children.begin(), root.children.end(),
                                      [](const lskit::Shape& c) { return c.isLeaf(); });
     const bool didSplit = split && flat;

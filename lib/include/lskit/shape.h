@@ -15,6 +15,7 @@
 #include "lskit/quadric.h"
 #include "lskit/sphere_set.h"
 #include "lskit/transform.h"
+#include "lskit/warp.h"
 
 #include <glm/glm.hpp>
 
@@ -78,9 +79,11 @@ inline double combine(CsgOp op, double a, double b, double k)
 
 /// A node of the compiled tree.
 struct Shape {
-    /// A leaf, a CSG node over `children` (≥ 2; difference = first minus all others), or a
-    /// level-set operation (offset, shell, open, close, smooth; level_set_ops.h) of its one child.
-    std::variant<CsgOp, PlacedPrimitive, LevelSetOp> node;
+    /// A leaf, a CSG node over `children` (≥ 2; difference = first minus all others), a
+    /// level-set operation (offset, shell, open, close, smooth; level_set_ops.h) of its one child,
+    /// or a warp (twist, bend, taper, elongate; warp.h) of its one child, which is compiled in the
+    /// warp's own frame (Warp::toWorld), not in world space.
+    std::variant<CsgOp, PlacedPrimitive, LevelSetOp, Warp> node;
     std::vector<Shape> children;
     /// Smooth blend radius k (world units, ≥ 0) of a CSG node; 0 is sharp.
     double blend = 0;
@@ -92,12 +95,15 @@ struct Shape {
     CsgOp op() const { return std::get<CsgOp>(node); }
     bool isLevelSetOp() const { return std::holds_alternative<LevelSetOp>(node); }
     const LevelSetOp& levelSetOp() const { return std::get<LevelSetOp>(node); }
+    bool isWarp() const { return std::holds_alternative<Warp>(node); }
+    const Warp& warp() const { return std::get<Warp>(node); }
+    bool isCsg() const { return std::holds_alternative<CsgOp>(node); }
 
     /// The analytic field: exact distance at leaves, combined by (smooth) min/max. For sharp CSG
     /// this is the lab's min/max field, which is a distance bound, not the exact distance, near
     /// the intersection curves. A level-set operation gives its child's field minus d (offset),
     /// |child| − t/2 (shell), or the child's field (open, close, smooth: an approximation; the
-    /// build computes these on grids).
+    /// build computes these on grids). A warp gives Warp::evaluate() of its child's field.
     double evaluate(const glm::dvec3& world) const;
     /// Conservative world bounds of the solid (difference: the first child's bounds;
     /// intersection: the intersection of the children's; union: their union), grown by the
@@ -105,7 +111,8 @@ struct Shape {
     Bounds bounds() const;
     /// True when some leaf is not exact (a non-similarity placement) or some CSG node is smooth:
     /// the build then redistances that part. False means the composed grid is a valid level set
-    /// as it is (level-set operations always return exact distances: false for them).
+    /// as it is (level-set operations always return exact distances: false for them; warps:
+    /// Warp::needsRedistance()).
     bool needsRedistance() const;
     /// Number of leaves.
     std::size_t leafCount() const;

@@ -1,0 +1,23 @@
+// SPDX-License-Identifier: Apache-2.0
+// Private: the build of a warp node of the Shape tree (twist, bend, taper, elongate), called by
+// build.cpp's compose(). See lskit/warp.h.
+#pragma once
+
+#include "lskit/rasterize.h"
+#include "lskit/shape.h"
+
+#include <openvdb/openvdb.h>
+
+#include <functional>
+
+namespace lskit::detail {
+
+/// Builds node `s` (s.isWarp()): the warped field of its child is rasterized over the warp's
+/// bounds, culled by the Lipschitz bound of the inverse warp over each node's ball (so the band
+/// holds every voxel within halfWidth of the warped surface), then, unless the field is already
+/// exact (Warp::needsRedistance()), every band voxel gets its exact distance to the field's zero
+/// set (redistanceToField). `progress` (optional) gets the redistancing's fraction done.
+openvdb::FloatGrid::Ptr buildWarp(const Shape& s, const RasterSettings& settings,
+                                  const std::function<void(double)>& progress);
+
+} // namespace lskit::detail

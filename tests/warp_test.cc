@@ -1,0 +1,287 @@
+// SPDX-License-Identifier: Apache-2.0
+// Warp nodes (twist, bend, taper, elongate; lskit/warp.h, docs/scene-format.md) against analytic
+// answers: elongate of a sphere is a capsule or rounded box (exact, no redistancing), of a box a
+// larger box; twist of a cylinder about its axis is the cylinder; taper of a cylinder is a cone
+// frustum; twist and bend of a box are checked for |∇φ| = 1 and for the zero set against the
+// analytic warped field. And the errors: located, exit 2, nothing written.
+#include "lskit/build.h"
+#include "lskit/error.h"
+#include "lskit/scene.h"
+
+#include "test_util.h"
+
+#include <openvdb/openvdb.h>
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+
+using lskit_test::contains;
+using glm::dvec3;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+lskit::Scene scene(const std::string& shape, double vs) { return lskit::parseScene(lskit_test::sceneText(shape, vs)); }
+
+openvdb::FloatGrid::Ptr build(const std::string& shape, double vs) { return lskit::buildScene(scene(shape, vs)); }
+
+dvec3 world(const openvdb::FloatGrid& g, const openvdb::Coord& c)
+{
+    const openvdb::Vec3d w = g.indexToWorld(c);
+    return {w.x(), w.y(), w.z()};
+}
+
+/// Largest |grid − exact| over the active voxels, in voxels; counts inside and outside voxels.
+double maxError(const openvdb::FloatGrid& g, const std::function<double(const dvec3&)>& exact, double vs,
+                std::size_t& inside, std::size_t& outside)
+{
+    double worst = 0;
+    inside = outside = 0;
+    for (auto it = g.cbeginValueOn(); it; ++it) {
+        const double e = exact(world(g, it.getCoord()));
+        worst = std::max(worst, std::abs(double(*it) - e) / vs);
+        (e < 0 ? inside : outside) += 1;
+    }
+    return worst;
+}
+
+double boxDistance(const dvec3& p, const dvec3& half, double rounding = 0)
+{
+    const dvec3 q = glm::abs(p) - (half - rounding);
+    return glm::length(glm::max(q, 0.0)) + std::min(std::max(q.x, std::max(q.y, q.z)), 0.0) - rounding;
+}
+
+/// Over the band voxels whose six neighbours are active and where φ is smooth at the stencil's
+/// scale (every second difference below 0.05 voxel: central differences measure |∇φ| only there,
+/// not at the kinks of the distance near edges and corners, where a difference quotient at one
+/// voxel from an edge is off by up to 25 % for an exact distance):
+/// - zeroSet: for |φ| < vs, the world distance (voxels) from the grid's zero-set estimate
+///   p − φ∇φ/|∇φ| to the zero set of `field` (first order: |F|/|∇F|, F's gradient by central
+///   differences of step vs/100);
+/// - gradient: the largest ||∇φ| − 1| (central differences).
+struct ZeroSetCheck {
+    double zeroSet = 0, gradient = 0;
+    std::size_t nearVoxels = 0, gradientVoxels = 0;
+};
+ZeroSetCheck checkZeroSet(const openvdb::FloatGrid& g, const std::function<double(const dvec3&)>& field, double vs)
+{
+    ZeroSetCheck out;
+    auto acc = g.getConstAccessor();
+    for (auto it = g.cbeginValueOn(); it; ++it) {
+        const openvdb::Coord c = it.getCoord();
+        const double phi = *it;
+        dvec3 grad;
+        bool all = true, smooth = true;
+        for (int a = 0; a < 3; ++a) {
+            openvdb::Coord lo = c, hi = c;
+            lo[a] -= 1;
+            hi[a] += 1;
+            all = all && acc.isValueOn(lo) && acc.isValueOn(hi);
+            const double vl = acc.getValue(lo), vh = acc.getValue(hi);
+            grad[a] = (vh - vl) / (2 * vs);
+            smooth = smooth && std::abs(vh + vl - 2 * phi) < 0.05 * vs;
+        }
+        if (!all || !smooth) continue;
+        out.gradient = std::max(out.gradient, std::abs(glm::length(grad) - 1));
+        ++out.gradientVoxels;
+        if (std::abs(phi) < vs) {
+            const dvec3 x = world(g, c) - phi * grad / glm::length(grad);
+            const double h = vs / 100;
+            dvec3 gf;
+            for (int a = 0; a < 3; ++a) {
+                dvec3 e(0.0);
+                e[a] = h;
+                gf[a] = (field(x + e) - field(x - e)) / (2 * h);
+            }
+            out.zeroSet = std::max(out.zeroSet, std::abs(field(x)) / glm::length(gf) / vs);
+            ++out.nearVoxels;
+        }
+    }
+    return out;
+}
+
+std::string errorOf(const std::string& shape)
+{
+    try {
+        lskit::parseScene(lskit_test::sceneText(shape, 0.02), "w.json");
+    } catch (const lskit::SceneError& e) {
+        return e.what();
+    }
+    return "(no error)";
+}
+
+} // namespace
+
+TEST(ElongateNode, SphereIsTheExactCapsule)
+{
+    const double vs = 0.02;
+    // Placed by a rotation, a translation and a uniform scale: the capsule moves with it.
+    const std::string shape = R"({"type": "elongate", "length": [0.4, 0, 0],
+        "transform": {"rotate": [0, 0, 30], "translate": [0.1, -0.05, 0.02], "scale": 1.5},
+        "child": {"type": "sphere", "radius": 0.2}})";
+    const lskit::Scene s = scene(shape, vs);
+    EXPECT_FALSE(s.shape.needsRedistance());
+    const auto g = lskit::buildScene(s);
+    const dvec3 a(0.1 - 1.5 * 0.2 * std::cos(kPi / 6), -0.05 - 1.5 * 0.2 * std::sin(kPi / 6), 0.02);
+    const dvec3 b(0.1 + 1.5 * 0.2 * std::cos(kPi / 6), -0.05 + 1.5 * 0.2 * std::sin(kPi / 6), 0.02);
+    auto capsule = [&](const dvec3& p) {
+        const double t = std::clamp(glm::dot(p - a, b - a) / glm::dot(b - a, b - a), 0.0, 1.0);
+        return glm::length(p - (a + t * (b - a))) - 0.3;
+    };
+    std::size_t in = 0, out = 0;
+    EXPECT_LT(maxError(*g, capsule, vs, in, out), 1e-3);
+    EXPECT_GT(in, 1000u);
+    EXPECT_GT(out, 1000u);
+}
+
+TEST(ElongateNode, SphereIsTheExactRoundedBox)
+{
+    const double vs = 0.02;
+    const std::string shape =
+        R"({"type": "elongate", "length": [0.4, 0.2, 0.3], "child": {"type": "sphere", "radius": 0.15}})";
+    const lskit::Scene s = scene(shape, vs);
+    EXPECT_FALSE(s.shape.needsRedistance());
+    const auto g = lskit::buildScene(s);
+    auto rbox = [](const dvec3& p) { return boxDistance(p, dvec3(0.35, 0.25, 0.3), 0.15); };
+    std::size_t in = 0, out = 0;
+    EXPECT_LT(maxError(*g, rbox, vs, in, out), 1e-3);
+    EXPECT_GT(in, 1000u);
+    EXPECT_GT(out, 1000u);
+    // The interior term: the core box's centre is 0.15 + 0.1 deep (the nearest face, along y).
+    auto acc = g->getConstAccessor();
+    EXPECT_NEAR(acc.getValue(openvdb::Coord(0, 0, 0)), -float(g->background()), 1e-6); // deeper than the band
+}
+
+TEST(ElongateNode, OffCentreBoxIsTheLargerBoxRedistanced)
+{
+    // A box whose x range [−0.05, 0.15] contains the cut plane: its parts move to [−0.2, −0.15] and
+    // [0.15, 0.3], the gap filled: the box [−0.2, 0.3] × [−0.1, 0.1] × [−0.12, 0.12]. Not a centred
+    // sphere, so the field is redistanced (the bound field is not the distance inside).
+    const double vs = 0.02;
+    const std::string shape = R"({"type": "elongate", "length": [0.3, 0, 0],
+        "child": {"type": "box", "size": [0.2, 0.2, 0.24], "center": [0.05, 0, 0]}})";
+    const lskit::Scene s = scene(shape, vs);
+    EXPECT_TRUE(s.shape.needsRedistance());
+    const auto g = lskit::buildScene(s);
+    auto box = [](const dvec3& p) { return boxDistance(p - dvec3(0.05, 0, 0), dvec3(0.25, 0.1, 0.12)); };
+    std::size_t in = 0, out = 0;
+    EXPECT_LT(maxError(*g, box, vs, in, out), 1e-3);
+    EXPECT_GT(in, 500u);
+    EXPECT_GT(out, 1000u);
+}
+
+TEST(TwistNode, CylinderAboutItsAxisIsItself)
+{
+    const double vs = 0.02;
+    const auto g = build(R"({"type": "twist", "angle": 150, "child": {"type": "cylinder", "radius": 0.25, "height": 0.6}})", vs);
+    const lskit::Cylinder cyl(0.25, 0.6);
+    std::size_t in = 0, out = 0;
+    EXPECT_LT(maxError(*g, [&](const dvec3& p) { return cyl.distance(p); }, vs, in, out), 1e-2);
+    EXPECT_GT(in, 1000u);
+    EXPECT_GT(out, 1000u);
+}
+
+TEST(TwistNode, BoxIsADistanceToTheWarpedBox)
+{
+    // 90° over the box's height of 0.8.
+    const double vs = 0.02;
+    const auto g = build(R"({"type": "twist", "angle": 112.5, "child": {"type": "box", "size": [0.5, 0.3, 0.8]}})", vs);
+    const double a = 112.5 * kPi / 180;
+    auto field = [&](const dvec3& p) {
+        const double t = -a * p.z, c = std::cos(t), s = std::sin(t);
+        return boxDistance(dvec3(c * p.x - s * p.y, s * p.x + c * p.y, p.z), dvec3(0.25, 0.15, 0.4));
+    };
+    const ZeroSetCheck z = checkZeroSet(*g, field, vs);
+    EXPECT_GT(z.nearVoxels, 2000u);
+    EXPECT_GT(z.gradientVoxels, 2000u);
+    EXPECT_LT(z.zeroSet, 0.01);
+    EXPECT_LT(z.gradient, 0.01);
+}
+
+TEST(TaperNode, CylinderIsTheConeFrustum)
+{
+    // Radius 0.2 at z = 0, rate 1: 0.14 at z = −0.3, 0.26 at z = 0.3.
+    const double vs = 0.02;
+    const auto g = build(R"({"type": "taper", "rate": 1, "child": {"type": "cylinder", "radius": 0.2, "height": 0.6}})", vs);
+    // The exact distance of the solid of revolution: the 2-D distance in (ρ, z) to the trapezoid.
+    const glm::dvec2 poly[4] = {{0, -0.3}, {0.14, -0.3}, {0.26, 0.3}, {0, 0.3}};
+    auto frustum = [&](const dvec3& p) {
+        const glm::dvec2 q(std::hypot(p.x, p.y), p.z);
+        double d = 1e300;
+        bool inside = true;
+        for (int i = 0; i < 4; ++i) {
+            const glm::dvec2 a = poly[i], b = poly[(i + 1) % 4], e = b - a;
+            const double t = std::clamp(glm::dot(q - a, e) / glm::dot(e, e), 0.0, 1.0);
+            if (i != 3) d = std::min(d, glm::length(q - (a + t * e))); // edge 3 is the axis, not a surface
+            if (e.x * (q.y - a.y) - e.y * (q.x - a.x) < 0) inside = false; // counter-clockwise
+        }
+        return inside ? -d : d;
+    };
+    std::size_t in = 0, out = 0;
+    EXPECT_LT(maxError(*g, frustum, vs, in, out), 1e-2);
+    EXPECT_GT(in, 1000u);
+    EXPECT_GT(out, 1000u);
+}
+
+TEST(BendNode, BoxIsADistanceToTheBentBox)
+{
+    // A bar along x bent about (0, R, 0) with R = 0.5: x ∈ [−0.6, 0.6] turns by ±69°.
+    const double vs = 0.02, R = 0.5;
+    const auto g = build(R"({"type": "bend", "radius": 0.5, "child": {"type": "box", "size": [1.2, 0.16, 0.3]}})", vs);
+    auto field = [&](const dvec3& p) {
+        const double dx = p.x, dy = R - p.y;
+        const dvec3 c(R * std::atan2(dx, dy), R - std::hypot(dx, dy), p.z);
+        return boxDistance(c, dvec3(0.6, 0.08, 0.15));
+    };
+    const ZeroSetCheck z = checkZeroSet(*g, field, vs);
+    EXPECT_GT(z.nearVoxels, 2000u);
+    EXPECT_GT(z.gradientVoxels, 2000u);
+    EXPECT_LT(z.zeroSet, 0.01);
+    EXPECT_LT(z.gradient, 0.01);
+}
+
+TEST(WarpNodes, ErrorsAreLocated)
+{
+    const std::string box = R"({"type": "box", "size": [0.4, 0.2, 0.2]})";
+    std::string e = errorOf(R"({"type": "twist", "angle": 10})");
+    EXPECT_TRUE(contains(e, "/shape: missing required key \"child\"")) << e;
+    e = errorOf(R"({"type": "elongate", "length": [1, 1, 1]})");
+    EXPECT_TRUE(contains(e, "/shape: missing required key \"child\"")) << e;
+    e = errorOf(R"({"type": "twist", "angle": "x", "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "/shape/angle: must be a number, got a string")) << e;
+    e = errorOf(R"({"type": "taper", "rate": 1e999, "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "/shape/rate: must be a finite number")) << e;
+    e = errorOf(R"({"type": "bend", "radius": 0, "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "/shape/radius: must be > 0, got 0")) << e;
+    e = errorOf(R"({"type": "bend", "radius": 0.05, "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "w.json:1:")) << e;
+    EXPECT_TRUE(contains(e, "/shape: bend: the child's x extent [-0.2, 0.2] bends by up to 229.183 degrees")) << e;
+    e = errorOf(R"({"type": "bend", "radius": 0.08, "child": {"type": "sphere", "radius": 0.1}})");
+    EXPECT_TRUE(contains(e, "/shape: bend: the child reaches y = 0.1, at or beyond the centre line")) << e;
+    e = errorOf(R"({"type": "taper", "rate": -12, "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "/shape: taper: 1 + rate·z = -0.2 at z = 0.1")) << e;
+    e = errorOf(R"({"type": "taper", "rate": 10, "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "/shape: taper: 1 + rate·z = 0 at z = -0.1")) << e;
+    e = errorOf(R"({"type": "elongate", "length": [1, -1, 1], "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "/shape/length/1: must be >= 0, got -1")) << e;
+    e = errorOf(R"({"type": "elongate", "length": [1, 1], "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "/shape/length: must be an array of 3 numbers >= 0, got an array of 2")) << e;
+    e = errorOf(R"({"type": "twist", "angle": 10, "child": {"type": "halfspace", "normal": [0, 0, 1]}})");
+    EXPECT_TRUE(contains(e, "/shape: twist: the child is unbounded")) << e;
+    e = errorOf(R"({"type": "twist", "angle": 10, "radius": 1, "child": )" + box + "}");
+    EXPECT_TRUE(contains(e, "unknown key \"radius\"")) << e;
+}
+
+TEST(WarpNodes, CliBadWarpExitsTwoAndWritesNothing)
+{
+    lskit_test::TempDir dir;
+    lskit_test::writeFile(dir / "scene.json",
+                          lskit_test::sceneText(R"({"type": "taper", "rate": -20, "child": {"type": "sphere", "radius": 0.1}})", 0.02));
+    const auto r = lskit_test::runCli({"build", (dir / "scene.json").string(), "-o", (dir / "out.vdb").string()});
+    EXPECT_EQ(r.exitCode, 2) << lskit_test::describe(r);
+    EXPECT_TRUE(contains(r.err, "/shape: taper: 1 + rate·z = -1 at z = 0.1")) << lskit_test::describe(r);
+    EXPECT_EQ(dir.list(), (std::vector<std::string>{"scene.json"}));
+}
