@@ -17,6 +17,8 @@ namespace lskit::detail {
 /// holds every voxel within halfWidth of the warped surface), then, unless the field is already
 /// exact (Warp::needsRedistance()), every band voxel gets its exact distance to the field's zero
 /// set (redistanceToField). `progress` (optional) gets the redistancing's fraction done.
+/// Known defect: an elongation of a child whose depth at a cut plane is below the band's half width
+/// has a flat bound (zero gradient) across the gap there, and those interior voxels keep it.
 openvdb::FloatGrid::Ptr buildWarp(const Shape& s, const RasterSettings& settings,
                                   const std::function<void(double)>& progress);
 
