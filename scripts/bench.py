@@ -36,7 +36,7 @@ against building the bigger sphere. Task 9 (issue 15): 1 M particles (scripts/ma
 in-process against ParticlesToLevelSet (bin/bench_particles), end to end against
 vdb_tool -points2ls, and the fitted exponent of time vs particle count 10^3-10^6. Task 10
 (issue 16): a repeat node of 20x20x20 spheres at voxel 1/512 against the same spheres written out
-in one union. Task 11 (issue 16): a box (0.5 x 0.5 x 1) twisted by 90 degrees over its height at
+in one union. Task 12 (issue 16; 11 is issue 18's MPI row): a box (0.5 x 0.5 x 1) twisted by 90 degrees over its height at
 voxel 1/256 against the same box untwisted, end to end.
 
 Needs: python3, vdb_tool and vdb_print (libopenvdb-tools), perf (optional, for the profile).
@@ -69,13 +69,13 @@ def parse_args(argv=None):
                    help="do not wait for other processes to finish before a task")
     p.add_argument("--only", metavar="LIST", default=None,
                    help="comma-separated tasks to run, e.g. 8,9,10 (tasks 1-7 run together as one block: any of them "
-                        "runs all seven; 8: the level-set operations, 9: the particles, 10: a repeat node, 11: a twist)")
+                        "runs all seven; 8: the level-set operations, 9: the particles, 10: a repeat node, 12: a twist)")
     a = p.parse_args(argv)
     only = None
     if a.only:
         only = set(t.strip() for t in a.only.split(",") if t.strip())
-        bad = only - set(str(k) for k in range(1, 12))
-        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 11")
+        bad = only - set(str(k) for k in range(1, 13))
+        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 12")
         only = sorted(only)  # a list: the options are stored in results.json
     return {"quick": a.quick, "thorough": a.thorough, "keep": a.keep, "profile": a.profile, "wait": a.wait, "only": only,
             "build": os.path.abspath(a.build), "out": os.path.abspath(a.out),
@@ -776,21 +776,21 @@ def main(argv=None):
                 "lskit, the same spheres as one union node", ub, 1.2, voxels=(li.get("active_voxels"), ui.get("active_voxels")),
                 short="repeat vs union")
 
-    # --- 11. warps (issue 16): a twisted box against the same box untwisted ----------------------
-    if want(11):
+    # --- 12. warps (issue 16): a twisted box against the same box untwisted ----------------------
+    if want(12):
         tn = CFG["twist_n"]
         box11 = {"type": "box", "size": [0.5, 0.5, 1.0]}
         tw11 = write_json(f"twist_{tn}.json", {"lskit": 1, "voxel_size": 1.0 / tn, "half_width": HALF_WIDTH, "name": "twist",
             "shape": {"type": "twist", "angle": 90.0, "child": box11}})
         bx11 = write_json(f"twist_box_{tn}.json", {"lskit": 1, "voxel_size": 1.0 / tn, "half_width": HALF_WIDTH, "name": "twist",
             "shape": box11})
-        lo11, bo11 = tmp("t11_twist.vdb"), tmp("t11_box.vdb")
-        A = {"cmd": [LSKIT, "build", tw11, "-o", lo11, "--quiet"], "out": [lo11]}
-        B = {"cmd": [LSKIT, "build", bx11, "-o", bo11, "--quiet"], "out": [bo11]}
-        la, ub, meta = measure_pair(f"11. box twisted by 90 degrees over its height at 1/{tn} vs the box untwisted", A, B)
-        li, bi = vdb_info(lo11), vdb_info(bo11)
-        raw["11_twist"] = {"lskit": la, "box": ub, "meta": meta, "lskit_file": li, "box_file": bi}
-        add_row("11", f"box 0.5×0.5×1 twisted by 90° over its height, voxel 1/{tn}: end to end (rasterize + redistance)", la,
+        lo12, bo12 = tmp("t12_twist.vdb"), tmp("t12_box.vdb")
+        A = {"cmd": [LSKIT, "build", tw11, "-o", lo12, "--quiet"], "out": [lo12]}
+        B = {"cmd": [LSKIT, "build", bx11, "-o", bo12, "--quiet"], "out": [bo12]}
+        la, ub, meta = measure_pair(f"12. box twisted by 90 degrees over its height at 1/{tn} vs the box untwisted", A, B)
+        li, bi = vdb_info(lo12), vdb_info(bo12)
+        raw["12_twist"] = {"lskit": la, "box": ub, "meta": meta, "lskit_file": li, "box_file": bi}
+        add_row("12", f"box 0.5×0.5×1 twisted by 90° over its height, voxel 1/{tn}: end to end (rasterize + redistance)", la,
                 "lskit, the same box untwisted", ub, 3.0, voxels=(li.get("active_voxels"), bi.get("active_voxels")),
                 short="twist vs box")
 
