@@ -3,6 +3,8 @@
 # The fresh build + test time that the README quotes: configure a new build directory, build every
 # target and run the whole suite, with ccache disabled (so no earlier build helps).
 #   bash scripts/build-time.sh [SOURCE_DIR [BUILD_DIR]]     (JOBS=2 by default)
+# Extra configure options in CMAKE_ARGS, e.g. CMAKE_ARGS="-DLSKIT_PCH=OFF -DLSKIT_UNITY_BUILD=OFF"
+# to measure the same sources without the precompiled header and the unity batches.
 # Prints the wall-clock and CPU (user + sys, all child processes) seconds of each phase. CPU time
 # is the steadier figure on a machine that other builds share; say which it was.
 set -euo pipefail
@@ -23,8 +25,9 @@ phase() {
     <(tail -n 1 "$LOG.cpu")
   return "$rc"
 }
-echo "build-time: $SRC -> $BUILD, -j$JOBS, load average $(cut -d' ' -f1-3 /proc/loadavg) at the start"
-phase configure cmake -S "$SRC" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release
+echo "build-time: $SRC -> $BUILD, -j$JOBS, options: ${CMAKE_ARGS:-(defaults)}, load average $(cut -d' ' -f1-3 /proc/loadavg) at the start"
+# shellcheck disable=SC2086  # CMAKE_ARGS is a list of words
+phase configure cmake -S "$SRC" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release ${CMAKE_ARGS:-}
 phase build cmake --build "$BUILD" -j "$JOBS"
 phase test ctest --test-dir "$BUILD" -j "$JOBS" --output-on-failure || true
 grep -E "tests passed|tests failed" "$LOG.test.log" || true
