@@ -81,6 +81,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/analyze.h
   include/lskit/atomic_file.h
   include/lskit/bounds.h
+  include/lskit/vec.h
   include/lskit/build.h
   include/lskit/colormap.h
   include/lskit/content_uuid.h

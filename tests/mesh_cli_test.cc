@@ -183,8 +183,8 @@ TEST(CliGlyphs, ArrowsFromAGridOrComputed)
     EXPECT_EQ(a.colors.size(), a.points.size());
     // Apex of each arrow: radial, 0.8 · 6 voxels beyond the surface.
     for (std::size_t k = 0; k < a.points.size(); k += 19) {
-        const openvdb::Vec3d apex(a.points[k + 18]);
-        ASSERT_NEAR(apex.length(), 0.5 + 0.8 * 6 * 0.02, 2e-3);
+        const glm::dvec3 apex(a.points[k + 18]);
+        ASSERT_NEAR(glm::length(apex), 0.5 + 0.8 * 6 * 0.02, 2e-3);
     }
     // From the gradient grid in the file: no "computed" note; --length in world units.
     TempDir dir2;
@@ -195,7 +195,7 @@ TEST(CliGlyphs, ArrowsFromAGridOrComputed)
     EXPECT_FALSE(contains(r.out, "computed")) << describe(r);
     const lskit::Mesh b = lskit::readMesh(ply.string());
     for (std::size_t k = 0; k < b.points.size(); k += 19)
-        ASSERT_NEAR(openvdb::Vec3d(b.points[k + 18]).length(), 0.55, 3e-3);
+        ASSERT_NEAR(glm::length(glm::dvec3(b.points[k + 18])), 0.55, 3e-3);
     r = runCli({"glyphs", withGrids, "-o", ply.string(), "--grid", "velocity", "-q"});
     EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "no grid named \"velocity\"")) << describe(r);

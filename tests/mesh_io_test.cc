@@ -37,7 +37,7 @@ lskit::Mesh testMesh()
     m.points.emplace_back(0.2f, 0.625f, 1.3f); // 8: apex over the top face (z = 1)
     m.quads = {{0, 2, 3, 1}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
     m.triangles = {{4, 5, 8}, {5, 7, 8}, {7, 6, 8}, {6, 4, 8}};
-    for (const auto& p : m.points) m.normals.push_back((p - openvdb::Vec3f(0.2f, 0.625f, 0.5f)).unitSafe());
+    for (const auto& p : m.points) m.normals.push_back(lskit::toGlm(lskit::toVdb(p - glm::vec3(0.2f, 0.625f, 0.5f)).unitSafe()));
     lskit::MeshAttribute a{"mean_curvature", {}}, b{"k2", {}};
     for (std::size_t i = 0; i < m.points.size(); ++i) {
         a.values.push_back(float(i) * 0.1f - 0.35f);
@@ -405,14 +405,14 @@ TEST(MeshRead, ObjNegativeIndicesPolygonsAndNormals)
                                    "l 1 2\n");
     EXPECT_EQ(m.points.size(), 5u);
     ASSERT_EQ(m.triangles.size(), 4u);
-    EXPECT_EQ(m.triangles[0], openvdb::Vec3I(0, 1, 2));
-    EXPECT_EQ(m.triangles[1], openvdb::Vec3I(0, 1, 2));
-    EXPECT_EQ(m.triangles[2], openvdb::Vec3I(0, 2, 4));
-    EXPECT_EQ(m.triangles[3], openvdb::Vec3I(0, 4, 3));
+    EXPECT_EQ(m.triangles[0], glm::uvec3(0, 1, 2));
+    EXPECT_EQ(m.triangles[1], glm::uvec3(0, 1, 2));
+    EXPECT_EQ(m.triangles[2], glm::uvec3(0, 2, 4));
+    EXPECT_EQ(m.triangles[3], glm::uvec3(0, 4, 3));
     ASSERT_EQ(m.quads.size(), 1u);
-    EXPECT_EQ(m.quads[0], openvdb::Vec4I(0, 1, 2, 3));
+    EXPECT_EQ(m.quads[0], glm::uvec4(0, 1, 2, 3));
     ASSERT_EQ(m.normals.size(), 5u);
-    EXPECT_EQ(m.normals[4], openvdb::Vec3f(0, 0, 1));
+    EXPECT_EQ(m.normals[4], glm::vec3(0, 0, 1));
     EXPECT_TRUE(m.colors.empty());
     // v/t/n with some vertices lacking a normal: no normals.
     const lskit::Mesh n = readText(dir, "b.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvn 1 0 0\nf 1/1/1 2/1/1 3/1/1\n");
@@ -449,9 +449,9 @@ TEST(MeshRead, PlyBigEndianAsciiVariantsAndOtherElements)
     writeFile(p, b);
     const lskit::Mesh m = lskit::readMesh(p.string());
     ASSERT_EQ(m.points.size(), 3u);
-    EXPECT_EQ(m.points[0], openvdb::Vec3f(0.5f, -1, 2));
+    EXPECT_EQ(m.points[0], glm::vec3(0.5f, -1, 2));
     ASSERT_EQ(m.triangles.size(), 1u);
-    EXPECT_EQ(m.triangles[0], openvdb::Vec3I(2, 1, 0));
+    EXPECT_EQ(m.triangles[0], glm::uvec3(2, 1, 0));
     ASSERT_EQ(m.attributes.size(), 1u);
     EXPECT_EQ(m.attributes[0].name, "confidence");
     EXPECT_EQ(m.attributes[0].values, (std::vector<float>{-7, -6, -5}));
@@ -493,7 +493,7 @@ TEST(MeshRead, StlBinaryThatBeginsWithSolidAndAsciiVariants)
                                    "vertex 0 1 0 endloop endfacet\nendsolid my part\n");
     EXPECT_EQ(a.points.size(), 4u);
     EXPECT_EQ(a.triangles.size(), 2u);
-    EXPECT_EQ(a.triangles[1], openvdb::Vec3I(1, 3, 2));
+    EXPECT_EQ(a.triangles[1], glm::uvec3(1, 3, 2));
 }
 
 // -------------------------------------------------------------------------------------------------

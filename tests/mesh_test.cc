@@ -62,6 +62,10 @@ const openvdb::FloatGrid::Ptr& ellipsoidGrid()
     return g;
 }
 
+/// A mesh vertex or normal (lskit's GLM floats) as an OpenVDB double vector, for the checks below.
+openvdb::Vec3d V(const glm::vec3& p) { return lskit::toVdb(glm::dvec3(p)); }
+openvdb::Vec3d V(const glm::dvec3& p) { return lskit::toVdb(p); }
+
 double angleDeg(const openvdb::Vec3d& a, const openvdb::Vec3d& b)
 {
     const double c = std::clamp(a.unitSafe().dot(b.unitSafe()), -1.0, 1.0);
@@ -90,7 +94,7 @@ TEST(MeshChecks, UnitCubeVolumeAndOrientation)
     const lskit::ManifoldReport r = lskit::checkClosedManifold(m);
     EXPECT_TRUE(r.ok());
     EXPECT_EQ(r.edges, 12u);
-    for (auto& q : m.quads) q = openvdb::Vec4I(q[0], q[3], q[2], q[1]);
+    for (auto& q : m.quads) q = glm::uvec4(q[0], q[3], q[2], q[1]);
     EXPECT_NEAR(lskit::enclosedVolume(m), -1.0, 1e-12);
     EXPECT_TRUE(lskit::checkClosedManifold(m).ok()); // consistently (inward) oriented is still consistent
     lskit::triangulate(m);
@@ -111,7 +115,7 @@ TEST(MeshChecks, DetectsHolesFlipsDuplicatesAndDegenerateFaces)
     {
         lskit::Mesh m = unitCube();
         auto& q = m.quads[0];
-        q = openvdb::Vec4I(q[0], q[3], q[2], q[1]);
+        q = glm::uvec4(q[0], q[3], q[2], q[1]);
         const auto r = lskit::checkClosedManifold(m);
         EXPECT_EQ(r.misorientedEdges, 4u);
         EXPECT_EQ(r.boundaryEdges, 0u);
@@ -147,19 +151,19 @@ TEST(MeshChecks, ValidateRejectsBadIndicesAndLengths)
 
 TEST(MeshChecks, SplitQuadUsesTheShorterDiagonalAndHandlesDegenerateQuads)
 {
-    std::vector<openvdb::Vec3f> P = {{0, 0, 0}, {2, 0, 0}, {2, 1, 0}, {0, 1, 0}, {1, 0.2f, 0}};
-    openvdb::Vec3I t[2];
-    ASSERT_EQ(lskit::splitQuad(P, openvdb::Vec4I(0, 1, 2, 3), t), 2); // diagonals equal: ac
-    EXPECT_EQ(t[0], openvdb::Vec3I(0, 1, 2));
-    EXPECT_EQ(t[1], openvdb::Vec3I(0, 2, 3));
+    std::vector<glm::vec3> P = {{0, 0, 0}, {2, 0, 0}, {2, 1, 0}, {0, 1, 0}, {1, 0.2f, 0}};
+    glm::uvec3 t[2];
+    ASSERT_EQ(lskit::splitQuad(P, glm::uvec4(0, 1, 2, 3), t), 2); // diagonals equal: ac
+    EXPECT_EQ(t[0], glm::uvec3(0, 1, 2));
+    EXPECT_EQ(t[1], glm::uvec3(0, 2, 3));
     // A kite whose bd diagonal is shorter.
-    ASSERT_EQ(lskit::splitQuad(P, openvdb::Vec4I(0, 4, 2, 3), t), 2);
-    EXPECT_EQ(t[0], openvdb::Vec3I(0, 4, 3));
-    EXPECT_EQ(t[1], openvdb::Vec3I(4, 2, 3));
-    ASSERT_EQ(lskit::splitQuad(P, openvdb::Vec4I(0, 1, 1, 2), t), 1);
-    EXPECT_EQ(t[0], openvdb::Vec3I(0, 1, 2));
-    EXPECT_EQ(lskit::splitQuad(P, openvdb::Vec4I(0, 1, 0, 2), t), 0);
-    EXPECT_EQ(lskit::splitQuad(P, openvdb::Vec4I(0, 0, 1, 1), t), 0);
+    ASSERT_EQ(lskit::splitQuad(P, glm::uvec4(0, 4, 2, 3), t), 2);
+    EXPECT_EQ(t[0], glm::uvec3(0, 4, 3));
+    EXPECT_EQ(t[1], glm::uvec3(4, 2, 3));
+    ASSERT_EQ(lskit::splitQuad(P, glm::uvec4(0, 1, 1, 2), t), 1);
+    EXPECT_EQ(t[0], glm::uvec3(0, 1, 2));
+    EXPECT_EQ(lskit::splitQuad(P, glm::uvec4(0, 1, 0, 2), t), 0);
+    EXPECT_EQ(lskit::splitQuad(P, glm::uvec4(0, 0, 1, 1), t), 0);
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -177,7 +181,7 @@ TEST(MeshSphere, ClosedManifoldAndOutward)
     // Every face's right-hand normal points away from the centre (outward, not just consistent).
     std::size_t inward = 0;
     for (const auto& q : m.quads) {
-        const openvdb::Vec3d a(m.points[q[0]]), b(m.points[q[1]]), c(m.points[q[2]]), d(m.points[q[3]]);
+        const openvdb::Vec3d a = V(m.points[q[0]]), b = V(m.points[q[1]]), c = V(m.points[q[2]]), d = V(m.points[q[3]]);
         const openvdb::Vec3d n = (c - a).cross(d - b);
         inward += n.dot(0.25 * (a + b + c + d) - kCentre) <= 0;
     }
@@ -189,7 +193,7 @@ TEST(MeshSphere, VerticesOnTheSurface)
     const lskit::Mesh m = lskit::meshLevelSet(*sphereGrid());
     double maxErr = 0, sum2 = 0;
     for (const auto& p : m.points) {
-        const double e = std::abs((openvdb::Vec3d(p) - kCentre).length() - kR) / kH;
+        const double e = std::abs((V(p) - kCentre).length() - kR) / kH;
         maxErr = std::max(maxErr, e);
         sum2 += e * e;
     }
@@ -217,8 +221,8 @@ TEST(MeshSphere, NormalsAreTheAnalyticNormals)
     ASSERT_EQ(m.normals.size(), m.points.size());
     double maxAngle = 0, maxLenErr = 0;
     for (std::size_t i = 0; i < m.points.size(); ++i) {
-        maxAngle = std::max(maxAngle, angleDeg(openvdb::Vec3d(m.normals[i]), openvdb::Vec3d(m.points[i]) - kCentre));
-        maxLenErr = std::max(maxLenErr, std::abs(double(m.normals[i].length()) - 1));
+        maxAngle = std::max(maxAngle, angleDeg(V(m.normals[i]), V(m.points[i]) - kCentre));
+        maxLenErr = std::max(maxLenErr, std::abs(double(glm::length(m.normals[i])) - 1));
     }
     std::printf("sphere R/64: max angle to the analytic normal %.4g degrees\n", maxAngle);
     EXPECT_LT(maxAngle, 0.01); // measured 0.0029 degrees
@@ -261,7 +265,7 @@ TEST(MeshSphere, IsovalueMeshesTheOffsetSurface)
     const lskit::Mesh m = lskit::meshLevelSet(*sphereGrid(), s);
     double maxErr = 0;
     for (const auto& p : m.points)
-        maxErr = std::max(maxErr, std::abs((openvdb::Vec3d(p) - kCentre).length() - (kR + s.isovalue)) / kH);
+        maxErr = std::max(maxErr, std::abs((V(p) - kCentre).length() - (kR + s.isovalue)) / kH);
     EXPECT_LT(maxErr, 0.02);
     EXPECT_GT(lskit::enclosedVolume(m), 0);
 }
@@ -300,7 +304,7 @@ TEST(MeshEllipsoid, ClosedOnTheSurfaceRightVolumeAndNormals)
         maxErr = std::max(maxErr, e);
         sum2 += e * e;
         const glm::dvec3 n = q.normal(p);
-        maxAngle = std::max(maxAngle, angleDeg(openvdb::Vec3d(m.normals[i]), openvdb::Vec3d(n.x, n.y, n.z)));
+        maxAngle = std::max(maxAngle, angleDeg(V(m.normals[i]), openvdb::Vec3d(n.x, n.y, n.z)));
     }
     const double rms = std::sqrt(sum2 / double(m.points.size()));
     const double exact = 4.0 / 3.0 * M_PI * kEa * kEb * kEc;
@@ -386,10 +390,10 @@ TEST(MeshAttributes, MeanCurvatureOfTheSphereAndColours)
 TEST(MeshNormals, LevelSetNormalAndGradient)
 {
     const openvdb::Vec3d p = kCentre + openvdb::Vec3d(0.3, -0.5, 0.81).unitSafe() * kR;
-    const openvdb::Vec3f n = lskit::levelSetNormal(*sphereGrid(), p);
-    EXPECT_LT(angleDeg(openvdb::Vec3d(n), p - kCentre), 0.05);
-    const openvdb::Vec3f g = lskit::levelSetGradient(*sphereGrid(), p);
-    EXPECT_NEAR(g.length(), 1.0, 1e-3); // a distance field
+    const glm::vec3 n = lskit::levelSetNormal(*sphereGrid(), lskit::toGlm(p));
+    EXPECT_LT(angleDeg(V(n), p - kCentre), 0.05);
+    const glm::vec3 g = lskit::levelSetGradient(*sphereGrid(), lskit::toGlm(p));
+    EXPECT_NEAR(glm::length(g), 1.0, 1e-3); // a distance field
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -399,9 +403,9 @@ TEST(Glyphs, OneArrowIsAClosedOutwardSolidOfTheRightLength)
 {
     lskit::GlyphSettings s;
     s.length = 0.5;
-    const std::vector<lskit::GlyphSample> one = {{openvdb::Vec3d(1, 2, 3), openvdb::Vec3d(0, 0, 2)},
-                                                 {openvdb::Vec3d(0, 0, 0), openvdb::Vec3d(1, 1, 1)},
-                                                 {openvdb::Vec3d(5, 5, 5), openvdb::Vec3d(0, 0, 0)}}; // zero: skipped
+    const std::vector<lskit::GlyphSample> one = {{glm::dvec3(1, 2, 3), glm::dvec3(0, 0, 2)},
+                                                 {glm::dvec3(0, 0, 0), glm::dvec3(1, 1, 1)},
+                                                 {glm::dvec3(5, 5, 5), glm::dvec3(0, 0, 0)}}; // zero: skipped
     const lskit::Mesh m = lskit::arrowMesh(one, s);
     ASSERT_EQ(m.points.size(), 2u * 19);
     EXPECT_EQ(m.faceCount(), 2u * 22);
@@ -409,9 +413,9 @@ TEST(Glyphs, OneArrowIsAClosedOutwardSolidOfTheRightLength)
     EXPECT_GT(lskit::enclosedVolume(m), 0);
     EXPECT_EQ(m.colors.size(), m.points.size());
     // Apex at position + length·v (|v| = 2 → 1 long).
-    EXPECT_LT((openvdb::Vec3d(m.points[18]) - openvdb::Vec3d(1, 2, 4)).length(), 1e-6);
+    EXPECT_LT((V(m.points[18]) - openvdb::Vec3d(1, 2, 4)).length(), 1e-6);
     const double l2 = 0.5 * std::sqrt(3.0);
-    EXPECT_LT((openvdb::Vec3d(m.points[37]) - openvdb::Vec3d(1, 1, 1).unitSafe() * l2).length(), 1e-6);
+    EXPECT_LT((V(m.points[37]) - openvdb::Vec3d(1, 1, 1).unitSafe() * l2).length(), 1e-6);
     s.length = 0;
     EXPECT_THROW(lskit::arrowMesh(one, s), lskit::InputError);
 }
@@ -425,7 +429,7 @@ TEST(Glyphs, SphereArrowsStartOnTheSurfaceAndPointOutward)
     const double expected = 4 * M_PI * (kR / kH) * (kR / kH) / 64;
     EXPECT_GT(double(samples.size()), 0.7 * expected);
     EXPECT_LT(double(samples.size()), 2.5 * expected);
-    for (const auto& g : samples) ASSERT_LT(std::abs((g.position - kCentre).length() - kR), 1e-2 * kH);
+    for (const auto& g : samples) ASSERT_LT(std::abs((V(g.position) - kCentre).length() - kR), 1e-2 * kH);
     // Deterministic.
     const auto again = lskit::surfaceSamples(*sphereGrid(), s.spacing);
     ASSERT_EQ(again.size(), samples.size());
@@ -440,11 +444,11 @@ TEST(Glyphs, SphereArrowsStartOnTheSurfaceAndPointOutward)
     EXPECT_TRUE(lskit::checkClosedManifold(a).ok());
     double maxAngle = 0, maxDiff = 0;
     for (std::size_t k = 0; k < samples.size(); ++k) {
-        const openvdb::Vec3d apex(a.points[19 * k + 18]);
-        const openvdb::Vec3d dir = apex - samples[k].position;
-        maxAngle = std::max(maxAngle, angleDeg(dir, samples[k].position - kCentre));
+        const openvdb::Vec3d apex = V(a.points[19 * k + 18]);
+        const openvdb::Vec3d dir = apex - V(samples[k].position);
+        maxAngle = std::max(maxAngle, angleDeg(dir, V(samples[k].position) - kCentre));
         EXPECT_NEAR(dir.length(), 0.8 * 8 * kH, 1e-3 * 8 * kH);
-        maxDiff = std::max(maxDiff, (openvdb::Vec3d(b.points[19 * k + 18]) - apex).length());
+        maxDiff = std::max(maxDiff, (V(b.points[19 * k + 18]) - apex).length());
     }
     EXPECT_LT(maxAngle, 0.1);
     EXPECT_LT(maxDiff, 1e-3 * kH);

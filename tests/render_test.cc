@@ -115,30 +115,30 @@ TEST(Render, ParsesSizesViewsAndCameras)
         EXPECT_TRUE(contains(e.what(), "diagonal")) << e.what();
         EXPECT_TRUE(contains(e.what(), "front")) << e.what();
     }
-    const lskit::Camera c = lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(0, 0, 0), 45);
-    EXPECT_EQ(c.eye, Vec3d(1, 2, 3));
-    EXPECT_EQ(c.target, Vec3d(0, 0, 0));
+    const lskit::Camera c = lskit::makeCamera(glm::dvec3(1, 2, 3), glm::dvec3(0, 0, 0), 45);
+    EXPECT_EQ(c.eye, glm::dvec3(1, 2, 3));
+    EXPECT_EQ(c.target, glm::dvec3(0, 0, 0));
     EXPECT_EQ(c.fovDegrees, 45);
-    EXPECT_EQ(c.up, Vec3d(0, 0, 1));
-    EXPECT_EQ(lskit::makeCamera(Vec3d(0, 0, 5), Vec3d(0, 0, 0)).up, Vec3d(0, 1, 0)); // looking down z: up is +y
-    EXPECT_EQ(lskit::makeCamera(Vec3d(0, 0, 5), Vec3d(0, 0, 0)).fovDegrees, 30);
+    EXPECT_EQ(c.up, glm::dvec3(0, 0, 1));
+    EXPECT_EQ(lskit::makeCamera(glm::dvec3(0, 0, 5), glm::dvec3(0, 0, 0)).up, glm::dvec3(0, 1, 0)); // looking down z: up is +y
+    EXPECT_EQ(lskit::makeCamera(glm::dvec3(0, 0, 5), glm::dvec3(0, 0, 0)).fovDegrees, 30);
     const double nan = std::nan("");
-    EXPECT_THROW(lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(1, 2, 3)), lskit::InputError);  // eye == target
-    EXPECT_THROW(lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(0, 0, 0), 0), lskit::InputError);
-    EXPECT_THROW(lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(0, 0, 0), 180), lskit::InputError);
-    EXPECT_THROW(lskit::makeCamera(Vec3d(1, 2, 3), Vec3d(0, 0, nan)), lskit::InputError);
-    EXPECT_THROW(lskit::makeCamera(Vec3d(nan, 2, 3), Vec3d(0, 0, 0)), lskit::InputError);
+    EXPECT_THROW(lskit::makeCamera(glm::dvec3(1, 2, 3), glm::dvec3(1, 2, 3)), lskit::InputError);  // eye == target
+    EXPECT_THROW(lskit::makeCamera(glm::dvec3(1, 2, 3), glm::dvec3(0, 0, 0), 0), lskit::InputError);
+    EXPECT_THROW(lskit::makeCamera(glm::dvec3(1, 2, 3), glm::dvec3(0, 0, 0), 180), lskit::InputError);
+    EXPECT_THROW(lskit::makeCamera(glm::dvec3(1, 2, 3), glm::dvec3(0, 0, nan)), lskit::InputError);
+    EXPECT_THROW(lskit::makeCamera(glm::dvec3(nan, 2, 3), glm::dvec3(0, 0, 0)), lskit::InputError);
 }
 
 TEST(Render, ProjectionInvertsCameraRays)
 {
     lskit::Camera c;
-    c.eye = Vec3d(3, -4, 2);
-    c.target = Vec3d(0.5, 0.2, -0.1);
+    c.eye = glm::dvec3(3, -4, 2);
+    c.target = glm::dvec3(0.5, 0.2, -0.1);
     c.fovDegrees = 40;
     for (double px : {0.0, 13.5, 200.0, 319.9})
         for (double py : {0.0, 77.25, 239.0}) {
-            const Vec3d p = c.eye + lskit::cameraRay(c, 320, 240, px, py) * 3.7;
+            const glm::dvec3 p = c.eye + lskit::cameraRay(c, 320, 240, px, py) * 3.7;
             const auto q = lskit::projectPoint(c, 320, 240, p);
             EXPECT_NEAR(q[0], px, 1e-9);
             EXPECT_NEAR(q[1], py, 1e-9);
@@ -163,8 +163,8 @@ TEST(Render, SphereCoversDiscOfProjectedRadius)
     const auto g = sphere(R, {0.2f, -0.1f, 0.3f}, voxel);
     lskit::RenderSettings s = plainSettings(400, 300);
     lskit::Camera cam;
-    cam.target = Vec3d(0.2, -0.1, 0.3);
-    cam.eye = cam.target + Vec3d(0, -6, 0);
+    cam.target = glm::dvec3(0.2, -0.1, 0.3);
+    cam.eye = cam.target + glm::dvec3(0, -6, 0);
     cam.fovDegrees = 30;
     s.camera = cam;
     lskit::RenderStats stats;
@@ -189,12 +189,12 @@ TEST(Render, FramedFrontViewOfSphere)
     lskit::RenderStats stats;
     const Image img = lskit::renderLevelSet(*g, s, &stats);
     const lskit::CameraBasis b = lskit::cameraBasis(stats.camera);
-    EXPECT_NEAR(b.forward.dot(Vec3d(0, 1, 0)), 1.0, 1e-12);
-    EXPECT_NEAR(b.up.dot(Vec3d(0, 0, 1)), 1.0, 1e-12);
-    const Vec3d centre(-0.3, 0.4, 0.1);
+    EXPECT_NEAR(glm::dot(b.forward, glm::dvec3(0, 1, 0)), 1.0, 1e-12);
+    EXPECT_NEAR(glm::dot(b.up, glm::dvec3(0, 0, 1)), 1.0, 1e-12);
+    const glm::dvec3 centre(-0.3, 0.4, 0.1);
     // The surface box is symmetric about the centre to within a voxel.
-    EXPECT_LT((stats.camera.target - centre).length(), voxel);
-    const double D = (stats.camera.eye - centre).length();
+    EXPECT_LT(glm::length(stats.camera.target - centre), voxel);
+    const double D = glm::length(stats.camera.eye - centre);
     const Coverage c = coverage(img);
     EXPECT_NEAR(std::sqrt(double(c.count) / kPi), projectedRadius(R, D, s.fovDegrees, 240), 0.2);
     EXPECT_NEAR(c.cx, 180, 0.5);
@@ -238,15 +238,15 @@ TEST(Render, SurfaceBoundingBoxIsTight)
 {
     const double voxel = 0.05;
     const auto g = sphere(1.0, {0.5f, 0.f, -0.25f}, voxel);
-    const openvdb::BBoxd b = lskit::surfaceBoundingBox(*g);
+    const lskit::Bounds b = lskit::surfaceBoundingBox(*g);
     for (int k = 0; k < 3; ++k) {
         const double c = k == 0 ? 0.5 : k == 1 ? 0.0 : -0.25;
-        EXPECT_NEAR(b.min()[k], c - 1.0, 0.1 * voxel);
-        EXPECT_NEAR(b.max()[k], c + 1.0, 0.1 * voxel);
+        EXPECT_NEAR(b.min[k], c - 1.0, 0.1 * voxel);
+        EXPECT_NEAR(b.max[k], c + 1.0, 0.1 * voxel);
     }
     // The active box includes the band (3 voxels) and is looser.
     const openvdb::CoordBBox ib = g->evalActiveVoxelBoundingBox();
-    EXPECT_LT(g->transform().indexToWorld(ib.min()).x(), b.min().x() - 2 * voxel);
+    EXPECT_LT(g->transform().indexToWorld(ib.min()).x(), b.min.x - 2 * voxel);
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -263,10 +263,10 @@ TEST(Render, BrightestTowardTheLight)
         SCOPED_TRACE(light);
         lskit::RenderSettings s = plainSettings(300, 300);
         lskit::Camera cam;
-        cam.eye = Vec3d(0, -8, 0);
-        cam.target = Vec3d(0, 0, 0);
+        cam.eye = glm::dvec3(0, -8, 0);
+        cam.target = glm::dvec3(0, 0, 0);
         s.camera = cam;
-        s.lightDirection = light;
+        s.lightDirection = lskit::toGlm(light);
         const Image img = lskit::renderLevelSet(*g, s);
         const double r = projectedRadius(1.0, 8, cam.fovDegrees, 300);
         int bx = 0, by = 0, best = -1;
@@ -457,8 +457,8 @@ TEST(Render, ArrowsAreDrawnOnVisibleSurfaceOnly)
     }
     lskit::RenderSettings s = plainSettings(300, 300);
     lskit::Camera cam;
-    cam.eye = Vec3d(0, -7, 0);
-    cam.target = Vec3d(0, 0, 0);
+    cam.eye = glm::dvec3(0, -7, 0);
+    cam.target = glm::dvec3(0, 0, 0);
     s.camera = cam;
     s.arrowGrid = normals.get();
     s.arrowSpacing = 0.25;

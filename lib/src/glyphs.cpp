@@ -73,13 +73,13 @@ std::vector<GlyphSample> surfaceSamples(const openvdb::FloatGrid& phi, double sp
             openvdb::Vec3d p = xf.indexToWorld(all[i].voxel);
             for (int step = 0; step < 2; ++step) {
                 const double d = openvdb::tools::BoxSampler::sample(acc, xf.worldToIndex(p));
-                const openvdb::Vec3d g(levelSetGradient(phi, p));
+                const openvdb::Vec3d g(toVdb(glm::dvec3(levelSetGradient(phi, toGlm(p)))));
                 const double g2 = g.lengthSqr();
                 if (!(g2 > 0)) break;
                 p -= (d / g2) * g;
             }
-            samples[i].position = p;
-            samples[i].vector = openvdb::Vec3d(0.0);
+            samples[i].position = toGlm(p);
+            samples[i].vector = glm::dvec3(0.0);
         }
     });
     return samples;
@@ -91,8 +91,8 @@ void sampleVectors(std::vector<GlyphSample>& samples, const openvdb::Vec3fGrid& 
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
         auto acc = field.getConstAccessor();
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            const openvdb::Vec3f v = openvdb::tools::BoxSampler::sample(acc, xf.worldToIndex(samples[i].position));
-            samples[i].vector = openvdb::Vec3d(v);
+            const openvdb::Vec3f v = openvdb::tools::BoxSampler::sample(acc, xf.worldToIndex(toVdb(samples[i].position)));
+            samples[i].vector = glm::dvec3(toGlm(v));
         }
     });
 }
@@ -101,8 +101,8 @@ void sampleGradient(std::vector<GlyphSample>& samples, const openvdb::FloatGrid&
 {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i)
-            samples[i].vector = openvdb::Vec3d(normalise ? levelSetNormal(phi, samples[i].position)
-                                                         : levelSetGradient(phi, samples[i].position));
+            samples[i].vector = glm::dvec3(normalise ? levelSetNormal(phi, samples[i].position)
+                                                      : levelSetGradient(phi, samples[i].position));
     });
 }
 
@@ -115,7 +115,7 @@ Mesh arrowMesh(const std::vector<GlyphSample>& samples, const GlyphSettings& s)
     constexpr int kSides = 6, kVerts = 3 * kSides + 1;
     std::vector<std::size_t> kept;
     for (std::size_t i = 0; i < samples.size(); ++i) {
-        const double len = samples[i].vector.length();
+        const double len = toVdb(samples[i].vector).length();
         if (len > 0 && std::isfinite(len)) kept.push_back(i);
     }
     Mesh m;
@@ -126,7 +126,10 @@ Mesh arrowMesh(const std::vector<GlyphSample>& samples, const GlyphSettings& s)
     m.colors.assign(m.points.size(), s.color);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const tbb::blocked_range<std::size_t>& r) {
         for (std::size_t a = r.begin(); a != r.end(); ++a) {
-            const GlyphSample& g = samples[kept[a]];
+            const GlyphSample& sample = samples[kept[a]];
+            const struct {
+                openvdb::Vec3d position, vector;
+            } g{toVdb(sample.position), toVdb(sample.vector)};
             const double L = s.length * g.vector.length();
             const openvdb::Vec3d d = g.vector.unitSafe();
             // u, w ⟂ d with u × w = d.
@@ -138,21 +141,21 @@ Mesh arrowMesh(const std::vector<GlyphSample>& samples, const GlyphSettings& s)
             for (int k = 0; k < kSides; ++k) {
                 const double t = 2 * M_PI * k / kSides;
                 const openvdb::Vec3d radial = std::cos(t) * u + std::sin(t) * w;
-                m.points[v0 + k] = openvdb::Vec3f(g.position + rs * radial);                      // base ring
-                m.points[v0 + kSides + k] = openvdb::Vec3f(g.position + zt * d + rs * radial);     // shaft top
-                m.points[v0 + 2 * kSides + k] = openvdb::Vec3f(g.position + zt * d + rh * radial); // head base
+                m.points[v0 + k] = toGlm(openvdb::Vec3f(g.position + rs * radial));                   // base ring
+                m.points[v0 + kSides + k] = toGlm(openvdb::Vec3f(g.position + zt * d + rs * radial));   // shaft top
+                m.points[v0 + 2 * kSides + k] = toGlm(openvdb::Vec3f(g.position + zt * d + rh * radial)); // head base
             }
             const unsigned apex = v0 + 3 * kSides;
-            m.points[apex] = openvdb::Vec3f(g.position + L * d);
+            m.points[apex] = toGlm(openvdb::Vec3f(g.position + L * d));
             auto B = [&](int k) { return v0 + unsigned(k % kSides); };
             auto T = [&](int k) { return v0 + kSides + unsigned(k % kSides); };
             auto H = [&](int k) { return v0 + 2 * kSides + unsigned(k % kSides); };
             std::size_t ti = a * (2 * kSides - 2), qi = a * 2 * kSides;
-            for (int k = 1; k + 1 < kSides; ++k) m.triangles[ti++] = openvdb::Vec3I(B(0), B(k + 1), B(k)); // cap, faces −d
+            for (int k = 1; k + 1 < kSides; ++k) m.triangles[ti++] = glm::uvec3(B(0), B(k + 1), B(k)); // cap, faces −d
             for (int k = 0; k < kSides; ++k) {
-                m.quads[qi++] = openvdb::Vec4I(B(k), B(k + 1), T(k + 1), T(k)); // shaft side
-                m.quads[qi++] = openvdb::Vec4I(T(k), T(k + 1), H(k + 1), H(k)); // annulus under the head, faces −d
-                m.triangles[ti++] = openvdb::Vec3I(H(k), H(k + 1), apex);       // head
+                m.quads[qi++] = glm::uvec4(B(k), B(k + 1), T(k + 1), T(k)); // shaft side
+                m.quads[qi++] = glm::uvec4(T(k), T(k + 1), H(k + 1), H(k)); // annulus under the head, faces −d
+                m.triangles[ti++] = glm::uvec3(H(k), H(k + 1), apex); // head
             }
         }
     });
@@ -166,7 +169,7 @@ Mesh makeGlyphs(const openvdb::FloatGrid& phi, const openvdb::Vec3fGrid* field, 
     if (field) {
         sampleVectors(samples, *field);
         if (normalise)
-            for (auto& g : samples) g.vector = g.vector.unitSafe();
+            for (auto& g : samples) g.vector = toGlm(toVdb(g.vector).unitSafe());
     } else
         sampleGradient(samples, phi, normalise);
     if (settings.interrupted && settings.interrupted()) throw Interrupted();

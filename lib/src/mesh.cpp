@@ -37,7 +37,7 @@ void Mesh::validate() const
             throw InputError("mesh: attribute \"" + a.name + "\" has " + std::to_string(a.values.size())
                              + " values for " + std::to_string(n) + " vertices");
     auto check = [n](const auto& faces, const char* kind) {
-        constexpr int N = std::decay_t<decltype(faces[0])>::size;
+        constexpr int N = std::decay_t<decltype(faces[0])>::length();
         const bool bad = tbb::parallel_reduce(
             tbb::blocked_range<std::size_t>(0, faces.size(), 1 << 14), false,
             [&](const tbb::blocked_range<std::size_t>& r, bool acc) {
@@ -140,12 +140,15 @@ openvdb::Vec3d worldGradient(const openvdb::math::Transform& xf, const openvdb::
     return xf.baseMap()->isLinear() ? xf.baseMap()->applyIJT(gIndex) : xf.baseMap()->applyIJT(gIndex, q);
 }
 
-openvdb::Vec3f normalised(const openvdb::Vec3d& g)
+glm::vec3 normalised(const openvdb::Vec3d& g)
 {
     const double len = g.length();
-    if (!(len > 0) || !std::isfinite(len)) return openvdb::Vec3f(0.0f);
-    return openvdb::Vec3f(float(g[0] / len), float(g[1] / len), float(g[2] / len));
+    if (!(len > 0) || !std::isfinite(len)) return glm::vec3(0.0f);
+    return glm::vec3(float(g[0] / len), float(g[1] / len), float(g[2] / len));
 }
+
+/// A mesh vertex (float, world) as OpenVDB's double vector, for the grid's transform.
+openvdb::Vec3d toVdbWorld(const glm::vec3& p) { return openvdb::Vec3d(p.x, p.y, p.z); }
 
 void checkInterrupt(const MeshSettings& s)
 {
@@ -154,18 +157,18 @@ void checkInterrupt(const MeshSettings& s)
 
 } // namespace
 
-openvdb::Vec3f levelSetGradient(const openvdb::FloatGrid& grid, const openvdb::Vec3d& p)
+glm::vec3 levelSetGradient(const openvdb::FloatGrid& grid, const glm::dvec3& p)
 {
     FastAccessor acc(grid.tree());
-    const openvdb::Vec3d q = grid.worldToIndex(p);
+    const openvdb::Vec3d q = grid.worldToIndex(toVdb(p));
     const openvdb::Vec3d g = worldGradient(grid.transform(), indexGradient(acc, q), q);
-    return openvdb::Vec3f(float(g[0]), float(g[1]), float(g[2]));
+    return glm::vec3(float(g[0]), float(g[1]), float(g[2]));
 }
 
-openvdb::Vec3f levelSetNormal(const openvdb::FloatGrid& grid, const openvdb::Vec3d& p)
+glm::vec3 levelSetNormal(const openvdb::FloatGrid& grid, const glm::dvec3& p)
 {
     FastAccessor acc(grid.tree());
-    const openvdb::Vec3d q = grid.worldToIndex(p);
+    const openvdb::Vec3d q = grid.worldToIndex(toVdb(p));
     return normalised(worldGradient(grid.transform(), indexGradient(acc, q), q));
 }
 
@@ -186,7 +189,7 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
     const openvdb::tools::PointList& pts = mesher.pointList();
     mesh.points.resize(np);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) mesh.points[i] = pts[i];
+        for (std::size_t i = r.begin(); i != r.end(); ++i) mesh.points[i] = toGlm(pts[i]);
     });
 
     // Faces: volumeToMesh winds them inward; reverse each (keep the first vertex).
@@ -204,11 +207,11 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
             const openvdb::tools::PolygonPool& pp = pool[i];
             for (std::size_t k = 0, n = pp.numQuads(); k < n; ++k) {
                 const openvdb::Vec4I& f = pp.quad(k);
-                mesh.quads[q0[i] + k] = openvdb::Vec4I(f[0], f[3], f[2], f[1]);
+                mesh.quads[q0[i] + k] = glm::uvec4(f[0], f[3], f[2], f[1]);
             }
             for (std::size_t k = 0, n = pp.numTriangles(); k < n; ++k) {
                 const openvdb::Vec3I& f = pp.triangle(k);
-                mesh.triangles[t0[i] + k] = openvdb::Vec3I(f[0], f[2], f[1]);
+                mesh.triangles[t0[i] + k] = glm::uvec3(f[0], f[2], f[1]);
             }
         }
     });
@@ -227,7 +230,7 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
             tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
                 FastAccessor acc(grid.tree());
                 for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                    const openvdb::Vec3d q = toIndex.transform(openvdb::Vec3d(mesh.points[i]));
+                    const openvdb::Vec3d q = toIndex.transform(toVdbWorld(mesh.points[i]));
                     const openvdb::Vec3d g = indexGradient(acc, q);
                     mesh.normals[i] = normalised(g[0] * ijt[0] + g[1] * ijt[1] + g[2] * ijt[2]);
                 }
@@ -236,7 +239,7 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
             tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
                 FastAccessor acc(grid.tree());
                 for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                    const openvdb::Vec3d q = xf.worldToIndex(openvdb::Vec3d(mesh.points[i]));
+                    const openvdb::Vec3d q = xf.worldToIndex(toVdbWorld(mesh.points[i]));
                     mesh.normals[i] = normalised(worldGradient(xf, indexGradient(acc, q), q));
                 }
             });
@@ -247,7 +250,7 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
     return mesh;
 }
 
-int splitQuad(const std::vector<openvdb::Vec3f>& P, const openvdb::Vec4I& f, openvdb::Vec3I out[2])
+int splitQuad(const std::vector<glm::vec3>& P, const glm::uvec4& f, glm::uvec3 out[2])
 {
     unsigned u[4];
     int n = 0;
@@ -257,17 +260,18 @@ int splitQuad(const std::vector<openvdb::Vec3f>& P, const openvdb::Vec4I& f, ope
     if (n < 3) return 0;
     if (n == 3) {
         if (u[0] == u[2]) return 0;
-        out[0] = openvdb::Vec3I(u[0], u[1], u[2]);
+        out[0] = glm::uvec3(u[0], u[1], u[2]);
         return 1;
     }
     if (u[0] == u[2] || u[1] == u[3]) return 0; // (a, b, a, c): zero area
     const unsigned a = f[0], b = f[1], c = f[2], d = f[3];
-    if ((P[a] - P[c]).lengthSqr() <= (P[b] - P[d]).lengthSqr()) {
-        out[0] = openvdb::Vec3I(a, b, c);
-        out[1] = openvdb::Vec3I(a, c, d);
+    const glm::vec3 ac = P[a] - P[c], bd = P[b] - P[d];
+    if (glm::dot(ac, ac) <= glm::dot(bd, bd)) {
+        out[0] = glm::uvec3(a, b, c);
+        out[1] = glm::uvec3(a, c, d);
     } else {
-        out[0] = openvdb::Vec3I(a, b, d);
-        out[1] = openvdb::Vec3I(b, c, d);
+        out[0] = glm::uvec3(a, b, d);
+        out[1] = glm::uvec3(b, c, d);
     }
     return 2;
 }
@@ -275,11 +279,11 @@ int splitQuad(const std::vector<openvdb::Vec3f>& P, const openvdb::Vec4I& f, ope
 void triangulate(Mesh& mesh)
 {
     if (mesh.quads.empty()) return;
-    std::vector<openvdb::Vec3I> tris;
+    std::vector<glm::uvec3> tris;
     tris.reserve(mesh.triangles.size() + 2 * mesh.quads.size());
     tris.insert(tris.end(), mesh.triangles.begin(), mesh.triangles.end());
-    openvdb::Vec3I t[2];
-    for (const openvdb::Vec4I& f : mesh.quads) {
+    glm::uvec3 t[2];
+    for (const glm::uvec4& f : mesh.quads) {
         const int n = splitQuad(mesh.points, f, t);
         for (int k = 0; k < n; ++k) tris.push_back(t[k]);
     }
@@ -295,7 +299,7 @@ std::vector<float> sampleAtVertices(const Mesh& mesh, const openvdb::FloatGrid& 
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
         auto acc = grid.getConstAccessor();
         for (std::size_t i = r.begin(); i != r.end(); ++i)
-            out[i] = sampleActive(acc, xf.worldToIndex(openvdb::Vec3d(mesh.points[i])))
+            out[i] = sampleActive(acc, xf.worldToIndex(toVdbWorld(mesh.points[i])))
                          .value_or(std::numeric_limits<float>::quiet_NaN());
     });
     return out;
@@ -327,15 +331,14 @@ void colorize(Mesh& mesh, const std::vector<float>& values, Colormap map, const 
 double enclosedVolume(const Mesh& mesh)
 {
     if (mesh.points.empty()) return 0;
-    openvdb::Vec3d lo(mesh.points[0]), hi(mesh.points[0]);
-    for (const auto& p : mesh.points)
-        for (int k = 0; k < 3; ++k) {
-            lo[k] = std::min(lo[k], double(p[k]));
-            hi[k] = std::max(hi[k], double(p[k]));
-        }
-    const openvdb::Vec3d o = 0.5 * (lo + hi);
-    auto P = [&](unsigned i) { return openvdb::Vec3d(mesh.points[i]) - o; };
-    auto tri = [&](unsigned a, unsigned b, unsigned c) { return P(a).dot(P(b).cross(P(c))); };
+    glm::dvec3 lo(mesh.points[0]), hi(mesh.points[0]);
+    for (const auto& p : mesh.points) {
+        lo = glm::min(lo, glm::dvec3(p));
+        hi = glm::max(hi, glm::dvec3(p));
+    }
+    const glm::dvec3 o = 0.5 * (lo + hi);
+    auto P = [&](unsigned i) { return glm::dvec3(mesh.points[i]) - o; };
+    auto tri = [&](unsigned a, unsigned b, unsigned c) { return glm::dot(P(a), glm::cross(P(b), P(c))); };
     const double t = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, mesh.triangles.size(), 1 << 14), 0.0,
         [&](const tbb::blocked_range<std::size_t>& r, double acc) {
@@ -350,7 +353,7 @@ double enclosedVolume(const Mesh& mesh)
         tbb::blocked_range<std::size_t>(0, mesh.quads.size(), 1 << 14), 0.0,
         [&](const tbb::blocked_range<std::size_t>& r, double acc) {
             for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                openvdb::Vec3I t[2];
+                glm::uvec3 t[2];
                 const int n = splitQuad(mesh.points, mesh.quads[i], t);
                 for (int k = 0; k < n; ++k) acc += tri(t[k][0], t[k][1], t[k][2]);
             }

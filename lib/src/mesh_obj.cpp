@@ -65,7 +65,7 @@ Mesh readObj(const std::string& path, const std::string& text)
 {
     auto fail = [&](std::size_t line, const std::string& what) { return MeshFileError(path, line, 0, false, what); };
     Mesh m;
-    std::vector<openvdb::Vec3f> vn;
+    std::vector<glm::vec3> vn;
     std::vector<std::array<float, 3>> vcol;
     std::vector<int> normalOf; // per vertex: index into vn, -1 none, -2 conflicting
     bool allColored = true;

@@ -104,9 +104,13 @@ MeshSolid::MeshSolid(const Mesh& mesh, bool unsignedField, double sampleVoxelSiz
             throw InvalidShape(os.str());
         }
     }
-    d->points = mesh.points;
-    d->triangles = mesh.triangles;
-    d->quads = mesh.quads;
+    // OpenVDB's mesher adapters take its own vector types: convert once, here.
+    d->points.reserve(mesh.points.size());
+    for (const glm::vec3& p : mesh.points) d->points.push_back(toVdb(p));
+    d->triangles.reserve(mesh.triangles.size());
+    for (const glm::uvec3& t : mesh.triangles) d->triangles.emplace_back(t.x, t.y, t.z);
+    d->quads.reserve(mesh.quads.size());
+    for (const glm::uvec4& q : mesh.quads) d->quads.emplace_back(q.x, q.y, q.z, q.w);
     mData = std::move(d);
 }
 

@@ -14,9 +14,10 @@ namespace lskit::mesh_detail {
 
 namespace {
 
-openvdb::Vec3f facetNormal(const Mesh& m, const openvdb::Vec3I& t)
+openvdb::Vec3f facetNormal(const Mesh& m, const glm::uvec3& t)
 {
-    const openvdb::Vec3d a(m.points[t[0]]), b(m.points[t[1]]), c(m.points[t[2]]);
+    const openvdb::Vec3d a = toVdb(glm::dvec3(m.points[t[0]])), b = toVdb(glm::dvec3(m.points[t[1]])),
+                         c = toVdb(glm::dvec3(m.points[t[2]]));
     openvdb::Vec3d n = (b - a).cross(c - a);
     const double len = n.length();
     if (!(len > 0)) return openvdb::Vec3f(0.0f);
@@ -31,7 +32,7 @@ void writeStl(Sink& out, const Mesh& m, const MeshWriteOptions& o)
     const std::size_t fromQuads = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, nq, 1 << 14), std::size_t(0),
         [&](const tbb::blocked_range<std::size_t>& r, std::size_t acc) {
-            openvdb::Vec3I t[2];
+            glm::uvec3 t[2];
             for (std::size_t i = r.begin(); i != r.end(); ++i) acc += std::size_t(splitQuad(m.points, m.quads[i], t));
             return acc;
         },
@@ -47,14 +48,14 @@ void writeStl(Sink& out, const Mesh& m, const MeshWriteOptions& o)
         out.write(header, sizeof header);
         const std::uint32_t n = std::uint32_t(total);
         out.write(reinterpret_cast<const char*>(&n), 4);
-        auto record = [&](const openvdb::Vec3I& t, char* p) {
+        auto record = [&](const glm::uvec3& t, char* p) {
             p = put(p, facetNormal(m, t));
             for (int k = 0; k < 3; ++k) p = put(p, m.points[t[k]]);
             return put(p, std::uint16_t(0));
         };
         emit(out, nt, 50, [&](std::size_t i, char* p) { return record(m.triangles[i], p); });
         emit(out, nq, 100, [&](std::size_t i, char* p) {
-            openvdb::Vec3I t[2];
+            glm::uvec3 t[2];
             const int n = splitQuad(m.points, m.quads[i], t);
             for (int k = 0; k < n; ++k) p = record(t[k], p);
             return p;
@@ -65,7 +66,7 @@ void writeStl(Sink& out, const Mesh& m, const MeshWriteOptions& o)
     std::replace(name.begin(), name.end(), ' ', '_');
     out.write("solid " + name + "\n");
     constexpr std::size_t kRecord = 16 + 3 * (kFloatChars + 1) + 1 + 13 + 3 * (10 + 3 * (kFloatChars + 1) + 1) + 10 + 10;
-    auto record = [&](const openvdb::Vec3I& t, char* p) {
+    auto record = [&](const glm::uvec3& t, char* p) {
         const openvdb::Vec3f n = facetNormal(m, t);
         p = putStr(p, "facet normal");
         for (int k = 0; k < 3; ++k) {
@@ -85,7 +86,7 @@ void writeStl(Sink& out, const Mesh& m, const MeshWriteOptions& o)
     };
     emit(out, nt, kRecord, [&](std::size_t i, char* p) { return record(m.triangles[i], p); });
     emit(out, nq, 2 * kRecord, [&](std::size_t i, char* p) {
-        openvdb::Vec3I t[2];
+        glm::uvec3 t[2];
         const int n = splitQuad(m.points, m.quads[i], t);
         for (int k = 0; k < n; ++k) p = record(t[k], p);
         return p;
@@ -111,7 +112,7 @@ struct Welder {
     std::unordered_map<Key, unsigned, Hash> map;
     Mesh* mesh;
     explicit Welder(Mesh& m, std::size_t expected) : mesh(&m) { map.reserve(expected); }
-    unsigned add(const openvdb::Vec3f& p)
+    unsigned add(const glm::vec3& p)
     {
         Key k;
         for (int i = 0; i < 3; ++i) {
@@ -148,7 +149,7 @@ Mesh readStlBinary(const std::string& path, const std::string& data)
         const char* rec = data.data() + 84 + 50ull * t;
         unsigned idx[3];
         for (int v = 0; v < 3; ++v) {
-            openvdb::Vec3f p;
+            glm::vec3 p;
             std::memcpy(&p, rec + 12 + 12 * v, 12);
             if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
                 throw MeshFileError(path, 0, std::size_t(84 + 50ull * t + 12 + 12 * v), true,
@@ -219,7 +220,7 @@ Mesh readStlAscii(const std::string& path, const std::string& data)
         unsigned idx[3];
         for (int v = 0; v < 3; ++v) {
             expect("vertex", ctx.c_str());
-            openvdb::Vec3f p;
+            glm::vec3 p;
             for (int k = 0; k < 3; ++k) p[k] = number("a vertex coordinate");
             idx[v] = weld.add(p);
         }

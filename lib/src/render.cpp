@@ -276,7 +276,7 @@ const char* viewName(View view)
     return "?";
 }
 
-Camera makeCamera(const Vec3d& eye, const Vec3d& target, double fovDegrees)
+Camera makeCamera(const glm::dvec3& eye, const glm::dvec3& target, double fovDegrees)
 {
     for (int k = 0; k < 3; ++k)
         if (!std::isfinite(eye[k]) || !std::isfinite(target[k]))
@@ -287,49 +287,51 @@ Camera makeCamera(const Vec3d& eye, const Vec3d& target, double fovDegrees)
     c.fovDegrees = fovDegrees;
     if (!(c.fovDegrees > 0 && c.fovDegrees < 170))
         throw InputError("bad camera: the field of view must be in (0, 170) degrees, got " + std::to_string(fovDegrees));
-    const Vec3d d = c.target - c.eye;
+    const Vec3d d = toVdb(c.target - c.eye);
     if (!(d.length() > 0)) throw InputError("bad camera: eye and target coincide");
     const Vec3d dn = d / d.length();
-    c.up = std::abs(dn.z()) > 0.999 ? Vec3d(0, 1, 0) : Vec3d(0, 0, 1);
+    c.up = std::abs(dn.z()) > 0.999 ? glm::dvec3(0, 1, 0) : glm::dvec3(0, 0, 1);
     return c;
 }
 
 CameraBasis cameraBasis(const Camera& c)
 {
-    Vec3d f = c.target - c.eye;
+    Vec3d f = toVdb(c.target - c.eye);
     if (!(f.length() > 0)) throw InputError("camera eye and target coincide");
     f.normalize();
-    Vec3d r = f.cross(c.up);
+    Vec3d r = f.cross(toVdb(c.up));
     if (!(r.length() > 1e-9)) throw InputError("camera up direction is parallel to the view direction");
     r.normalize();
     const Vec3d u = r.cross(f);
-    return {f, r, u};
+    return {toGlm(f), toGlm(r), toGlm(u)};
 }
 
-Vec3d cameraRay(const Camera& c, int width, int height, double px, double py)
+glm::dvec3 cameraRay(const Camera& c, int width, int height, double px, double py)
 {
     const CameraBasis b = cameraBasis(c);
     const double t = tanHalfFov(c.fovDegrees), h2 = 0.5 * height;
     const double x = (px - 0.5 * width) / h2 * t, y = (h2 - py) / h2 * t;
-    Vec3d d = b.forward + b.right * x + b.up * y;
+    Vec3d d = toVdb(b.forward) + toVdb(b.right) * x + toVdb(b.up) * y;
     d.normalize();
-    return d;
+    return toGlm(d);
 }
 
-std::array<double, 3> projectPoint(const Camera& c, int width, int height, const Vec3d& world)
+std::array<double, 3> projectPoint(const Camera& c, int width, int height, const glm::dvec3& world)
 {
     const CameraBasis b = cameraBasis(c);
-    const Vec3d q = world - c.eye;
-    const double z = q.dot(b.forward);
+    const Vec3d q = toVdb(world - c.eye);
+    const double z = q.dot(toVdb(b.forward));
     const double t = tanHalfFov(c.fovDegrees), h2 = 0.5 * height;
     if (!(z > 0)) return {0, 0, z};
-    return {0.5 * width + q.dot(b.right) / z / t * h2, h2 - q.dot(b.up) / z / t * h2, z};
+    return {0.5 * width + q.dot(toVdb(b.right)) / z / t * h2, h2 - q.dot(toVdb(b.up)) / z / t * h2, z};
 }
 
-Camera frameBox(const openvdb::BBoxd& boxIn, View view, int width, int height, double margin, double fovDegrees,
+Camera frameBox(const Bounds& boundsIn, View view, int width, int height, double margin, double fovDegrees,
                 int viewportWidth)
 {
-    if (boxIn.empty() || !(boxIn.extents().length() >= 0)) throw InputError("cannot frame an empty bounding box");
+    const openvdb::BBoxd boxIn = toVdb(boundsIn);
+    if (boundsIn.isEmpty() || boxIn.empty() || !(boxIn.extents().length() >= 0))
+        throw InputError("cannot frame an empty bounding box");
     checkFov(fovDegrees);
     if (width < 1 || height < 1) throw InputError("picture size must be positive");
     margin = std::clamp(margin, 0.0, 0.9);
@@ -341,11 +343,14 @@ Camera frameBox(const openvdb::BBoxd& boxIn, View view, int width, int height, d
     Vec3d towardsEye, up;
     viewAxes(view, towardsEye, up);
     Camera probe;
-    probe.target = centre;
-    probe.eye = centre + towardsEye;
-    probe.up = up;
+    probe.target = toGlm(centre);
+    probe.eye = toGlm(centre + towardsEye);
+    probe.up = toGlm(up);
     probe.fovDegrees = fovDegrees;
-    const CameraBasis b = cameraBasis(probe);
+    const CameraBasis basis = cameraBasis(probe);
+    const struct {
+        Vec3d forward, right, up;
+    } b{toVdb(basis.forward), toVdb(basis.right), toVdb(basis.up)};
 
     const double t = tanHalfFov(fovDegrees), h2 = 0.5 * height;
     const int vw = viewportWidth > 0 ? std::min(viewportWidth, width) : width;
@@ -407,14 +412,18 @@ Camera frameBox(const openvdb::BBoxd& boxIn, View view, int width, int height, d
     }
     extent(hi, sr, su);
     Camera cam;
-    cam.target = centre + b.right * sr + b.up * su;
-    cam.eye = cam.target - b.forward * hi;
-    cam.up = up;
+    const Vec3d target = centre + b.right * sr + b.up * su;
+    cam.target = toGlm(target);
+    cam.eye = toGlm(target - b.forward * hi);
+    cam.up = toGlm(up);
     cam.fovDegrees = fovDegrees;
     return cam;
 }
 
-openvdb::BBoxd surfaceBoundingBox(const openvdb::FloatGrid& phi)
+namespace {
+
+/// surfaceBoundingBox() in OpenVDB's box type (renderLevelSet measures the arrows' spacing on it).
+openvdb::BBoxd surfaceBox(const openvdb::FloatGrid& phi)
 {
     if (phi.activeVoxelCount() == 0) throw InputError("grid \"" + phi.getName() + "\" is empty");
     const double dx = phi.voxelSize()[0];
@@ -457,6 +466,10 @@ openvdb::BBoxd surfaceBoundingBox(const openvdb::FloatGrid& phi)
     return wb;
 }
 
+} // namespace
+
+Bounds surfaceBoundingBox(const openvdb::FloatGrid& phi) { return toBounds(surfaceBox(phi)); }
+
 Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, RenderStats* stats)
 {
     const auto t0 = std::chrono::steady_clock::now();
@@ -488,9 +501,13 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
     } else {
         cam = frameBox(surfaceBoundingBox(phi), s.view, W, H, s.margin, s.fovDegrees, W - bar.strip);
     }
-    const CameraBasis basis = cameraBasis(cam);
-    Vec3d light = basis.right * s.lightDirection.x() + basis.up * s.lightDirection.y()
-                  - basis.forward * s.lightDirection.z();
+    const CameraBasis basisG = cameraBasis(cam);
+    const struct {
+        Vec3d forward, right, up;
+    } basis{toVdb(basisG.forward), toVdb(basisG.right), toVdb(basisG.up)};
+    const Vec3d eye = toVdb(cam.eye);
+    Vec3d light = basis.right * s.lightDirection.x + basis.up * s.lightDirection.y
+                  - basis.forward * s.lightDirection.z;
     if (!(light.length() > 0)) throw InputError("light direction must not be zero");
     light.normalize();
 
@@ -520,7 +537,7 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
                         const double nx = (px - 0.5 * W) / h2 * tanHalf, ny = (h2 - py) / h2 * tanHalf;
                         Vec3d dir = basis.forward + basis.right * nx + basis.up * ny;
                         dir.normalize();
-                        const Intersector::RayType ray(cam.eye, dir);
+                        const Intersector::RayType ray(eye, dir);
                         Vec3d hit, n;
                         if (!isect.intersectsWS(ray, hit, n)) {
                             acc[0] += bg[0];
@@ -529,7 +546,7 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
                             continue;
                         }
                         ++hits;
-                        nearest = std::min(nearest, float((hit - cam.eye).dot(dir)));
+                        nearest = std::min(nearest, float((hit - eye).dot(dir)));
                         double c[3];
                         if (s.color == ColorMode::Normal) {
                             for (int k = 0; k < 3; ++k) c[k] = 127.5 * (n[k] + 1);
@@ -574,7 +591,7 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
 
     std::size_t arrows = 0;
     if (s.arrowGrid) {
-        const openvdb::BBoxd sb = surfaceBoundingBox(phi);
+        const openvdb::BBoxd sb = surfaceBox(phi);
         const double dx = phi.voxelSize()[0];
         const double spacing = s.arrowSpacing > 0 ? s.arrowSpacing : std::max(dx, sb.extents().length() / 24);
         const double length = s.arrowLength > 0 ? s.arrowLength : 0.8 * spacing;
@@ -584,10 +601,10 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
         openvdb::Vec3SGrid::ConstAccessor vacc = s.arrowGrid->getConstAccessor();
         const double footprint = 2 * tanHalf / H; // world size of a pixel per unit distance
         for (const SurfaceSample& sm : samples) {
-            const Vec3d toEye = cam.eye - sm.point;
+            const Vec3d toEye = eye - sm.point;
             const double dist = toEye.length();
             if (!(dist > 0) || sm.normal.dot(toEye) <= 0) continue; // back-facing
-            const auto a = projectPoint(cam, W, H, sm.point);
+            const auto a = projectPoint(cam, W, H, toGlm(sm.point));
             if (a[2] <= 0) continue;
             const int ix = int(std::floor(a[0])), iy = int(std::floor(a[1]));
             if (ix < 0 || iy < 0 || ix >= W || iy >= H) continue;
@@ -603,7 +620,7 @@ Image renderLevelSet(const openvdb::FloatGrid& phi, const RenderSettings& s, Ren
             const openvdb::Vec3s v = *sampled;
             if (!(v.lengthSqr() > 1e-12f)) continue;
             const Vec3d tip = sm.point + Vec3d(v) * length;
-            const auto b = projectPoint(cam, W, H, tip);
+            const auto b = projectPoint(cam, W, H, toGlm(tip));
             if (b[2] <= 0) continue;
             drawArrow(img, a[0], a[1], b[0], b[1], s.arrowColor, s.arrowWidth);
             ++arrows;

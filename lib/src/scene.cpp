@@ -899,7 +899,7 @@ public:
         }
         for (auto& p : m.points) {
             const glm::dvec3 w = toWorld.apply(glm::dvec3(p[0], p[1], p[2]));
-            p = openvdb::Vec3f(float(w.x), float(w.y), float(w.z));
+            p = glm::vec3(float(w.x), float(w.y), float(w.z));
         }
         if (glm::determinant(glm::dmat3(toWorld.matrix())) < 0) {
             // A mirror turns the faces inside out; rewind them so they stay outward.

@@ -350,10 +350,10 @@ struct PyMesh {
     lskit::Mesh mesh;
 };
 
-py::array_t<float> vec3Array(const std::vector<openvdb::Vec3f>& v)
+py::array_t<float> vec3Array(const std::vector<glm::vec3>& v)
 {
     py::array_t<float> a({py::ssize_t(v.size()), py::ssize_t(3)});
-    if (!v.empty()) std::memcpy(a.mutable_data(), v.data(), v.size() * sizeof(openvdb::Vec3f));
+    if (!v.empty()) std::memcpy(a.mutable_data(), v.data(), v.size() * sizeof(glm::vec3));
     return a;
 }
 
@@ -363,7 +363,7 @@ py::array_t<std::int32_t> faceArray(const lskit::Mesh& m)
 {
     if (m.triangles.empty() && !m.quads.empty()) {
         py::array_t<std::int32_t> a({py::ssize_t(m.quads.size()), py::ssize_t(4)});
-        std::memcpy(a.mutable_data(), m.quads.data(), m.quads.size() * sizeof(openvdb::Vec4I));
+        std::memcpy(a.mutable_data(), m.quads.data(), m.quads.size() * sizeof(glm::uvec4));
         return a;
     }
     lskit::Mesh t;
@@ -372,7 +372,7 @@ py::array_t<std::int32_t> faceArray(const lskit::Mesh& m)
     t.quads = m.quads;
     if (!t.quads.empty()) lskit::triangulate(t);
     py::array_t<std::int32_t> a({py::ssize_t(t.triangles.size()), py::ssize_t(3)});
-    if (!t.triangles.empty()) std::memcpy(a.mutable_data(), t.triangles.data(), t.triangles.size() * sizeof(openvdb::Vec3I));
+    if (!t.triangles.empty()) std::memcpy(a.mutable_data(), t.triangles.data(), t.triangles.size() * sizeof(glm::uvec3));
     return a;
 }
 

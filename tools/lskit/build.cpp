@@ -442,7 +442,7 @@ int runBuild(const BuildOptions& o, const Common& c)
         std::size_t faces = mesh.faceCount();
         if (meshFormatFromPath(o.outputs.mesh) == MeshFormat::Stl) {
             faces = mesh.triangles.size();
-            openvdb::Vec3I t[2];
+            glm::uvec3 t[2];
             for (const auto& q : mesh.quads) faces += std::size_t(splitQuad(mesh.points, q, t));
         }
         notes.push_back("mesh " + o.outputs.mesh + ": " + std::to_string(mesh.points.size()) + " vertices, " +

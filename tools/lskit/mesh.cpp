@@ -90,7 +90,7 @@ int runMesh(const MeshOptions& o, const Common& c)
     // What the file holds: STL has triangles only, its writer splits every quad (splitQuad).
     std::size_t fileQuads = mesh.quads.size(), fileTriangles = mesh.triangles.size();
     if (format == MeshFormat::Stl) {
-        openvdb::Vec3I t[2];
+        glm::uvec3 t[2];
         for (const auto& q : mesh.quads) fileTriangles += std::size_t(splitQuad(mesh.points, q, t));
         fileQuads = 0;
     }

@@ -174,7 +174,7 @@ CLI::Option* addCamera(CLI::App* sub, const std::string& name, std::optional<Cam
         double v[7] = {0, 0, 0, 0, 0, 0, 30};
         for (std::size_t i = 0; i < items.size(); ++i) v[i] = numberItem(option, i, items[i]);
         try {
-            out = makeCamera(openvdb::Vec3d(v[0], v[1], v[2]), openvdb::Vec3d(v[3], v[4], v[5]), v[6]);
+            out = makeCamera(glm::dvec3(v[0], v[1], v[2]), glm::dvec3(v[3], v[4], v[5]), v[6]);
         } catch (const InputError& e) {
             throw CLI::ValidationError(option, std::string(e.what()) + " (" + inQuotes(text) + ")");
         }

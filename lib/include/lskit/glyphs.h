@@ -19,8 +19,8 @@ namespace lskit {
 
 /// A point on the surface and the vector drawn there.
 struct GlyphSample {
-    openvdb::Vec3d position; ///< world coordinates, on the zero level set (to ~1e-3 voxel)
-    openvdb::Vec3d vector;   ///< in the vector grid's units (unitless for gradient and normal)
+    glm::dvec3 position; ///< world coordinates, on the zero level set (to ~1e-3 voxel)
+    glm::dvec3 vector;   ///< in the vector grid's units (unitless for gradient and normal)
 };
 
 struct GlyphSettings {

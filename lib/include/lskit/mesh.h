@@ -16,6 +16,7 @@
 #pragma once
 
 #include "lskit/colormap.h"
+#include "lskit/vec.h"
 
 #include <openvdb/openvdb.h>
 
@@ -37,10 +38,10 @@ struct MeshAttribute {
 /// An indexed polygon mesh. `normals`, each attribute's `values` and `colors` are either empty or
 /// have one entry per point.
 struct Mesh {
-    std::vector<openvdb::Vec3f> points;    ///< world coordinates
-    std::vector<openvdb::Vec3f> normals;   ///< unit outward vertex normals, or empty
-    std::vector<openvdb::Vec3I> triangles; ///< counter-clockwise seen from outside
-    std::vector<openvdb::Vec4I> quads;     ///< counter-clockwise seen from outside
+    std::vector<glm::vec3> points;     ///< world coordinates
+    std::vector<glm::vec3> normals;    ///< unit outward vertex normals, or empty
+    std::vector<glm::uvec3> triangles; ///< counter-clockwise seen from outside
+    std::vector<glm::uvec4> quads;     ///< counter-clockwise seen from outside
     std::vector<MeshAttribute> attributes; ///< per-vertex scalars, written to PLY as float properties
     std::vector<Rgb8> colors;              ///< per-vertex sRGB colours, or empty
 
@@ -77,9 +78,9 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& settings =
 
 /// Unit outward normal of φ at world point p: the trilinear interpolation of the central-difference
 /// gradients at the 8 voxel centres around p, normalised. (0, 0, 0) where that gradient vanishes.
-openvdb::Vec3f levelSetNormal(const openvdb::FloatGrid& grid, const openvdb::Vec3d& worldPoint);
+glm::vec3 levelSetNormal(const openvdb::FloatGrid& grid, const glm::dvec3& worldPoint);
 /// The same gradient, not normalised (unitless for a distance field: |∇φ| ≈ 1).
-openvdb::Vec3f levelSetGradient(const openvdb::FloatGrid& grid, const openvdb::Vec3d& worldPoint);
+glm::vec3 levelSetGradient(const openvdb::FloatGrid& grid, const glm::dvec3& worldPoint);
 
 /// Splits every quad (a, b, c, d) into two triangles along its shorter diagonal, keeping the
 /// winding (splitQuad()). Degenerate quads (repeated indices) become one triangle or none.
@@ -87,7 +88,7 @@ void triangulate(Mesh& mesh);
 /// The triangles of one quad as triangulate() makes them: writes 0, 1 or 2 triangles to `out` and
 /// returns how many. (a, b, c, d) → (a, b, c), (a, c, d) when |ac| ≤ |bd|, else (a, b, d), (b, c, d);
 /// a quad with one repeated corner gives the triangle of its three distinct corners.
-int splitQuad(const std::vector<openvdb::Vec3f>& points, const openvdb::Vec4I& quad, openvdb::Vec3I out[2]);
+int splitQuad(const std::vector<glm::vec3>& points, const glm::uvec4& quad, glm::uvec3 out[2]);
 
 /// Trilinear samples of `grid`'s active voxels at every vertex (lskit::sampleActive, sample.h), in
 /// the grid's units: a vertex next to a hole of a derived grid is interpolated from the active

@@ -26,6 +26,7 @@
 
 #include "lskit/colormap.h"
 #include "lskit/image.h"
+#include "lskit/vec.h"
 
 #include <openvdb/openvdb.h>
 
@@ -46,9 +47,9 @@ const char* viewName(View view);
 
 /// A pinhole camera.
 struct Camera {
-    openvdb::Vec3d eye{0, -5, 0};   ///< world position of the eye
-    openvdb::Vec3d target{0, 0, 0}; ///< the point at the centre of the picture
-    openvdb::Vec3d up{0, 0, 1};     ///< world direction that appears upwards (need not be ⟂ to the view)
+    glm::dvec3 eye{0, -5, 0};   ///< world position of the eye
+    glm::dvec3 target{0, 0, 0}; ///< the point at the centre of the picture
+    glm::dvec3 up{0, 0, 1};     ///< world direction that appears upwards (need not be ⟂ to the view)
     double fovDegrees = 30;         ///< full vertical field of view, degrees, in (0, 170)
 };
 
@@ -56,27 +57,27 @@ struct Camera {
 /// (degrees). Up is +z, or +y when the camera looks straight along z. Throws InputError on
 /// non-finite coordinates, eye == target or a field of view outside (0, 170). (The command line
 /// parses its --camera list into these numbers: tools/lskit/options.h.)
-Camera makeCamera(const openvdb::Vec3d& eye, const openvdb::Vec3d& target, double fovDegrees = 30);
+Camera makeCamera(const glm::dvec3& eye, const glm::dvec3& target, double fovDegrees = 30);
 
 /// The right-handed camera basis: `forward` towards the target, `right`, and `up` ⟂ to both.
 struct CameraBasis {
-    openvdb::Vec3d forward, right, up;
+    glm::dvec3 forward, right, up;
 };
 /// Throws InputError when eye == target or `up` is parallel to the view direction.
 CameraBasis cameraBasis(const Camera& camera);
 
 /// The unit direction of the ray through the picture point (px, py) (pixel units, see conventions).
-openvdb::Vec3d cameraRay(const Camera& camera, int width, int height, double px, double py);
+glm::dvec3 cameraRay(const Camera& camera, int width, int height, double px, double py);
 
 /// Projects a world point to picture coordinates (px, py) and its depth along the view direction
 /// (≤ 0: behind the eye, then px, py are meaningless).
-std::array<double, 3> projectPoint(const Camera& camera, int width, int height, const openvdb::Vec3d& world);
+std::array<double, 3> projectPoint(const Camera& camera, int width, int height, const glm::dvec3& world);
 
 /// A camera of the given view that frames `box`: all eight corners project inside the rectangle
 /// [0, viewportWidth) × [0, height) shrunk by `margin` (a fraction of its half extents on each side,
 /// e.g. 0.05) and the box's projection is centred in it and touches the shrunk rectangle on at
 /// least one axis. viewportWidth ≤ 0 means the whole width. Throws InputError on an empty box.
-Camera frameBox(const openvdb::BBoxd& box, View view, int width, int height, double margin = 0.05,
+Camera frameBox(const Bounds& box, View view, int width, int height, double margin = 0.05,
                 double fovDegrees = 30, int viewportWidth = 0);
 
 /// The world bounding box of the zero crossing of a level set: the box of the voxel centres with
@@ -84,7 +85,7 @@ Camera frameBox(const openvdb::BBoxd& box, View view, int width, int height, dou
 /// a signed distance), so it matches the surface to well under a voxel — much tighter than the
 /// active box, which includes the band. Falls back to the active-voxel box when no voxel is that
 /// close. Throws InputError for an empty grid.
-openvdb::BBoxd surfaceBoundingBox(const openvdb::FloatGrid& levelSet);
+Bounds surfaceBoundingBox(const openvdb::FloatGrid& levelSet);
 
 enum class ColorMode {
     None,   ///< plain grey (`baseColor`)
@@ -119,7 +120,7 @@ struct RenderSettings {
     Background background = Background::Gradient;
     Rgb8 backgroundTop{236, 239, 245}, backgroundBottom{168, 175, 188}; ///< Flat uses backgroundTop
 
-    openvdb::Vec3d lightDirection{-0.45, 0.6, 0.75};  ///< towards the key light, camera space
+    glm::dvec3 lightDirection{-0.45, 0.6, 0.75};  ///< towards the key light, camera space
     double ambient = 0.3, diffuse = 0.7, specular = 0.25, shininess = 40;
 
     /// Arrows overlay: a vector grid (gradient, normal, ...) drawn as arrows at surface sample points
