@@ -99,7 +99,7 @@ TEST(CliMesh, TrianglesAsciiAdaptivityAndIsovalue)
     const lskit::Mesh a = lskit::readMesh(out.string());
     EXPECT_LT(a.faceCount(), t.triangles.size() / 4);
     double meanR = 0;
-    for (const auto& p : a.points) meanR += p.length();
+    for (const auto& p : a.points) meanR += glm::length(glm::dvec3(p));
     EXPECT_NEAR(meanR / double(a.points.size()), 0.52, 0.01);
     r = runCli({"mesh", vdb, "-o", out.string(), "--adaptivity", "2"});
     EXPECT_EQ(r.exitCode, 2) << describe(r);
