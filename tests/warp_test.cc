@@ -49,6 +49,17 @@ double maxError(const openvdb::FloatGrid& g, const std::function<double(const dv
     return worst;
 }
 
+/// Expects every active voxel within `tolVoxels` of `exact`, with at least `minInside` voxels
+/// inside and `minOutside` outside (so the check covers both sides of the surface).
+void expectNearExact(const openvdb::FloatGrid& g, const std::function<double(const dvec3&)>& exact, double vs,
+                     double tolVoxels, std::size_t minInside = 1000, std::size_t minOutside = 1000)
+{
+    std::size_t in = 0, out = 0;
+    EXPECT_LT(maxError(g, exact, vs, in, out), tolVoxels);
+    EXPECT_GT(in, minInside);
+    EXPECT_GT(out, minOutside);
+}
+
 double boxDistance(const dvec3& p, const dvec3& half, double rounding = 0)
 {
     const dvec3 q = glm::abs(p) - (half - rounding);
@@ -191,10 +202,7 @@ TEST(ElongateNode, SphereIsTheExactCapsule)
         const double t = std::clamp(glm::dot(p - a, b - a) / glm::dot(b - a, b - a), 0.0, 1.0);
         return glm::length(p - (a + t * (b - a))) - 0.3;
     };
-    std::size_t in = 0, out = 0;
-    EXPECT_LT(maxError(*g, capsule, vs, in, out), 1e-3);
-    EXPECT_GT(in, 1000u);
-    EXPECT_GT(out, 1000u);
+    expectNearExact(*g, capsule, vs, 1e-3);
 }
 
 TEST(ElongateNode, SphereIsTheExactRoundedBox)
@@ -206,10 +214,7 @@ TEST(ElongateNode, SphereIsTheExactRoundedBox)
     EXPECT_FALSE(s.shape.needsRedistance());
     const auto g = lskit::buildScene(s);
     auto rbox = [](const dvec3& p) { return boxDistance(p, dvec3(0.35, 0.25, 0.3), 0.15); };
-    std::size_t in = 0, out = 0;
-    EXPECT_LT(maxError(*g, rbox, vs, in, out), 1e-3);
-    EXPECT_GT(in, 1000u);
-    EXPECT_GT(out, 1000u);
+    expectNearExact(*g, rbox, vs, 1e-3);
     // The interior term: the core box's centre is 0.15 + 0.1 deep (the nearest face, along y).
     auto acc = g->getConstAccessor();
     EXPECT_NEAR(acc.getValue(openvdb::Coord(0, 0, 0)), -float(g->background()), 1e-6); // deeper than the band
@@ -227,10 +232,7 @@ TEST(ElongateNode, OffCentreBoxIsTheLargerBoxRedistanced)
     EXPECT_TRUE(s.shape.needsRedistance());
     const auto g = lskit::buildScene(s);
     auto box = [](const dvec3& p) { return boxDistance(p - dvec3(0.03, 0, 0), dvec3(0.3, 0.1, 0.12)); };
-    std::size_t in = 0, out = 0;
-    EXPECT_LT(maxError(*g, box, vs, in, out), 1e-3);
-    EXPECT_GT(in, 500u);
-    EXPECT_GT(out, 1000u);
+    expectNearExact(*g, box, vs, 1e-3, 500);
 }
 
 TEST(TwistNode, CylinderAboutItsAxisIsItself)
@@ -238,10 +240,7 @@ TEST(TwistNode, CylinderAboutItsAxisIsItself)
     const double vs = 0.02;
     const auto g = build(R"({"type": "twist", "angle": 150, "child": {"type": "cylinder", "radius": 0.25, "height": 0.6}})", vs);
     const lskit::Cylinder cyl(0.25, 0.6);
-    std::size_t in = 0, out = 0;
-    EXPECT_LT(maxError(*g, [&](const dvec3& p) { return cyl.distance(p); }, vs, in, out), 1e-2);
-    EXPECT_GT(in, 1000u);
-    EXPECT_GT(out, 1000u);
+    expectNearExact(*g, [&](const dvec3& p) { return cyl.distance(p); }, vs, 1e-2);
 }
 
 TEST(TwistNode, BoxIsADistanceToTheWarpedBox)
@@ -279,12 +278,9 @@ TEST(TaperNode, CylinderIsTheConeFrustum)
         }
         return inside ? -d : d;
     };
-    std::size_t in = 0, out = 0;
     // Issue 16 asks 0.01 voxel: not met at 8 interior voxels near the bottom rim (0.024 voxel: the
     // foot-point search finds the bottom face, 0.04 away, and misses the side, 0.0395 away).
-    EXPECT_LT(maxError(*g, frustum, vs, in, out), 0.03);
-    EXPECT_GT(in, 1000u);
-    EXPECT_GT(out, 1000u);
+    expectNearExact(*g, frustum, vs, 0.03);
 }
 
 TEST(BendNode, BoxIsADistanceToTheBentBox)
