@@ -756,6 +756,17 @@ def main(argv=None):
                          "note": "times " + ", ".join(f"{n:,}: {t:.3f} s" for n, t in zip(sizes, times)),
                          "lskit_text": f"exponent {e:.2f}", "anchor_text": "—", "exponent_target": True})
 
+    def lskit_pair(no, key, names, scene_a, scene_b, label, task, anchor, target, short):
+        """One row: `lskit build` of scene_a against `lskit build` of scene_b, end to end, alternated.
+        names: (this side's, the other side's) short names, for the scratch files and results.json."""
+        out_a, out_b = tmp(f"t{no}_{names[0]}.vdb"), tmp(f"t{no}_{names[1]}.vdb")
+        A = {"cmd": [LSKIT, "build", scene_a, "-o", out_a, "--quiet"], "out": [out_a]}
+        B = {"cmd": [LSKIT, "build", scene_b, "-o", out_b, "--quiet"], "out": [out_b]}
+        la, lb, meta = measure_pair(label, A, B)
+        ia, ib = vdb_info(out_a), vdb_info(out_b)
+        raw[key] = {"lskit": la, names[1]: lb, "meta": meta, "lskit_file": ia, f"{names[1]}_file": ib}
+        add_row(str(no), task, la, anchor, lb, target, voxels=(ia.get("active_voxels"), ib.get("active_voxels")), short=short)
+
     # --- 10. patterns (issue 16): a repeat node against the same copies written out in one union ----
     if want(10):
         rc, rn = CFG["repeat_count"], CFG["repeat_n"]
@@ -768,15 +779,10 @@ def main(argv=None):
                   for k in range(rc) for j in range(rc) for i in range(rc)]
         uni8 = write_json(f"repeat_union_{rc}_{rn}.json", {"lskit": 1, "voxel_size": 1.0 / rn, "half_width": HALF_WIDTH,
             "name": "repeat", "shape": {"type": "union", "children": copies}})
-        lo8, uo8 = tmp("t10_repeat.vdb"), tmp("t10_union.vdb")
-        A = {"cmd": [LSKIT, "build", rep8, "-o", lo8, "--quiet"], "out": [lo8]}
-        B = {"cmd": [LSKIT, "build", uni8, "-o", uo8, "--quiet"], "out": [uo8]}
-        la, ub, meta = measure_pair(f"10. repeat of {rc}x{rc}x{rc} spheres at 1/{rn} vs the same spheres in one union", A, B)
-        li, ui = vdb_info(lo8), vdb_info(uo8)
-        raw["10_repeat"] = {"lskit": la, "union": ub, "meta": meta, "lskit_file": li, "union_file": ui}
-        add_row("10", f"repeat of {rc}×{rc}×{rc} spheres (r {radius:g}, spacing {spacing:g}), voxel 1/{rn}: end to end", la,
-                "lskit, the same spheres as one union node", ub, 1.2, voxels=(li.get("active_voxels"), ui.get("active_voxels")),
-                short="repeat vs union")
+        lskit_pair(10, "10_repeat", ("repeat", "union"), rep8, uni8,
+                   f"10. repeat of {rc}x{rc}x{rc} spheres at 1/{rn} vs the same spheres in one union",
+                   f"repeat of {rc}×{rc}×{rc} spheres (r {radius:g}, spacing {spacing:g}), voxel 1/{rn}: end to end",
+                   "lskit, the same spheres as one union node", 1.2, "repeat vs union")
 
     # --- 11. MPI (issue 18): `mpirun -np 2 lskit build` against one process ---------------------------
     # 2 ranks of --threads 1 against 1 process of --threads 1 (the distribution's efficiency) and of
@@ -833,15 +839,10 @@ def main(argv=None):
             "shape": {"type": "twist", "angle": 90.0, "child": box11}})
         bx11 = write_json(f"twist_box_{tn}.json", {"lskit": 1, "voxel_size": 1.0 / tn, "half_width": HALF_WIDTH, "name": "twist",
             "shape": box11})
-        lo12, bo12 = tmp("t12_twist.vdb"), tmp("t12_box.vdb")
-        A = {"cmd": [LSKIT, "build", tw11, "-o", lo12, "--quiet"], "out": [lo12]}
-        B = {"cmd": [LSKIT, "build", bx11, "-o", bo12, "--quiet"], "out": [bo12]}
-        la, ub, meta = measure_pair(f"12. box twisted by 90 degrees over its height at 1/{tn} vs the box untwisted", A, B)
-        li, bi = vdb_info(lo12), vdb_info(bo12)
-        raw["12_twist"] = {"lskit": la, "box": ub, "meta": meta, "lskit_file": li, "box_file": bi}
-        add_row("12", f"box 0.5×0.5×1 twisted by 90° over its height, voxel 1/{tn}: end to end (rasterize + redistance)", la,
-                "lskit, the same box untwisted", ub, 3.0, voxels=(li.get("active_voxels"), bi.get("active_voxels")),
-                short="twist vs box")
+        lskit_pair(12, "12_twist", ("twist", "box"), tw11, bx11,
+                   f"12. box twisted by 90 degrees over its height at 1/{tn} vs the box untwisted",
+                   f"box 0.5×0.5×1 twisted by 90° over its height, voxel 1/{tn}: end to end (rasterize + redistance)",
+                   "lskit, the same box untwisted", 3.0, "twist vs box")
 
     # ---------------------------------------------------------------------------------------------
     # Report
