@@ -14,6 +14,7 @@
 #include "lskit/bounds.h"
 
 #include <glm/glm.hpp>
+#include <openvdb/Types.h>
 #include <openvdb/math/BBox.h>
 #include <openvdb/math/Vec3.h>
 #include <openvdb/math/Vec4.h>
