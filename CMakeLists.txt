@@ -10,6 +10,7 @@ option(LSKIT_FUZZ "Build the libFuzzer targets in fuzz/ (clang only; see docs/fu
 option(LSKIT_PCH "Precompile the OpenVDB/TBB headers once and reuse them in every lskit target" ON)
 option(LSKIT_UNITY_BUILD "Compile the test and CLI sources in a few batches (unity build): faster fresh builds, slower edits of one test file" ON)
 option(LSKIT_CCACHE "Use ccache as the compiler launcher when it is installed" ON)
+set(LSKIT_TEST_OPTIMIZE "-O1" CACHE STRING "Optimization flag for the test sources in Release builds (the libraries keep -O3); empty: the build type's")
 
 # The Python module (python/): on by default when pybind11 and the system python3 (with its
 # development headers) are found. A Python extension is a shared object, so with the module on every

@@ -107,11 +107,20 @@ def main(argv=None):
     BIN = os.path.join(opt["build"], "bin")
     LSKIT, BENCH_SPHERE, BENCH_SCENE = (os.path.join(BIN, n) for n in ("lskit", "bench_sphere", "bench_scene"))
     VDB_TOOL, VDB_PRINT, PERF = shutil.which("vdb_tool"), shutil.which("vdb_print"), shutil.which("perf")
+    # The benchmark programs are not in the default build (tools/CMakeLists.txt): build the missing ones.
+    needed = [("lskit", LSKIT)] + ([("bench_sphere", BENCH_SPHERE), ("bench_scene", BENCH_SCENE)] if want_old else []) \
+        + ([("bench_particles", os.path.join(BIN, "bench_particles"))] if want(9) else [])
+    missing = [t for t, p in needed if not os.access(p, os.X_OK)]
+    if missing and os.path.exists(os.path.join(opt["build"], "CMakeCache.txt")):
+        print(f"bench.py: building {' '.join(missing)} in {opt['build']}", file=sys.stderr, flush=True)
+        subprocess.run(["cmake", "--build", opt["build"], "--target", *missing], check=False,
+                       stdout=subprocess.DEVNULL)
     for p, what in ((LSKIT, "lskit"), (BENCH_SPHERE, "bench_sphere"), (BENCH_SCENE, "bench_scene")):
         if what != "lskit" and not want_old: continue  # tasks 8 to 11 need lskit (and bench_particles) only
         if not os.access(p, os.X_OK):
             sys.exit(f"bench.py: {p} is missing: build first (cmake -S {ROOT} -B {opt['build']} -G Ninja "
-                     f"-DCMAKE_BUILD_TYPE=Release && cmake --build {opt['build']}) or pass --build DIR")
+                     f"-DCMAKE_BUILD_TYPE=Release && cmake --build {opt['build']} --target lskit bench_sphere bench_scene bench_particles) "
+                     f"or pass --build DIR")
     if not VDB_TOOL or not VDB_PRINT:
         sys.exit("bench.py: vdb_tool / vdb_print not found (Debian: apt-get install libopenvdb-tools)")
 

@@ -51,6 +51,13 @@ add_executable(lskit_tests ${LSKIT_TEST_SOURCES} central4_derivation.h grid_comp
 target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest GTest::gtest_main
   nlohmann_json::nlohmann_json lskit_flags)
 lskit_use_pch(lskit_tests)
+# The test sources are assertions around calls into the libraries, which keep -O3; compiled with
+# -O1 they take about half the time (sample_test.cc: 29 CPU-s at -O3, 16 at -O1) and run nearly as
+# fast. Arithmetic is the same at every level (no fast-math, -ffp-contract=off), so no result
+# changes. The shared precompiled header (built -O3) stays valid at -O1 (it is not at -O0).
+if(LSKIT_TEST_OPTIMIZE)
+  target_compile_options(lskit_tests PRIVATE $<$<CONFIG:Release>:${LSKIT_TEST_OPTIMIZE}>)
+endif()
 # nanovdb_io_test.cc reads the .nvdb files back with NanoVDB's own reader (header-only).
 target_include_directories(lskit_tests PRIVATE ${LSKIT_NANOVDB_INCLUDE_DIR})
 # Every test file includes OpenVDB and instantiates much of it again; compiled in a few batches

@@ -36,7 +36,8 @@ endif()
 
 if(LSKIT_BUILD_BENCH)
   foreach(name bench_particles bench_scene bench_sphere)
-    add_executable(${name} bench/${name}.cpp)
+    # Not part of the default build (ALL): only scripts/bench.py needs them, and it builds them.
+    add_executable(${name} EXCLUDE_FROM_ALL bench/${name}.cpp)
     set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
     target_link_libraries(${name} PRIVATE lskit::lskit lskit_flags)
     lskit_use_pch(${name})

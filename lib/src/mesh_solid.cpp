@@ -48,26 +48,18 @@ openvdb::FloatGrid::Ptr meshGrid(const MeshSolid::Data& d, double voxelSize, dou
     std::vector<openvdb::Vec3s> index(d.points.size());
     for (std::size_t i = 0; i < d.points.size(); ++i)
         index[i] = openvdb::Vec3s(xform->worldToIndex(openvdb::Vec3d(d.points[i])));
-    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> tris(index, d.triangles);
-    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec4I> quads(index, d.quads);
+    // One adapter type for every mesh: triangles become quads whose last index is INVALID_IDX,
+    // which meshToVolume treats as triangles. A second adapter type (Vec3I for triangle-only
+    // meshes) would instantiate meshToVolume twice for the same voxels: half this file's build time.
+    std::vector<openvdb::Vec4I> polys;
+    polys.reserve(d.triangles.size() + d.quads.size());
+    for (const auto& t : d.triangles) polys.emplace_back(t[0], t[1], t[2], openvdb::util::INVALID_IDX);
+    polys.insert(polys.end(), d.quads.begin(), d.quads.end());
+    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec4I> mesh(index, polys);
     PollInterrupter interrupter(&interrupted);
     const float w = float(halfWidth);
     const int flags = d.unsignedField ? openvdb::tools::UNSIGNED_DISTANCE_FIELD : 0;
-    openvdb::FloatGrid::Ptr g;
-    if (d.quads.empty())
-        g = openvdb::tools::meshToVolume<openvdb::FloatGrid>(interrupter, tris, *xform, w, w, flags);
-    else if (d.triangles.empty())
-        g = openvdb::tools::meshToVolume<openvdb::FloatGrid>(interrupter, quads, *xform, w, w, flags);
-    else {
-        // One adapter over both: split quads into triangles (meshToVolume handles the polygon
-        // list as quads with a repeated last index for triangles).
-        std::vector<openvdb::Vec4I> polys;
-        polys.reserve(d.triangles.size() + d.quads.size());
-        for (const auto& t : d.triangles) polys.emplace_back(t[0], t[1], t[2], openvdb::util::INVALID_IDX);
-        polys.insert(polys.end(), d.quads.begin(), d.quads.end());
-        openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec4I> all(index, polys);
-        g = openvdb::tools::meshToVolume<openvdb::FloatGrid>(interrupter, all, *xform, w, w, flags);
-    }
+    openvdb::FloatGrid::Ptr g = openvdb::tools::meshToVolume<openvdb::FloatGrid>(interrupter, mesh, *xform, w, w, flags);
     if (interrupted && interrupted()) throw Interrupted();
     // The same background as every other lskit grid of this band (CSG needs equal bands).
     if (!d.unsignedField) openvdb::tools::changeLevelSetBackground(g->tree(), bandBackground(voxelSize, halfWidth));
