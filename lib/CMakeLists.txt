@@ -46,6 +46,7 @@ set(LSKIT_CORE_SOURCES
   src/warp.cpp
   src/warp_build.cpp)
 set(LSKIT_CORE_PRIVATE_HEADERS
+  src/build_piece.h
   src/central4_stencils.h
   src/distance_functors.h
   src/level_set_ops_build.h

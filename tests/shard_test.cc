@@ -76,9 +76,8 @@ TEST(ShardPlan, SlotsAreSortedDisjointConsecutiveAndBalanced)
 
 /// Every active voxel of the pieces is the whole build's, with the same value, and there are
 /// as many: the union is the whole grid.
-void expectUnionIsTheWholeBuild(const std::string& name, int n)
+void expectUnionIsTheWholeBuild(const lskit::Scene& scene, const std::string& name, int n)
 {
-    const lskit::Scene scene = loadTestScene(name);
     const openvdb::FloatGrid::Ptr whole = lskit::buildScene(scene);
     auto acc = whole->getConstAccessor();
     openvdb::Index64 voxels = 0;
@@ -102,6 +101,11 @@ void expectUnionIsTheWholeBuild(const std::string& name, int n)
     EXPECT_EQ(voxels, whole->activeVoxelCount()) << name << ": the pieces' voxels are not the whole grid's";
 }
 
+void expectUnionIsTheWholeBuild(const std::string& name, int n)
+{
+    expectUnionIsTheWholeBuild(loadTestScene(name), name, n);
+}
+
 TEST(ShardBuild, UnionOfThePiecesIsTheWholeBuildVoxelForVoxel)
 {
     expectUnionIsTheWholeBuild("classic_csg.json", 3);
@@ -115,18 +119,20 @@ struct Built {
     std::vector<std::string> pieces;
 };
 
-/// `lskit build` of `scene` in one process and as `n` pieces, with `options`.
-void buildBoth(Built& b, const std::string& scene, int n, const std::vector<std::string>& options)
+/// `lskit build` of `scene` (a file of data/scenes, or a path) in one process and as `n` pieces,
+/// with `options`.
+void buildBoth(Built& b, const std::string& sceneName, int n, const std::vector<std::string>& options)
 {
+    const std::string scene = sceneName.find('/') != std::string::npos ? sceneName : scenePath(sceneName);
     b.whole = (b.dir.path() / "whole.vdb").string();
-    std::vector<std::string> args{"build", scenePath(scene), "-o", b.whole, "-q"};
+    std::vector<std::string> args{"build", scene, "-o", b.whole, "-q"};
     args.insert(args.end(), options.begin(), options.end());
     const auto r = runCli(args);
     ASSERT_EQ(r.exitCode, 0) << describe(r);
     b.pieces.clear();
     for (int i = 0; i < n; ++i) {
         const std::string p = (b.dir.path() / ("piece" + std::to_string(i) + ".vdb")).string();
-        std::vector<std::string> a{"build", scenePath(scene), "-o", p, "-q", "--shard", std::to_string(i) + "/" + std::to_string(n)};
+        std::vector<std::string> a{"build", scene, "-o", p, "-q", "--shard", std::to_string(i) + "/" + std::to_string(n)};
         a.insert(a.end(), options.begin(), options.end());
         const auto rp = runCli(a);
         ASSERT_EQ(rp.exitCode, 0) << describe(rp);
@@ -140,6 +146,43 @@ lskit_test::RunResult merge(const std::vector<std::string>& pieces, const std::s
     args.insert(args.end(), pieces.begin(), pieces.end());
     args.insert(args.end(), {"-o", out, "-q"});
     return runCli(args);
+}
+
+/// Unions whose leaves reach further than the pieces' 128-voxel margin across the root slots'
+/// faces (x, y, z = 0 at voxel 0.01: bars 2.4 long), so that each piece's domain cuts them. The
+/// pieces build such unions in one pass as the whole build does (build_piece.h), and where the
+/// whole build's own domain cuts a leaf both compose the union from grids: the pieces stay the
+/// whole build voxel for voxel, and their merge its file byte for byte.
+constexpr const char* kCrossingBars = R"({"lskit": 1, "voxel_size": 0.01, "name": "bars", "shape": {"type": "union", "children": [
+  {"type": "box", "size": [2.4, 0.08, 0.08], "transform": {"translate": [0.1, 0.05, -0.03]}},
+  {"type": "box", "size": [0.08, 2.4, 0.08], "transform": {"rotate": [0, 0, 20], "translate": [-0.05, 0.2, 0.06]}},
+  {"type": "capsule", "a": [0.02, 0.03, -1.3], "b": [-0.04, 0.01, 1.1], "radius": 0.05},
+  {"type": "sphere", "radius": 0.3, "center": [0.7, -0.6, 0.4]},
+  {"type": "difference", "children": [
+    {"type": "box", "size": [1.9, 0.5, 0.5], "transform": {"translate": [0, -0.4, -0.5]}},
+    {"type": "capsule", "a": [-1.2, -0.4, -0.5], "b": [1.2, -0.4, -0.5], "radius": 0.15},
+    {"type": "box", "size": [0.1, 2.0, 0.1], "transform": {"translate": [0.3, -0.4, -0.5]}}]}]}})";
+
+TEST(ShardBuild, LeavesCrossingThePieceCutKeepTheWholeBuildsValues)
+{
+    lskit::initializeOpenVdb();
+    const lskit::Scene open = lskit::parseScene(kCrossingBars, "bars.json");
+    for (int n : {2, 3, 8}) expectUnionIsTheWholeBuild(open, "bars", n);
+    // The same with a domain that cuts some bars in the whole build too (x < 0.9, z > −1.0).
+    std::string text = kCrossingBars;
+    text.insert(text.find("\"name\""), R"("domain": {"min": [-2, -2, -1.0], "max": [0.9, 2, 2]}, )");
+    for (int n : {2, 8}) expectUnionIsTheWholeBuild(lskit::parseScene(text, "bars_domain.json"), "bars with a domain", n);
+    // Tiles included: the merge of the pieces is the one-process file (the inactive tiles' signs
+    // are what a piece built another way than the whole build would get wrong).
+    for (const std::string& t : {std::string(kCrossingBars), text}) {
+        Built b;
+        lskit_test::writeFile((b.dir.path() / "bars.json").string(), t);
+        buildBoth(b, (b.dir.path() / "bars.json").string(), 3, {});
+        const std::string merged = (b.dir.path() / "merged.vdb").string();
+        const auto r = merge(b.pieces, merged);
+        ASSERT_EQ(r.exitCode, 0) << describe(r);
+        EXPECT_TRUE(lskit_test::readFile(b.whole) == lskit_test::readFile(merged)) << "the merged bars differ from the one-process build";
+    }
 }
 
 TEST(ShardMerge, MergeIsByteIdenticalToTheOneProcessBuild)

@@ -2,6 +2,7 @@
 #include "lskit/build.h"
 
 #include "lskit/csg.h"
+#include "build_piece.h"
 #include "level_set_ops_build.h"
 #include "warp_build.h"
 #include "lskit/error.h"
@@ -99,13 +100,18 @@ std::size_t csgOperationCount(const Shape& s)
     return n;
 }
 
-openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, Tracker& tracker);
+/// `whole` (in every function below) is the domain the node would have in the unsharded build:
+/// settings.domain, or, in a piece of a sharded build (shard.h), the domain before the piece's
+/// clip (settings.domain = whole ∩ the piece's box). Choices between two ways of building the
+/// same values (the one-pass union or the composite of grids) are made with `whole`, so that a
+/// piece builds its root nodes the way the whole build does.
+openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, const Bounds& whole, Tracker& tracker);
 
 /// Sharp union (or intersection) of the children `indices`: the children are built and combined
 /// in parallel by a deterministic reduction (the split does not depend on the thread count), with
 /// pruning left to the caller. min and max are exact, so the result does not depend on the order.
 openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, const std::vector<std::size_t>& indices, CsgOp op,
-                                    const RasterSettings& settings, Tracker& tracker)
+                                    const RasterSettings& settings, const Bounds& whole, Tracker& tracker)
 {
     using Ptr = openvdb::FloatGrid::Ptr;
     // Combine spatial neighbours first (children in Morton order of their bounds' centres), so the
@@ -133,7 +139,7 @@ openvdb::FloatGrid::Ptr reduceSharp(const Shape& s, const std::vector<std::size_
         tbb::blocked_range<std::size_t>(0, order.size(), 4), Ptr(),
         [&](const tbb::blocked_range<std::size_t>& r, Ptr acc) {
             for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                Ptr g = compose(s.children[order[i]], settings, tracker);
+                Ptr g = compose(s.children[order[i]], settings, whole, tracker);
                 if (!acc) acc = g;
                 else {
                     poll(settings);
@@ -164,22 +170,33 @@ std::vector<std::size_t> indexRange(std::size_t begin, std::size_t end)
 /// Sharp union of the children `indices`: the leaves rasterizeUnion() takes (exact, not meshes)
 /// in one pass over one tree, the other children composed as grids as reduceSharp() does, and the
 /// two combined: the same result as reduceSharp() of them all. When a leaf is clipped by the
-/// domain, the whole union is composed as before.
+/// domain of the whole build (`whole`), the whole union is composed as before.
+///
+/// In a piece, `settings.domain` is `whole` cut by the piece's box (its root slots grown by
+/// kShardMarginVoxels), and leaves that cross that cut still go through the one pass: within the
+/// piece's root slots rasterizeUnion() gives the bits of the whole build's one pass, because
+/// everything it computes for a node of a slot depends on the domain only through the domain's
+/// overlap with that node, which the cut does not change (the items binned to the slot, their
+/// culling, the 128³ nodes' overlap test and the leaves' active masks against the clipped box).
 openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t>& indices,
-                                   const RasterSettings& settings, Tracker& tracker)
+                                   const RasterSettings& settings, const Bounds& whole, Tracker& tracker)
 {
     std::vector<const PlacedPrimitive*> fast;
     std::vector<std::size_t> rest;
+    RasterSettings wholeSettings;
+    wholeSettings.voxelSize = settings.voxelSize;
+    wholeSettings.halfWidth = settings.halfWidth;
+    wholeSettings.domain = whole;
     for (std::size_t i : indices) {
         const Shape& c = s.children[i];
-        // A leaf clipped by the domain holds, outside it, tile signs that depend on how its own
-        // tree was cut; the composite of such grids is kept exactly as it was.
-        if (c.isLeaf() && !unclippedByDomain(c.leaf(), settings))
-            return reduceSharp(s, indices, CsgOp::Union, settings, tracker);
+        // A leaf clipped by the whole build's domain holds, outside it, tile signs that depend on
+        // how its own tree was cut; the composite of such grids is kept exactly as it was.
+        if (c.isLeaf() && !unclippedByDomain(c.leaf(), wholeSettings))
+            return reduceSharp(s, indices, CsgOp::Union, settings, whole, tracker);
         if (c.isLeaf() && unionRasterizable(c.leaf())) fast.push_back(&c.leaf());
         else rest.push_back(i);
     }
-    if (fast.size() < 2) return reduceSharp(s, indices, CsgOp::Union, settings, tracker);
+    if (fast.size() < 2) return reduceSharp(s, indices, CsgOp::Union, settings, whole, tracker);
     RasterSettings fs = settings;
     // The work of the leaves and of the composites the one pass replaces (see workUnits()).
     if (auto unit = tracker.unit("rasterize", double(fast.size()) + kCsgUnits * double(fast.size() - 1)))
@@ -188,14 +205,14 @@ openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t
         fs.progress = nullptr;
     openvdb::FloatGrid::Ptr acc = rasterizeUnion(fast, fs);
     if (rest.empty()) return acc;
-    openvdb::FloatGrid::Ptr others = reduceSharp(s, rest, CsgOp::Union, settings, tracker);
+    openvdb::FloatGrid::Ptr others = reduceSharp(s, rest, CsgOp::Union, settings, whole, tracker);
     poll(settings);
     csgCombine(*acc, *others, CsgOp::Union, 0, /*prune=*/false);
     tracker.add(kCsgUnits, "CSG");
     return acc;
 }
 
-openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, Tracker& tracker)
+openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, const Bounds& whole, Tracker& tracker)
 {
     poll(settings);
     if (s.isLeaf()) {
@@ -215,7 +232,13 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
     if (s.isLevelSetOp()) {
         // Offset, shell, open, close, smooth (level_set_ops.h): the child with a wider band.
         return detail::buildLevelSetOp(
-            s, settings, [&](const RasterSettings& cs) { return compose(s.children.front(), cs, tracker); },
+            s, settings,
+            [&](const RasterSettings& cs) {
+                // (The operation widens the band, not the domain; should it ever cut the domain,
+                // the child is built as an unsharded build with that domain would be.)
+                const bool same = cs.domain.min == settings.domain.min && cs.domain.max == settings.domain.max;
+                return compose(s.children.front(), cs, same ? whole : cs.domain, tracker);
+            },
             tracker.unit(s.levelSetOp().kind == LevelSetOp::Kind::Smooth ? "smooth" : "offset"));
     }
     if (s.isWarp()) {
@@ -237,27 +260,29 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
     // the node's bounds the result is outside the band whatever the clipped child holds there.
     const Bounds roi = s.bounds().expanded((childSettings.halfWidth + 2) * settings.voxelSize);
     childSettings.domain = settings.domain.intersected(roi);
+    const Bounds childWhole = whole.intersected(roi);
     if (s.blend <= 0) {
         // Sharp: a ∪ b ∪ c … and a ∩ b ∩ c … by parallel reduction; a − b − c … = a − (b ∪ c ∪ …).
         openvdb::FloatGrid::Ptr acc;
         if (s.op() == CsgOp::Difference) {
-            acc = compose(s.children.front(), childSettings, tracker);
-            openvdb::FloatGrid::Ptr rest = sharpUnion(s, indexRange(1, s.children.size()), childSettings, tracker);
+            acc = compose(s.children.front(), childSettings, childWhole, tracker);
+            openvdb::FloatGrid::Ptr rest =
+                sharpUnion(s, indexRange(1, s.children.size()), childSettings, childWhole, tracker);
             poll(settings);
             csgCombine(*acc, *rest, CsgOp::Difference, 0, false);
             tracker.add(kCsgUnits, "CSG");
         } else {
             const std::vector<std::size_t> all = indexRange(0, s.children.size());
-            acc = s.op() == CsgOp::Union ? sharpUnion(s, all, childSettings, tracker)
-                                         : reduceSharp(s, all, s.op(), childSettings, tracker);
+            acc = s.op() == CsgOp::Union ? sharpUnion(s, all, childSettings, childWhole, tracker)
+                                         : reduceSharp(s, all, s.op(), childSettings, childWhole, tracker);
         }
         poll(settings);
         openvdb::tools::pruneLevelSet(acc->tree());
         return acc;
     }
-    openvdb::FloatGrid::Ptr acc = compose(s.children.front(), childSettings, tracker);
+    openvdb::FloatGrid::Ptr acc = compose(s.children.front(), childSettings, childWhole, tracker);
     for (std::size_t i = 1; i < s.children.size(); ++i) {
-        openvdb::FloatGrid::Ptr g = compose(s.children[i], childSettings, tracker);
+        openvdb::FloatGrid::Ptr g = compose(s.children[i], childSettings, childWhole, tracker);
         csgCombine(*acc, *g, s.op(), s.blend, true, settings.interrupted);
         tracker.add(kCsgUnits, "CSG");
     }
@@ -272,10 +297,16 @@ const char* versionString() { return "lskit " LSKIT_VERSION; }
 
 openvdb::FloatGrid::Ptr buildLevelSet(const Shape& shape, const RasterSettings& settings, BuildStats* stats)
 {
+    return detail::buildLevelSetPiece(shape, settings, settings.domain, stats);
+}
+
+openvdb::FloatGrid::Ptr detail::buildLevelSetPiece(const Shape& shape, const RasterSettings& settings,
+                                                   const Bounds& wholeDomain, BuildStats* stats)
+{
     const auto t0 = std::chrono::steady_clock::now();
     BuildStats local;
     Tracker tracker(settings.progress, workUnits(shape));
-    openvdb::FloatGrid::Ptr g = compose(shape, settings, tracker);
+    openvdb::FloatGrid::Ptr g = compose(shape, settings, wholeDomain, tracker);
     g->setGridClass(openvdb::GRID_LEVEL_SET);
     local.leafShapes = primitiveCount(shape);
     local.csgOperations = csgOperationCount(shape);

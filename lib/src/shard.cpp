@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "lskit/shard.h"
 
+#include "build_piece.h"
 #include "lskit/content_uuid.h"
 #include "lskit/error.h"
 #include "lskit/estimate.h"
@@ -173,7 +174,9 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
         s.progress = std::move(progress);
         openvdb::FloatGrid::Ptr g;
         try {
-            g = buildLevelSet(scene.shape, s, &local);
+            // (Unions are built as the whole build builds them: one pass even where a leaf crosses
+            // the piece's cut; see build_piece.h.)
+            g = detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), &local);
         } catch (const SceneError& e) {
             if (!e.file().empty() || e.line() != 0) throw;
             throw SceneError(scene.fileName, e.pointer(), e.detail());
