@@ -65,6 +65,7 @@ set(LSKIT_IO_SOURCES
   src/nanovdb_io.cpp
   src/output_set.cpp
   src/vdb_archive.cpp
+  src/vdb_bytes.cpp
   src/vdb_io.cpp
   src/vdb_merge.cpp
   src/vdb_validate.cpp)
@@ -121,6 +122,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/sphere_set.h
   include/lskit/transform.h
   include/lskit/union_raster.h
+  include/lskit/vdb_bytes.h
   include/lskit/vdb_io.h
   include/lskit/vdb_merge.h
   include/lskit/vdb_validate.h

@@ -7,6 +7,7 @@
 
 #include "lskit/error.h"
 #include "lskit/rasterize.h"
+#include "lskit/vdb_bytes.h"
 #include "lskit/vdb_io.h"
 
 #include <gtest/gtest.h>
@@ -99,6 +100,65 @@ TEST(VdbWrite, TopologyAndVoxelBytesAreOpenVdbsOwnForEveryCodecAndHalf)
             EXPECT_TRUE(R.compare(r0, rEnd - r0, O, o0, oEnd - o0) == 0) << what << ": first grid's data";
             EXPECT_TRUE(R.compare(r1, std::string::npos, O, o1, std::string::npos) == 0) << what << ": second grid";
         }
+}
+
+TEST(VdbWrite, BytesInMemoryAreTheFilesBytesInBothLayouts)
+{
+    // writeVdbBytes() (the MPI ranks' pieces) and writeVdb() (a file) give the same bytes, the
+    // content UUID included, in the standard and the seekable layout; writeVdbStream() too.
+    auto g = sphereGrid(1.0 / 50);
+    auto fog = lskit::makeFogVolume(*g);
+    TempDir dir;
+    for (VdbCodec c : {VdbCodec::Blosc, VdbCodec::None})
+        for (bool seekable : {false, true}) {
+            const std::string what = std::string(lskit::vdbCodecName(c)) + (seekable ? " seekable" : "");
+            lskit::VdbWriteOptions o;
+            o.codec = c;
+            o.seekable = seekable;
+            const std::string path = (dir / "f.vdb").string();
+            lskit::writeVdb(path, {g, fog}, openvdb::MetaMap(), o);
+            const std::string file = lskit_test::readFile(path);
+            const lskit::VdbBytes mem = lskit::writeVdbBytes({g, fog}, openvdb::MetaMap(), o);
+            ASSERT_EQ(mem.size(), file.size()) << what;
+            EXPECT_TRUE(std::string(mem.data(), mem.size()) == file) << what;
+            std::ostringstream os(std::ios::binary);
+            lskit::writeVdbStream(os, {g, fog}, openvdb::MetaMap(), o);
+            EXPECT_TRUE(os.str() == file) << what << ": writeVdbStream";
+        }
+}
+
+TEST(VdbWrite, MappedBufferGrowsKeepsItsBytesAndPatchesInPlace)
+{
+    // Past its reservation the mapping grows (mremap) without losing what was written; a seek
+    // back overwrites in place and the size stays the highest position reached.
+    lskit::MappedWriteBuf buf(1 << 20);
+    std::ostream os(&buf);
+    std::string block(1000, '\0');
+    for (int i = 0; i < 5000; ++i) { // 5 MB in blocks of 1000 bytes, byte k of block i = (i + k) mod 251
+        for (int k = 0; k < 1000; ++k) block[std::size_t(k)] = char((i + k) % 251);
+        os.write(block.data(), std::streamsize(block.size()));
+    }
+    os.put('!');
+    ASSERT_TRUE(os.good());
+    EXPECT_EQ(std::size_t(os.tellp()), 5000001u);
+    os.seekp(123456);
+    os.write("patch", 5);
+    EXPECT_EQ(std::size_t(os.tellp()), 123461u);
+    os.seekp(0, std::ios::end);
+    EXPECT_EQ(std::size_t(os.tellp()), 5000001u);
+    EXPECT_EQ(buf.size(), 5000001u);
+    std::size_t wrong = 0;
+    for (std::size_t p = 0; p < 5000000; ++p) {
+        const char want = p >= 123456 && p < 123461 ? "patch"[p - 123456] : char((p / 1000 + p % 1000) % 251);
+        wrong += buf.data()[p] != want;
+    }
+    EXPECT_EQ(wrong, 0u);
+    EXPECT_EQ(buf.data()[5000000], '!');
+    os.seekp(5000002); // beyond what was written: refused
+    EXPECT_TRUE(os.fail());
+    const lskit::VdbBytes taken = lskit::VdbBytes::take(buf);
+    EXPECT_EQ(taken.size(), 5000001u);
+    EXPECT_EQ(buf.size(), 0u);
 }
 
 TEST(VdbWrite, EveryCodecReadsBackWithStatisticsMetadata)

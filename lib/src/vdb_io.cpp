@@ -3,6 +3,7 @@
 
 #include "lskit/content_uuid.h"
 #include "lskit/error.h"
+#include "lskit/vdb_bytes.h"
 #include "lskit/vdb_validate.h"
 #include "vdb_archive.h"
 
@@ -191,6 +192,23 @@ std::uint32_t codecFlags(VdbCodec c)
     return COMPRESS_BLOSC | COMPRESS_ACTIVE_MASK;
 }
 
+/// An append-only stream buffer over a byte vector that keeps its capacity when cleared.
+struct ChunkBuf : std::streambuf {
+    std::vector<char> bytes;
+
+protected:
+    std::streamsize xsputn(const char* s, std::streamsize n) override
+    {
+        bytes.insert(bytes.end(), s, s + n);
+        return n;
+    }
+    int_type overflow(int_type c) override
+    {
+        if (!traits_type::eq_int_type(c, traits_type::eof())) bytes.push_back(traits_type::to_char_type(c));
+        return traits_type::not_eof(c);
+    }
+};
+
 /// OpenVDB's non-seekable archive format (what io::Stream writes, less the optional
 /// file_delayed_load grid metadata), with one difference in how it is produced: the leaf buffers of float grids, which are independent records written in tree
 /// order, are serialised (masks, selection masks, compression) by TBB tasks into memory and then
@@ -213,9 +231,11 @@ public:
             return;
         }
         if (os.tellp() == std::streampos(-1)) {
-            std::stringstream buffer(std::ios::in | std::ios::out | std::ios::binary);
+            MappedWriteBuf buf(std::size_t(expectedFileBytes(grids, VdbCodec::None, false)));
+            std::ostream buffer(&buf);
+            buffer.exceptions(std::ios::badbit);
             writeAll(buffer, grids, meta);
-            os << buffer.rdbuf();
+            os.write(buf.data(), std::streamsize(buf.size()));
             return;
         }
         std::ostringstream hs(std::ios::binary);
@@ -337,23 +357,23 @@ private:
         const void* bg = io::getGridBackgroundValuePtr(os);
         const bool half = grid.saveFloatAsHalf();
         constexpr std::size_t kChunk = 256, kWave = 64; // leaves per task, tasks per wave
-        std::vector<std::string> out(kWave);
+        // One buffer per task slot, reused from wave to wave: after the first wave no chunk grows
+        // a buffer by reallocation (a growing ostringstream per chunk copied every byte about
+        // twice more, and its str() once again).
+        std::vector<ChunkBuf> out(kWave);
         for (std::size_t w0 = 0; w0 < leaves.size(); w0 += kChunk * kWave) {
             const std::size_t nChunks = std::min(kWave, (leaves.size() - w0 + kChunk - 1) / kChunk);
             tbb::parallel_for(std::size_t(0), nChunks, [&](std::size_t c) {
-                std::ostringstream ss(std::ios::binary);
+                out[c].bytes.clear();
+                std::ostream ss(&out[c]);
                 io::setDataCompression(ss, flags);
                 io::setGridBackgroundValuePtr(ss, bg);
                 io::StreamMetadata::Ptr m = meta;
                 io::setStreamMetadataPtr(ss, m, /*transfer=*/false);
                 const std::size_t b = w0 + c * kChunk, e = std::min(leaves.size(), b + kChunk);
                 for (std::size_t i = b; i < e; ++i) leaves[i]->writeBuffers(ss, half);
-                out[c] = std::move(ss).str();
             });
-            for (std::size_t c = 0; c < nChunks; ++c) {
-                os.write(out[c].data(), std::streamsize(out[c].size()));
-                std::string().swap(out[c]);
-            }
+            for (std::size_t c = 0; c < nChunks; ++c) os.write(out[c].bytes.data(), std::streamsize(out[c].bytes.size()));
         }
     }
 };
@@ -385,22 +405,44 @@ void writeVdbStream(std::ostream& os, const openvdb::GridCPtrVec& grids, const o
         archive.mSeekable = options.seekable;
         if (options.seekable) {
             // Positions relative to the file's start, and the UUID set from the finished bytes.
-            std::stringstream buffer(std::ios::in | std::ios::out | std::ios::binary);
-            archive.writeAll(buffer, withOptions(grids, options), meta);
-            std::string bytes = std::move(buffer).str();
-            const std::size_t h = detail::ArchiveGlue().header(true).size();
-            ContentDigest d;
-            d.update(bytes.data(), h - detail::kUuidChars);
-            d.update(bytes.data() + h, bytes.size() - h);
-            std::uint8_t b[16];
-            d.digest(b);
-            bytes.replace(h - detail::kUuidChars, detail::kUuidChars, contentUuid(b));
+            const VdbBytes bytes = writeVdbBytes(grids, meta, options);
             os.write(bytes.data(), std::streamsize(bytes.size()));
             return;
         }
         archive.writeAll(os, withOptions(grids, options), meta);
     } catch (const openvdb::Exception& e) {
         throw IoError("<stream>", std::string("cannot write: ") + e.what());
+    }
+}
+
+VdbBytes writeVdbBytes(const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta, const VdbWriteOptions& options)
+{
+    initializeOpenVdb();
+    try {
+        ParallelArchive archive(codecFlags(options.codec));
+        // Both layouts write into memory that can seek back: the seekable one patches its
+        // descriptors' offsets, the other writes the UUID after digesting the bytes (writeAll).
+        archive.mSeekable = options.seekable;
+        MappedWriteBuf buf(std::size_t(expectedFileBytes(grids, options.codec, options.half) * 1.25));
+        std::ostream os(&buf);
+        os.exceptions(std::ios::badbit);
+        archive.writeAll(os, withOptions(grids, options), meta);
+        os.flush();
+        if (options.seekable) {
+            // The UUID from the finished bytes, written in place.
+            const std::size_t h = detail::ArchiveGlue().header(true).size();
+            if (buf.size() < h) throw IoError("<memory>", "cannot write: shorter than a VDB header");
+            ContentDigest d;
+            d.update(buf.data(), h - detail::kUuidChars);
+            d.update(buf.data() + h, buf.size() - h);
+            std::uint8_t b[16];
+            d.digest(b);
+            const std::string uuid = contentUuid(b);
+            std::memcpy(buf.data() + h - detail::kUuidChars, uuid.data(), detail::kUuidChars);
+        }
+        return VdbBytes::take(buf);
+    } catch (const openvdb::Exception& e) {
+        throw IoError("<memory>", std::string("cannot write: ") + e.what());
     }
 }
 

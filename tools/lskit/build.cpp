@@ -21,6 +21,7 @@
 #include "lskit/render.h"
 #include "lskit/scene.h"
 #include "lskit/shard.h"
+#include "lskit/vdb_bytes.h"
 #include "lskit/vdb_io.h"
 #include "lskit/vdb_merge.h"
 
@@ -362,14 +363,14 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
 /// A seekable stream over bytes in memory, without copying them (rank 0's own piece).
 class MemoryStream : public std::istream {
 public:
-    explicit MemoryStream(const std::string& bytes) : std::istream(nullptr), mBuf(bytes) { rdbuf(&mBuf); }
+    MemoryStream(const char* data, std::size_t size) : std::istream(nullptr), mBuf(data, size) { rdbuf(&mBuf); }
 
 private:
     struct Buf : std::streambuf {
-        explicit Buf(const std::string& b)
+        Buf(const char* data, std::size_t size)
         {
-            char* p = const_cast<char*>(b.data()); // read only: the get area is never written
-            setg(p, p, p + b.size());
+            char* p = const_cast<char*>(data); // read only: the get area is never written
+            setg(p, p, p + size);
         }
         pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode which) override
         {
@@ -393,7 +394,7 @@ private:
 int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
 {
     const auto t0 = std::chrono::steady_clock::now();
-    std::string bytes; // this rank's piece, a .vdb in the seekable layout
+    VdbBytes bytes; // this rank's piece, a .vdb in the seekable layout, in memory
     double voxels = 0, buildSeconds = 0, serializeSeconds = 0;
     int code = 0;
     std::string message;
@@ -439,11 +440,9 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         wo.codec = parseVdbCodec(o.codec);
         wo.half = o.half;
         wo.seekable = true;
-        std::stringstream piece(std::ios::in | std::ios::out | std::ios::binary);
-        writeVdbStream(piece, grids, openvdb::MetaMap(), wo);
+        bytes = writeVdbBytes(grids, openvdb::MetaMap(), wo); // written once, sent from where it is
         grids.clear();
         grid.reset(); // the grid's memory back before the bytes travel
-        bytes = std::move(piece).str();
         serializeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
     } catch (...) {
         code = failureExitCode(std::current_exception(), message);
@@ -462,13 +461,15 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         return agreed.code;
     }
     const std::vector<double> all = mpi::gather({double(bytes.size()), voxels, buildSeconds, serializeSeconds});
-    if (world.rank != 0) return mpi::serve(bytes);
+    if (world.rank != 0) return mpi::serve(bytes.data(), bytes.size());
     // Rank 0: the one file, streamed from the pieces.
     const auto tw = std::chrono::steady_clock::now();
     MergeStats merged;
     try {
         std::vector<PieceStream> streams;
-        streams.push_back({"rank 0's piece", [&bytes] { return std::unique_ptr<std::istream>(std::make_unique<MemoryStream>(bytes)); }});
+        streams.push_back({"rank 0's piece", [&bytes] {
+                               return std::unique_ptr<std::istream>(std::make_unique<MemoryStream>(bytes.data(), bytes.size()));
+                           }});
         for (int r = 1; r < world.size; ++r) {
             const std::uint64_t size = std::uint64_t(all[std::size_t(4 * r)]);
             streams.push_back({"rank " + std::to_string(r) + "'s piece", [r, size] { return mpi::remoteStream(r, size); }});

@@ -39,13 +39,18 @@ void finalize()
     if (!done) MPI_Finalize();
 }
 
-/// Reads a rank's bytes block by block; seeks move within the block or start a new one.
+/// Reads a rank's bytes block by block; seeks move within the block or start a new one. Reading
+/// front to back (the merge's copy), the next block is asked for (a non-blocking receive into a
+/// second buffer) as soon as a block arrives, so that the rank's send overlaps rank 0's use of
+/// the block; a seek elsewhere waits for that block and drops it.
 class RemoteBuf : public std::streambuf {
 public:
-    RemoteBuf(int rank, std::int64_t size) : mRank(rank), mSize(size), mBuf(std::size_t(kBlockBytes))
+    RemoteBuf(int rank, std::int64_t size)
+        : mRank(rank), mSize(size), mBuf(std::size_t(kBlockBytes)), mNext(std::size_t(kBlockBytes))
     {
         setg(mBuf.data(), mBuf.data(), mBuf.data());
     }
+    ~RemoteBuf() override { waitNext(); }
 
 protected:
     int_type underflow() override
@@ -53,14 +58,21 @@ protected:
         if (gptr() < egptr()) return traits_type::to_int_type(*gptr());
         const std::int64_t pos = position();
         if (pos >= mSize) return traits_type::eof();
-        std::int64_t request[2] = {pos, std::min(kBlockBytes, mSize - pos)};
-        MPI_Send(request, 2, MPI_INT64_T, mRank, kTagRequest, MPI_COMM_WORLD);
-        MPI_Status status;
-        MPI_Recv(mBuf.data(), int(request[1]), MPI_BYTE, mRank, kTagData, MPI_COMM_WORLD, &status);
         int got = 0;
-        MPI_Get_count(&status, MPI_BYTE, &got);
+        if (mPending && mNextStart == pos) {
+            got = waitNext();
+            mBuf.swap(mNext);
+        } else {
+            waitNext();
+            std::int64_t request[2] = {pos, std::min(kBlockBytes, mSize - pos)};
+            MPI_Send(request, 2, MPI_INT64_T, mRank, kTagRequest, MPI_COMM_WORLD);
+            MPI_Status status;
+            MPI_Recv(mBuf.data(), int(request[1]), MPI_BYTE, mRank, kTagData, MPI_COMM_WORLD, &status);
+            MPI_Get_count(&status, MPI_BYTE, &got);
+        }
         mStart = pos;
         setg(mBuf.data(), mBuf.data(), mBuf.data() + got);
+        if (got > 0 && pos + got < mSize) askNext(pos + got);
         return got > 0 ? traits_type::to_int_type(*gptr()) : traits_type::eof();
     }
     pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override
@@ -71,6 +83,27 @@ protected:
     pos_type seekpos(pos_type pos, std::ios_base::openmode) override { return seekTo(std::int64_t(pos)); }
 
 private:
+    /// Asks for the block at `pos` into mNext (non-blocking).
+    void askNext(std::int64_t pos)
+    {
+        mNextRequest[0] = pos;
+        mNextRequest[1] = std::min(kBlockBytes, mSize - pos);
+        MPI_Irecv(mNext.data(), int(mNextRequest[1]), MPI_BYTE, mRank, kTagData, MPI_COMM_WORLD, &mRecv);
+        MPI_Send(mNextRequest, 2, MPI_INT64_T, mRank, kTagRequest, MPI_COMM_WORLD);
+        mNextStart = pos;
+        mPending = true;
+    }
+    /// Waits for the block asked for, if any; its byte count.
+    int waitNext()
+    {
+        if (!mPending) return 0;
+        MPI_Status status;
+        MPI_Wait(&mRecv, &status);
+        mPending = false;
+        int got = 0;
+        MPI_Get_count(&status, MPI_BYTE, &got);
+        return got;
+    }
     std::int64_t position() const { return mStart + (gptr() - eback()); }
     pos_type seekTo(std::int64_t pos)
     {
@@ -85,7 +118,11 @@ private:
     }
     int mRank;
     std::int64_t mSize, mStart = 0;
-    std::vector<char> mBuf;
+    std::vector<char> mBuf, mNext;
+    bool mPending = false;
+    std::int64_t mNextStart = -1;
+    std::int64_t mNextRequest[2] = {0, 0};
+    MPI_Request mRecv = MPI_REQUEST_NULL;
 };
 
 class RemoteStream : public std::istream {
@@ -162,16 +199,16 @@ std::vector<double> gather(const std::vector<double>& values)
     return all;
 }
 
-int serve(const std::string& bytes)
+int serve(const char* data, std::size_t bytes)
 {
     for (;;) {
         std::int64_t request[2] = {0, 0};
         MPI_Recv(request, 2, MPI_INT64_T, 0, kTagRequest, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
         if (request[1] < 0) return int(request[0]);
-        const std::int64_t size = std::int64_t(bytes.size());
+        const std::int64_t size = std::int64_t(bytes);
         const std::int64_t from = std::clamp<std::int64_t>(request[0], 0, size);
         const std::int64_t n = std::clamp<std::int64_t>(request[1], 0, size - from);
-        MPI_Send(bytes.data() + from, int(n), MPI_BYTE, 0, kTagData, MPI_COMM_WORLD);
+        MPI_Send(data + from, int(n), MPI_BYTE, 0, kTagData, MPI_COMM_WORLD);
     }
 }
 
@@ -200,7 +237,7 @@ Outcome agree(int code, const std::string& message)
     return out;
 }
 std::vector<double> gather(const std::vector<double>& values) { return values; }
-int serve(const std::string&) { throw std::logic_error("mpi::serve without MPI"); }
+int serve(const char*, std::size_t) { throw std::logic_error("mpi::serve without MPI"); }
 std::unique_ptr<std::istream> remoteStream(int, std::uint64_t) { throw std::logic_error("mpi::remoteStream without MPI"); }
 void release(int) {}
 

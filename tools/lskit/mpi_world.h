@@ -7,7 +7,9 @@
 // The exchange: every rank builds its piece and serializes it in memory; agree() tells every
 // rank whether all of them succeeded (and rank 0 what failed where); then rank 0 reads the other
 // ranks' pieces through remoteStream() — blocks of a few MiB it asks for, which the rank
-// answers from its bytes in serve() — and writes the one file; release() ends the serving.
+// answers from its bytes in serve(); the stream asks for the next block before it hands out the
+// current one, so that the rank sends while rank 0 writes — and writes the one file; release()
+// ends the serving.
 // Nothing needs a shared file system. All calls are made from the main thread.
 #pragma once
 
@@ -49,9 +51,9 @@ Outcome agree(int code, const std::string& message);
 /// rank 0 (empty elsewhere).
 std::vector<double> gather(const std::vector<double>& values);
 
-/// On a rank > 0: answers rank 0's reads of `bytes` until rank 0 calls release(); returns the
-/// code it released with (0: the file is written).
-int serve(const std::string& bytes);
+/// On a rank > 0: answers rank 0's reads of the `size` bytes at `data` (sent from there, not
+/// copied) until rank 0 calls release(); returns the code it released with (0: the file is written).
+int serve(const char* data, std::size_t size);
 
 /// On rank 0: a seekable stream over the `size` bytes rank `rank` serves.
 std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size);
