@@ -46,6 +46,7 @@ set(LSKIT_CORE_SOURCES
   src/warp.cpp
   src/warp_build.cpp)
 set(LSKIT_CORE_PRIVATE_HEADERS
+  src/build_piece.h
   src/central4_stencils.h
   src/distance_functors.h
   src/level_set_ops_build.h
@@ -64,6 +65,7 @@ set(LSKIT_IO_SOURCES
   src/nanovdb_io.cpp
   src/output_set.cpp
   src/vdb_archive.cpp
+  src/vdb_bytes.cpp
   src/vdb_io.cpp
   src/vdb_merge.cpp
   src/vdb_validate.cpp)
@@ -120,6 +122,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/sphere_set.h
   include/lskit/transform.h
   include/lskit/union_raster.h
+  include/lskit/vdb_bytes.h
   include/lskit/vdb_io.h
   include/lskit/vdb_merge.h
   include/lskit/vdb_validate.h
