@@ -3,11 +3,21 @@
 
 #include "rasterize_kernel.h"
 
+#include "lskit/error.h"
 #include "lskit/redistance.h"
+
+#include <openvdb/tree/LeafManager.h>
+
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <mutex>
 
 namespace lskit::detail {
 
 namespace {
+
+constexpr double kPi = 3.14159265358979323846;
 
 /// The rasterizer's function for a warp node: bandDistance() divides by the Lipschitz bound over
 /// the ball the culling asks about (see warp.h), operator() is the node's field.
@@ -21,6 +31,305 @@ struct WarpedField {
     }
 };
 
+/// The closest point of a warped surface to a world point, found in the child's space.
+///
+/// The warped surface is the image F(S) of the child's zero set S under F = toWorld ∘ W, a smooth
+/// map with a closed-form Jacobian J. Its normal at F(c) is J⁻ᵀ∇g(c) (g the child's field), so
+/// the foot-point iteration redistance.h runs on the warped field (tangential step toward p,
+/// Newton back onto the surface) can run on c instead: the world tangential offset t of p
+/// pulled back by J⁻¹ is a step in S's tangent plane, and the projection back onto S uses the
+/// child's field only. Each step costs a few child evaluations and one sine and cosine, where the
+/// same step on the warped field costs about twenty warped evaluations (each a sine and cosine,
+/// the inverse transforms and the child); and the start, the child's own closest point of
+/// W⁻¹(p) mapped by F, is already on the surface and within the warp's distortion of the foot.
+/// Converges where S is smooth near the foot; across a crease of S (a box's edge) it does not and
+/// the caller falls back to redistance.h's footPoint, which solves creases.
+class WarpFoot {
+public:
+    WarpFoot(const Shape& s, double voxelSize)
+        : mW(s.warp()), mChild(s.children.front()), mA(glm::dmat3(s.warp().toWorld.matrix())), mVs(voxelSize),
+          mH(1e-4 * voxelSize / s.warp().toWorld.scale()), mTol(1e-9 * voxelSize / s.warp().toWorld.scale())
+    {
+    }
+
+    /// Whether this solver applies (twist, bend, taper: smooth maps with a closed-form Jacobian).
+    static bool applies(const Warp& w) { return w.kind != Warp::Kind::Elongate; }
+
+    /// The child's point of a world point.
+    glm::dvec3 childOf(const glm::dvec3& world) const { return mW.toChild(mW.toWorld.applyInverse(world)); }
+
+    /// The foot point (world) of world point `p` on the warped surface, from child point `c`
+    /// (any point near S: it is first projected onto S). False when the iteration does not
+    /// converge (crease, vanishing gradient).
+    bool solve(const glm::dvec3& p, glm::dvec3 c, glm::dvec3& foot) const
+    {
+        glm::dvec3 n;
+        if (!project(c, n)) return false;
+        // The iterates and their child normals, for the crease solve when the iteration does not
+        // settle on one sheet.
+        constexpr int kIterations = 12;
+        glm::dvec3 cs[kIterations], ns[kIterations];
+        for (int it = 0; it < kIterations; ++it) {
+            glm::dvec3 X;
+            glm::dmat3 J;
+            map(c, X, J);
+            const glm::dmat3 Jinv = glm::inverse(J);
+            glm::dvec3 m = glm::transpose(Jinv) * n; // the world normal (unnormalized)
+            const double ml = glm::length(m);
+            if (!(ml > 1e-12)) return false;
+            m /= ml;
+            const glm::dvec3 r = p - X;
+            const glm::dvec3 t = r - glm::dot(r, m) * m;
+            // As redistance.h, done when the tangential offset is below 1e-5 voxel; the foot is
+            // then taken as X + t, p's projection onto the tangent plane, off the surface by
+            // about curvature·|t|²/2 (X itself would make the distance long by up to |t|
+            // where the distance is small).
+            if (glm::length(t) < 1e-5 * mVs) {
+                foot = X + t;
+                return true;
+            }
+            cs[it] = c;
+            ns[it] = n;
+            c += Jinv * t; // in S's tangent plane at c (n · J⁻¹t = m · t · |m| = 0)
+            if (!project(c, n)) return false;
+        }
+        return creaseFoot(p, cs, ns, kIterations, foot);
+    }
+
+private:
+    double g(const glm::dvec3& c) const { return mChild.evaluate(c); }
+    glm::dvec3 grad(const glm::dvec3& c) const
+    {
+        const double h = mH;
+        return glm::dvec3(g(c + glm::dvec3(h, 0, 0)) - g(c - glm::dvec3(h, 0, 0)),
+                          g(c + glm::dvec3(0, h, 0)) - g(c - glm::dvec3(0, h, 0)),
+                          g(c + glm::dvec3(0, 0, h)) - g(c - glm::dvec3(0, 0, h))) / (2 * h);
+    }
+    /// The foot on a crease of S (two sheets meeting at an angle: a box's edge), where the smooth
+    /// iteration alternates between the sheets. The two iterates whose normals differ most stand
+    /// for the sheets; their tangent planes meet in a line of the child's space (the crease itself
+    /// for flat sheets), and the foot is the point F(c(s)) of its image nearest p: Gauss–Newton in
+    /// s. Accepted only if c lies on S (|g| within 1e-6 voxel: exact for flat sheets; curved ones
+    /// are left to the caller's fallback).
+    bool creaseFoot(const glm::dvec3& p, const glm::dvec3* cs, const glm::dvec3* ns, int count, glm::dvec3& foot) const
+    {
+        int ia = -1, ib = -1;
+        double lowest = 0.99;
+        glm::dvec3 nn[16];
+        for (int i = 0; i < count; ++i) nn[i] = glm::normalize(ns[i]);
+        for (int i = 0; i < count; ++i)
+            for (int j = i + 1; j < count; ++j) {
+                const double d = glm::dot(nn[i], nn[j]);
+                if (d < lowest) {
+                    lowest = d;
+                    ia = i;
+                    ib = j;
+                }
+            }
+        if (ia < 0) return false; // one sheet: not a crease
+        const glm::dvec3 na = nn[ia], nb = nn[ib];
+        glm::dvec3 tau = glm::cross(na, nb);
+        const double tl = glm::length(tau);
+        if (!(tl > 1e-6)) return false;
+        tau /= tl;
+        // The point of the line nearest the last iterate: c = c_ref + α n_a + β n_b on both planes.
+        const glm::dvec3 cref = cs[count - 1];
+        const double ab = glm::dot(na, nb), ea = glm::dot(na, cref - cs[ia]), eb = glm::dot(nb, cref - cs[ib]);
+        const double det = 1 - ab * ab;
+        glm::dvec3 c = cref + ((-ea + ab * eb) / det) * na + ((-eb + ab * ea) / det) * nb;
+        for (int it = 0; it < 12; ++it) {
+            glm::dvec3 X;
+            glm::dmat3 J;
+            map(c, X, J);
+            const glm::dvec3 v = J * tau, r = p - X;
+            const double ds = glm::dot(v, r) / glm::dot(v, v);
+            c += ds * tau;
+            if (std::abs(ds) * glm::length(v) < 1e-5 * mVs) {
+                if (!(std::abs(g(c)) < 1e3 * mTol)) return false;
+                map(c, X, J);
+                foot = X;
+                return true;
+            }
+        }
+        return false;
+    }
+    /// Newton steps onto g = 0 (one step for a distance near a smooth sheet); `n` the child's
+    /// gradient at the result.
+    bool project(glm::dvec3& c, glm::dvec3& n) const
+    {
+        double v = g(c);
+        for (int i = 0; i < 12; ++i) {
+            n = grad(c);
+            if (std::abs(v) < mTol) return true;
+            const double g2 = glm::dot(n, n);
+            if (!(g2 > 1e-24)) return false;
+            c -= (v / g2) * n;
+            v = g(c);
+        }
+        if (!(std::abs(v) < mTol)) return false;
+        n = grad(c);
+        return true;
+    }
+    /// F(c) (world) and its Jacobian ∂F/∂c.
+    void map(const glm::dvec3& c, glm::dvec3& X, glm::dmat3& J) const
+    {
+        glm::dvec3 x = c;
+        glm::dmat3 jw(1.0);
+        switch (mW.kind) {
+        case Warp::Kind::Twist: {
+            const double a = mW.amount * kPi / 180, t = a * c.z, cs = std::cos(t), sn = std::sin(t);
+            x = glm::dvec3(cs * c.x - sn * c.y, sn * c.x + cs * c.y, c.z);
+            jw = glm::dmat3(glm::dvec3(cs, sn, 0), glm::dvec3(-sn, cs, 0), glm::dvec3(-a * x.y, a * x.x, 1));
+            break;
+        }
+        case Warp::Kind::Bend: {
+            const double R = mW.amount, th = c.x / R, rho = R - c.y, cs = std::cos(th), sn = std::sin(th);
+            x = glm::dvec3(rho * sn, R - rho * cs, c.z);
+            jw = glm::dmat3(glm::dvec3(rho / R * cs, rho / R * sn, 0), glm::dvec3(-sn, cs, 0), glm::dvec3(0, 0, 1));
+            break;
+        }
+        case Warp::Kind::Taper: {
+            const double s = mW.amount, k = 1 + s * c.z;
+            x = glm::dvec3(k * c.x, k * c.y, c.z);
+            jw = glm::dmat3(glm::dvec3(k, 0, 0), glm::dvec3(0, k, 0), glm::dvec3(s * c.x, s * c.y, 1));
+            break;
+        }
+        case Warp::Kind::Elongate: x = mW.fromChild(c); break; // not used (applies() is false)
+        }
+        X = mW.toWorld.apply(x);
+        J = mA * jw;
+    }
+
+    const Warp& mW;
+    const Shape& mChild;
+    glm::dmat3 mA;   ///< the linear part of toWorld
+    double mVs;      ///< voxel size, world units
+    double mH, mTol; ///< difference step and zero-set tolerance, child units
+};
+
+/// redistanceToField (redistance.h) for a warp node: the same two passes (every band voxel's
+/// foot point; then a voxel whose neighbour's foot is nearer than its own searches again from
+/// it), with WarpFoot as the foot-point search and redistance.h's footPoint where it does not
+/// converge.
+void redistanceWarp(openvdb::FloatGrid& grid, const Shape& s, double halfWidth,
+                    const std::function<bool()>& interrupted, const std::function<void(double)>& progress)
+{
+    using TreeT = openvdb::FloatTree;
+    using VecTreeT = openvdb::Vec3fTree;
+    const double vs = grid.voxelSize()[0];
+    const openvdb::math::Transform& xform = grid.transform();
+    const float bg = bandBackground(vs, halfWidth);
+    const double bandWidth = double(bg);
+    const Field field = [&s](const glm::dvec3& x) { return s.evaluate(x); };
+    const WarpFoot solver(s, vs);
+    auto worldOf = [&](const openvdb::Coord& c) {
+        const openvdb::Vec3d w = xform.indexToWorld(c);
+        return glm::dvec3(w.x(), w.y(), w.z());
+    };
+    auto gradient = [&](const glm::dvec3& x) {
+        const double h = 1e-4 * vs;
+        return glm::dvec3(field(x + glm::dvec3(h, 0, 0)) - field(x - glm::dvec3(h, 0, 0)),
+                          field(x + glm::dvec3(0, h, 0)) - field(x - glm::dvec3(0, h, 0)),
+                          field(x + glm::dvec3(0, 0, h)) - field(x - glm::dvec3(0, 0, h))) / (2 * h);
+    };
+
+    VecTreeT feet(grid.tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
+    std::atomic<bool> stop{false};
+    std::size_t done = 0; // guarded by progressMutex
+    std::mutex progressMutex;
+    auto poll = [&]() {
+        if (stop.load(std::memory_order_relaxed)) return true;
+        if (interrupted && interrupted()) {
+            stop = true;
+            return true;
+        }
+        return false;
+    };
+    // Pass 1: every voxel that may be in the band (the field is 1-Lipschitz: |f| ≥ band means
+    // the distance is too).
+    {
+        openvdb::tree::LeafManager<TreeT> leaves(grid.tree());
+        const std::size_t leafCount = leaves.leafCount();
+        const std::size_t step = std::max<std::size_t>(1, leafCount / 1000);
+        if (progress) progress(0.0);
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
+            if (progress) {
+                std::lock_guard<std::mutex> lock(progressMutex);
+                if (++done % step == 0) progress(0.95 * double(done) / double(leafCount));
+            }
+            float* data = leaf.buffer().data();
+            VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                const glm::dvec3 p = worldOf(it.getCoord());
+                const double f = field(p);
+                fl->setValueOff(it.pos());
+                if (std::abs(f) >= bandWidth) {
+                    data[it.pos()] = std::signbit(f) ? -bg : bg;
+                    continue;
+                }
+                glm::dvec3 x;
+                if (solver.solve(p, solver.childOf(p), x) || footPoint(field, p, vs, x)) {
+                    data[it.pos()] = float(std::copysign(glm::length(p - x), f));
+                    const glm::dvec3 off = x - p;
+                    fl->setValueOn(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
+                } else {
+                    const glm::dvec3 gr = gradient(p);
+                    const double gl = glm::length(gr);
+                    data[it.pos()] = float(gl > 1e-12 ? f / gl : f);
+                }
+            }
+        });
+    }
+    if (stop) throw Interrupted();
+    // Pass 2 (as redistance.cpp): a neighbour's foot bounds the distance; where one is nearer
+    // than the voxel's own (by more than float noise) or the voxel has none, search from it.
+    openvdb::FloatTree result(grid.tree());
+    {
+        openvdb::tree::LeafManager<TreeT> leaves(result);
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+            if (poll()) return;
+            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
+            float* data = leaf.buffer().data();
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                const float v = data[it.pos()];
+                if (!(std::abs(v) < bg)) continue;
+                const openvdb::Coord c = it.getCoord();
+                openvdb::Vec3f own;
+                const bool hasOwn = facc.probeValue(c, own);
+                double best = hasOwn ? std::abs(double(v)) : std::numeric_limits<double>::infinity();
+                glm::dvec3 bestOff(0.0);
+                for (int dx = -1; dx <= 1; ++dx)
+                    for (int dy = -1; dy <= 1; ++dy)
+                        for (int dz = -1; dz <= 1; ++dz) {
+                            if (!(dx | dy | dz)) continue;
+                            openvdb::Vec3f off;
+                            if (!facc.probeValue(c.offsetBy(dx, dy, dz), off)) continue;
+                            const glm::dvec3 r(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z());
+                            const double d = glm::length(r);
+                            if (d < best) {
+                                best = d;
+                                bestOff = r;
+                            }
+                        }
+                if (!std::isfinite(best)) continue;
+                if (!hasOwn || best < std::abs(double(v)) - 1e-4 * vs) {
+                    const glm::dvec3 p = worldOf(c);
+                    glm::dvec3 x;
+                    if (solver.solve(p, solver.childOf(p + bestOff), x)) best = std::min(best, glm::length(p - x));
+                    else if (!hasOwn) continue;
+                }
+                data[it.pos()] = float(std::copysign(best, double(v)));
+            }
+        });
+    }
+    if (stop) throw Interrupted();
+    grid.tree().clear();
+    grid.tree().merge(result);
+    trimToBand(grid, bg);
+    if (progress) progress(1.0);
+}
+
 } // namespace
 
 openvdb::FloatGrid::Ptr buildWarp(const Shape& s, const RasterSettings& settings,
@@ -28,11 +337,14 @@ openvdb::FloatGrid::Ptr buildWarp(const Shape& s, const RasterSettings& settings
 {
     const WarpedField f{s};
     openvdb::FloatGrid::Ptr g = rasterizeFunction(f, s.bounds(), settings);
-    if (s.warp().needsRedistance())
+    if (!s.warp().needsRedistance()) {
+        if (progress) progress(1.0);
+    } else if (WarpFoot::applies(s.warp())) {
+        redistanceWarp(*g, s, settings.halfWidth, settings.interrupted, progress);
+    } else {
         redistanceToField(*g, [&s](const glm::dvec3& x) { return s.evaluate(x); }, settings.halfWidth,
                           settings.interrupted, progress);
-    else if (progress)
-        progress(1.0);
+    }
     return g;
 }
 

@@ -16,7 +16,10 @@ namespace lskit::detail {
 /// bounds, culled by the Lipschitz bound of the inverse warp over each node's ball (so the band
 /// holds every voxel within halfWidth of the warped surface), then, unless the field is already
 /// exact (Warp::needsRedistance()), every band voxel gets its exact distance to the field's zero
-/// set (redistanceToField). `progress` (optional) gets the redistancing's fraction done.
+/// set: for twist, bend and taper by redistance.h's two passes with the foot points searched in the
+/// child's frame through the warp's closed-form Jacobian (warp_build.cpp's WarpFoot; redistance.h's
+/// footPoint where that does not converge, at the child's creases), for elongate by
+/// redistanceToField. `progress` (optional) gets the redistancing's fraction done.
 /// Known defect: an elongation of a child whose depth at a cut plane is below the band's half width
 /// has a flat bound (zero gradient) across the gap there, and those interior voxels keep it.
 openvdb::FloatGrid::Ptr buildWarp(const Shape& s, const RasterSettings& settings,
