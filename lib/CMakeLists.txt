@@ -44,6 +44,7 @@ set(LSKIT_CORE_SOURCES
   src/transform.cpp
   src/union_raster.cpp
   src/warp.cpp
+  src/warp_accuracy.cpp
   src/warp_build.cpp)
 set(LSKIT_CORE_PRIVATE_HEADERS
   src/central4_stencils.h
@@ -123,7 +124,8 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/vdb_io.h
   include/lskit/vdb_merge.h
   include/lskit/vdb_validate.h
-  include/lskit/warp.h)
+  include/lskit/warp.h
+  include/lskit/warp_accuracy.h)
 set(LSKIT_PUBLIC_HEADERS ${LSKIT_PUBLIC_HEADERS} PARENT_SCOPE)
 list(TRANSFORM LSKIT_PUBLIC_HEADERS PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/ OUTPUT_VARIABLE _lskit_headers_abs)
 set(LSKIT_PUBLIC_HEADERS_ABS ${_lskit_headers_abs} PARENT_SCOPE)

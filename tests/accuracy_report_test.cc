@@ -296,6 +296,67 @@ TEST(AccuracyReport, LevelSetOpsInEveryFormat)
     EXPECT_TRUE(nlohmann::json::parse(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Json))["level_set_ops"].empty());
 }
 
+// The warped shapes' section in all three formats, from a hand-made row (the measurement itself
+// is WarpAccuracy.* in warp_test.cc).
+TEST(AccuracyReport, WarpsInEveryFormat)
+{
+    lskit::AccuracyReport r = handMadeReport();
+    lskit::WarpAccuracy a;
+    a.warp = "bend radius 0.6";
+    a.shape = "box 1.2×0.3×0.4";
+    a.reference = "closed form";
+    a.voxelSize = 0.025;
+    a.distanceVoxels = 4321;
+    a.distanceMax = 3.5e-4;
+    a.distanceRms = 1.5e-4;
+    a.curvatureVoxels = 321;
+    a.curvatureMax = 0.125;
+    a.curvatureRms = 0.0625;
+    a.curvatureScale = 1.1;
+    r.warps.push_back(a);
+
+    const std::string md = lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Markdown);
+    EXPECT_TRUE(lskit_test::contains(md, "## Warped shapes: distances and curvature against a reference")) << md;
+    EXPECT_TRUE(lskit_test::contains(md, "at voxel size 0.025")) << md;
+    EXPECT_TRUE(lskit_test::contains(
+        md, "| bend radius 0.6 | box 1.2×0.3×0.4 | closed form | 4321 | 3.50e-04 | 1.50e-04 | 321 | 1.25e-01 | 6.25e-02 | 1.10e+00 |"))
+        << md;
+
+    std::istringstream csv(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Csv));
+    std::string line;
+    std::vector<std::vector<std::string>> rows;
+    while (std::getline(csv, line))
+        if (line.find(",warp,") != std::string::npos) rows.push_back(splitCsv(line));
+    ASSERT_EQ(rows.size(), 2u);
+    for (const auto& f : rows) ASSERT_EQ(f.size(), 12u);
+    EXPECT_EQ(rows[0][0], "box 1.2×0.3×0.4");
+    EXPECT_EQ(rows[0][1], "bend radius 0.6");
+    EXPECT_DOUBLE_EQ(std::stod(rows[0][3]), 0.025);
+    EXPECT_EQ(rows[0][4], "4321");
+    EXPECT_EQ(rows[0][6], "distance");
+    EXPECT_EQ(rows[0][7], "voxel");
+    EXPECT_DOUBLE_EQ(std::stod(rows[0][8]), 3.5e-4);
+    EXPECT_EQ(rows[1][4], "321");
+    EXPECT_EQ(rows[1][6], "mean_curvature");
+    EXPECT_EQ(rows[1][7], "1/length");
+    EXPECT_DOUBLE_EQ(std::stod(rows[1][8]), 0.125);
+    EXPECT_DOUBLE_EQ(std::stod(rows[1][9]), 0.0625);
+
+    const auto j = nlohmann::json::parse(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Json));
+    ASSERT_EQ(j["warps"].size(), 1u);
+    const auto& o = j["warps"][0];
+    EXPECT_EQ(o["warp"], "bend radius 0.6");
+    EXPECT_EQ(o["reference"], "closed form");
+    EXPECT_EQ(o["distance"]["voxels"], 4321);
+    EXPECT_DOUBLE_EQ(o["distance"]["rms"].get<double>(), 1.5e-4);
+    EXPECT_DOUBLE_EQ(o["mean_curvature"]["max"].get<double>(), 0.125);
+    EXPECT_DOUBLE_EQ(o["mean_curvature"]["reference_max"].get<double>(), 1.1);
+
+    r.warps.clear();
+    EXPECT_FALSE(lskit_test::contains(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Markdown), "Warped shapes"));
+    EXPECT_TRUE(nlohmann::json::parse(lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Json))["warps"].empty());
+}
+
 TEST(AccuracyPlot, OneMarkerPerOperatorAndForm)
 {
     std::set<lskit::PlotMarker> seen;
@@ -323,6 +384,7 @@ TEST(AccuracyPlot, SlopeLabelsCoverNoData)
     s.epsilons = {1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6};
     s.functionSamples = 40;
     s.levelSetOps = false;
+    s.warps = false;
     const auto plot = lskit::drawAccuracyPlot(lskit::runAccuracy(s));
     const lskit::Image& img = plot.image;
     EXPECT_EQ(img.width(), 1580);

@@ -38,6 +38,7 @@ const lskit::AccuracyReport& defaultLevelsReport()
     static const lskit::AccuracyReport r = [] {
         lskit::AccuracySettings s;
         s.levelSetOps = false; // measured by AccuracyCli.LevelSetOpsSection
+        s.warps = false;       // measured by AccuracyCli.WarpsSection
         s.surfaces = {TestSurface::Sphere, TestSurface::Ellipsoid};
         s.methods = {AccuracyMethod::Central2, AccuracyMethod::Central4};
         return lskit::runAccuracy(s);
@@ -108,6 +109,7 @@ TEST(Accuracy, FunctionOperatorsLaplacianFormOnlyForADistance)
 {
     lskit::AccuracySettings s;
     s.levelSetOps = false; // measured by AccuracyCli.LevelSetOpsSection
+    s.warps = false;       // measured by AccuracyCli.WarpsSection
     s.levels = 1;
     s.coarsest = 0.25;
     s.surfaces = {TestSurface::Sphere, TestSurface::Ellipsoid, TestSurface::Torus};
@@ -141,6 +143,7 @@ TEST(Accuracy, ReportStructure)
 {
     lskit::AccuracySettings s;
     s.levelSetOps = false; // measured by AccuracyCli.LevelSetOpsSection
+    s.warps = false;       // measured by AccuracyCli.WarpsSection
     s.levels = 2;
     s.coarsest = 0.25;
     s.surfaces = {TestSurface::Torus, TestSurface::EllipticCone, TestSurface::Torus};
@@ -190,6 +193,7 @@ TEST(Accuracy, BadSettingsAreInputErrors)
     auto run = [](auto edit) {
         lskit::AccuracySettings s;
         s.levelSetOps = false; // measured by AccuracyCli.LevelSetOpsSection
+        s.warps = false;       // measured by AccuracyCli.WarpsSection
         s.levels = 1;
         s.coarsest = 0.25;
         s.surfaces = {TestSurface::Sphere};
@@ -223,7 +227,8 @@ TEST(Accuracy, BadSettingsAreInputErrors)
 
 namespace {
 const std::vector<std::string> kSmall = {"accuracy", "--levels", "2", "--coarsest", "0.25", "--surfaces", "sphere,torus",
-                                         "--eps", "0.01,0.001", "--no-level-set-ops"};
+                                         "--eps", "0.01,0.001", "--no-level-set-ops",
+                                         "--no-warps"};
 std::vector<std::string> small(std::vector<std::string> extra)
 {
     std::vector<std::string> a = kSmall;
@@ -322,7 +327,7 @@ TEST(AccuracyCli, PlotIsWrittenAndNotBlank)
 TEST(AccuracyCli, LevelSetOpsSection)
 {
     const auto r = runCli({"accuracy", "--levels", "1", "--coarsest", "0.25", "--surfaces", "sphere", "--operators",
-                           "central2", "--eps", "0.01", "--level-set-op-voxel", "0.05", "--json"});
+                           "central2", "--eps", "0.01", "--level-set-op-voxel", "0.05", "--no-warps", "--json"});
     ASSERT_EQ(r.exitCode, 0) << lskit_test::describe(r);
     const auto j = nlohmann::json::parse(r.out);
     ASSERT_GE(j["level_set_ops"].size(), 14u);
@@ -338,6 +343,28 @@ TEST(AccuracyCli, LevelSetOpsSection)
     }
     EXPECT_EQ(paths, (std::set<std::string>{"grid", "scene"}));
     EXPECT_EQ(ops, (std::set<std::string>{"close", "offse", "open ", "shell"}));
+}
+
+// The warped shapes' section of a real run (coarse voxels, for speed: the accuracy itself is
+// checked at 1/50 by WarpAccuracy.* in warp_test.cc).
+TEST(AccuracyCli, WarpsSection)
+{
+    const auto r = runCli({"accuracy", "--levels", "1", "--coarsest", "0.25", "--surfaces", "sphere", "--operators",
+                           "central2", "--eps", "0.01", "--no-level-set-ops", "--warp-voxel", "0.05", "--json"});
+    ASSERT_EQ(r.exitCode, 0) << lskit_test::describe(r);
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_TRUE(j["level_set_ops"].empty());
+    ASSERT_EQ(j["warps"].size(), 3u);
+    std::set<std::string> warps;
+    for (const auto& w : j["warps"]) {
+        warps.insert(w["warp"].get<std::string>().substr(0, 4));
+        EXPECT_DOUBLE_EQ(w["voxel_size"].get<double>(), 0.05);
+        EXPECT_GT(w["distance"]["voxels"].get<int>(), 100) << w.dump();
+        EXPECT_GT(w["mean_curvature"]["voxels"].get<int>(), 10) << w.dump();
+        EXPECT_GE(w["distance"]["max"].get<double>(), w["distance"]["rms"].get<double>()) << w.dump();
+        EXPECT_LT(w["distance"]["max"].get<double>(), 0.05) << w.dump(); // redistanced: exact to well below a voxel
+    }
+    EXPECT_EQ(warps, (std::set<std::string>{"bend", "twis"}));
 }
 
 TEST(AccuracyCli, UsageErrors)
@@ -356,6 +383,8 @@ TEST(AccuracyCli, UsageErrors)
         {{"accuracy", "--csv", "--json"}, "json"},
         {{"accuracy", "--level-set-op-voxel", "0"}, "level-set operations' voxel size"},
         {{"accuracy", "--level-set-op-voxel", "0.5"}, "level-set operations' voxel size"},
+        {{"accuracy", "--warp-voxel", "0"}, "warped shapes' voxel size"},
+        {{"accuracy", "--warp-voxel", "0.1"}, "warped shapes' voxel size"},
     };
     for (const Case& c : cases) {
         const auto r = runCli(c.args);
@@ -366,6 +395,6 @@ TEST(AccuracyCli, UsageErrors)
     const auto h = runCli({"accuracy", "--help"});
     EXPECT_EQ(h.exitCode, 0);
     for (const char* opt : {"--levels", "--coarsest", "--surfaces", "--operators", "--csv", "--json", "--plot", "--output",
-                            "--no-level-set-ops", "--level-set-op-voxel"})
+                            "--no-level-set-ops", "--level-set-op-voxel", "--no-warps", "--warp-voxel"})
         EXPECT_TRUE(lskit_test::contains(h.out, opt)) << opt;
 }

@@ -7,6 +7,7 @@
 #include "lskit/build.h"
 #include "lskit/error.h"
 #include "lskit/scene.h"
+#include "lskit/warp_accuracy.h"
 
 #include "test_util.h"
 
@@ -297,6 +298,36 @@ TEST(BendNode, BoxIsADistanceToTheBentBox)
     EXPECT_GT(z.nearVoxels, 2000u);
     EXPECT_LT(z.zeroSet, 0.01);
     expectRedistancedWarp(*g, field, vs);
+}
+
+// The accuracy report's warped shapes (warp_accuracy.h) at 1/50: the mean curvature `lskit
+// analyze` computes (Central2) on a twisted cylinder, a bent box and a twisted box, against the
+// closed forms (the cylinder; the bent box's flat z faces H = 0 and cylindrical faces ∓1/(2ρ)) and
+// against the twisted box built at 1/200. Tolerances: |H − H_ref| < 0.05/length, 2.5 % of the
+// cylinder's H = 2: a redistancing error of e voxels at one voxel is a spike of about 3e/h = 150e
+// here, so this fails for any such error above 3e-4 voxel, while Central2's own truncation on
+// these radii (≥ 0.25) is below 4e-3 (measured: 3.6e-3, 5.9e-4, 4.5e-4). Distances: 1e-3 voxel
+// against the closed forms (measured ≤ 1e-5); against the fine build 0.1 voxel, the bound of
+// expectRedistancedWarp (near the edges a few voxels keep a local, not the nearest, foot:
+// measured 5.2e-2 there, RMS 1.4e-3).
+TEST(WarpAccuracy, CurvatureHasNoSpikesFromTheWarp)
+{
+    const double vs = 0.02;
+    const std::vector<lskit::WarpAccuracy> rows = lskit::measureWarpAccuracy(vs);
+    ASSERT_EQ(rows.size(), 3u);
+    for (const lskit::WarpAccuracy& r : rows) {
+        std::printf("[ info ] %s of %s vs %s: φ %zu voxels, max %.2e RMS %.2e voxel; H %zu voxels, max %.3g RMS %.3g "
+                    "(|H_ref| ≤ %.3g) 1/length\n",
+                    r.warp.c_str(), r.shape.c_str(), r.reference.c_str(), r.distanceVoxels, r.distanceMax, r.distanceRms,
+                    r.curvatureVoxels, r.curvatureMax, r.curvatureRms, r.curvatureScale);
+        EXPECT_GT(r.distanceVoxels, 5000u) << r.warp;
+        EXPECT_GT(r.curvatureVoxels, 1000u) << r.warp;
+        const bool fine = r.reference == "the same scene at h/4";
+        EXPECT_LT(r.distanceMax, fine ? 0.1 : 1e-3) << r.warp;
+        EXPECT_LT(r.curvatureMax, 0.05) << r.warp;
+    }
+    EXPECT_THROW(lskit::measureWarpAccuracy(0), lskit::InputError);
+    EXPECT_THROW(lskit::measureWarpAccuracy(0.06), lskit::InputError);
 }
 
 TEST(WarpNodes, ErrorsAreLocated)

@@ -401,6 +401,9 @@ void validate(const AccuracySettings& s)
     if (s.levelSetOps && !(s.levelSetOpVoxelSize > 0 && s.levelSetOpVoxelSize <= 0.1))
         throw InputError("accuracy: the level-set operations' voxel size must be > 0 and <= 0.1 (world units), got "
                          + std::to_string(s.levelSetOpVoxelSize));
+    if (s.warps && !(s.warpVoxelSize > 0 && s.warpVoxelSize <= 0.05))
+        throw InputError("accuracy: the warped shapes' voxel size must be > 0 and <= 0.05 (world units), got "
+                         + std::to_string(s.warpVoxelSize));
     for (double e : s.epsilons)
         if (!(e > 0) || !std::isfinite(e))
             throw InputError("accuracy: finite-difference steps must be finite and > 0, got " + std::to_string(e));
@@ -546,6 +549,10 @@ AccuracyReport runAccuracy(const AccuracySettings& in)
     if (S.levelSetOps) {
         poll();
         report.levelSetOps = measureLevelSetOpAccuracy(S.levelSetOpVoxelSize);
+    }
+    if (S.warps) {
+        poll();
+        report.warps = measureWarpAccuracy(S.warpVoxelSize);
     }
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return report;

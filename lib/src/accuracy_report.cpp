@@ -185,6 +185,22 @@ void writeAccuracyMarkdown(std::ostream& o, const AccuracyReport& r)
               << " | " << sci(a.maxError) << " | " << sci(a.meanError) << " | " << sci(a.rmsError) << " |\n";
         o << "\n";
     }
+    if (!r.warps.empty()) {
+        o << "## Warped shapes: distances and curvature against a reference\n\n";
+        o << "Each warp built at voxel size " << stepLabel(r.warps.front().voxelSize)
+          << " (band ±3 voxels) and compared with a closed form or the same scene built at a quarter of the voxel: "
+             "φ at the band voxels (in voxels), and the mean curvature H of `lskit analyze` (central2) at the voxels "
+             "within one voxel of the surface, away from edges and rims (in 1/length). A redistancing error of e voxels "
+             "at one voxel is a spike of about 3e/h in H: the largest |H − H_ref| bounds them. |H_ref| is the largest "
+             "reference curvature compared (0: flat faces only).\n\n";
+        o << "| warp | shape | reference | φ voxels | φ max (voxels) | φ RMS (voxels) | H voxels | H max | H RMS | max |H_ref| |\n"
+             "|---|---|---|---|---|---|---|---|---|---|\n";
+        for (const WarpAccuracy& a : r.warps)
+            o << "| " << cell(a.warp) << " | " << cell(a.shape) << " | " << cell(a.reference) << " | " << a.distanceVoxels
+              << " | " << sci(a.distanceMax) << " | " << sci(a.distanceRms) << " | " << a.curvatureVoxels << " | "
+              << sci(a.curvatureMax) << " | " << sci(a.curvatureRms) << " | " << sci(a.curvatureScale) << " |\n";
+        o << "\n";
+    }
     if (!fn.empty()) {
         o << "## Function operators (step ε, double precision, at " << fn.front()->levels.front().samples
           << " surface points or fewer per surface)\n\n";
@@ -222,6 +238,14 @@ void writeAccuracyCsv(std::ostream& o, const AccuracyReport& r)
     for (const LevelSetOpAccuracy& a : r.levelSetOps)
         o << a.shape << "," << a.operation << ",level_set_op_" << a.path << "," << num(a.voxelSize) << "," << a.voxels
           << ",0,distance,voxel," << num(a.maxError) << "," << num(a.rmsError) << ",,\n";
+    // The warped shapes: surface = the shape, operator = the warp, kind warp, step = the voxel
+    // size; two rows, quantity distance (voxel) and mean_curvature (1/length).
+    for (const WarpAccuracy& a : r.warps) {
+        o << a.shape << "," << a.warp << ",warp," << num(a.voxelSize) << "," << a.distanceVoxels << ",0,distance,voxel,"
+          << num(a.distanceMax) << "," << num(a.distanceRms) << ",,\n";
+        o << a.shape << "," << a.warp << ",warp," << num(a.voxelSize) << "," << a.curvatureVoxels
+          << ",0,mean_curvature,1/length," << num(a.curvatureMax) << "," << num(a.curvatureRms) << ",,\n";
+    }
 }
 
 namespace {
@@ -284,6 +308,18 @@ void writeAccuracyJson(std::ostream& o, const AccuracyReport& r)
                                       {"max", a.maxError},
                                       {"mean", a.meanError},
                                       {"rms", a.rmsError}});
+    j["warps"] = json::array();
+    for (const WarpAccuracy& a : r.warps)
+        j["warps"].push_back({{"warp", a.warp},
+                              {"shape", a.shape},
+                              {"reference", a.reference},
+                              {"voxel_size", a.voxelSize},
+                              {"distance", {{"voxels", a.distanceVoxels}, {"max", a.distanceMax}, {"rms", a.distanceRms}}},
+                              {"mean_curvature",
+                               {{"voxels", a.curvatureVoxels},
+                                {"max", a.curvatureMax},
+                                {"rms", a.curvatureRms},
+                                {"reference_max", a.curvatureScale}}}});
     o << j.dump(2) << "\n";
 }
 

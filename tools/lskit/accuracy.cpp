@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 // lskit accuracy [--levels N] [--coarsest H] [--surfaces ...] [--operators ...] [--eps ...]
-//                [--no-level-set-ops] [--level-set-op-voxel H]
-//                [--csv | --json] [--plot FILE.png] [-o FILE] — the stencil accuracy report, and the
-//                level-set operations against their exact answers.
+//                [--no-level-set-ops] [--level-set-op-voxel H] [--no-warps] [--warp-voxel H]
+//                [--csv | --json] [--plot FILE.png] [-o FILE] — the stencil accuracy report, the
+//                level-set operations against their exact answers and the warped shapes against theirs.
 // The sweep is lskit::runAccuracy (accuracy.h), the text accuracy_report.h, the plot
 // accuracy_plot.h: this file parses the options, calls them and writes the outputs.
 #include "cli.h"
@@ -33,6 +33,8 @@ struct AccuracyOptions {
     bool csv = false, json = false;
     bool noLevelSetOps = false;
     double levelSetOpVoxel = 0.025;
+    bool noWarps = false;
+    double warpVoxel = 0.025;
     std::string plot, output;
 };
 
@@ -58,6 +60,8 @@ int runAccuracyVerb(const AccuracyOptions& o, const Common& c)
     }
     s.levelSetOps = !o.noLevelSetOps;
     s.levelSetOpVoxelSize = o.levelSetOpVoxel;
+    s.warps = !o.noWarps;
+    s.warpVoxelSize = o.warpVoxel;
     // Both outputs are checked before the (long) run and committed together: all or none.
     OutputSet outputs;
     if (!o.plot.empty()) {
@@ -108,6 +112,11 @@ Action addAccuracy(CLI::App& app, Common& common)
                   "exact answers (a few seconds)");
     sub->add_option("--level-set-op-voxel", o->levelSetOpVoxel,
                     "Voxel size of the level-set operations' section, world units (0 < H <= 0.1; default 0.025)");
+    sub->add_flag("--no-warps", o->noWarps,
+                  "Skip the section measuring the warped shapes (twist, bend) and their mean curvature against closed "
+                  "forms and a fine build (about a second)");
+    sub->add_option("--warp-voxel", o->warpVoxel,
+                    "Voxel size of the warped shapes' section, world units (0 < H <= 0.05; default 0.025)");
     auto* csv = sub->add_flag("--csv", o->csv, "Print CSV (one row per surface, operator, step and quantity)");
     auto* json = sub->add_flag("--json", o->json, "Print JSON");
     csv->excludes(json);

@@ -25,6 +25,7 @@
 #pragma once
 
 #include "lskit/level_set_ops_accuracy.h"
+#include "lskit/warp_accuracy.h"
 
 #include <array>
 #include <cstddef>
@@ -125,6 +126,10 @@ struct AccuracySettings {
     /// answers (level_set_ops_accuracy.h), at `levelSetOpVoxelSize` (world units, 0 < h ≤ 0.1).
     bool levelSetOps = true;
     double levelSetOpVoxelSize = 0.025;
+    /// Also measure the redistanced warps (twist, bend) and the curvature on them against closed
+    /// forms and a fine build (warp_accuracy.h), at `warpVoxelSize` (world units, 0 < h ≤ 0.05).
+    bool warps = true;
+    double warpVoxelSize = 0.025;
     /// Polled between steps; when it returns true runAccuracy throws Interrupted.
     std::function<bool()> interrupted;
 };
@@ -135,6 +140,8 @@ struct AccuracyReport {
     std::vector<AccuracySeries> series; ///< surface-major, methods in settings order
     /// The level-set operations' errors (empty when settings.levelSetOps is false).
     std::vector<LevelSetOpAccuracy> levelSetOps;
+    /// The warped shapes' errors (empty when settings.warps is false).
+    std::vector<WarpAccuracy> warps;
     double seconds = 0;                 ///< total wall time
 
     /// The series of (surface, method), or nullptr when it was not run.

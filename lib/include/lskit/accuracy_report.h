@@ -7,17 +7,23 @@
 // "central2 / central4 (ratio central2 ÷ central4)"); for the grid operators the sample counts and,
 // per quantity, an L∞ and an RMS table; for the function operators an L∞ table per quantity.
 // Then, when measured, the level-set operations against their exact answers (one row per case:
-// operation, shape, path, exact answer, voxels, max / mean / RMS error in voxels).
+// operation, shape, path, exact answer, voxels, max / mean / RMS error in voxels); and the warped
+// shapes against their references (warp_accuracy.h: warp, shape, reference, φ voxels, max and
+// RMS in voxels, H voxels, max and RMS in 1/length, the largest |H_ref|).
 // Errors are printed as %.2e, observed orders as %.2f in parentheses, "—" where not measured.
 //
 // CSV: header `surface,operator,kind,step,samples,missing,quantity,unit,max,rms,order_max,order_rms`
 // and one row per series, level and quantity (in report order); numbers as %.9g, empty where not
 // measured (NaN); the level-set operations follow as rows with surface = the shape, operator = the
 // operation, kind level_set_op_scene or level_set_op_grid, step = the voxel size, samples = the
-// voxels compared, quantity `distance`, unit `voxel` (max and RMS; no orders). JSON: {creator, seconds, settings{levels, coarsest, voxel_sizes, epsilons,
+// voxels compared, quantity `distance`, unit `voxel` (max and RMS; no orders); the warped shapes
+// as two rows each, surface = the shape, operator = the warp, kind `warp`, quantity `distance`
+// (unit voxel) and `mean_curvature` (unit 1/length). JSON: {creator, seconds, settings{levels, coarsest, voxel_sizes, epsilons,
 // function_samples, surfaces, operators}, series[{surface, description, operator, kind,
 // levels[{step, samples, missing, seconds, errors{<quantity>: {max, rms, order_max, order_rms}}}]}],
-// level_set_ops[{operation, shape, path, exact, voxel_size, voxels, max, mean, rms}] (voxels)},
+// level_set_ops[{operation, shape, path, exact, voxel_size, voxels, max, mean, rms}] (voxels),
+// warps[{warp, shape, reference, voxel_size, distance{voxels, max, rms} (voxels),
+// mean_curvature{voxels, max, rms, reference_max} (1/length)}]},
 // null where not measured, indented by 2.
 #pragma once
 
