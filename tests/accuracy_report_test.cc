@@ -318,6 +318,8 @@ TEST(AccuracyReport, WarpsInEveryFormat)
     const std::string md = lskit::formatAccuracyReport(r, lskit::AccuracyReportFormat::Markdown);
     EXPECT_TRUE(lskit_test::contains(md, "## Warped shapes: distances and curvature against a reference")) << md;
     EXPECT_TRUE(lskit_test::contains(md, "at voxel size 0.025")) << md;
+    // Ten columns: the bars of |H_ref| in the header are escaped.
+    EXPECT_TRUE(lskit_test::contains(md, R"(| H voxels | H max | H RMS | max \|H_ref\| |)")) << md;
     EXPECT_TRUE(lskit_test::contains(
         md, "| bend radius 0.6 | box 1.2×0.3×0.4 | closed form | 4321 | 3.50e-04 | 1.50e-04 | 321 | 1.25e-01 | 6.25e-02 | 1.10e+00 |"))
         << md;

@@ -193,7 +193,7 @@ void writeAccuracyMarkdown(std::ostream& o, const AccuracyReport& r)
              "within one voxel of the surface, away from edges and rims (in 1/length). A redistancing error of e voxels "
              "at one voxel is a spike of about 3e/h in H: the largest |H − H_ref| bounds them. |H_ref| is the largest "
              "reference curvature compared (0: flat faces only).\n\n";
-        o << "| warp | shape | reference | φ voxels | φ max (voxels) | φ RMS (voxels) | H voxels | H max | H RMS | max |H_ref| |\n"
+        o << "| warp | shape | reference | φ voxels | φ max (voxels) | φ RMS (voxels) | H voxels | H max | H RMS | max \\|H_ref\\| |\n"
              "|---|---|---|---|---|---|---|---|---|---|\n";
         for (const WarpAccuracy& a : r.warps)
             o << "| " << cell(a.warp) << " | " << cell(a.shape) << " | " << cell(a.reference) << " | " << a.distanceVoxels
