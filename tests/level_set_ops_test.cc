@@ -103,6 +103,39 @@ TEST(LevelSetOps, ErosionOfGridSphereIsTheSmallerSphere)
     EXPECT_LT(c.maxErr, 0.01) << "voxels";
 }
 
+// The sphere (r = 0.5 at voxel 0.01) eroded by 10 voxels: the band is extended 14 voxels
+// inward, where the fronts carried from different parts of the surface meet. Carried in neighbour
+// steps (a 26-neighbour front is a cube, √3 voxels a layer along the diagonals), the voxels near
+// the axes were reached first from the diagonals and kept a far foot: holes in the extended band
+// and 0.146 voxel of error. Within 0.01 voxel over the whole new band, no voxel missing.
+TEST(LevelSetOps, DeepErosionOfGridSphereIsExactNearTheAxes)
+{
+    const auto g = sphereGrid(0.5, 0.01);
+    const auto out = lskit::offsetLevelSet(*g, -0.1);
+    const Compare c = compare(*out, [](const glm::dvec3& p) { return glm::length(p) - 0.4; }, cube(45));
+    EXPECT_GT(c.checked, 100000u);
+    EXPECT_EQ(c.wrongSet, 0u);
+    EXPECT_LT(c.maxErr, 0.01) << "voxels";
+}
+
+// The same defect in the operations that erode: a 20-voxel shell (10 voxels inward) and an
+// opening by 10 voxels at voxel 0.02 had holes in their bands (120 and 72 voxels missing).
+TEST(LevelSetOps, ThickShellAndDeepOpeningOfGridSphereHaveNoHoles)
+{
+    const auto g = sphereGrid(0.5, 0.02);
+    const auto shell = lskit::shellLevelSet(*g, 0.4);
+    const Compare cs =
+        compare(*shell, [](const glm::dvec3& p) { return std::abs(glm::length(p) - 0.5) - 0.2; }, cube(40));
+    EXPECT_GT(cs.checked, 50000u);
+    EXPECT_EQ(cs.wrongSet, 0u) << "shell";
+    EXPECT_LT(cs.maxErr, 0.01) << "shell, voxels";
+    const auto open = lskit::openLevelSet(*g, 0.2);
+    const Compare co = compare(*open, [](const glm::dvec3& p) { return glm::length(p) - 0.5; }, cube(30));
+    EXPECT_GT(co.checked, 20000u);
+    EXPECT_EQ(co.wrongSet, 0u) << "open";
+    EXPECT_LT(co.maxErr, 0.01) << "open, voxels";
+}
+
 TEST(LevelSetOps, ErosionThatRemovesEverythingIsAnError)
 {
     const auto g = sphereGrid(0.2, 0.02);

@@ -452,24 +452,39 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
     if (feet.activeVoxelCount() == 0) throw EmptyResult("the level set has no surface to extend the band from");
 
     // Carry the feet outward one layer at a time: each new voxel takes the nearest of its 26
-    // neighbours' feet. Voxels beyond the range wanted (plus two voxels) are dropped. Only the
-    // frontier (the voxels reached in the last layer) is dilated and visited per layer, so the
-    // cost is the number of voxels reached, not layers × the whole band.
+    // neighbours' feet. Only the frontier (the voxels accepted in the last layer) is dilated and
+    // visited per layer, so the cost is the number of voxels reached, not layers × the whole band.
+    // The layers are ordered by distance, not by neighbour steps: layer k accepts only voxels
+    // whose estimate is within seedDepth + (k + 1) voxels, and a voxel reached with a farther
+    // estimate waits (is visited again next layer). Without that a 26-neighbour front is a cube:
+    // along the diagonals it moves √3 voxels a layer, so where fronts from different parts of
+    // the surface meet (inward from a convex surface, outward from a concave one) it reaches the
+    // voxels near the axes first, from the wrong side, and they kept a foot far from their
+    // nearest (the erosion of a sphere by 10 voxels had holes in its extended band near the axes
+    // and an error of 0.15 voxel). Accepted voxels beyond the range wanted (plus two voxels) are
+    // dropped.
     const double keepLo = std::min(lo, 0.0) - 2 * vs, keepHi = std::max(hi, 0.0) + 2 * vs;
-    const int layers = int(std::ceil((std::max(std::abs(lo), std::abs(hi)) - double(bgIn)) / vs)) + 4;
+    const double seedDepth = double(bgIn) - 1.5 * vs;
+    const int layers =
+        int(std::ceil((std::max(std::abs(lo), std::abs(hi)) + 2 * vs - seedDepth) / vs)) + 2;
     openvdb::MaskTree known(feet, false, openvdb::TopologyCopy());
     auto frontier = std::make_unique<openvdb::MaskTree>(known);
     openvdb::MaskTree everNew(false);
+    auto waiting = std::make_unique<openvdb::MaskTree>(false);
     for (int layer = 0; layer < layers; ++layer) {
+        const double limit = seedDepth + (layer + 1) * vs;
         auto nextPtr = std::make_unique<openvdb::MaskTree>(*frontier);
         openvdb::MaskTree& next = *nextPtr;
         openvdb::tools::dilateActiveValues(next, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
+        next.topologyUnion(*waiting);
         next.topologyDifference(known);
         openvdb::tools::pruneInactive(next);
         if (next.empty()) break;
         // Allocate the new voxels' leaves first: the parallel pass below writes only into them
-        // (each leaf of `next` by one task) and reads only voxels already known.
+        // (each leaf of `next` and `wait` by one task) and reads only voxels already known.
         feet.topologyUnion(next);
+        auto waitPtr = std::make_unique<openvdb::MaskTree>(next);
+        openvdb::MaskTree& wait = *waitPtr;
         openvdb::tree::LeafManager<openvdb::MaskTree> leaves(next);
         leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
             if (poll()) return;
@@ -477,6 +492,7 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
             openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
             openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
             VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
+            openvdb::MaskTree::LeafNodeType* wl = wait.probeLeaf(leaf.origin());
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const Coord c = it.getCoord();
                 double best = std::numeric_limits<double>::infinity();
@@ -492,6 +508,12 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
                             const double d = r.length();
                             if (d < best) { best = d; bestOff = r; }
                         }
+                if (std::isfinite(best) && best > limit) { // not yet: visited again next layer
+                    fl->setValueOff(it.pos());
+                    leaf.setValueOff(it.pos());
+                    continue;
+                }
+                wl->setValueOff(it.pos());
                 const double sgn = acc.getValue(c) < 0 ? -1.0 : 1.0;
                 const double est = sgn * best;
                 // A voxel of the input band that was not seeded (near its edge) keeps its value
@@ -506,6 +528,8 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
             }
         });
         poll.check();
+        openvdb::tools::pruneInactive(wait);
+        waiting = std::move(waitPtr);
         known.topologyUnion(next);
         everNew.topologyUnion(next);
         frontier = std::move(nextPtr);
