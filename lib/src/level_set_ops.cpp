@@ -16,8 +16,10 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <sstream>
+#include <vector>
 
 namespace lskit {
 
@@ -208,8 +210,10 @@ bool lowerBoundAttainedOnGrid(Interpolant& f, const glm::dvec3& p, double v, dou
 
 /// The distance of every active voxel of `grid` (band covering the levels) to the boundary of
 /// {φ̃ ≤ c} (shell = false, c = level) or of the wall {|φ̃| ≤ c} (shell = true, c = t/2 > 0).
+/// With `only`, just the voxels active in it are projected; the others take φ − c as it is
+/// (the smoothing filters: only where the filtered field is not yet a distance, badGradient()).
 openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double level, bool shell,
-                                         const LevelSetOpSettings& settings)
+                                         const LevelSetOpSettings& settings, const openvdb::MaskTree* only = nullptr)
 {
     checkHalfWidth(settings.halfWidth);
     const double vs = grid.voxelSize()[0];
@@ -227,6 +231,7 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
             if (poll()) return;
             Interpolant f(grid.tree(), vs);
             float* data = leaf.buffer().data();
+            const openvdb::MaskTree::LeafNodeType* onlyLeaf = only ? only->probeConstLeaf(leaf.origin()) : nullptr;
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const double v = data[it.pos()];
                 const double c = shell ? std::copysign(level, v) : level;
@@ -234,6 +239,10 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                 const double e = (v - c) * s; // the distance where it is exact, a lower bound elsewhere
                 if (std::abs(e) >= bg) {
                     data[it.pos()] = e < 0 ? -bg : bg;
+                    continue;
+                }
+                if (only && !(onlyLeaf && onlyLeaf->isValueOn(it.pos()))) {
+                    data[it.pos()] = float(e);
                     continue;
                 }
                 if (exactInput && (v - c) * c > 0) {
@@ -629,6 +638,255 @@ openvdb::FloatGrid::Ptr closeLevelSet(const openvdb::FloatGrid& grid, double r, 
     return twoStage(grid, r, s);
 }
 
+namespace {
+
+using LeafT = TreeT::LeafNodeType;
+
+/// Grows the band of a level set outward by up to `layers` face-neighbour layers with first-order
+/// upwind (Godunov) Eikonal values from the voxels already known, and sets its background to `bg`.
+/// Exact for a plane (a linear distance); elsewhere off by about the curvature times the square
+/// of the distance grown. Only the smoothing filters' input beyond the result's band is grown
+/// this way, so that the filters read distances there and not the clamped background. Voxels
+/// whose value would reach `bg` stay inactive. Cost: a few neighbour reads per new voxel.
+void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
+{
+    const double h = g.voxelSize()[0];
+    openvdb::tools::changeLevelSetBackground(g.tree(), bg);
+    // The Godunov update at c from the face neighbours known in `g` and, when `layer` is given,
+    // those of the layer being grown (an upwind neighbour can be in the same layer).
+    auto update = [h](const Coord& c, openvdb::tree::ValueAccessor<const TreeT>& known,
+                      openvdb::tree::ValueAccessor<const TreeT>* layer) {
+        double m[3];
+        for (int a = 0; a < 3; ++a) {
+            m[a] = std::numeric_limits<double>::infinity();
+            for (int sgn : {-1, 1}) {
+                Coord q = c;
+                q[a] += sgn;
+                float v;
+                if (known.probeValue(q, v) || (layer && layer->probeValue(q, v)))
+                    m[a] = std::min(m[a], double(std::abs(v)));
+            }
+        }
+        std::sort(m, m + 3);
+        // The largest u with Σ max(u − m_a, 0)² = h².
+        double u = m[0] + h;
+        if (u > m[1]) {
+            const double d = m[0] - m[1];
+            u = 0.5 * (m[0] + m[1] + std::sqrt(std::max(0.0, 2 * h * h - d * d)));
+            if (u > m[2]) {
+                const double sum = m[0] + m[1] + m[2], sq = m[0] * m[0] + m[1] * m[1] + m[2] * m[2];
+                u = (sum + std::sqrt(std::max(0.0, sum * sum - 3 * (sq - h * h)))) / 3;
+            }
+        }
+        return u;
+    };
+    auto frontier = std::make_unique<openvdb::MaskTree>(g.tree(), false, openvdb::TopologyCopy());
+    for (int layer = 0; layer < layers; ++layer) {
+        auto next = std::make_unique<openvdb::MaskTree>(*frontier);
+        openvdb::tools::dilateActiveValues(*next, 1, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
+        next->topologyDifference(g.tree());
+        openvdb::tools::pruneInactive(*next);
+        if (next->empty()) break;
+        TreeT vals(*next, bg, openvdb::TopologyCopy());
+        // Pass 0 from the known voxels only; passes 1 and 2 also from the layer's own values of
+        // the pass before (a voxel whose upwind neighbour is in the same layer got too large a
+        // value from the others alone: 0.1 voxel for a normal of (0.9, 0.3, 0.3)).
+        for (int pass = 0; pass < 3; ++pass) {
+            std::unique_ptr<TreeT> before = pass > 0 ? std::make_unique<TreeT>(vals) : nullptr;
+            openvdb::tree::LeafManager<TreeT> leaves(vals);
+            const TreeT& known = g.tree();
+            leaves.foreach([&](LeafT& leaf, size_t) {
+                if (poll()) return;
+                openvdb::tree::ValueAccessor<const TreeT> acc(known);
+                std::unique_ptr<openvdb::tree::ValueAccessor<const TreeT>> lacc;
+                if (before) lacc = std::make_unique<openvdb::tree::ValueAccessor<const TreeT>>(*before);
+                float* data = leaf.buffer().data();
+                for (auto it = leaf.beginValueOn(); it; ++it) {
+                    const Coord c = it.getCoord();
+                    const double u = update(c, acc, lacc.get());
+                    if (pass > 0 && !(u < std::abs(double(data[it.pos()])))) continue;
+                    data[it.pos()] = float(acc.getValue(c) < 0 ? -u : u);
+                }
+            });
+            poll.check();
+        }
+        {
+            openvdb::tree::LeafManager<TreeT> leaves(vals);
+            leaves.foreach([&](LeafT& leaf, size_t) {
+                for (auto it = leaf.beginValueOn(); it; ++it)
+                    if (!(std::abs(*it) < bg)) leaf.setValueOff(it.pos());
+            });
+        }
+        openvdb::tools::pruneInactive(vals);
+        if (vals.empty()) break;
+        g.tree().topologyUnion(vals);
+        {
+            openvdb::tree::LeafManager<TreeT> leaves(vals);
+            leaves.foreach([&](LeafT& leaf, size_t) {
+                LeafT* dst = g.tree().probeLeaf(leaf.origin());
+                for (auto it = leaf.cbeginValueOn(); it; ++it) dst->setValueOnly(it.pos(), *it);
+            });
+        }
+        frontier = std::make_unique<openvdb::MaskTree>(vals, false, openvdb::TopologyCopy());
+    }
+}
+
+/// The data of the leaf-sized block at `origin`: the leaf's buffer, or null and its one value
+/// (a tile or the background) when the tree has no leaf there.
+const float* blockAt(openvdb::tree::ValueAccessor<const TreeT>& acc, const Coord& origin, float& constant)
+{
+    if (const LeafT* l = acc.probeConstLeaf(origin)) return l->buffer().data();
+    constant = acc.getValue(origin);
+    return nullptr;
+}
+
+/// One pass of OpenVDB's box filter along `axis`: every active voxel gets the mean of the 2w + 1
+/// values on its line (w voxels to either side, inactive ones with their ±background value);
+/// inactive voxels keep theirs. Leaf-parallel on the buffers: each leaf reads its own and its
+/// neighbours' along the axis and writes its auxiliary buffer, then the buffers swap.
+void boxPass(openvdb::tree::LeafManager<TreeT>& leaves, int axis, int w, Poller& poll)
+{
+    const int nb = (w + 7) / 8, stride = axis == 0 ? 64 : axis == 1 ? 8 : 1;
+    const int s1 = axis == 0 ? 8 : 64, s2 = axis == 2 ? 8 : 1; // strides of the other two axes
+    const TreeT& tree = leaves.tree();
+    const double inv = 1.0 / double(2 * w + 1);
+    leaves.foreach([&](LeafT& leaf, size_t n) {
+        if (poll()) return;
+        openvdb::tree::ValueAccessor<const TreeT> acc(tree);
+        std::vector<const float*> blk(2 * nb + 1);
+        std::vector<float> cst(2 * nb + 1, 0.f);
+        std::vector<double> line(8 + 2 * w);
+        for (int b = -nb; b <= nb; ++b) {
+            Coord o = leaf.origin();
+            o[axis] += 8 * b;
+            blk[b + nb] = b == 0 ? leaf.buffer().data() : blockAt(acc, o, cst[b + nb]);
+        }
+        const float* src = leaf.buffer().data();
+        float* dst = leaves.getBuffer(n, 1).data();
+        for (int u = 0; u < 8; ++u)
+            for (int v = 0; v < 8; ++v) {
+                const int base = u * s1 + v * s2;
+                for (int i = -w; i < 8 + w; ++i) {
+                    const int b = (i >> 3) + nb; // floor(i / 8): arithmetic shift
+                    const float* d = blk[b];
+                    line[i + w] = d ? d[base + (i & 7) * stride] : cst[b];
+                }
+                double sum = 0;
+                for (int j = 0; j <= 2 * w; ++j) sum += line[j];
+                for (int i = 0; i < 8; ++i) {
+                    dst[base + i * stride] = float(sum * inv);
+                    if (i < 7) sum += line[i + 2 * w + 1] - line[i];
+                }
+            }
+        for (auto it = leaf.cbeginValueOff(); it; ++it) dst[it.pos()] = src[it.pos()];
+    });
+    poll.check();
+    leaves.swapLeafBuffer(1);
+}
+
+/// One pass of OpenVDB's median filter: every active voxel gets the median of the (2w + 1)³
+/// values around it; inactive voxels keep theirs. Per leaf, the (8 + 2w)³ values around it are
+/// gathered once from the leaf and its neighbours' buffers.
+void medianPass(openvdb::tree::LeafManager<TreeT>& leaves, int w, Poller& poll)
+{
+    const int nb = (w + 7) / 8, nbk = 2 * nb + 1, P = 8 + 2 * w, K = 2 * w + 1, mid = (K * K * K - 1) / 2;
+    const TreeT& tree = leaves.tree();
+    leaves.foreach([&](LeafT& leaf, size_t n) {
+        if (poll()) return;
+        openvdb::tree::ValueAccessor<const TreeT> acc(tree);
+        std::vector<const float*> blk(nbk * nbk * nbk);
+        std::vector<float> cst(nbk * nbk * nbk, 0.f), pad(std::size_t(P) * P * P), win(std::size_t(K) * K * K);
+        for (int a = -nb; a <= nb; ++a)
+            for (int b = -nb; b <= nb; ++b)
+                for (int c = -nb; c <= nb; ++c) {
+                    const int k = ((a + nb) * nbk + b + nb) * nbk + c + nb;
+                    blk[k] = blockAt(acc, leaf.origin().offsetBy(8 * a, 8 * b, 8 * c), cst[k]);
+                }
+        for (int i = -w; i < 8 + w; ++i)
+            for (int j = -w; j < 8 + w; ++j)
+                for (int l = -w; l < 8 + w; ++l) {
+                    const int k = (((i >> 3) + nb) * nbk + (j >> 3) + nb) * nbk + (l >> 3) + nb;
+                    const float* d = blk[k];
+                    pad[(std::size_t(i + w) * P + (j + w)) * P + (l + w)] =
+                        d ? d[((i & 7) << 6) | ((j & 7) << 3) | (l & 7)] : cst[k];
+                }
+        const float* src = leaf.buffer().data();
+        float* dst = leaves.getBuffer(n, 1).data();
+        for (openvdb::Index p = 0; p < LeafT::SIZE; ++p) dst[p] = src[p];
+        for (auto it = leaf.cbeginValueOn(); it; ++it) {
+            const int x = int(it.pos() >> 6), y = int((it.pos() >> 3) & 7), z = int(it.pos() & 7);
+            std::size_t m = 0;
+            for (int i = 0; i < K; ++i)
+                for (int j = 0; j < K; ++j) {
+                    const float* row = &pad[(std::size_t(x + i) * P + (y + j)) * P + z];
+                    for (int l = 0; l < K; ++l) win[m++] = row[l];
+                }
+            std::nth_element(win.begin(), win.begin() + mid, win.end());
+            dst[it.pos()] = win[mid];
+        }
+    });
+    poll.check();
+    leaves.swapLeafBuffer(1);
+}
+
+/// The active voxels with |φ| < limit (world units) where the central-difference gradient's length
+/// is off 1 by more than `tol`: where the filtered field is not (yet) a signed distance.
+std::unique_ptr<openvdb::MaskTree> badGradient(const openvdb::FloatGrid& g, double limit, double tol, Poller& poll)
+{
+    auto mask = std::make_unique<openvdb::MaskTree>(g.tree(), false, openvdb::TopologyCopy());
+    const double inv2h = 0.5 / g.voxelSize()[0];
+    openvdb::tree::LeafManager<openvdb::MaskTree> leaves(*mask);
+    leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
+        if (poll()) return;
+        openvdb::tree::ValueAccessor<const TreeT> acc(g.tree());
+        const LeafT* gl = acc.probeConstLeaf(leaf.origin());
+        for (auto it = leaf.beginValueOn(); it; ++it) {
+            const float v = gl ? gl->getValue(it.pos()) : acc.getValue(it.getCoord());
+            if (!(std::abs(v) < limit)) {
+                leaf.setValueOff(it.pos());
+                continue;
+            }
+            const Coord c = it.getCoord();
+            const double gx = acc.getValue(c.offsetBy(1, 0, 0)) - acc.getValue(c.offsetBy(-1, 0, 0));
+            const double gy = acc.getValue(c.offsetBy(0, 1, 0)) - acc.getValue(c.offsetBy(0, -1, 0));
+            const double gz = acc.getValue(c.offsetBy(0, 0, 1)) - acc.getValue(c.offsetBy(0, 0, -1));
+            if (std::abs(std::sqrt(gx * gx + gy * gy + gz * gz) * inv2h - 1) <= tol) leaf.setValueOff(it.pos());
+        }
+    });
+    poll.check();
+    openvdb::tools::pruneInactive(*mask);
+    return mask;
+}
+
+/// OpenVDB's LevelSetFilter (its tracker renormalizes after every pass), then every band voxel
+/// projected onto the filtered zero set: mean curvature and Laplacian flow.
+openvdb::FloatGrid::Ptr flowLevelSet(const openvdb::FloatGrid& grid, SmoothFilter filter, int iterations,
+                                     const LevelSetOpSettings& s)
+{
+    openvdb::FloatGrid::Ptr g = grid.deepCopy();
+    g->setGridClass(openvdb::GRID_LEVEL_SET);
+    {
+        openvdb::tools::LevelSetFilter<openvdb::FloatGrid> f(*g);
+        for (int i = 0; i < iterations; ++i) {
+            if (s.interrupted && s.interrupted()) throw Interrupted();
+            if (filter == SmoothFilter::MeanCurvature) f.meanCurvature();
+            else f.laplacian();
+        }
+    }
+    requireSurface(*g, "the smoothing leaves no surface in the grid");
+    LevelSetOpSettings renorm = s;
+    renorm.exactInput = false;
+    renorm.inputField = nullptr;
+    // The band only needs one voxel beyond the result's: every voxel is projected onto the zero
+    // set from where it is, and only the first step reads the interpolant that far out; the
+    // extension makes the band whole where the filter's band edge falls short of the result's.
+    const double w = s.halfWidth * g->voxelSize()[0] + g->voxelSize()[0];
+    openvdb::FloatGrid::Ptr wide = extendBand(*g, -w, w, s.interrupted);
+    return distanceToLevels(*wide, 0.0, false, renorm);
+}
+
+} // namespace
+
 openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFilter filter, int iterations, int width,
                                        const LevelSetOpSettings& s)
 {
@@ -636,33 +894,54 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     checkHalfWidth(s.halfWidth);
     if (iterations < 1) throw InputError("iterations must be >= 1, got " + std::to_string(iterations));
     if (width < 1) throw InputError("width must be >= 1 (voxels), got " + std::to_string(width));
+    if (filter == SmoothFilter::MeanCurvature || filter == SmoothFilter::Laplacian) {
+        openvdb::FloatGrid::Ptr out = flowLevelSet(grid, filter, iterations, s);
+        requireSurface(*out, "the smoothing leaves no surface in the grid");
+        return out;
+    }
+    const double vs = grid.voxelSize()[0];
+    Poller poll{s.interrupted};
+    // Each pass moves the band edge's clamping (the filter reads ±background beyond it) one
+    // width inward: filter a band `reach` voxels wider than the result's (plus one for the
+    // gradient check's stencil), grown by upwind distances, so that the result's band only ever
+    // reads distances.
+    const int boxes = filter == SmoothFilter::Gaussian ? 4 : 1; // OpenVDB's Gaussian: 4 box filters
+    const double reach = double(iterations) * boxes * width;
+    const double hwWork = s.halfWidth + reach + 1, hwIn = double(grid.background()) / vs;
+    const float bgWork = bandBackground(vs, hwWork);
     openvdb::FloatGrid::Ptr g = grid.deepCopy();
     g->setGridClass(openvdb::GRID_LEVEL_SET);
+    if (hwIn >= hwWork) trimToBand(*g, bgWork);
+    // Face-neighbour layers grow the distance by at least 1/√3 voxel each.
+    else growBandUpwind(*g, int(std::ceil((hwWork - hwIn) * std::sqrt(3.0))) + 1, bgWork, poll);
     {
-        openvdb::tools::LevelSetFilter<openvdb::FloatGrid> f(*g);
+        openvdb::tree::LeafManager<TreeT> leaves(g->tree(), 1);
         for (int i = 0; i < iterations; ++i) {
-            if (s.interrupted && s.interrupted()) throw Interrupted();
-            switch (filter) {
-            case SmoothFilter::Mean: f.mean(width); break;
-            case SmoothFilter::Gaussian: f.gaussian(width); break;
-            case SmoothFilter::Median: f.median(width); break;
-            case SmoothFilter::MeanCurvature: f.meanCurvature(); break;
-            case SmoothFilter::Laplacian: f.laplacian(); break;
-            }
+            if (filter == SmoothFilter::Median) medianPass(leaves, width, poll);
+            else
+                for (int b = 0; b < boxes; ++b)
+                    for (int axis = 0; axis < 3; ++axis) boxPass(leaves, axis, width, poll);
         }
     }
     requireSurface(*g, "the smoothing leaves no surface in the grid");
-    // Renormalize exactly: the distance to the filtered zero set at every band voxel.
+    // Renormalize only where needed: a filtered distance is a distance again up to the
+    // curvature's share; voxels whose |∇φ| is off 1 by more than half the 2 % a level set
+    // allows are projected onto the filtered zero set (for the r = 0.5 sphere at 1/100: 0 to 700
+    // voxels of 0.3–0.8 M in the widened band).
+    const double bgOut = bandBackground(vs, s.halfWidth);
+    // A projected voxel changes the central differences of its neighbours: the mask is widened by
+    // one voxel (26 neighbours), and the check repeated (inside the trimmed band) until it passes.
+    std::unique_ptr<openvdb::MaskTree> bad = badGradient(*g, bgOut, 0.01, poll);
+    openvdb::FloatGrid::Ptr out = g;
     LevelSetOpSettings renorm = s;
     renorm.exactInput = false;
     renorm.inputField = nullptr;
-    // The band only needs one voxel beyond the result's: every voxel is projected onto the zero
-    // set from where it is, and only the first step reads the interpolant that far out (the
-    // steps near the zero set read within two voxels of it); the extension makes the band whole
-    // where the filter's band edge falls short of the result's.
-    const double w = s.halfWidth * g->voxelSize()[0] + g->voxelSize()[0];
-    openvdb::FloatGrid::Ptr wide = extendBand(*g, -w, w, s.interrupted);
-    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, 0.0, false, renorm);
+    for (int round = 0; round < 4 && !bad->empty(); ++round) {
+        openvdb::tools::dilateActiveValues(*bad, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
+        out = distanceToLevels(*out, 0.0, false, renorm, bad.get());
+        bad = badGradient(*out, bgOut - 1.5 * vs, 0.01, poll);
+    }
+    if (out == g) trimToBand(*out, float(bgOut));
     requireSurface(*out, "the smoothing leaves no surface in the grid");
     return out;
 }

@@ -120,6 +120,8 @@ openvdb::FloatGrid::Ptr buildLevelSetOp(const Shape& s, const RasterSettings& se
     LevelSetOpSettings os;
     os.halfWidth = settings.halfWidth;
     os.interrupted = settings.interrupted;
+    // A smoothed child is a distance only within 1 % (smoothLevelSet): project every voxel.
+    os.exactInput = !(child.isLevelSetOp() && child.levelSetOp().kind == LevelSetOp::Kind::Smooth);
     // The erosion of a (rounded) box by e under a similarity is the box e smaller on every side
     // with rounding max(ρ − e, 0): rasterize that exact primitive (the foot-point redistancing of
     // φ + e does not converge at the sharp edges of the eroded box).

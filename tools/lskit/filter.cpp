@@ -111,7 +111,9 @@ int runFilter(FilterOptions& o, const Common& c)
         } catch (const EmptyResult& e) {
             throw InputError(o.input + ": --" + op.describe().substr(0, op.describe().find(' ')) + ": " + e.what());
         }
-        s.exactInput = true;
+        // A smoothed band is a distance only within 1 % (smoothLevelSet): the next operation
+        // projects every voxel rather than taking φ − d as exact.
+        s.exactInput = op.kind != LevelSetOp::Kind::Smooth;
         applied += (applied.empty() ? "" : "; ") + op.describe();
         timings.emplace_back(op.describe(), std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count());
     }

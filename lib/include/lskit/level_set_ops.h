@@ -6,25 +6,25 @@
 // shell of thickness t is the wall {|φ| ≤ t/2}. Opening by r is erosion then dilation by r,
 // closing by r is dilation then erosion by r.
 //
-// Every geometric operation returns the *exact* signed distance of its result (up to the
-// interpolation of the input grid), not φ − d: on the side of the new surface that faces away
-// from the input surface (outside a dilation, inside an erosion) φ − d is the distance, on the
-// other side it is only a lower bound near edges and creases (the erosion of a box has sharp
-// edges; the dilation of two spheres has a concave crease), and there every voxel is projected
-// onto the level set {φ̃ = d} of a C¹ tricubic (Catmull-Rom) interpolant φ̃ of the grid by
-// Newton and tangential steps, then checked against its 26 neighbours' foot points (as
-// redistance.h does for analytic fields). Where the requested band reaches beyond the input's
-// band, the band is first extended with exact distances: foot points are carried outward one
-// voxel layer at a time from the nearest known voxel and then refined on φ̃'s zero set.
+// Offsets and shells return the exact signed distance of the result (up to the interpolation of
+// the input grid), not φ − d. On the side of the new surface facing away from the input surface
+// (outside a dilation, inside an erosion) φ − d is the distance and is taken as it is. On the
+// other side it is a lower bound, attained except near edges and creases: each voxel tests it,
+// on the analytic field when one is given (inputField) or else on the grid (p + (d − φ)·n, n the
+// unit gradient of a C¹ tricubic Catmull-Rom interpolant φ̃, must lie on {φ̃ = d}: two
+// evaluations), and only where the test fails is projected onto {φ̃ = d} by Newton and tangential
+// steps (the 64 taps read straight from at most 8 leaf buffers), then checked against its
+// projected neighbours' feet. Where the band must reach beyond the input's it is extended first:
+// the feet of the voxels near the surface are carried outward from the frontier of the last
+// layer only (26 neighbours), the layers ordered by distance, then refined on φ̃'s zero set.
+// Smoothing (mean, gaussian, median) filters leaf-parallel on the leaf buffers a band widened by
+// the filter's reach with upwind distances, then projects only the voxels whose |∇φ| is off 1 by
+// more than 1 %; mean curvature and Laplacian flow use OpenVDB's LevelSetFilter (smoothLevelSet).
 //
-// The scene nodes of the same names (scene.h, docs/scene-format.md) build their child with a band
-// widened by the operation's reach and use these functions on that grid (or, for a primitive
-// child, rasterize the analytic field φ − d directly).
-//
-// All functions run in parallel over leaves (TBB), keep the grid's transform, name and metadata,
-// and return a level set of the requested half width (background halfWidth·voxelSize). They throw
-// InputError for bad arguments (non-finite numbers, a negative thickness or radius, iterations
-// < 1) and EmptyResult when the result has no surface (an erosion that removes the whole shape).
+// The scene nodes of the same names (scene.h, docs/scene-format.md) run these functions on their
+// child built with a widened band (or, for a primitive child, rasterize φ − d directly). All run
+// in parallel over leaves (TBB), keep the grid's transform, name and metadata, return a band of
+// settings.halfWidth voxels, and throw InputError for bad arguments, EmptyResult for no surface.
 #pragma once
 
 #include "lskit/error.h"
@@ -107,9 +107,9 @@ openvdb::FloatGrid::Ptr openLevelSet(const openvdb::FloatGrid& grid, double radi
 /// Closing (dilation then erosion by r ≥ 0, world units), each stage exact.
 openvdb::FloatGrid::Ptr closeLevelSet(const openvdb::FloatGrid& grid, double radius,
                                       const LevelSetOpSettings& settings = {});
-/// OpenVDB's tools::LevelSetFilter (`iterations` passes of `filter` with radius `width` voxels;
-/// width is ignored by mean_curvature and laplacian), then renormalized exactly: every band voxel
-/// gets its distance to the filtered zero set (|∇φ| = 1 up to interpolation and float rounding).
+/// `iterations` passes of OpenVDB's filter of that name (radius `width` voxels, ignored by the flows),
+/// then renormalized as far as needed: |∇φ| = 1 within 1 % (central differences) in the band; mean,
+/// gaussian and median on our leaf buffers (see the file comment), the flows by LevelSetFilter.
 openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFilter filter, int iterations = 1,
                                        int width = 1, const LevelSetOpSettings& settings = {});
 /// Applies one operation (dispatch over LevelSetOp::kind).
