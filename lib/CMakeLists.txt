@@ -53,6 +53,7 @@ set(LSKIT_CORE_PRIVATE_HEADERS
   src/level_set_ops_build.h
   src/quadric_batch.inc
   src/rasterize_kernel.h
+  src/redistance_search.h
   src/warp_build.h)
 
 # lskit::io — reading, validating and writing .vdb files; mesh file formats; atomic writes.

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "lskit/redistance.h"
+#include "redistance_search.h"
 
 #include "lskit/error.h"
 #include "lskit/rasterize.h"
@@ -191,6 +192,19 @@ bool footPoint(const Field& f, const glm::dvec3& p, double scale, glm::dvec3& x)
 void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double halfWidth,
                        const std::function<bool()>& interrupted, const std::function<void(double)>& progress)
 {
+    const double vs = grid.voxelSize()[0];
+    const detail::FootSearch search{
+        [&field, vs](const glm::dvec3& p, glm::dvec3& x) { return footPoint(field, p, vs, x); },
+        [&field, vs](const glm::dvec3& p, const glm::dvec3& seed, glm::dvec3& x) {
+            return footPointFrom(field, p, seed, vs, x);
+        }};
+    detail::redistanceWithSearch(grid, field, search, halfWidth, interrupted, progress);
+}
+
+void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, const FootSearch& search,
+                                  double halfWidth, const std::function<bool()>& interrupted,
+                                  const std::function<void(double)>& progress)
+{
     using TreeT = openvdb::FloatTree;
     using VecTreeT = openvdb::Vec3fTree;
     const double vs = grid.voxelSize()[0];
@@ -241,7 +255,7 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
                     continue;
                 }
                 glm::dvec3 x;
-                if (footPoint(field, p, vs, x)) {
+                if (search.fromCentre(p, x)) {
                     data[it.pos()] = float(std::copysign(glm::length(p - x), f));
                     const glm::dvec3 off = x - p;
                     fl->setValueOn(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
@@ -296,7 +310,7 @@ void redistanceToField(openvdb::FloatGrid& grid, const Field& field, double half
                 if (!hasOwn || best < std::abs(double(v)) - 1e-4 * vs) {
                     const glm::dvec3 p = worldOf(c);
                     glm::dvec3 x;
-                    if (footPointFrom(field, p, p + bestOff, vs, x)) best = std::min(best, glm::length(p - x));
+                    if (search.fromSeed(p, p + bestOff, x)) best = std::min(best, glm::length(p - x));
                     // Without a converged foot of its own or from the neighbour's, the voxel keeps
                     // its first-order estimate f/|∇f| (exact where the field is a distance, e.g.
                     // off a box's corner, where three sheets meet); a neighbour's foot alone is

@@ -5,13 +5,9 @@
 
 #include "lskit/error.h"
 #include "lskit/redistance.h"
+#include "redistance_search.h"
 
-#include <openvdb/tree/LeafManager.h>
-
-#include <atomic>
 #include <cmath>
-#include <limits>
-#include <mutex>
 
 namespace lskit::detail {
 
@@ -207,127 +203,23 @@ private:
     double mH, mTol; ///< difference step and zero-set tolerance, child units
 };
 
-/// redistanceToField (redistance.h) for a warp node: the same two passes (every band voxel's
-/// foot point; then a voxel whose neighbour's foot is nearer than its own searches again from
-/// it), with WarpFoot as the foot-point search and redistance.h's footPoint where it does not
-/// converge.
+/// redistanceToField (redistance.h) for a warp node: the same two passes
+/// (redistance_search.h), with WarpFoot as the foot-point search, and redistance.h's footPoint
+/// where WarpFoot does not converge from the voxel's centre.
 void redistanceWarp(openvdb::FloatGrid& grid, const Shape& s, double halfWidth,
                     const std::function<bool()>& interrupted, const std::function<void(double)>& progress)
 {
-    using TreeT = openvdb::FloatTree;
-    using VecTreeT = openvdb::Vec3fTree;
     const double vs = grid.voxelSize()[0];
-    const openvdb::math::Transform& xform = grid.transform();
-    const float bg = bandBackground(vs, halfWidth);
-    const double bandWidth = double(bg);
     const Field field = [&s](const glm::dvec3& x) { return s.evaluate(x); };
     const WarpFoot solver(s, vs);
-    auto worldOf = [&](const openvdb::Coord& c) {
-        const openvdb::Vec3d w = xform.indexToWorld(c);
-        return glm::dvec3(w.x(), w.y(), w.z());
-    };
-    auto gradient = [&](const glm::dvec3& x) {
-        const double h = 1e-4 * vs;
-        return glm::dvec3(field(x + glm::dvec3(h, 0, 0)) - field(x - glm::dvec3(h, 0, 0)),
-                          field(x + glm::dvec3(0, h, 0)) - field(x - glm::dvec3(0, h, 0)),
-                          field(x + glm::dvec3(0, 0, h)) - field(x - glm::dvec3(0, 0, h))) / (2 * h);
-    };
-
-    VecTreeT feet(grid.tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
-    std::atomic<bool> stop{false};
-    std::size_t done = 0; // guarded by progressMutex
-    std::mutex progressMutex;
-    auto poll = [&]() {
-        if (stop.load(std::memory_order_relaxed)) return true;
-        if (interrupted && interrupted()) {
-            stop = true;
-            return true;
-        }
-        return false;
-    };
-    // Pass 1: every voxel that may be in the band (the field is 1-Lipschitz: |f| ≥ band means
-    // the distance is too).
-    {
-        openvdb::tree::LeafManager<TreeT> leaves(grid.tree());
-        const std::size_t leafCount = leaves.leafCount();
-        const std::size_t step = std::max<std::size_t>(1, leafCount / 1000);
-        if (progress) progress(0.0);
-        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
-            if (poll()) return;
-            if (progress) {
-                std::lock_guard<std::mutex> lock(progressMutex);
-                if (++done % step == 0) progress(0.95 * double(done) / double(leafCount));
-            }
-            float* data = leaf.buffer().data();
-            VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
-            for (auto it = leaf.beginValueOn(); it; ++it) {
-                const glm::dvec3 p = worldOf(it.getCoord());
-                const double f = field(p);
-                fl->setValueOff(it.pos());
-                if (std::abs(f) >= bandWidth) {
-                    data[it.pos()] = std::signbit(f) ? -bg : bg;
-                    continue;
-                }
-                glm::dvec3 x;
-                if (solver.solve(p, solver.childOf(p), x) || footPoint(field, p, vs, x)) {
-                    data[it.pos()] = float(std::copysign(glm::length(p - x), f));
-                    const glm::dvec3 off = x - p;
-                    fl->setValueOn(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
-                } else {
-                    const glm::dvec3 gr = gradient(p);
-                    const double gl = glm::length(gr);
-                    data[it.pos()] = float(gl > 1e-12 ? f / gl : f);
-                }
-            }
-        });
-    }
-    if (stop) throw Interrupted();
-    // Pass 2 (as redistance.cpp): a neighbour's foot bounds the distance; where one is nearer
-    // than the voxel's own (by more than float noise) or the voxel has none, search from it.
-    openvdb::FloatTree result(grid.tree());
-    {
-        openvdb::tree::LeafManager<TreeT> leaves(result);
-        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
-            if (poll()) return;
-            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
-            float* data = leaf.buffer().data();
-            for (auto it = leaf.beginValueOn(); it; ++it) {
-                const float v = data[it.pos()];
-                if (!(std::abs(v) < bg)) continue;
-                const openvdb::Coord c = it.getCoord();
-                openvdb::Vec3f own;
-                const bool hasOwn = facc.probeValue(c, own);
-                double best = hasOwn ? std::abs(double(v)) : std::numeric_limits<double>::infinity();
-                glm::dvec3 bestOff(0.0);
-                for (int dx = -1; dx <= 1; ++dx)
-                    for (int dy = -1; dy <= 1; ++dy)
-                        for (int dz = -1; dz <= 1; ++dz) {
-                            if (!(dx | dy | dz)) continue;
-                            openvdb::Vec3f off;
-                            if (!facc.probeValue(c.offsetBy(dx, dy, dz), off)) continue;
-                            const glm::dvec3 r(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z());
-                            const double d = glm::length(r);
-                            if (d < best) {
-                                best = d;
-                                bestOff = r;
-                            }
-                        }
-                if (!std::isfinite(best)) continue;
-                if (!hasOwn || best < std::abs(double(v)) - 1e-4 * vs) {
-                    const glm::dvec3 p = worldOf(c);
-                    glm::dvec3 x;
-                    if (solver.solve(p, solver.childOf(p + bestOff), x)) best = std::min(best, glm::length(p - x));
-                    else if (!hasOwn) continue;
-                }
-                data[it.pos()] = float(std::copysign(best, double(v)));
-            }
-        });
-    }
-    if (stop) throw Interrupted();
-    grid.tree().clear();
-    grid.tree().merge(result);
-    trimToBand(grid, bg);
-    if (progress) progress(1.0);
+    const FootSearch search{
+        [&](const glm::dvec3& p, glm::dvec3& x) {
+            return solver.solve(p, solver.childOf(p), x) || footPoint(field, p, vs, x);
+        },
+        [&](const glm::dvec3& p, const glm::dvec3& seed, glm::dvec3& x) {
+            return solver.solve(p, solver.childOf(seed), x);
+        }};
+    redistanceWithSearch(grid, field, search, halfWidth, interrupted, progress);
 }
 
 } // namespace
