@@ -54,6 +54,25 @@ struct Norms {
     double rms() const { return n ? std::sqrt(sum2 / double(n)) : 0; }
 };
 
+/// One case's row: the distance and curvature norms against `reference`.
+WarpAccuracy result(const std::string& warp, const std::string& shapeName, const std::string& reference, double vs,
+                    const Norms& d, const Norms& h, double curvatureScale)
+{
+    WarpAccuracy r;
+    r.warp = warp;
+    r.shape = shapeName;
+    r.reference = reference;
+    r.voxelSize = vs;
+    r.distanceVoxels = d.n;
+    r.distanceMax = d.max;
+    r.distanceRms = d.rms();
+    r.curvatureVoxels = h.n;
+    r.curvatureMax = h.max;
+    r.curvatureRms = h.rms();
+    r.curvatureScale = curvatureScale;
+    return r;
+}
+
 /// A case with a closed-form reference: `exact(p)` the signed distance (or NaN where not
 /// compared), `curvature(p, φ)` the mean curvature of the level set through p (or NaN where not
 /// compared).
@@ -81,19 +100,7 @@ WarpAccuracy closedForm(const std::string& warp, const std::string& shapeName, c
         h.add(hv - ref);
         scale = std::max(scale, std::abs(ref));
     }
-    WarpAccuracy r;
-    r.warp = warp;
-    r.shape = shapeName;
-    r.reference = reference;
-    r.voxelSize = vs;
-    r.distanceVoxels = d.n;
-    r.distanceMax = d.max;
-    r.distanceRms = d.rms();
-    r.curvatureVoxels = h.n;
-    r.curvatureMax = h.max;
-    r.curvatureRms = h.rms();
-    r.curvatureScale = scale;
-    return r;
+    return result(warp, shapeName, reference, vs, d, h, scale);
 }
 
 /// A case against the same scene at h/4 (band ±6 fine voxels, 1.5 coarse voxels: enough for the
@@ -120,19 +127,7 @@ WarpAccuracy fineReference(const std::string& warp, const std::string& shapeName
         h.add(hv - hf);
         scale = std::max(scale, std::abs(double(hf)));
     }
-    WarpAccuracy r;
-    r.warp = warp;
-    r.shape = shapeName;
-    r.reference = "the same scene at h/4";
-    r.voxelSize = vs;
-    r.distanceVoxels = d.n;
-    r.distanceMax = d.max;
-    r.distanceRms = d.rms();
-    r.curvatureVoxels = h.n;
-    r.curvatureMax = h.max;
-    r.curvatureRms = h.rms();
-    r.curvatureScale = scale;
-    return r;
+    return result(warp, shapeName, "the same scene at h/4", vs, d, h, scale);
 }
 
 } // namespace
