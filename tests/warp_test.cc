@@ -114,24 +114,6 @@ DistanceCheck checkDistances(const openvdb::FloatGrid& g, const std::function<do
     return out;
 }
 
-/// The distance checks of a redistanced warp (twist, bend). Issue 16 asks the distances to 0.01
-/// voxel. Not met everywhere: at 0.01 a few tens of the band's ~20,000 voxels overestimate
-/// (interior voxels near edges where redistance.h's foot-point search keeps a local, not the
-/// nearest, foot; printed), so no value may overestimate by 0.1 voxel. (Underestimates are only
-/// printed: near edges and corners the cap of the other sign on the sampled sphere can fall
-/// between the 2,000 directions.)
-void expectRedistancedWarp(const openvdb::FloatGrid& g, const std::function<double(const dvec3&)>& field, double vs)
-{
-    const DistanceCheck c = checkDistances(g, field, vs, 0.1);
-    EXPECT_GT(c.checked, 5000u);
-    EXPECT_EQ(c.tooFar, 0u) << "of " << c.checked;
-    const DistanceCheck fine = checkDistances(g, field, vs, 0.01, false);
-    std::printf("[ info ] of %zu voxels: %zu overestimate by 0.01 voxel (%zu by 0.1); no other sign found within "
-                "0.1 voxel beyond the value at %zu (sampled)\n",
-                fine.checked, fine.tooFar, c.tooFar, c.tooNear);
-}
-
-
 /// For voxels with |φ| < vs whose six neighbours are active and where φ is smooth at the stencil's
 /// scale (every second difference below 0.05 voxel; next to an edge the central-difference
 /// direction, and so the estimate, is off by more than the grid's error): the largest world
@@ -173,6 +155,27 @@ ZeroSetCheck checkZeroSet(const openvdb::FloatGrid& g, const std::function<doubl
         ++out.nearVoxels;
     }
     return out;
+}
+
+/// The checks of a redistanced warp (twist, bend): its zero set within 0.01 voxel of `field`'s
+/// (checkZeroSet, over more than 2,000 voxels), and its distances. Issue 16 asks the distances
+/// to 0.01 voxel. Not met everywhere: at 0.01 a few tens of the band's ~20,000 voxels overestimate
+/// (interior voxels near edges where redistance.h's foot-point search keeps a local, not the
+/// nearest, foot; printed), so no value may overestimate by 0.1 voxel. (Underestimates are only
+/// printed: near edges and corners the cap of the other sign on the sampled sphere can fall
+/// between the 2,000 directions.)
+void expectRedistancedWarp(const openvdb::FloatGrid& g, const std::function<double(const dvec3&)>& field, double vs)
+{
+    const ZeroSetCheck z = checkZeroSet(g, field, vs);
+    EXPECT_GT(z.nearVoxels, 2000u);
+    EXPECT_LT(z.zeroSet, 0.01);
+    const DistanceCheck c = checkDistances(g, field, vs, 0.1);
+    EXPECT_GT(c.checked, 5000u);
+    EXPECT_EQ(c.tooFar, 0u) << "of " << c.checked;
+    const DistanceCheck fine = checkDistances(g, field, vs, 0.01, false);
+    std::printf("[ info ] of %zu voxels: %zu overestimate by 0.01 voxel (%zu by 0.1); no other sign found within "
+                "0.1 voxel beyond the value at %zu (sampled)\n",
+                fine.checked, fine.tooFar, c.tooFar, c.tooNear);
 }
 
 std::string errorOf(const std::string& shape)
@@ -254,9 +257,6 @@ TEST(TwistNode, BoxIsADistanceToTheWarpedBox)
         const double t = -a * p.z, c = std::cos(t), s = std::sin(t);
         return boxDistance(dvec3(c * p.x - s * p.y, s * p.x + c * p.y, p.z), dvec3(0.25, 0.15, 0.4));
     };
-    const ZeroSetCheck z = checkZeroSet(*g, field, vs);
-    EXPECT_GT(z.nearVoxels, 2000u);
-    EXPECT_LT(z.zeroSet, 0.01);
     expectRedistancedWarp(*g, field, vs);
 }
 
@@ -294,9 +294,6 @@ TEST(BendNode, BoxIsADistanceToTheBentBox)
         const dvec3 c(R * std::atan2(dx, dy), R - std::hypot(dx, dy), p.z);
         return boxDistance(c, dvec3(0.6, 0.08, 0.15));
     };
-    const ZeroSetCheck z = checkZeroSet(*g, field, vs);
-    EXPECT_GT(z.nearVoxels, 2000u);
-    EXPECT_LT(z.zeroSet, 0.01);
     expectRedistancedWarp(*g, field, vs);
 }
 
