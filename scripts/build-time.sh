@@ -4,7 +4,9 @@
 # target and run the whole suite, with ccache disabled (so no earlier build helps).
 #   bash scripts/build-time.sh [SOURCE_DIR [BUILD_DIR]]     (JOBS=2 by default)
 # Extra configure options in CMAKE_ARGS, e.g. CMAKE_ARGS="-DLSKIT_PCH=OFF -DLSKIT_UNITY_BUILD=OFF"
-# to measure the same sources without the precompiled header and the unity batches.
+# to measure the same sources without the precompiled header and the unity batches, and the
+# targets to build in TARGETS (default: all), e.g. TARGETS="all bench_particles bench_scene
+# bench_sphere" to include the benchmark programs, as the default build did before issue 13.
 # Prints the wall-clock and CPU (user + sys, all child processes) seconds of each phase. CPU time
 # is the steadier figure on a machine that other builds share; say which it was.
 set -euo pipefail
@@ -25,10 +27,11 @@ phase() {
     <(tail -n 1 "$LOG.cpu")
   return "$rc"
 }
-echo "build-time: $SRC -> $BUILD, -j$JOBS, options: ${CMAKE_ARGS:-(defaults)}, load average $(cut -d' ' -f1-3 /proc/loadavg) at the start"
+echo "build-time: $SRC -> $BUILD, -j$JOBS, options: ${CMAKE_ARGS:-(defaults)}, targets: ${TARGETS:-all}, load average $(cut -d' ' -f1-3 /proc/loadavg) at the start"
 # shellcheck disable=SC2086  # CMAKE_ARGS is a list of words
 phase configure cmake -S "$SRC" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release ${CMAKE_ARGS:-}
-phase build cmake --build "$BUILD" -j "$JOBS"
+# shellcheck disable=SC2086  # TARGETS is a list of words
+phase build cmake --build "$BUILD" -j "$JOBS" --target ${TARGETS:-all}
 phase test ctest --test-dir "$BUILD" -j "$JOBS" --output-on-failure || true
 grep -E "tests passed|tests failed" "$LOG.test.log" || true
 echo "build-time: load average $(cut -d' ' -f1-3 /proc/loadavg) at the end"
