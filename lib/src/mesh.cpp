@@ -181,37 +181,32 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
     if (grid.empty()) return mesh;
     checkInterrupt(s);
 
-    openvdb::tools::VolumeToMesh mesher(s.isovalue, s.adaptivity);
-    mesher(grid);
+    // OpenVDB's free volumeToMesh for a FloatGrid is instantiated in libopenvdb (VolumeToMesh.h
+    // declares it extern), so this file does not compile the mesher again (about a minute of
+    // build time). It is VolumeToMesh with the same defaults (relaxDisorientedTriangles on); its
+    // quads and triangles come pool by pool, as the mesher made them.
+    std::vector<openvdb::Vec3s> pts;
+    std::vector<openvdb::Vec3I> tris;
+    std::vector<openvdb::Vec4I> quads;
+    openvdb::tools::volumeToMesh(grid, pts, tris, quads, s.isovalue, s.adaptivity);
     checkInterrupt(s);
 
-    const std::size_t np = mesher.pointListSize();
-    const openvdb::tools::PointList& pts = mesher.pointList();
+    const std::size_t np = pts.size();
     mesh.points.resize(np);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) mesh.points[i] = toGlm(pts[i]);
-    });
-
+    mesh.quads.resize(quads.size());
+    mesh.triangles.resize(tris.size());
     // Faces: volumeToMesh winds them inward; reverse each (keep the first vertex).
-    const std::size_t pools = mesher.polygonPoolListSize();
-    openvdb::tools::PolygonPoolList& pool = mesher.polygonPoolList();
-    std::vector<std::size_t> q0(pools + 1, 0), t0(pools + 1, 0);
-    for (std::size_t i = 0; i < pools; ++i) {
-        q0[i + 1] = q0[i] + pool[i].numQuads();
-        t0[i + 1] = t0[i] + pool[i].numTriangles();
-    }
-    mesh.quads.resize(q0[pools]);
-    mesh.triangles.resize(t0[pools]);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, pools), [&](const tbb::blocked_range<std::size_t>& r) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, std::max({np, quads.size(), tris.size()}), 1 << 14),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            const openvdb::tools::PolygonPool& pp = pool[i];
-            for (std::size_t k = 0, n = pp.numQuads(); k < n; ++k) {
-                const openvdb::Vec4I& f = pp.quad(k);
-                mesh.quads[q0[i] + k] = glm::uvec4(f[0], f[3], f[2], f[1]);
+            if (i < np) mesh.points[i] = toGlm(pts[i]);
+            if (i < quads.size()) {
+                const openvdb::Vec4I& f = quads[i];
+                mesh.quads[i] = glm::uvec4(f[0], f[3], f[2], f[1]);
             }
-            for (std::size_t k = 0, n = pp.numTriangles(); k < n; ++k) {
-                const openvdb::Vec3I& f = pp.triangle(k);
-                mesh.triangles[t0[i] + k] = glm::uvec3(f[0], f[2], f[1]);
+            if (i < tris.size()) {
+                const openvdb::Vec3I& f = tris[i];
+                mesh.triangles[i] = glm::uvec3(f[0], f[2], f[1]);
             }
         }
     });

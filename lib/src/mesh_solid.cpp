@@ -50,13 +50,18 @@ openvdb::FloatGrid::Ptr meshGrid(const MeshSolid::Data& d, double voxelSize, dou
         index[i] = openvdb::Vec3s(xform->worldToIndex(openvdb::Vec3d(d.points[i])));
     // One adapter type for every mesh: triangles become quads whose last index is INVALID_IDX,
     // which meshToVolume treats as triangles. A second adapter type (Vec3I for triangle-only
-    // meshes) would instantiate meshToVolume twice for the same voxels: half this file's build time.
+    // meshes) would be a second meshToVolume for the same voxels.
     std::vector<openvdb::Vec4I> polys;
     polys.reserve(d.triangles.size() + d.quads.size());
     for (const auto& t : d.triangles) polys.emplace_back(t[0], t[1], t[2], openvdb::util::INVALID_IDX);
     polys.insert(polys.end(), d.quads.begin(), d.quads.end());
     openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec4I> mesh(index, polys);
-    PollInterrupter interrupter(&interrupted);
+    PollInterrupter poll(&interrupted);
+    // Called through the base class (its methods are virtual), so that this is the
+    // meshToVolume<FloatGrid, QuadAndTriangleDataAdapter<Vec3s, Vec4I>, NullInterrupter> that
+    // libopenvdb instantiates (MeshToVolume.h declares it extern): this file does not compile
+    // OpenVDB's mesher again, about a minute of build time.
+    openvdb::util::NullInterrupter& interrupter = poll;
     const float w = float(halfWidth);
     const int flags = d.unsignedField ? openvdb::tools::UNSIGNED_DISTANCE_FIELD : 0;
     openvdb::FloatGrid::Ptr g = openvdb::tools::meshToVolume<openvdb::FloatGrid>(interrupter, mesh, *xform, w, w, flags);
