@@ -14,16 +14,12 @@
 
 namespace lskit {
 
-namespace {
-
 std::string directoryOf(const std::string& path)
 {
     const auto slash = path.find_last_of('/');
     if (slash == std::string::npos) return ".";
     return slash == 0 ? "/" : path.substr(0, slash);
 }
-
-} // namespace
 
 std::string resolveOutputTarget(const std::string& requested)
 {

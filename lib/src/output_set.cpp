@@ -16,13 +16,6 @@ namespace lskit {
 
 namespace {
 
-std::string directoryOf(const std::string& path)
-{
-    const auto slash = path.find_last_of('/');
-    if (slash == std::string::npos) return ".";
-    return slash == 0 ? "/" : path.substr(0, slash);
-}
-
 /// A new empty file named like `path` with a hidden prefix and `tag`, in the same directory.
 std::string uniqueBeside(const std::string& path, const std::string& tag, const std::string& requested)
 {

@@ -14,6 +14,10 @@
 
 namespace lskit {
 
+/// The directory a file named `path` is in, as the path spells it: "." when `path` has no '/',
+/// "/" for a file at the root (a temporary file beside the target goes there).
+std::string directoryOf(const std::string& path);
+
 /// The file an output named `path` really replaces: a symbolic link's target (followed), else
 /// `path`. Throws IoError naming `path` when the link cannot be followed, the file is a directory
 /// or not a regular file (a device, FIFO or socket), or its directory does not exist. The checks
