@@ -8,7 +8,7 @@ option(LSKIT_STRICT "Treat warnings as errors" OFF)
 option(LSKIT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(LSKIT_FUZZ "Build the libFuzzer targets in fuzz/ (clang only; see docs/fuzzing.md)" OFF)
 option(LSKIT_PCH "Precompile the OpenVDB/TBB headers once and reuse them in every lskit target" ON)
-option(LSKIT_UNITY_BUILD "Compile the test and CLI sources in a few batches (unity build): faster fresh builds, slower edits of one test file" ON)
+option(LSKIT_UNITY_BUILD "Compile the library, CLI and test sources in a few batches (unity build): faster fresh builds, slower edits of one file" ON)
 option(LSKIT_CCACHE "Use ccache as the compiler launcher when it is installed" ON)
 set(LSKIT_TEST_OPTIMIZE "-O1" CACHE STRING "Optimization flag for the test sources in Release builds (the libraries keep -O3); empty: the build type's")
 
@@ -144,6 +144,32 @@ function(lskit_use_pch target)
     target_precompile_headers(${target} REUSE_FROM lskit_pch)
     target_compile_options(${target} PRIVATE -Winvalid-pch)
   endif()
+endfunction()
+
+# lskit_unity_groups(target DIR dir GROUPS "name: file file ..." ...): with LSKIT_UNITY_BUILD, the
+# files of each group (dir/file + SUFFIX, default .cpp) are compiled as one translation unit, so
+# the headers and template instantiations they share are compiled once per group instead of once
+# per file; a file in no group is compiled on its own. The files of a group share one translation
+# unit, so their file-local names (anonymous namespaces, statics) must not collide: the build
+# says so if they do.
+function(lskit_unity_groups target)
+  cmake_parse_arguments(U "" "DIR;SUFFIX" "GROUPS" ${ARGN})
+  if(NOT LSKIT_UNITY_BUILD)
+    return()
+  endif()
+  if(NOT DEFINED U_SUFFIX)
+    set(U_SUFFIX .cpp)
+  endif()
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+  foreach(group ${U_GROUPS})
+    string(REGEX MATCH "^[a-z_]+" name "${group}")
+    string(REGEX REPLACE "^[a-z_]+: *" "" files "${group}")
+    separate_arguments(files)
+    foreach(f ${files})
+      set_source_files_properties(${U_DIR}${f}${U_SUFFIX} TARGET_DIRECTORY ${target}
+        PROPERTIES UNITY_GROUP ${target}_${name})
+    endforeach()
+  endforeach()
 endfunction()
 
 add_subdirectory(lib)

@@ -166,6 +166,19 @@ target_link_libraries(lskit_render
   PUBLIC lskit_io
   PRIVATE PNG::PNG Freetype::Freetype Fontconfig::Fontconfig)
 
+# Unity groups (LSKIT_UNITY_BUILD, see lskit_unity_groups): the small sources of each layer are
+# compiled together, a group per subject; the heavy ones (each instantiates its own OpenVDB tools
+# or rasterizer kernels) stay alone, so that -j2 keeps both cores busy.
+lskit_unity_groups(lskit_core DIR src/ GROUPS
+  "reports: accuracy accuracy_report analyze warp_accuracy"
+  "scene: build csg derived_grids estimate function_operators scene shape"
+  "basics: colormap content_uuid edit_distance error openvdb_init point_file primitives quadric sphere_set transform")
+lskit_unity_groups(lskit_io DIR src/ GROUPS
+  "mesh_files: atomic_file mesh_io mesh_obj mesh_ply mesh_stl output_set"
+  "vdb_files: level_set_file vdb_archive vdb_bytes vdb_merge vdb_validate")
+lskit_unity_groups(lskit_render DIR src/ GROUPS
+  "render: accuracy_plot glyphs image render")
+
 # Everything at once (what the CLI, the benchmarks and the test suite link), for compatibility
 # with the single library of lskit 0.1: lskit::lskit.
 add_library(lskit_all INTERFACE)
