@@ -46,9 +46,9 @@ set(LSKIT_TEST_SOURCES
   vdb_validate_test.cc
   vdb_write_test.cc
   warp_test.cc)
-add_executable(lskit_tests ${LSKIT_TEST_SOURCES} central4_derivation.h grid_compare.h test_random.h test_util.h)
+add_executable(lskit_tests ${LSKIT_TEST_SOURCES} test_main.cc central4_derivation.h grid_compare.h test_random.h test_util.h)
 # The suite covers all three layers and the CLI.
-target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest GTest::gtest_main
+target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest
   nlohmann_json::nlohmann_json lskit_flags)
 lskit_use_pch(lskit_tests)
 # The test sources are assertions around calls into the libraries, which keep -O3; compiled with
@@ -71,20 +71,15 @@ set(LSKIT_TEST_UNITY_GROUPS
   "b: interop mesh primitives robust"
   "c: accuracy analyze rasterize scene"
   "d: csg mesh_io render vdb_io"
-  "e: build_outputs function_operators mesh_cli mesh_solid quadric_batch transform vdb_validate vdb_write")
+  "e: build_outputs function_operators mesh_cli mesh_solid quadric_batch transform vdb_validate vdb_write"
+  "f: accuracy_report content_uuid nanovdb_io sample warp"
+  "g: level_set_ops output_set pattern point_file shard union_raster"
+  "h: atomic_file central4_stencils cli_options filter_cli mpi_build profile")
+lskit_unity_groups(lskit_tests SUFFIX _test.cc GROUPS ${LSKIT_TEST_UNITY_GROUPS})
 if(LSKIT_UNITY_BUILD)
-  set_target_properties(lskit_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
   # GCC warns when a class derives from a type of an anonymous namespace declared in an included
   # file rather than the main file (a gtest fixture in a unity batch): harmless here.
   target_compile_options(lskit_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-subobject-linkage>)
-  foreach(group ${LSKIT_TEST_UNITY_GROUPS})
-    string(REGEX MATCH "^[a-z]+" name "${group}")
-    string(REGEX REPLACE "^[a-z]+: *" "" files "${group}")
-    separate_arguments(files)
-    foreach(f ${files})
-      set_source_files_properties(${f}_test.cc TARGET_DIRECTORY lskit_tests PROPERTIES UNITY_GROUP tests_${name})
-    endforeach()
-  endforeach()
 endif()
 target_compile_definitions(lskit_tests PRIVATE
   LSKIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -96,14 +91,20 @@ if(LSKIT_MPI AND MPIEXEC_EXECUTABLE)
     COMPILE_DEFINITIONS LSKIT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
 endif()
 add_dependencies(lskit_tests lskit_cli)
-gtest_discover_tests(lskit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+# One ctest per test suite (tests/gtest_suites.cmake says why), written when lskit_tests is linked.
+set(LSKIT_SUITES_FILE ${CMAKE_CURRENT_BINARY_DIR}/lskit_tests_suites.cmake)
+add_custom_command(TARGET lskit_tests POST_BUILD
+  COMMAND ${CMAKE_COMMAND} -DTEST_EXECUTABLE=$<TARGET_FILE:lskit_tests> -DOUT=${LSKIT_SUITES_FILE} -DTIMEOUT=600
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/gtest_suites.cmake
+  VERBATIM)
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${LSKIT_SUITES_FILE})
 
 # The batched quadric kernels are compiled for AVX-512, AVX2 and the baseline, and the widest the
 # processor has is used; run their tests (and the quadric rasterizer's) on the narrower ones too.
 foreach(isa avx2 base)
   add_test(NAME QuadricBatch.Simd_${isa}
            COMMAND lskit_tests --gtest_filter=QuadricBatch.*:*RasterizeQuadric.*)
-  set_tests_properties(QuadricBatch.Simd_${isa} PROPERTIES ENVIRONMENT LSKIT_SIMD=${isa} TIMEOUT 600)
+  set_tests_properties(QuadricBatch.Simd_${isa} PROPERTIES ENVIRONMENT LSKIT_SIMD=${isa} TIMEOUT 600 SKIP_RETURN_CODE 77)
 endforeach()
 
 # The example scenes against the published JSON Schema (Debian's python3-jsonschema).
