@@ -37,6 +37,7 @@ set(LSKIT_CORE_SOURCES
   src/quadric.cpp
   src/rasterize.cpp
   src/redistance.cpp
+  src/redistance_search.cpp
   src/scene.cpp
   src/shape.cpp
   src/shard.cpp
