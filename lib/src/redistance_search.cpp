@@ -95,50 +95,128 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
     // also on the surface, so the distance is at most |p − x_q| for each of the 26 neighbours q;
     // when one is nearer than the voxel's own foot (or the voxel has none), the iteration is run
     // again from it, which finds the foot on that neighbour's sheet or crease.
+    // This holds for the voxels whose own foot is beyond the band too: a local foot there would
+    // otherwise drop a band voxel.
+    //   That test alone misses a nearer sheet next to the medial axis: a neighbour's foot on the
+    // sheet at distance s from p is |p − x_q| = √(s² + e_T²) away (e_T: the neighbour step's part
+    // along the sheet, up to a voxel), so a voxel that kept the foot on a sheet up to
+    // √(s² + e_T²) − s farther (0.1 voxel at s = 1 voxel, e_T = ½ voxel) kept it. So the search
+    // also runs again from the nearest neighbour foot that lies on another sheet than the
+    // voxel's own: its normal (the direction foot → voxel) more than 30° off the own one and the
+    // foot off the own foot's tangent plane by more than 0.01 voxel (feet along one crease, seen
+    // from different sides, are in that plane; feet on another sheet at distance s are about s
+    // off it). Where that sheet could be nearer: |p − x_q| < own distance + 2|e| (its distance
+    // from p is at least |p − x_q| − 2|e|, by the triangle inequality twice).
     if (stop) throw Interrupted();
     openvdb::FloatTree result(grid.tree());
     {
         openvdb::tree::LeafManager<TreeT> leaves(result);
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
             if (poll()) return;
-            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
+            // The feet of the leaf's voxels and of its one-voxel halo, x_q − q, copied into a
+            // dense 10³ block (NaN where a voxel has none): the 26 neighbours of a voxel are then
+            // fixed strides away, not 26 tree look-ups.
+            constexpr int N = 10;
+            float block[N * N * N][3];
+            const openvdb::Coord origin = leaf.origin();
+            {
+                const VecTreeT::LeafNodeType* near[27];
+                for (int i = 0; i < 27; ++i)
+                    near[i] = feet.probeConstLeaf(origin.offsetBy(8 * (i / 9 - 1), 8 * (i / 3 % 3 - 1), 8 * (i % 3 - 1)));
+                const float nan = std::numeric_limits<float>::quiet_NaN();
+                for (int i = 0; i < N; ++i)
+                    for (int j = 0; j < N; ++j)
+                        for (int k = 0; k < N; ++k) {
+                            // Local coordinates −1..8 → the leaf (0..2 per axis) and the offset in it.
+                            const int li = i - 1, lj = j - 1, lk = k - 1;
+                            const int ni = li < 0 ? 0 : li > 7 ? 2 : 1, nj = lj < 0 ? 0 : lj > 7 ? 2 : 1,
+                                      nk = lk < 0 ? 0 : lk > 7 ? 2 : 1;
+                            const VecTreeT::LeafNodeType* l = near[9 * ni + 3 * nj + nk];
+                            const openvdb::Index n = ((li & 7) << 6) | ((lj & 7) << 3) | (lk & 7);
+                            float* out = block[(i * N + j) * N + k];
+                            if (l && l->isValueOn(n)) {
+                                const openvdb::Vec3f& f = l->getValue(n);
+                                out[0] = f.x();
+                                out[1] = f.y();
+                                out[2] = f.z();
+                            } else {
+                                out[0] = out[1] = out[2] = nan;
+                            }
+                        }
+            }
+            auto footOf = [&](int index, openvdb::Vec3f& off) {
+                const float* f = block[index];
+                if (std::isnan(f[0])) return false;
+                off = openvdb::Vec3f(f[0], f[1], f[2]);
+                return true;
+            };
             // `result` is a copy of the pass-1 grid: each voxel reads its own pass-1 value before
             // overwriting it, and the neighbours' feet come from `feet`, not from these values.
             float* data = leaf.buffer().data();
+            // Squared lengths throughout the neighbour loop (26 square roots a voxel were most
+            // of this pass's time): cos²30° = 3/4; the feet within 1e-3 voxel of their voxel have
+            // no normal to compare; the tangent-plane test at 0.01 voxel.
+            const double tiny2 = 1e-6 * vs * vs, offPlane2 = 1e-4 * vs * vs;
+            const double stepLen[4] = {0, vs, std::sqrt(2.0) * vs, std::sqrt(3.0) * vs};
+            const double inf = std::numeric_limits<double>::infinity();
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const float v = data[it.pos()];
-                if (!(std::abs(v) < bg)) continue;
                 const openvdb::Coord c = it.getCoord();
-                openvdb::Vec3f own;
-                const bool hasOwn = facc.probeValue(c, own);
-                double best = hasOwn ? std::abs(double(v)) : std::numeric_limits<double>::infinity();
-                glm::dvec3 bestOff(0.0);
+                const int centre = ((c.x() - origin.x() + 1) * N + (c.y() - origin.y() + 1)) * N + (c.z() - origin.z() + 1);
+                openvdb::Vec3f ownF;
+                const bool hasOwn = footOf(centre, ownF);
+                // Beyond the band: no foot (|f| ≥ band in pass 1), or one at least as far, which
+                // may be a local one (a neighbour's may bring the voxel into the band).
+                if (!(std::abs(v) < bg) && !hasOwn) continue;
+                const double ownD = hasOwn ? std::abs(double(v)) : inf;
+                const glm::dvec3 own(ownF.x(), ownF.y(), ownF.z()); // x_p − p
+                const double own2 = glm::dot(own, own);
+                const bool ownNormal = hasOwn && own2 > tiny2;
+                double best2 = ownD * ownD, jump2 = inf;
+                glm::dvec3 bestOff(0.0), jumpOff(0.0);
                 for (int dx = -1; dx <= 1; ++dx)
                     for (int dy = -1; dy <= 1; ++dy)
                         for (int dz = -1; dz <= 1; ++dz) {
                             if (!(dx | dy | dz)) continue;
-                            const openvdb::Coord q = c.offsetBy(dx, dy, dz);
                             openvdb::Vec3f off;
-                            if (!facc.probeValue(q, off)) continue;
-                            const glm::dvec3 r(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z());
-                            const double d = glm::length(r);
-                            if (d < best) {
-                                best = d;
+                            if (!footOf(centre + (dx * N + dy) * N + dz, off)) continue;
+                            const glm::dvec3 oq(off.x(), off.y(), off.z()); // x_q − q
+                            const glm::dvec3 r = glm::dvec3(dx, dy, dz) * vs + oq; // x_q − p
+                            const double d2 = glm::dot(r, r);
+                            if (d2 < best2) {
+                                best2 = d2;
                                 bestOff = r;
                             }
+                            if (!ownNormal || !(d2 < jump2)) continue;
+                            const double reach = ownD + 2 * stepLen[std::abs(dx) + std::abs(dy) + std::abs(dz)];
+                            if (!(d2 < reach * reach)) continue;
+                            const double q2 = glm::dot(oq, oq), dq = glm::dot(own, oq);
+                            if (!(q2 > tiny2) || (dq > 0 && dq * dq > 0.75 * own2 * q2)) continue; // within 30°
+                            const double pl = glm::dot(own, r - own);
+                            if (!(pl * pl > offPlane2 * own2)) continue; // in the own tangent plane
+                            jump2 = d2;
+                            jumpOff = r;
                         }
+                double best = std::sqrt(best2);
                 if (!std::isfinite(best)) continue; // no foot near: keep the first-order estimate
+                const glm::dvec3 p = worldOf(c);
                 // Re-run from the nearer neighbour's foot when it beats the own one by more
                 // than float noise (1e-4 voxel), or when the voxel has none.
-                if (!hasOwn || best < std::abs(double(v)) - 1e-4 * vs) {
-                    const glm::dvec3 p = worldOf(c);
+                bool searched = false;
+                if (!hasOwn || best < ownD - 1e-4 * vs) {
                     glm::dvec3 x;
+                    searched = true;
                     if (search.fromSeed(p, p + bestOff, x)) best = std::min(best, glm::length(p - x));
                     // Without a converged foot of its own or from the neighbour's, the voxel keeps
                     // its first-order estimate f/|∇f| (exact where the field is a distance, e.g.
                     // off a box's corner, where three sheets meet); a neighbour's foot alone is
                     // only an upper bound.
                     else if (!hasOwn) continue;
+                }
+                // And from the nearest foot on another sheet (above), unless that was the one.
+                if (std::isfinite(jump2) && !(searched && jumpOff == bestOff)) {
+                    glm::dvec3 x;
+                    if (search.fromSeed(p, p + jumpOff, x)) best = std::min(best, glm::length(p - x));
                 }
                 data[it.pos()] = float(std::copysign(best, double(v)));
             }

@@ -5,7 +5,8 @@
 // set by iterating on the field itself. A node that knows more about its field (a warp: the
 // child's closest point and the warp's Jacobian, warp_build.cpp) searches faster; it keeps the
 // same two passes (every band voxel's foot point, then a voxel whose neighbour's foot is nearer
-// than its own searches again from that foot) by passing its search here.
+// than its own, or lies on another sheet of the surface, searches again from that foot) by
+// passing its search here. Implemented in redistance_search.cpp.
 #pragma once
 
 #include "lskit/redistance.h"
