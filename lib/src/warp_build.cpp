@@ -43,7 +43,7 @@ struct WarpedField {
 class WarpFoot {
 public:
     WarpFoot(const Shape& s, double voxelSize)
-        : mW(s.warp()), mChild(s.children.front()), mA(glm::dmat3(s.warp().toWorld.matrix())), mVs(voxelSize),
+        : mW(s.warp()), mChild(s.children.front()), mLeaf(mChild.isLeaf() ? &mChild.leaf() : nullptr), mA(glm::dmat3(s.warp().toWorld.matrix())), mVs(voxelSize),
           mH(1e-4 * voxelSize / s.warp().toWorld.scale()), mTol(1e-9 * voxelSize / s.warp().toWorld.scale())
     {
     }
@@ -64,6 +64,7 @@ public:
         // The iterates and their child normals, for the crease solve when the iteration does not
         // settle on one sheet.
         constexpr int kIterations = 12;
+        constexpr double kTangentialTolerance = 1e-3; // voxels
         glm::dvec3 cs[kIterations], ns[kIterations];
         for (int it = 0; it < kIterations; ++it) {
             glm::dvec3 X;
@@ -76,30 +77,39 @@ public:
             m /= ml;
             const glm::dvec3 r = p - X;
             const glm::dvec3 t = r - glm::dot(r, m) * m;
-            // As redistance.h, done when the tangential offset is below 1e-5 voxel; the foot is
-            // then taken as X + t, p's projection onto the tangent plane, off the surface by
-            // about curvature·|t|²/2 (X itself would make the distance long by up to |t|
-            // where the distance is small).
-            if (glm::length(t) < 1e-5 * mVs) {
+            // Done when the tangential offset is below 1e-3 voxel; the foot is then taken as
+            // X + t, p's projection onto the tangent plane, and the distance |p − X − t| = |r·m|
+            // is short of the true one by about |t|²/(2(ρ + d)) ≤ κ|t|²/2 (ρ, κ: the radius and
+            // the curvature of the surface there, d the distance): below 1e-6 · κh voxel, far
+            // below float resolution. (redistance.h's search stops at 1e-5 voxel because it takes
+            // X itself, long by |t|²/(2d).)
+            if (glm::length(t) < kTangentialTolerance * mVs) {
                 foot = X + t;
                 return true;
             }
             cs[it] = c;
             ns[it] = n;
             c += Jinv * t; // in S's tangent plane at c (n · J⁻¹t = m · t · |m| = 0)
-            if (!project(c, n)) return false;
+            // Still on S (a flat sheet: the step stays on it): the normal is the same, one
+            // evaluation instead of a projection's four. (On a curved sheet |g| < tol only after
+            // a step so small that the normal turns by less than 1e-6.)
+            const double v = g(c);
+            if (!(std::abs(v) < mTol) && !project(c, v, n)) return false;
         }
         return creaseFoot(p, cs, ns, kIterations, foot);
     }
 
 private:
-    double g(const glm::dvec3& c) const { return mChild.evaluate(c); }
-    glm::dvec3 grad(const glm::dvec3& c) const
+    /// The child's field (a leaf's directly: most of the search's time is these calls).
+    double g(const glm::dvec3& c) const { return mLeaf ? mLeaf->distance(c) : mChild.evaluate(c); }
+    /// The child's gradient at c, where its field is v, by forward differences (three
+    /// evaluations, not central differences' six: the step, 1e-4 voxel, makes their error
+    /// ~1e-4 voxel × the child's curvature, which tilts the normal by that angle, far below what
+    /// the foot's position or the distance would show).
+    glm::dvec3 grad(const glm::dvec3& c, double v) const
     {
         const double h = mH;
-        return glm::dvec3(g(c + glm::dvec3(h, 0, 0)) - g(c - glm::dvec3(h, 0, 0)),
-                          g(c + glm::dvec3(0, h, 0)) - g(c - glm::dvec3(0, h, 0)),
-                          g(c + glm::dvec3(0, 0, h)) - g(c - glm::dvec3(0, 0, h))) / (2 * h);
+        return glm::dvec3(g(c + glm::dvec3(h, 0, 0)) - v, g(c + glm::dvec3(0, h, 0)) - v, g(c + glm::dvec3(0, 0, h)) - v) / h;
     }
     /// The foot on a crease of S (two sheets meeting at an angle: a box's edge), where the smooth
     /// iteration alternates between the sheets. The two iterates whose normals differ most stand
@@ -153,9 +163,13 @@ private:
     /// gradient at the result.
     bool project(glm::dvec3& c, glm::dvec3& n) const
     {
-        double v = g(c);
+        return project(c, g(c), n);
+    }
+    /// The same from c where the child's field is v.
+    bool project(glm::dvec3& c, double v, glm::dvec3& n) const
+    {
         for (int i = 0; i < 12; ++i) {
-            n = grad(c);
+            n = grad(c, v);
             if (std::abs(v) < mTol) return true;
             const double g2 = glm::dot(n, n);
             if (!(g2 > 1e-24)) return false;
@@ -163,7 +177,7 @@ private:
             v = g(c);
         }
         if (!(std::abs(v) < mTol)) return false;
-        n = grad(c);
+        n = grad(c, v);
         return true;
     }
     /// F(c) (world) and its Jacobian ∂F/∂c.
@@ -198,6 +212,7 @@ private:
 
     const Warp& mW;
     const Shape& mChild;
+    const PlacedPrimitive* mLeaf; ///< the child when it is a leaf
     glm::dmat3 mA;   ///< the linear part of toWorld
     double mVs;      ///< voxel size, world units
     double mH, mTol; ///< difference step and zero-set tolerance, child units
