@@ -650,10 +650,15 @@ PYBIND11_MODULE(_lskit, m)
           py::arg("tolerance") = 0.0, "`lskit convert IN.vdb -o OUT.nvdb`: every grid (or `grid`) as NanoVDB");
     m.def("accuracy",
           [](int levels, double coarsest, const std::vector<std::string>& surfaces,
-             const std::vector<std::string>& operators) {
+             const std::vector<std::string>& operators, bool levelSetOps, double levelSetOpVoxel, bool warps,
+             double warpVoxel) {
               lskit::AccuracySettings s;
               s.levels = levels;
               s.coarsest = coarsest;
+              s.levelSetOps = levelSetOps;
+              s.levelSetOpVoxelSize = levelSetOpVoxel;
+              s.warps = warps;
+              s.warpVoxelSize = warpVoxel;
               if (!surfaces.empty()) {
                   s.surfaces.clear();
                   for (const std::string& w : surfaces) s.surfaces.push_back(lskit::parseTestSurface(w));
@@ -680,6 +685,8 @@ PYBIND11_MODULE(_lskit, m)
               return py::module_::import("json").attr("loads")(text);
           },
           py::arg("levels") = 5, py::arg("coarsest") = 0.125, py::arg("surfaces") = std::vector<std::string>{},
-          py::arg("operators") = std::vector<std::string>{},
-          "The stencil accuracy report (`lskit accuracy --json`) as a dict");
+          py::arg("operators") = std::vector<std::string>{}, py::arg("level_set_ops") = true,
+          py::arg("level_set_op_voxel") = 0.025, py::arg("warps") = true, py::arg("warp_voxel") = 0.025,
+          "The stencil accuracy report (`lskit accuracy --json`) as a dict; level_set_ops=False and warps=False "
+          "skip the sections `--no-level-set-ops` and `--no-warps` skip");
 }

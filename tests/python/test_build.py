@@ -244,6 +244,18 @@ def test_accuracy_report_as_data():
         lskit.accuracy(surfaces=["blob"])
 
 
+def test_accuracy_sections_can_be_skipped():
+    # As `lskit accuracy --no-level-set-ops --no-warps`: the two sections are empty, the rest is there.
+    r = lskit.accuracy(levels=1, surfaces=["sphere"], operators=["central2"], level_set_ops=False, warps=False)
+    assert r["level_set_ops"] == [] and r["warps"] == []
+    assert len(r["series"]) == 1
+    # The warped section alone, at the coarsest voxel it allows: its three shapes.
+    r = lskit.accuracy(levels=1, surfaces=["sphere"], operators=["central2"], level_set_ops=False, warp_voxel=0.05)
+    assert r["level_set_ops"] == [] and len(r["warps"]) == 3
+    with pytest.raises(lskit.InputError):
+        lskit.accuracy(levels=1, surfaces=["sphere"], warps=True, warp_voxel=0.06)
+
+
 INTERRUPT = r"""
 import sys, time, lskit
 scene = {"lskit": 1, "voxel_size": 0.003, "half_width": 3,
