@@ -158,24 +158,23 @@ ZeroSetCheck checkZeroSet(const openvdb::FloatGrid& g, const std::function<doubl
 }
 
 /// The checks of a redistanced warp (twist, bend): its zero set within 0.01 voxel of `field`'s
-/// (checkZeroSet, over more than 2,000 voxels), and its distances. Issue 16 asks the distances
-/// to 0.01 voxel. Not met everywhere: at 0.01 a few tens of the band's ~20,000 voxels overestimate
-/// (interior voxels near edges where redistance.h's foot-point search keeps a local, not the
-/// nearest, foot; printed), so no value may overestimate by 0.1 voxel. (Underestimates are only
-/// printed: near edges and corners the cap of the other sign on the sampled sphere can fall
-/// between the 2,000 directions.)
+/// (checkZeroSet, over more than 2,000 voxels), and its distances, as issue 16 asks: no value
+/// overestimates by 0.01 voxel (next to the medial axis, where two sheets are nearly as near,
+/// that needs redistance_search.h's second look from the neighbours' feet on the other sheet).
+/// Underestimates are checked at 0.1 voxel and only printed: near edges and corners the cap of
+/// the other sign on the sampled sphere can fall between the 2,000 directions.
 void expectRedistancedWarp(const openvdb::FloatGrid& g, const std::function<double(const dvec3&)>& field, double vs)
 {
     const ZeroSetCheck z = checkZeroSet(g, field, vs);
     EXPECT_GT(z.nearVoxels, 2000u);
     EXPECT_LT(z.zeroSet, 0.01);
-    const DistanceCheck c = checkDistances(g, field, vs, 0.1);
-    EXPECT_GT(c.checked, 5000u);
-    EXPECT_EQ(c.tooFar, 0u) << "of " << c.checked;
     const DistanceCheck fine = checkDistances(g, field, vs, 0.01, false);
-    std::printf("[ info ] of %zu voxels: %zu overestimate by 0.01 voxel (%zu by 0.1); no other sign found within "
-                "0.1 voxel beyond the value at %zu (sampled)\n",
-                fine.checked, fine.tooFar, c.tooFar, c.tooNear);
+    EXPECT_GT(fine.checked, 5000u);
+    EXPECT_EQ(fine.tooFar, 0u) << "of " << fine.checked;
+    const DistanceCheck c = checkDistances(g, field, vs, 0.1);
+    std::printf("[ info ] of %zu voxels: %zu overestimate by 0.01 voxel; no other sign found within 0.1 voxel "
+                "beyond the value at %zu (sampled)\n",
+                fine.checked, fine.tooFar, c.tooNear);
 }
 
 std::string errorOf(const std::string& shape)
@@ -279,9 +278,10 @@ TEST(TaperNode, CylinderIsTheConeFrustum)
         }
         return inside ? -d : d;
     };
-    // Issue 16 asks 0.01 voxel: not met at 8 interior voxels near the bottom rim (0.024 voxel: the
-    // foot-point search finds the bottom face, 0.04 away, and misses the side, 0.0395 away).
-    expectNearExact(*g, frustum, vs, 0.03);
+    // 0.01 voxel, as issue 16 asks (at 8 interior voxels near the bottom rim the bottom face and
+    // the side are nearly as near: 0.04 and 0.0395 away; the search from the neighbours' feet on
+    // the side finds the nearer).
+    expectNearExact(*g, frustum, vs, 0.01);
 }
 
 TEST(BendNode, BoxIsADistanceToTheBentBox)
@@ -303,10 +303,10 @@ TEST(BendNode, BoxIsADistanceToTheBentBox)
 // against the twisted box built at 1/200. Tolerances: |H − H_ref| < 0.05/length, 2.5 % of the
 // cylinder's H = 2: a redistancing error of e voxels at one voxel is a spike of about 3e/h = 150e
 // here, so this fails for any such error above 3e-4 voxel, while Central2's own truncation on
-// these radii (≥ 0.25) is below 4e-3 (measured: 3.6e-3, 5.9e-4, 4.5e-4). Distances: 1e-3 voxel
-// against the closed forms (measured ≤ 1e-5); against the fine build 0.1 voxel, the bound of
-// expectRedistancedWarp (near the edges a few voxels keep a local, not the nearest, foot:
-// measured 5.2e-2 there, RMS 1.4e-3).
+// these radii (≥ 0.25) is below 4e-3 (measured: 3.6e-3, 3.2e-4, 4.8e-4). Distances: 1e-3 voxel
+// against the closed forms and against the fine build alike (measured ≤ 2.5e-5: since the
+// redistancing's second pass also searches from neighbours' feet on another sheet, no voxel keeps
+// a local foot near the edges; before, 5.2e-2 there).
 TEST(WarpAccuracy, CurvatureHasNoSpikesFromTheWarp)
 {
     const double vs = 0.02;
@@ -319,8 +319,7 @@ TEST(WarpAccuracy, CurvatureHasNoSpikesFromTheWarp)
                     r.curvatureVoxels, r.curvatureMax, r.curvatureRms, r.curvatureScale);
         EXPECT_GT(r.distanceVoxels, 5000u) << r.warp;
         EXPECT_GT(r.curvatureVoxels, 1000u) << r.warp;
-        const bool fine = r.reference == "the same scene at h/4";
-        EXPECT_LT(r.distanceMax, fine ? 0.1 : 1e-3) << r.warp;
+        EXPECT_LT(r.distanceMax, 1e-3) << r.warp;
         EXPECT_LT(r.curvatureMax, 0.05) << r.warp;
     }
     EXPECT_THROW(lskit::measureWarpAccuracy(0), lskit::InputError);

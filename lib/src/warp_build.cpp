@@ -111,6 +111,14 @@ private:
         const double h = mH;
         return glm::dvec3(g(c + glm::dvec3(h, 0, 0)) - v, g(c + glm::dvec3(0, h, 0)) - v, g(c + glm::dvec3(0, 0, h)) - v) / h;
     }
+    /// The same by central differences (six evaluations), for the crease solve.
+    glm::dvec3 gradCentral(const glm::dvec3& c) const
+    {
+        const double h = mH;
+        return glm::dvec3(g(c + glm::dvec3(h, 0, 0)) - g(c - glm::dvec3(h, 0, 0)),
+                          g(c + glm::dvec3(0, h, 0)) - g(c - glm::dvec3(0, h, 0)),
+                          g(c + glm::dvec3(0, 0, h)) - g(c - glm::dvec3(0, 0, h))) / (2 * h);
+    }
     /// The foot on a crease of S (two sheets meeting at an angle: a box's edge), where the smooth
     /// iteration alternates between the sheets. The two iterates whose normals differ most stand
     /// for the sheets; their tangent planes meet in a line of the child's space (the crease itself
@@ -133,7 +141,12 @@ private:
                 }
             }
         if (ia < 0) return false; // one sheet: not a crease
-        const glm::dvec3 na = nn[ia], nb = nn[ib];
+        // The two sheets' normals again by central differences: next to the crease a forward
+        // difference can reach across it, and a tilted plane moves the foot along the crease
+        // (by 1e-3 voxel above a twisted cylinder's rim).
+        const glm::dvec3 ga = gradCentral(cs[ia]), gb = gradCentral(cs[ib]);
+        if (!(glm::length(ga) > 1e-12) || !(glm::length(gb) > 1e-12)) return false;
+        const glm::dvec3 na = glm::normalize(ga), nb = glm::normalize(gb);
         glm::dvec3 tau = glm::cross(na, nb);
         const double tl = glm::length(tau);
         if (!(tl > 1e-6)) return false;
