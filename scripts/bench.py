@@ -31,8 +31,9 @@ minute) while other processes are runnable, and records how many were.
 
 Task 8 (issue 14): `lskit filter` --offset 0.1, --open/--close 0.03, --smooth mean:2, gaussian:2,
 median:1 on the r = 0.5 sphere at voxel 1/100 against vdb_tool's -dilate radius=10, -open/-close
-radius=3, -mean iter=2, -gauss iter=2, -median iter=1 on the same .vdb; and a scene's offset node
-against building the bigger sphere. Task 9 (issue 15): 1 M particles (scripts/make_particles.py)
+radius=3, -mean iter=2, -gauss iter=2, -median iter=1 on the same .vdb, with the mean ||∇φ| − 1| of
+both results (central differences where the stencil is inside the band; needs Debian's pyopenvdb and
+numpy, else "—"); and a scene's offset node against building the bigger sphere. Task 9 (issue 15): 1 M particles (scripts/make_particles.py)
 in-process against ParticlesToLevelSet (bin/bench_particles), end to end against
 vdb_tool -points2ls, and the fitted exponent of time vs particle count 10^3-10^6. Task 10
 (issue 16): a repeat node of 20x20x20 spheres at voxel 1/512 against the same spheres written out
@@ -649,6 +650,32 @@ def main(argv=None):
                     voxels=(int(gq["active_voxels"]) if "active_voxels" in gq else None, None),
                     note=(f"{gq['active_voxels'] / ge['median_s'] / 1e6:.1f} M voxels/s end to end" if "active_voxels" in gq else ""))
 
+    # |∇φ| − 1 of a level set, for task 8's rows (the issue asks the smoothing's to be no worse than
+    # vdb_tool's): central differences over the active voxels with |φ| < background − 1.5 voxels
+    # (the stencil inside the band), by Debian's pyopenvdb and numpy in a child /usr/bin/python3
+    # (this script itself uses the standard library only); None when those are not installed.
+    GRAD_ERROR_CODE = r"""
+import json, sys, numpy as np, pyopenvdb as vdb
+path = sys.argv[1]
+g = vdb.read(path, vdb.readAllGridMetadata(path)[0].name)
+bg, h = g.background, g.transform.voxelSize()[0]
+lo, hi = g.evalActiveVoxelBoundingBox()
+lo = tuple(x - 2 for x in lo); hi = tuple(x + 2 for x in hi)
+a = np.empty(tuple(b - a + 1 for a, b in zip(lo, hi)), dtype=np.float32)
+g.copyToArray(a, ijk=lo)
+c = a[1:-1, 1:-1, 1:-1].astype(np.float64)
+gx = a[2:, 1:-1, 1:-1] - a[:-2, 1:-1, 1:-1]; gy = a[1:-1, 2:, 1:-1] - a[1:-1, :-2, 1:-1]; gz = a[1:-1, 1:-1, 2:] - a[1:-1, 1:-1, :-2]
+e = np.sqrt(gx.astype(np.float64) ** 2 + gy.astype(np.float64) ** 2 + gz.astype(np.float64) ** 2)[np.abs(c) < bg - 1.5 * h] / (2 * h) - 1
+print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "mean": float(e.mean()),
+                  "max_abs": float(np.abs(e).max())}))
+"""
+    def grad_error(path):
+        if not os.path.exists(path) or not os.access("/usr/bin/python3", os.X_OK): return None
+        r = capture(["/usr/bin/python3", "-c", GRAD_ERROR_CODE, path], timeout=300)
+        try: return json.loads(r.stdout) if r.returncode == 0 else None
+        except ValueError: return None
+    def fmt_grad(ge): return "—" if not ge else f"{ge['mean_abs']:.4f} (max {ge['max_abs']:.3f})"
+
     # --- 8. level-set operations (issue 14) on the sphere r = 0.5 at voxel 1/ops_n ------------------
     # One input .vdb for both tools (lskit build of the sphere); each lskit filter option against the
     # vdb_tool command of the same radius in voxels, in the same run. vdb_tool's morphology takes
@@ -672,10 +699,13 @@ def main(argv=None):
             la, vb, meta = measure_pair(f"{no8}. {label} of the r=0.5 sphere at 1/{no}", A, B,
                                         repeats=CFG["ops_repeats"], warmup=0)
             li, vi = vdb_info(lo), vdb_info(vo)
-            raw[f"{no8}_level_set_op"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi}
+            lg, vg = grad_error(lo), grad_error(vo)
+            raw[f"{no8}_level_set_op"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi,
+                                          "grad_error": {"lskit": lg, "vdb_tool": vg}}
             add_row(no8, f"`lskit filter {' '.join(lskit_ops)}` of the r=0.5 sphere at 1/{no} (read, filter, write)", la,
                     f"vdb_tool {' '.join(vt_ops)}", vb, target, voxels=(li.get("active_voxels"), vi.get("active_voxels")),
-                    note=f"{CFG['ops_repeats']} run(s) a side, no warm-up", short=label)
+                    note=f"{CFG['ops_repeats']} run(s) a side, no warm-up; mean ||∇φ|−1| lskit {fmt_grad(lg)}, "
+                         f"vdb_tool {fmt_grad(vg)}", short=label)
         # In a scene: the offset node of a primitive against building the offset primitive directly.
         sc_off = write_json("t8g_offset.json", {"lskit": 1, "voxel_size": 1.0 / no, "half_width": HALF_WIDTH, "name": "surface",
                             "shape": {"type": "offset", "distance": 0.1, "child": {"type": "sphere", "radius": 0.5}}})

@@ -11,14 +11,20 @@
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <glm/glm.hpp>
 
 #include <algorithm>
+#include <array>
+#include <cstdint>
 #include <atomic>
 #include <cmath>
 #include <limits>
 #include <memory>
 #include <sstream>
+#include <unordered_map>
 #include <vector>
 
 namespace lskit {
@@ -171,6 +177,123 @@ struct Poller {
     {
         if (stop) throw Interrupted();
     }
+};
+
+using LeafT = TreeT::LeafNodeType;
+
+/// The 27 leaves around each leaf of a LeafManager (its own in the middle), as leaf indices (−1:
+/// no leaf there), so that a stencil reads its neighbours straight from the buffers. A voxel is
+/// named by its leaf's index and its local coordinates, each in [−8, 16).
+class LeafNeighbours {
+public:
+    explicit LeafNeighbours(const openvdb::tree::LeafManager<TreeT>& leaves) : mNb(leaves.leafCount())
+    {
+        std::unordered_map<const LeafT*, int32_t> index;
+        index.reserve(leaves.leafCount() * 2);
+        for (size_t n = 0; n < leaves.leafCount(); ++n) index.emplace(&leaves.leaf(n), int32_t(n));
+        const TreeT& tree = leaves.tree();
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.leafCount()), [&](const tbb::blocked_range<size_t>& r) {
+            openvdb::tree::ValueAccessor<const TreeT> acc(tree);
+            for (size_t n = r.begin(); n < r.end(); ++n) {
+                const Coord o = leaves.leaf(n).origin();
+                for (int a = -1; a <= 1; ++a)
+                    for (int b = -1; b <= 1; ++b)
+                        for (int c = -1; c <= 1; ++c) {
+                            const LeafT* l = acc.probeConstLeaf(o.offsetBy(8 * a, 8 * b, 8 * c));
+                            const auto it = l ? index.find(l) : index.end();
+                            mNb[n][(a + 1) * 9 + (b + 1) * 3 + c + 1] = it == index.end() ? -1 : it->second;
+                        }
+            }
+        });
+    }
+    /// The voxel at local (x, y, z) of leaf n as leaf index · 512 + offset, or −1.
+    int64_t at(size_t n, int x, int y, int z) const
+    {
+        const int32_t l = mNb[n][((x >> 3) + 1) * 9 + ((y >> 3) + 1) * 3 + (z >> 3) + 1];
+        return l < 0 ? -1 : int64_t(l) * 512 + (((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
+    }
+
+private:
+    std::vector<std::array<int32_t, 27>> mNb;
+};
+
+/// Leaves of a tree that grows leaf by leaf, numbered in the order they are added, each with its
+/// 27 neighbours' numbers (−1: none yet), so that per-voxel arrays (index · 512 + offset) stay
+/// valid while the tree grows and stencils read them directly. Adding is serial; lookups may run
+/// in parallel between additions.
+class LeafRegistry {
+public:
+    /// The number of the leaf at `origin` (a multiple of 8), or −1.
+    int32_t find(const Coord& origin) const
+    {
+        const auto it = mId.find(key(origin));
+        return it == mId.end() ? -1 : it->second;
+    }
+    /// The number of the leaf at `origin`, added (with its neighbour links) when new.
+    int32_t add(const Coord& origin)
+    {
+        const auto [it, fresh] = mId.emplace(key(origin), int32_t(mOrigin.size()));
+        if (!fresh) return it->second;
+        const int32_t n = it->second;
+        mOrigin.push_back(origin);
+        mNb.emplace_back();
+        for (int a = -1; a <= 1; ++a)
+            for (int b = -1; b <= 1; ++b)
+                for (int c = -1; c <= 1; ++c) {
+                    const int k = (a + 1) * 9 + (b + 1) * 3 + c + 1;
+                    const int32_t m = a == 0 && b == 0 && c == 0 ? n : find(origin.offsetBy(8 * a, 8 * b, 8 * c));
+                    mNb[n][k] = m;
+                    if (m >= 0) mNb[m][26 - k] = n;
+                }
+        return n;
+    }
+    size_t size() const { return mOrigin.size(); }
+    const Coord& origin(int32_t n) const { return mOrigin[n]; }
+    /// The voxel at local (x, y, z) of leaf n (each in [−8, 16)) as leaf number · 512 + offset, or −1.
+    int64_t at(int32_t n, int x, int y, int z) const
+    {
+        const int32_t l = mNb[n][((x >> 3) + 1) * 9 + ((y >> 3) + 1) * 3 + (z >> 3) + 1];
+        return l < 0 ? -1 : int64_t(l) * 512 + (((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
+    }
+
+private:
+    static uint64_t key(const Coord& o)
+    {
+        return (uint64_t(uint32_t(o.x() >> 3) & 0x1fffff) << 42) | (uint64_t(uint32_t(o.y() >> 3) & 0x1fffff) << 21) |
+               uint64_t(uint32_t(o.z() >> 3) & 0x1fffff);
+    }
+    std::unordered_map<uint64_t, int32_t> mId;
+    std::vector<Coord> mOrigin;
+    std::vector<std::array<int32_t, 27>> mNb;
+};
+
+/// Reads a voxel near leaf n (local coordinates in [−8, 16)) straight from the leaf buffers; where
+/// there is no leaf, from the tree (a tile or the background).
+class LeafStencil {
+public:
+    explicit LeafStencil(const openvdb::tree::LeafManager<TreeT>& leaves) : mNb(leaves), mData(leaves.leafCount())
+    {
+        for (size_t n = 0; n < leaves.leafCount(); ++n) mData[n] = leaves.leaf(n).buffer().data();
+    }
+    const float* data(size_t n) const { return mData[n]; }
+    float get(size_t n, int x, int y, int z, const Coord& origin, openvdb::tree::ValueAccessor<const TreeT>& acc) const
+    {
+        if (((x | y | z) & ~7) == 0) return mData[n][(x << 6) | (y << 3) | z];
+        const int64_t q = mNb.at(n, x, y, z);
+        return q >= 0 ? mData[q >> 9][q & 511] : acc.getValue(origin.offsetBy(x, y, z));
+    }
+    /// The central-difference gradient's length at local (x, y, z) of leaf n, times 2h.
+    double gradient2h(size_t n, int x, int y, int z, const Coord& o, openvdb::tree::ValueAccessor<const TreeT>& acc) const
+    {
+        const double gx = get(n, x + 1, y, z, o, acc) - get(n, x - 1, y, z, o, acc);
+        const double gy = get(n, x, y + 1, z, o, acc) - get(n, x, y - 1, z, o, acc);
+        const double gz = get(n, x, y, z + 1, o, acc) - get(n, x, y, z - 1, o, acc);
+        return std::sqrt(gx * gx + gy * gy + gz * gz);
+    }
+
+private:
+    LeafNeighbours mNb;
+    std::vector<const float*> mData;
 };
 
 /// True when the lower bound |c − v| of the distance from p (exact input distance v) to the level
@@ -433,32 +556,63 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
     const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
     const openvdb::math::Transform& xf = grid.transform();
     Poller poll{interrupted};
+    const double keepLo = std::min(lo, 0.0) - 2 * vs, keepHi = std::max(hi, 0.0) + 2 * vs;
+    const double seedDepth = double(bgIn) - 1.5 * vs;
+    const int layers =
+        int(std::ceil((std::max(std::abs(lo), std::abs(hi)) + 2 * vs - seedDepth) / vs)) + 2;
+
+    // The output: the input with the new background; its leaves, and those added as the band
+    // grows, are numbered by `reg`, and every per-voxel array below is indexed by number · 512 +
+    // offset: the foot (offset from the voxel, world units) and the layer the voxel was reached in.
+    openvdb::FloatGrid::Ptr out = grid.deepCopy();
+    openvdb::tools::changeLevelSetBackground(out->tree(), bgNew);
+    LeafRegistry reg;
+    std::vector<LeafT*> outLeaf;
+    for (auto it = out->tree().beginLeaf(); it; ++it) {
+        reg.add(it->origin());
+        outLeaf.push_back(&*it);
+    }
+    constexpr uint8_t kFar = 255; // not (yet) reached
+    std::vector<openvdb::Vec3f> foot(reg.size() * 512);
+    std::vector<uint8_t> layerOf(reg.size() * 512, kFar);
+    auto grow = [&] {
+        foot.resize(reg.size() * 512);
+        layerOf.resize(reg.size() * 512, kFar);
+    };
 
     // Seed foot points of the known voxels well inside the band: one Newton step onto φ̃ = 0.
-    VecTreeT feet(grid.tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
+    openvdb::MaskTree known(false);
     {
-        openvdb::tree::LeafManager<VecTreeT> leaves(feet);
-        leaves.foreach([&](VecTreeT::LeafNodeType& leaf, size_t) {
+        openvdb::tree::LeafManager<const TreeT> leaves(grid.tree());
+        std::vector<uint8_t> any(reg.size(), 0);
+        leaves.foreach([&](const LeafT& leaf, size_t) {
             if (poll()) return;
             Interpolant f(grid.tree(), vs);
-            openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
-            for (auto it = leaf.beginValueOn(); it; ++it) {
-                const double v = acc.getValue(it.getCoord());
-                if (!(std::abs(v) < double(bgIn) - 1.5 * vs)) {
-                    it.setValueOff();
-                    continue;
-                }
+            const int32_t n = reg.find(leaf.origin());
+            const float* d = leaf.buffer().data();
+            for (auto it = leaf.cbeginValueOn(); it; ++it) {
+                const double v = d[it.pos()];
+                if (!(std::abs(v) < seedDepth)) continue;
                 const glm::dvec3 p = worldOf(xf, it.getCoord());
                 glm::dvec3 g;
                 const double fv = f.value(p, g);
                 const double g2 = glm::dot(g, g);
                 const glm::dvec3 off = g2 > 1e-4 ? -(fv / g2) * g : glm::dvec3(0.0);
-                it.setValue(openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
+                foot[n * 512 + it.pos()] = openvdb::Vec3f(float(off.x), float(off.y), float(off.z));
+                layerOf[n * 512 + it.pos()] = 0;
+                any[n] = 1;
             }
         });
+        poll.check();
+        // The seeded voxels as a mask (the frontier's first layer).
+        for (size_t n = 0; n < reg.size(); ++n) {
+            if (!any[n]) continue;
+            openvdb::MaskTree::LeafNodeType* ml = known.touchLeaf(reg.origin(int32_t(n)));
+            for (int pos = 0; pos < 512; ++pos)
+                if (layerOf[n * 512 + pos] == 0) ml->setValueOn(pos);
+        }
     }
-    poll.check();
-    if (feet.activeVoxelCount() == 0) throw EmptyResult("the level set has no surface to extend the band from");
+    if (known.empty()) throw EmptyResult("the level set has no surface to extend the band from");
 
     // Carry the feet outward one layer at a time: each new voxel takes the nearest of its 26
     // neighbours' feet. Only the frontier (the voxels accepted in the last layer) is dilated and
@@ -471,113 +625,119 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
     // voxels near the axes first, from the wrong side, and they kept a foot far from their
     // nearest (the erosion of a sphere by 10 voxels had holes in its extended band near the axes
     // and an error of 0.15 voxel). Accepted voxels beyond the range wanted (plus two voxels) are
-    // dropped.
-    const double keepLo = std::min(lo, 0.0) - 2 * vs, keepHi = std::max(hi, 0.0) + 2 * vs;
-    const double seedDepth = double(bgIn) - 1.5 * vs;
-    const int layers =
-        int(std::ceil((std::max(std::abs(lo), std::abs(hi)) + 2 * vs - seedDepth) / vs)) + 2;
-    openvdb::MaskTree known(feet, false, openvdb::TopologyCopy());
+    // dropped. The frontier is a mask (dilated by OpenVDB); the feet and layers are flat arrays
+    // over the registered leaves, read straight by the 26-neighbour stencil.
     auto frontier = std::make_unique<openvdb::MaskTree>(known);
-    openvdb::MaskTree everNew(false);
     auto waiting = std::make_unique<openvdb::MaskTree>(false);
-    for (int layer = 0; layer < layers; ++layer) {
-        const double limit = seedDepth + (layer + 1) * vs;
-        auto nextPtr = std::make_unique<openvdb::MaskTree>(*frontier);
-        openvdb::MaskTree& next = *nextPtr;
-        openvdb::tools::dilateActiveValues(next, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
-        next.topologyUnion(*waiting);
-        next.topologyDifference(known);
-        openvdb::tools::pruneInactive(next);
-        if (next.empty()) break;
-        // Allocate the new voxels' leaves first: the parallel pass below writes only into them
-        // (each leaf of `next` and `wait` by one task) and reads only voxels already known.
-        feet.topologyUnion(next);
-        auto waitPtr = std::make_unique<openvdb::MaskTree>(next);
-        openvdb::MaskTree& wait = *waitPtr;
-        openvdb::tree::LeafManager<openvdb::MaskTree> leaves(next);
+    for (int layer = 1; layer <= layers && layer < kFar; ++layer) {
+        const double limit = seedDepth + layer * vs;
+        auto next = std::make_unique<openvdb::MaskTree>(*frontier);
+        openvdb::tools::dilateActiveValues(*next, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
+        next->topologyUnion(*waiting);
+        next->topologyDifference(known);
+        openvdb::tools::pruneInactive(*next);
+        if (next->empty()) break;
+        // Register the new leaves (serial; few per layer), then evaluate the candidates in parallel:
+        // each writes only its own foot and its own bits in `next` / `wait`, and reads the feet of
+        // the voxels reached before this layer.
+        for (auto it = next->cbeginLeaf(); it; ++it) reg.add(it->origin());
+        grow();
+        auto wait = std::make_unique<openvdb::MaskTree>(*next);
+        openvdb::tree::LeafManager<openvdb::MaskTree> leaves(*next);
         leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
             if (poll()) return;
-            openvdb::tree::ValueAccessor<const openvdb::MaskTree> kacc(known);
-            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
             openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
-            VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
-            openvdb::MaskTree::LeafNodeType* wl = wait.probeLeaf(leaf.origin());
+            Interpolant f(grid.tree(), vs);
+            const int32_t n = reg.find(leaf.origin());
+            openvdb::MaskTree::LeafNodeType* wl = wait->probeLeaf(leaf.origin());
+            const LeafT* inLeaf = acc.probeConstLeaf(leaf.origin());
             for (auto it = leaf.beginValueOn(); it; ++it) {
-                const Coord c = it.getCoord();
+                const int pos = int(it.pos());
+                const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
                 double best = std::numeric_limits<double>::infinity();
                 openvdb::Vec3f bestOff(0.f);
                 for (int dx = -1; dx <= 1; ++dx)
                     for (int dy = -1; dy <= 1; ++dy)
                         for (int dz = -1; dz <= 1; ++dz) {
-                            const Coord q = c.offsetBy(dx, dy, dz);
-                            if (!(dx | dy | dz) || !kacc.isValueOn(q)) continue;
-                            const openvdb::Vec3f o = facc.getValue(q);
-                            const openvdb::Vec3f r(float(dx * vs) + o.x(), float(dy * vs) + o.y(),
-                                                   float(dz * vs) + o.z());
+                            if (!(dx | dy | dz)) continue;
+                            const int64_t q = reg.at(n, x + dx, y + dy, z + dz);
+                            if (q < 0 || layerOf[q] >= layer) continue;
+                            const openvdb::Vec3f& o = foot[q];
+                            const openvdb::Vec3f r(float(dx * vs) + o.x(), float(dy * vs) + o.y(), float(dz * vs) + o.z());
                             const double d = r.length();
                             if (d < best) { best = d; bestOff = r; }
                         }
                 if (std::isfinite(best) && best > limit) { // not yet: visited again next layer
-                    fl->setValueOff(it.pos());
-                    leaf.setValueOff(it.pos());
+                    leaf.setValueOff(pos);
                     continue;
                 }
-                wl->setValueOff(it.pos());
-                const double sgn = acc.getValue(c) < 0 ? -1.0 : 1.0;
-                const double est = sgn * best;
+                wl->setValueOff(pos);
+                const bool inBand = inLeaf ? inLeaf->isValueOn(pos) : false;
+                const float here = inLeaf ? inLeaf->getValue(pos) : acc.getValue(it.getCoord());
+                const double est = (here < 0 ? -1.0 : 1.0) * best;
                 // A voxel of the input band that was not seeded (near its edge) keeps its value
                 // but carries a foot for its neighbours; others only within the range wanted.
-                const bool inBand = acc.isValueOn(c);
                 if (!std::isfinite(best) || (!inBand && (est < keepLo || est > keepHi))) {
-                    fl->setValueOff(it.pos());
-                    leaf.setValueOff(it.pos());
+                    leaf.setValueOff(pos);
                     continue;
                 }
-                fl->setValueOnly(it.pos(), bestOff);
+                // A new voxel in the range wanted: its foot refined on φ̃'s zero set now, so that
+                // the next layers start from exact feet (fewer steps, nearer estimates).
+                if (!inBand && est >= lo - vs && est <= hi + vs) {
+                    const glm::dvec3 p = worldOf(xf, leaf.offsetToGlobalCoord(pos));
+                    glm::dvec3 xx;
+                    if (projectToLevel(f, p, 0.0, p + glm::dvec3(bestOff.x(), bestOff.y(), bestOff.z()), xx)) {
+                        const glm::dvec3 off = xx - p;
+                        bestOff = openvdb::Vec3f(float(off.x), float(off.y), float(off.z));
+                    }
+                }
+                foot[n * 512 + pos] = bestOff;
             }
         });
         poll.check();
-        openvdb::tools::pruneInactive(wait);
-        waiting = std::move(waitPtr);
-        known.topologyUnion(next);
-        everNew.topologyUnion(next);
-        frontier = std::move(nextPtr);
+        // Commit the layer: its accepted voxels are known from the next layer on.
+        leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
+            const int32_t n = reg.find(leaf.origin());
+            for (auto it = leaf.cbeginValueOn(); it; ++it) layerOf[n * 512 + it.pos()] = uint8_t(layer);
+        });
+        openvdb::tools::pruneInactive(*wait);
+        waiting = std::move(wait);
+        known.topologyUnion(*next);
+        frontier = std::move(next);
     }
 
-    // Refine every new voxel's foot on φ̃'s zero set and take its distance.
-    TreeT values(feet, bgNew, openvdb::TopologyCopy());
-    values.topologyIntersection(everNew);
-    {
-        openvdb::tree::LeafManager<TreeT> leaves(values);
-        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
-            if (poll()) return;
-            Interpolant f(grid.tree(), vs);
-            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
-            openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
-            for (auto it = leaf.beginValueOn(); it; ++it) {
-                const Coord c = it.getCoord();
-                if (acc.isValueOn(c)) { it.setValueOff(); continue; }
-                const glm::dvec3 p = worldOf(xf, c);
-                const openvdb::Vec3f o = facc.getValue(c);
-                const glm::dvec3 seed = p + glm::dvec3(o.x(), o.y(), o.z());
-                const double sgn = acc.getValue(c) < 0 ? -1.0 : 1.0;
-                const double est = sgn * double(o.length());
-                if (est < lo - vs || est > hi + vs) { it.setValue(float(sgn) * bgNew); it.setValueOff(); continue; }
-                glm::dvec3 x;
-                const double d = projectToLevel(f, p, 0.0, seed, x) ? glm::length(p - x) : glm::length(p - seed);
-                const double v = std::min(sgn * d, double(bgNew) * 0.999999);
-                if (std::abs(sgn * d) >= double(bgNew)) { it.setValue(float(sgn) * bgNew); it.setValueOff(); continue; }
-                it.setValue(float(v));
+    // Every new voxel in the range wanted takes the distance to its (refined) foot, straight into
+    // the output's leaves (added for the new leaves first, serially).
+    const size_t nReg = reg.size();
+    outLeaf.resize(nReg, nullptr);
+    std::vector<uint8_t> hasNew(nReg, 0);
+    for (size_t n = 0; n < nReg; ++n)
+        for (int pos = 0; pos < 512 && !hasNew[n]; ++pos) {
+            const uint8_t l = layerOf[n * 512 + pos];
+            if (l != kFar && l > 0) hasNew[n] = 1;
+        }
+    for (size_t n = 0; n < nReg; ++n)
+        if (hasNew[n] && !outLeaf[n]) outLeaf[n] = out->tree().touchLeaf(reg.origin(int32_t(n)));
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nReg), [&](const tbb::blocked_range<size_t>& r) {
+        openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+        for (size_t n = r.begin(); n < r.end(); ++n) {
+            if (!hasNew[n] || poll()) continue;
+            LeafT* ol = outLeaf[n];
+            const LeafT* inLeaf = acc.probeConstLeaf(reg.origin(int32_t(n)));
+            for (int pos = 0; pos < 512; ++pos) {
+                const uint8_t l = layerOf[n * 512 + pos];
+                if (l == kFar || l == 0 || (inLeaf && inLeaf->isValueOn(pos))) continue;
+                const openvdb::Vec3f& o = foot[n * 512 + pos];
+                const double sgn = ol->getValue(pos) < 0 ? -1.0 : 1.0;
+                const double d = std::sqrt(double(o.x()) * o.x() + double(o.y()) * o.y() + double(o.z()) * o.z());
+                if (sgn * d < lo - vs || sgn * d > hi + vs || !(d < double(bgNew))) continue;
+                ol->setValueOn(pos, float(sgn * d));
             }
-        });
-    }
+        }
+    });
     poll.check();
-    openvdb::FloatGrid::Ptr out = grid.deepCopy();
-    openvdb::tools::changeLevelSetBackground(out->tree(), bgNew);
-    {
-        openvdb::tree::ValueAccessor<TreeT> oacc(out->tree());
-        for (auto it = values.cbeginValueOn(); it; ++it) oacc.setValueOn(it.getCoord(), *it);
-    }
+    // The leaves touched but left without a new voxel (all beyond the range) become tiles again.
+    openvdb::tools::pruneLevelSet(out->tree());
     return out;
 }
 
@@ -640,35 +800,59 @@ openvdb::FloatGrid::Ptr closeLevelSet(const openvdb::FloatGrid& grid, double r, 
 
 namespace {
 
-using LeafT = TreeT::LeafNodeType;
-
 /// Grows the band of a level set outward by up to `layers` face-neighbour layers with first-order
 /// upwind (Godunov) Eikonal values from the voxels already known, and sets its background to `bg`.
 /// Exact for a plane (a linear distance); elsewhere off by about the curvature times the square
 /// of the distance grown. Only the smoothing filters' input beyond the result's band is grown
 /// this way, so that the filters read distances there and not the clamped background. Voxels
-/// whose value would reach `bg` stay inactive. Cost: a few neighbour reads per new voxel.
+/// whose value would reach `bg` stay inactive. The topology is dilated once by all the layers;
+/// layer k (the voxels with a face neighbour in layer k − 1) is then filled leaf-parallel on the
+/// leaf buffers, three passes (the first from the layers before only, the next two also from the
+/// layer's own values of the pass before: an upwind neighbour can be in the same layer; a value
+/// only ever decreases), each pass computing into a scratch array that is committed after it.
 void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
 {
     const double h = g.voxelSize()[0];
     openvdb::tools::changeLevelSetBackground(g.tree(), bg);
-    // The Godunov update at c from the face neighbours known in `g` and, when `layer` is given,
-    // those of the layer being grown (an upwind neighbour can be in the same layer).
-    auto update = [h](const Coord& c, openvdb::tree::ValueAccessor<const TreeT>& known,
-                      openvdb::tree::ValueAccessor<const TreeT>* layer) {
+    if (layers <= 0) return;
+    openvdb::MaskTree known(g.tree(), false, openvdb::TopologyCopy());
+    {
+        openvdb::MaskTree grown(known);
+        openvdb::tools::dilateActiveValues(grown, layers, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
+        g.tree().topologyUnion(grown); // the new voxels are active with ±bg (their sign kept)
+    }
+    openvdb::tree::LeafManager<TreeT> leaves(g.tree());
+    const size_t nLeaves = leaves.leafCount();
+    const LeafNeighbours nb(leaves);
+    // Per voxel: the layer it was reached in (0: known), kUnreached before that.
+    constexpr uint8_t kUnreached = 255;
+    std::vector<uint8_t> layerOf(nLeaves * 512, kUnreached);
+    std::vector<float> scratch(nLeaves * 512, 0.f);
+    std::vector<std::vector<uint16_t>> members(nLeaves); // the leaf's voxels of the current layer
+    std::vector<uint8_t> open(nLeaves, 1);               // the leaf still has unreached voxels
+    leaves.foreach([&](LeafT& leaf, size_t n) {
+        uint8_t* st = &layerOf[n * 512];
+        if (const openvdb::MaskTree::LeafNodeType* k = known.probeConstLeaf(leaf.origin()))
+            for (auto it = k->cbeginValueOn(); it; ++it) st[it.pos()] = 0;
+    });
+    float* const* data = nullptr;
+    std::vector<float*> bufs(nLeaves);
+    for (size_t n = 0; n < nLeaves; ++n) bufs[n] = leaves.leaf(n).buffer().data();
+    data = bufs.data();
+    auto value = [&](int64_t v) -> float { return data[v >> 9][v & 511]; };
+    // The largest u with Σ max(u − m_a, 0)² = h², m_a the smaller |φ| of the two face neighbours
+    // along axis a that are in layers ≤ maxLayer.
+    auto update = [&](size_t n, int pos, int maxLayer) {
+        const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
         double m[3];
         for (int a = 0; a < 3; ++a) {
             m[a] = std::numeric_limits<double>::infinity();
-            for (int sgn : {-1, 1}) {
-                Coord q = c;
-                q[a] += sgn;
-                float v;
-                if (known.probeValue(q, v) || (layer && layer->probeValue(q, v)))
-                    m[a] = std::min(m[a], double(std::abs(v)));
+            for (int s : {-1, 1}) {
+                const int64_t q = nb.at(n, x + (a == 0) * s, y + (a == 1) * s, z + (a == 2) * s);
+                if (q >= 0 && layerOf[q] <= maxLayer) m[a] = std::min(m[a], double(std::abs(value(q))));
             }
         }
         std::sort(m, m + 3);
-        // The largest u with Σ max(u − m_a, 0)² = h².
         double u = m[0] + h;
         if (u > m[1]) {
             const double d = m[0] - m[1];
@@ -680,55 +864,108 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
         }
         return u;
     };
-    auto frontier = std::make_unique<openvdb::MaskTree>(g.tree(), false, openvdb::TopologyCopy());
-    for (int layer = 0; layer < layers; ++layer) {
-        auto next = std::make_unique<openvdb::MaskTree>(*frontier);
-        openvdb::tools::dilateActiveValues(*next, 1, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
-        next->topologyDifference(g.tree());
-        openvdb::tools::pruneInactive(*next);
-        if (next->empty()) break;
-        TreeT vals(*next, bg, openvdb::TopologyCopy());
-        // Pass 0 from the known voxels only; passes 1 and 2 also from the layer's own values of
-        // the pass before (a voxel whose upwind neighbour is in the same layer got too large a
-        // value from the others alone: 0.1 voxel for a normal of (0.9, 0.3, 0.3)).
-        for (int pass = 0; pass < 3; ++pass) {
-            std::unique_ptr<TreeT> before = pass > 0 ? std::make_unique<TreeT>(vals) : nullptr;
-            openvdb::tree::LeafManager<TreeT> leaves(vals);
-            const TreeT& known = g.tree();
-            leaves.foreach([&](LeafT& leaf, size_t) {
+    for (int layer = 1; layer <= layers && layer < kUnreached; ++layer) {
+        // Pass 0: the layer's voxels (unreached, with a face neighbour in the layer before) and
+        // their values from the layers before.
+        std::atomic<size_t> found{0};
+        leaves.foreach([&](LeafT&, size_t n) {
+            members[n].clear();
+            if (!open[n] || poll()) return;
+            const uint8_t* st = &layerOf[n * 512];
+            bool any = false;
+            for (int pos = 0; pos < 512; ++pos) {
+                if (st[pos] != kUnreached) continue;
+                any = true;
+                const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
+                bool reached = false;
+                for (int a = 0; a < 3 && !reached; ++a)
+                    for (int s : {-1, 1}) {
+                        const int64_t q = nb.at(n, x + (a == 0) * s, y + (a == 1) * s, z + (a == 2) * s);
+                        if (q >= 0 && layerOf[q] == layer - 1) { reached = true; break; }
+                    }
+                if (!reached) continue;
+                scratch[n * 512 + pos] = float(update(n, pos, layer - 1));
+                members[n].push_back(uint16_t(pos));
+            }
+            if (!any) open[n] = 0;
+            found += members[n].size();
+        });
+        poll.check();
+        if (found == 0) break;
+        auto commit = [&](bool first) {
+            leaves.foreach([&](LeafT&, size_t n) {
+                float* d = data[n];
+                for (uint16_t pos : members[n]) {
+                    const float u = scratch[n * 512 + pos];
+                    d[pos] = d[pos] < 0 ? -u : u;
+                    if (first) layerOf[n * 512 + pos] = uint8_t(layer);
+                }
+            });
+        };
+        commit(true);
+        // Passes 1 and 2: also from the layer's own values of the pass before.
+        for (int pass = 1; pass < 3; ++pass) {
+            leaves.foreach([&](LeafT&, size_t n) {
                 if (poll()) return;
-                openvdb::tree::ValueAccessor<const TreeT> acc(known);
-                std::unique_ptr<openvdb::tree::ValueAccessor<const TreeT>> lacc;
-                if (before) lacc = std::make_unique<openvdb::tree::ValueAccessor<const TreeT>>(*before);
-                float* data = leaf.buffer().data();
-                for (auto it = leaf.beginValueOn(); it; ++it) {
-                    const Coord c = it.getCoord();
-                    const double u = update(c, acc, lacc.get());
-                    if (pass > 0 && !(u < std::abs(double(data[it.pos()])))) continue;
-                    data[it.pos()] = float(acc.getValue(c) < 0 ? -u : u);
+                for (uint16_t pos : members[n]) {
+                    const double u = update(n, pos, layer);
+                    const float cur = std::abs(data[n][pos]);
+                    scratch[n * 512 + pos] = u < cur ? float(u) : cur;
                 }
             });
             poll.check();
+            commit(false);
         }
-        {
-            openvdb::tree::LeafManager<TreeT> leaves(vals);
-            leaves.foreach([&](LeafT& leaf, size_t) {
-                for (auto it = leaf.beginValueOn(); it; ++it)
-                    if (!(std::abs(*it) < bg)) leaf.setValueOff(it.pos());
-            });
-        }
-        openvdb::tools::pruneInactive(vals);
-        if (vals.empty()) break;
-        g.tree().topologyUnion(vals);
-        {
-            openvdb::tree::LeafManager<TreeT> leaves(vals);
-            leaves.foreach([&](LeafT& leaf, size_t) {
-                LeafT* dst = g.tree().probeLeaf(leaf.origin());
-                for (auto it = leaf.cbeginValueOn(); it; ++it) dst->setValueOnly(it.pos(), *it);
-            });
-        }
-        frontier = std::make_unique<openvdb::MaskTree>(vals, false, openvdb::TopologyCopy());
+        // Values that reach bg stay unreached (inactive), and are not read by the next layers.
+        leaves.foreach([&](LeafT&, size_t n) {
+            for (uint16_t pos : members[n])
+                if (!(std::abs(data[n][pos]) < bg)) {
+                    data[n][pos] = data[n][pos] < 0 ? -bg : bg;
+                    layerOf[n * 512 + pos] = kUnreached;
+                }
+        });
     }
+    leaves.foreach([&](LeafT& leaf, size_t n) {
+        const uint8_t* st = &layerOf[n * 512];
+        float* d = data[n];
+        for (int pos = 0; pos < 512; ++pos)
+            if (st[pos] == kUnreached) {
+                d[pos] = d[pos] < 0 ? -bg : bg;
+                leaf.setValueOff(pos);
+            }
+    });
+    openvdb::tools::pruneLevelSet(g.tree()); // inactive nodes become ±bg tiles by their sign
+}
+
+/// Divides every active φ with |φ| < limit (world units) by its central-difference |∇φ| where
+/// that is within maxDev of 1: a filtered distance is a distance again up to a smooth scale (a
+/// box or Gaussian filter of a distance lowers |∇φ| by about the filter's variance times the
+/// curvature squared: 0.2 % for gaussian:2 on a sphere of 50 voxels), which φ/|∇φ| removes to
+/// second order in the distance from the surface, keeping the zero set (and every sign) exactly.
+/// Voxels off by more than maxDev are left to the projection (badGradient, distanceToLevels).
+/// Writes the leaves' first auxiliary buffer, then swaps it in.
+void renormalizeByGradient(openvdb::tree::LeafManager<TreeT>& leaves, double h, double limit, double maxDev,
+                           Poller& poll)
+{
+    const LeafStencil st(leaves);
+    const TreeT& tree = leaves.tree();
+    leaves.foreach([&](LeafT& leaf, size_t n) {
+        float* dst = leaves.getBuffer(n, 1).data();
+        const float* src = st.data(n);
+        std::copy(src, src + LeafT::SIZE, dst);
+        if (poll()) return;
+        openvdb::tree::ValueAccessor<const TreeT> acc(tree);
+        const Coord o = leaf.origin();
+        for (auto it = leaf.cbeginValueOn(); it; ++it) {
+            const int pos = int(it.pos());
+            const double v = src[pos];
+            if (!(std::abs(v) < limit)) continue;
+            const double gl = st.gradient2h(n, pos >> 6, (pos >> 3) & 7, pos & 7, o, acc) / (2 * h);
+            if (std::abs(gl - 1) <= maxDev) dst[pos] = float(v / gl);
+        }
+    });
+    poll.check();
+    leaves.swapLeafBuffer(1);
 }
 
 /// The data of the leaf-sized block at `origin`: the leaf's buffer, or null and its one value
@@ -835,22 +1072,22 @@ std::unique_ptr<openvdb::MaskTree> badGradient(const openvdb::FloatGrid& g, doub
 {
     auto mask = std::make_unique<openvdb::MaskTree>(g.tree(), false, openvdb::TopologyCopy());
     const double inv2h = 0.5 / g.voxelSize()[0];
-    openvdb::tree::LeafManager<openvdb::MaskTree> leaves(*mask);
-    leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
+    // The grid is only read: a LeafManager of its const tree.
+    openvdb::tree::LeafManager<TreeT> leaves(const_cast<TreeT&>(g.tree()));
+    const LeafStencil st(leaves);
+    leaves.foreach([&](const LeafT& leaf, size_t n) {
         if (poll()) return;
         openvdb::tree::ValueAccessor<const TreeT> acc(g.tree());
-        const LeafT* gl = acc.probeConstLeaf(leaf.origin());
-        for (auto it = leaf.beginValueOn(); it; ++it) {
-            const float v = gl ? gl->getValue(it.pos()) : acc.getValue(it.getCoord());
-            if (!(std::abs(v) < limit)) {
-                leaf.setValueOff(it.pos());
+        openvdb::MaskTree::LeafNodeType* ml = mask->probeLeaf(leaf.origin());
+        if (!ml) return;
+        const float* d = st.data(n);
+        const Coord o = leaf.origin();
+        for (auto it = leaf.cbeginValueOn(); it; ++it) {
+            const int pos = int(it.pos());
+            if (std::abs(d[pos]) < limit &&
+                std::abs(st.gradient2h(n, pos >> 6, (pos >> 3) & 7, pos & 7, o, acc) * inv2h - 1) > tol)
                 continue;
-            }
-            const Coord c = it.getCoord();
-            const double gx = acc.getValue(c.offsetBy(1, 0, 0)) - acc.getValue(c.offsetBy(-1, 0, 0));
-            const double gy = acc.getValue(c.offsetBy(0, 1, 0)) - acc.getValue(c.offsetBy(0, -1, 0));
-            const double gz = acc.getValue(c.offsetBy(0, 0, 1)) - acc.getValue(c.offsetBy(0, 0, -1));
-            if (std::abs(std::sqrt(gx * gx + gy * gy + gz * gz) * inv2h - 1) <= tol) leaf.setValueOff(it.pos());
+            ml->setValueOff(pos);
         }
     });
     poll.check();
@@ -922,12 +1159,24 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
                 for (int b = 0; b < boxes; ++b)
                     for (int axis = 0; axis < 3; ++axis) boxPass(leaves, axis, width, poll);
         }
+        // A box-filtered distance is a distance again up to a smooth scale (the filter lowers
+        // |∇φ| by about its variance times the curvature: 0.2 % for gaussian:2 on a sphere of 50
+        // voxels, which the 1 % test below lets through): φ/|∇φ| near the surface, where that
+        // scale varies slowly. Farther out the upwind-grown values the filter read make it vary
+        // from voxel to voxel, and φ/|∇φ| would amplify that (by φ·∇|∇φ|): measured on the r = 0.5
+        // sphere at 1/100, out to 2.5 voxels for gaussian:2 (its error 0.0023 → 0.0007, vdb_tool's
+        // 0.0010), 1.5 voxels for mean:2 (2.5 made 10 k voxels fail the test below; 1.5: none
+        // more than without it). Not for the median, whose output is not a smooth rescaling
+        // (φ/|∇φ| doubled its error there).
+        if (filter != SmoothFilter::Median) {
+            const double out = filter == SmoothFilter::Gaussian ? 0.5 : 1.5;
+            renormalizeByGradient(leaves, vs, bandBackground(vs, s.halfWidth) - out * vs, 0.05, poll);
+        }
     }
     requireSurface(*g, "the smoothing leaves no surface in the grid");
-    // Renormalize only where needed: a filtered distance is a distance again up to the
-    // curvature's share; voxels whose |∇φ| is off 1 by more than half the 2 % a level set
-    // allows are projected onto the filtered zero set (for the r = 0.5 sphere at 1/100: 0 to 700
-    // voxels of 0.3–0.8 M in the widened band).
+    // Then project only where needed: voxels whose |∇φ| is still off 1 by more than half the 2 %
+    // a level set allows are projected onto the filtered zero set (for the r = 0.5 sphere at
+    // 1/100: 700 voxels of the 380 k in the widened band for mean:2, 19 k of 770 k for gaussian:2).
     const double bgOut = bandBackground(vs, s.halfWidth);
     // A projected voxel changes the central differences of its neighbours: the mask is widened by
     // one voxel (26 neighbours), and the check repeated (inside the trimmed band) until it passes.
