@@ -572,9 +572,9 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
         reg.add(it->origin());
         outLeaf.push_back(&*it);
     }
-    constexpr uint8_t kFar = 255; // not (yet) reached
+    constexpr uint16_t kFar = 65535; // not (yet) reached (a layer is a voxel: offsets up to 65 k voxels)
     std::vector<openvdb::Vec3f> foot(reg.size() * 512);
-    std::vector<uint8_t> layerOf(reg.size() * 512, kFar);
+    std::vector<uint16_t> layerOf(reg.size() * 512, kFar);
     auto grow = [&] {
         foot.resize(reg.size() * 512);
         layerOf.resize(reg.size() * 512, kFar);
@@ -698,7 +698,7 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
         // Commit the layer: its accepted voxels are known from the next layer on.
         leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
             const int32_t n = reg.find(leaf.origin());
-            for (auto it = leaf.cbeginValueOn(); it; ++it) layerOf[n * 512 + it.pos()] = uint8_t(layer);
+            for (auto it = leaf.cbeginValueOn(); it; ++it) layerOf[n * 512 + it.pos()] = uint16_t(layer);
         });
         openvdb::tools::pruneInactive(*wait);
         waiting = std::move(wait);
@@ -713,7 +713,7 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
     std::vector<uint8_t> hasNew(nReg, 0);
     for (size_t n = 0; n < nReg; ++n)
         for (int pos = 0; pos < 512 && !hasNew[n]; ++pos) {
-            const uint8_t l = layerOf[n * 512 + pos];
+            const uint16_t l = layerOf[n * 512 + pos];
             if (l != kFar && l > 0) hasNew[n] = 1;
         }
     for (size_t n = 0; n < nReg; ++n)
@@ -725,7 +725,7 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
             LeafT* ol = outLeaf[n];
             const LeafT* inLeaf = acc.probeConstLeaf(reg.origin(int32_t(n)));
             for (int pos = 0; pos < 512; ++pos) {
-                const uint8_t l = layerOf[n * 512 + pos];
+                const uint16_t l = layerOf[n * 512 + pos];
                 if (l == kFar || l == 0 || (inLeaf && inLeaf->isValueOn(pos))) continue;
                 const openvdb::Vec3f& o = foot[n * 512 + pos];
                 const double sgn = ol->getValue(pos) < 0 ? -1.0 : 1.0;
@@ -825,13 +825,13 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
     const size_t nLeaves = leaves.leafCount();
     const LeafNeighbours nb(leaves);
     // Per voxel: the layer it was reached in (0: known), kUnreached before that.
-    constexpr uint8_t kUnreached = 255;
-    std::vector<uint8_t> layerOf(nLeaves * 512, kUnreached);
+    constexpr uint16_t kUnreached = 65535;
+    std::vector<uint16_t> layerOf(nLeaves * 512, kUnreached);
     std::vector<float> scratch(nLeaves * 512, 0.f);
     std::vector<std::vector<uint16_t>> members(nLeaves); // the leaf's voxels of the current layer
     std::vector<uint8_t> open(nLeaves, 1);               // the leaf still has unreached voxels
     leaves.foreach([&](LeafT& leaf, size_t n) {
-        uint8_t* st = &layerOf[n * 512];
+        uint16_t* st = &layerOf[n * 512];
         if (const openvdb::MaskTree::LeafNodeType* k = known.probeConstLeaf(leaf.origin()))
             for (auto it = k->cbeginValueOn(); it; ++it) st[it.pos()] = 0;
     });
@@ -871,7 +871,7 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
         leaves.foreach([&](LeafT&, size_t n) {
             members[n].clear();
             if (!open[n] || poll()) return;
-            const uint8_t* st = &layerOf[n * 512];
+            const uint16_t* st = &layerOf[n * 512];
             bool any = false;
             for (int pos = 0; pos < 512; ++pos) {
                 if (st[pos] != kUnreached) continue;
@@ -898,7 +898,7 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
                 for (uint16_t pos : members[n]) {
                     const float u = scratch[n * 512 + pos];
                     d[pos] = d[pos] < 0 ? -u : u;
-                    if (first) layerOf[n * 512 + pos] = uint8_t(layer);
+                    if (first) layerOf[n * 512 + pos] = uint16_t(layer);
                 }
             });
         };
@@ -926,7 +926,7 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
         });
     }
     leaves.foreach([&](LeafT& leaf, size_t n) {
-        const uint8_t* st = &layerOf[n * 512];
+        const uint16_t* st = &layerOf[n * 512];
         float* d = data[n];
         for (int pos = 0; pos < 512; ++pos)
             if (st[pos] == kUnreached) {
