@@ -16,10 +16,15 @@
 // steps (the 64 taps read straight from at most 8 leaf buffers), then checked against its
 // projected neighbours' feet. Where the band must reach beyond the input's it is extended first:
 // the feet of the voxels near the surface are carried outward from the frontier of the last
-// layer only (26 neighbours), the layers ordered by distance, then refined on φ̃'s zero set.
+// layer only (26 neighbours), the layers ordered by distance, each new voxel's foot refined on
+// φ̃'s zero set as it is accepted (so the next layer starts from exact feet).
 // Smoothing (mean, gaussian, median) filters leaf-parallel on the leaf buffers a band widened by
-// the filter's reach with upwind distances, then projects only the voxels whose |∇φ| is off 1 by
-// more than 1 %; mean curvature and Laplacian flow use OpenVDB's LevelSetFilter (smoothLevelSet).
+// the filter's reach with upwind distances (the topology dilated once, each layer filled on the
+// leaf buffers), divides φ by its central-difference |∇φ| near the surface where that is within
+// 5 % of 1 (mean, gaussian: box filters lower |∇φ| by about their variance times the curvature
+// squared; the zero set and the signs are kept), then projects only the voxels whose |∇φ| is still
+// off 1 by more than 1 %; mean curvature and Laplacian flow use OpenVDB's LevelSetFilter
+// (smoothLevelSet).
 //
 // The scene nodes of the same names (scene.h, docs/scene-format.md) run these functions on their
 // child built with a widened band (or, for a primitive child, rasterize φ − d directly). All run
