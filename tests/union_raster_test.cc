@@ -254,6 +254,91 @@ TEST(UnionRaster, MatchesMinOfSphereDistances)
     EXPECT_GT(checked, 500000u);
 }
 
+/// Particles: `n` spheres of radius 1.5–3 voxels, half of them packed in a ball of 12 voxels
+/// around the origin (a corner of 8 internal nodes and of 8 root nodes), so that they overlap
+/// densely, the others spread over ±60 voxels.
+static std::vector<lskit::Sphere> randomParticles(Rng& r, int n, double vs)
+{
+    std::vector<lskit::Sphere> out;
+    for (int i = 0; i < n; ++i) {
+        glm::dvec3 c;
+        do c = r.box(1.0);
+        while (glm::length(c) > 1);
+        out.emplace_back(r.uni(1.5, 3) * vs, c * (i % 2 ? 12 * vs : 60 * vs));
+    }
+    return out;
+}
+
+TEST(UnionRaster, ParticlesBitIdenticalToComposite)
+{
+    // Where the band is a float (a voxel size that is a power of two) a union of small spheres
+    // takes the particle path (each sphere scattered once into the voxels within its reach, no
+    // culling tests); elsewhere (voxel 0.0083) the general path. Both must give the composite's
+    // grid exactly.
+    const struct {
+        double vs, hw;
+        std::uint64_t seed;
+    } cases[] = {{1.0 / 128, 3, 31}, {1.0 / 64, 2, 32}, {1.0 / 128, 1.5, 33}, {0.0083, 3, 34}};
+    for (const auto& c : cases) {
+        Rng r(c.seed);
+        std::vector<Shape> kids;
+        for (const lskit::Sphere& sp : randomParticles(r, 300, c.vs)) kids.push_back(leafShape({sp, Affine()}));
+        const RasterSettings s = settings(c.vs, c.hw);
+        const auto fast = lskit::buildLevelSet(unionOf(kids, false), s);
+        const auto ref = lskit::buildLevelSet(unionOf(kids, true), s);
+        ASSERT_GT(ref->activeVoxelCount(), 20000u) << c.vs;
+        EXPECT_EQ(compareExactly(*fast, *ref), "") << "voxel " << c.vs << ", band " << c.hw;
+        EXPECT_EQ(compareExactly(*ref, *fast), "") << "voxel " << c.vs << ", band " << c.hw;
+    }
+}
+
+TEST(UnionRaster, ParticleSetMatchesMinOfSphereDistances)
+{
+    // A sphere set of particles on the particle path against the analytic answer (as
+    // MatchesMinOfSphereDistances): every voxel of the box around them.
+    Rng r(41);
+    const double vs = 1.0 / 128;
+    const std::vector<lskit::Sphere> spheres = randomParticles(r, 2000, vs);
+    const lskit::SphereSet set(spheres);
+    const PlacedPrimitive p{set, Affine()};
+    const auto g = lskit::rasterizeUnion({&p}, settings(vs, 3));
+    const float bg = g->background();
+    ASSERT_EQ(double(bg), 3 * vs); // the particle path's condition
+    // The reference, sphere by sphere on a dense box: min over the spheres of float(d), each
+    // rounded once, on the voxels closer than the band plus a voxel along every axis (the
+    // others are ≥ background).
+    const int h = 68, n = 2 * h + 1;
+    std::vector<float> ref(std::size_t(n) * n * n, bg);
+    auto at = [&](int x, int y, int z) -> float& { return ref[(std::size_t(x + h) * n + (y + h)) * n + (z + h)]; };
+    for (const auto& sp : spheres) {
+        const double reach = sp.radius + 4 * vs;
+        for (int x = int(std::floor((sp.center.x - reach) / vs)); x <= int(std::ceil((sp.center.x + reach) / vs)); ++x)
+            for (int y = int(std::floor((sp.center.y - reach) / vs)); y <= int(std::ceil((sp.center.y + reach) / vs)); ++y)
+                for (int z = int(std::floor((sp.center.z - reach) / vs)); z <= int(std::ceil((sp.center.z + reach) / vs)); ++z) {
+                    const glm::dvec3 w(x * vs, y * vs, z * vs);
+                    float& f = at(x, y, z);
+                    f = std::min(f, float(glm::length(w - sp.center) - sp.radius));
+                }
+    }
+    std::size_t active = 0;
+    auto acc = g->getConstAccessor();
+    for (auto it = openvdb::CoordBBox(openvdb::Coord(-h), openvdb::Coord(h)).begin(); it; ++it) {
+        const openvdb::Coord ijk = *it;
+        const float f = at(ijk.x(), ijk.y(), ijk.z());
+        const float v = acc.getValue(ijk);
+        if (std::abs(f) < bg) {
+            ASSERT_TRUE(acc.isValueOn(ijk)) << ijk;
+            ASSERT_EQ(v, f) << ijk; // exactly: one rounding of the exact distance
+            ++active;
+        } else {
+            ASSERT_FALSE(acc.isValueOn(ijk)) << ijk;
+            ASSERT_EQ(v, f < 0 ? -bg : bg) << ijk;
+        }
+    }
+    EXPECT_EQ(active, g->activeVoxelCount()); // none outside the box
+    EXPECT_GT(active, 100000u);
+}
+
 TEST(UnionRaster, RejectsMeshesAndUnboundedWithoutDomain)
 {
     const PlacedPrimitive h{lskit::HalfSpace(glm::dvec3(0, 0, 1), 0), Affine()};

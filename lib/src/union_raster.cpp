@@ -8,14 +8,20 @@
 
 #include <openvdb/tools/Prune.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#endif
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <map>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <vector>
 
 namespace lskit {
@@ -211,6 +217,114 @@ void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, 
     }
 }
 
+/// The most voxels a particle's reach box may span along an axis (particleScatterWith()'s arrays).
+constexpr int kParticleSpan = 80;
+
+/// The 4 voxels of a block along z: row[k] = min(row[k], float(sqrt(s2 + dz[k]) − r)), as
+/// Sphere::distance() computes it, sqrt((dx·dx + dy·dy) + dz·dz) − r.
+struct BlockBase {
+    static void apply(float* row, double s2, const double* dz, double r)
+    {
+        for (int k = 0; k < 4; ++k) row[k] = std::min(row[k], float(std::sqrt(s2 + dz[k]) - r));
+    }
+};
+#if defined(__GNUC__) && defined(__x86_64__)
+#define LSKIT_PARTICLE_AVX2 1
+/// BlockBase with the 4 lanes in one AVX2 register: the same IEEE operations lane by lane (add,
+/// correctly rounded square root, subtract, round to float; min(f, row) is f < row ? f : row,
+/// as std::min(row, f)), so the same bits.
+struct BlockAvx2 {
+    __attribute__((target("avx2"))) static void apply(float* row, double s2, const double* dz, double r)
+    {
+        const __m256d d = _mm256_sub_pd(_mm256_sqrt_pd(_mm256_add_pd(_mm256_set1_pd(s2), _mm256_loadu_pd(dz))),
+                                        _mm256_set1_pd(r));
+        _mm_storeu_ps(row, _mm_min_ps(_mm256_cvtpd_ps(d), _mm_loadu_ps(row)));
+    }
+};
+#endif
+
+/// Scatters one sphere at the identity placement into the leaves of the internal node of 128³
+/// voxels at `node` (leaves[n] for the node's child n, allocated on first touch and filled with
+/// +background): v = min(v, float(d)) on every voxel within its reach, |p − c|² ≤ (r + bg)²·(1 +
+/// 1e-9), in 4-voxel blocks along z (Block::apply; a block may hold voxels beyond the reach,
+/// whose values are ≥ background and change nothing). The caller guarantees that the reach box
+/// spans at most kParticleSpan − 8 voxels.
+template<class Block>
+void particleScatterWith(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves)
+{
+    const glm::dvec3 c = s.center;
+    const double r = s.radius, reach = r + double(bg), lim2 = reach * reach * (1 + 1e-9), inv = 1 / vs;
+    int lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = std::max(int(std::floor((c[a] - reach) / vs)) - 1, node[a]);
+        hi[a] = std::min(int(std::ceil((c[a] + reach) / vs)) + 1, node[a] + int(Int1T::DIM) - 1);
+        if (lo[a] > hi[a]) return;
+    }
+    // dz² on the 4-aligned z range around the box (a block never leaves the node: it is 128-aligned).
+    const int za = lo[2] & ~3, zb = hi[2] | 3;
+    alignas(32) double dz2[kParticleSpan];
+    for (int z = za; z <= zb; ++z) {
+        const double t = double(z) * vs - c.z;
+        dz2[z - za] = t * t;
+    }
+    for (int x = lo[0]; x <= hi[0]; ++x) {
+        const double dx = double(x) * vs - c.x;
+        const double dxx = dx * dx;
+        if (dxx > lim2) continue;
+        const int sx = ((x - node[0]) >> 3) << 8, vx = (x & 7) << 6;
+        for (int y = lo[1]; y <= hi[1]; ++y) {
+            const double dy = double(y) * vs - c.y;
+            const double s2 = dxx + dy * dy;
+            if (s2 > lim2) continue; // the whole row is beyond the reach
+            // The voxels of the row within the reach, |z·vs − c.z| ≤ w (a superset: floor, ceil).
+            // (times 1/vs, and a voxel more on each side for its rounding).
+            const double w = std::sqrt(lim2 - s2);
+            const int z0 = std::max(lo[2], int(std::floor((c.z - w) * inv)) - 1);
+            const int z1 = std::min(hi[2], int(std::ceil((c.z + w) * inv)) + 1);
+            const int sxy = sx | (((y - node[1]) >> 3) << 4), vxy = vx | ((y & 7) << 3);
+            for (int z = z0 & ~3; z <= z1; z += 4) {
+                LeafT*& leaf = leaves[sxy | ((z - node[2]) >> 3)];
+                if (!leaf) {
+                    leaf = new LeafT(openvdb::PartialCreate(), Coord(x & ~7, y & ~7, z & ~7), bg, false);
+                    leaf->buffer().allocate(); // filled here, once: no fill by the constructor
+                    std::fill(leaf->buffer().data(), leaf->buffer().data() + LeafT::SIZE, bg);
+                }
+                Block::apply(leaf->buffer().data() + (vxy | (z & 7)), s2, dz2 + (z - za), r);
+            }
+        }
+    }
+}
+
+void particleScatterBase(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves)
+{
+    particleScatterWith<BlockBase>(s, node, vs, bg, leaves);
+}
+#if LSKIT_PARTICLE_AVX2
+// flatten: everything inlined here, in AVX2 code (BlockAvx2::apply cannot be inlined into a
+// function compiled for the baseline).
+__attribute__((target("avx2"), flatten)) void particleScatterAvx2(const Sphere& s, const Coord& node, double vs,
+                                                                  float bg, LeafT** leaves)
+{
+    particleScatterWith<BlockAvx2>(s, node, vs, bg, leaves);
+}
+#endif
+
+using ParticleScatterFn = void (*)(const Sphere&, const Coord&, double, float, LeafT**);
+
+/// particleScatterAvx2 where the processor has AVX2 and LSKIT_SIMD is not "base" (the
+/// quadric kernels' switch, for testing the baseline), else particleScatterBase.
+ParticleScatterFn particleScatterFn()
+{
+    static const ParticleScatterFn fn = [] {
+#if LSKIT_PARTICLE_AVX2
+        const char* env = std::getenv("LSKIT_SIMD");
+        if (__builtin_cpu_supports("avx2") && !(env && std::string(env) == "base")) return &particleScatterAvx2;
+#endif
+        return &particleScatterBase;
+    }();
+    return fn;
+}
+
 /// The items of one leaf shape of the union: one (a primitive or a quadric) or many (a SphereSet).
 class Group {
 public:
@@ -220,6 +334,8 @@ public:
     virtual Bounds bounds(std::size_t i) const = 0;
     virtual double centre(std::size_t i, const Coord& o, int dim, const Geometry& g, bool& near) const = 0;
     virtual void leaf(std::size_t i, const Coord& o, const Geometry& g, float* v, std::uint8_t& done) const = 0;
+    /// Item `i` as a sphere at the identity placement (its field Sphere::distance()), or null.
+    virtual const Sphere* sphereAt(std::size_t) const { return nullptr; }
 };
 
 /// A single item with distance functor Fn.
@@ -238,6 +354,11 @@ public:
     {
         if constexpr (std::is_same_v<Fn, detail::LocalDistance<Sphere>>) sphereLeafContribution(mFn.prim, o, g, v, done);
         else leafContribution(mFn, o, g, v, done);
+    }
+    const Sphere* sphereAt(std::size_t) const override
+    {
+        if constexpr (std::is_same_v<Fn, detail::LocalDistance<Sphere>>) return &mFn.prim;
+        else return nullptr;
     }
 
 private:
@@ -258,7 +379,7 @@ public:
     Bounds bounds(std::size_t i) const override
     {
         const Sphere& s = (*mSet.spheres)[i];
-        return mPlace.apply(s.bounds());
+        return mIdentity ? s.bounds() : mPlace.apply(s.bounds()); // the same numbers at the identity
     }
     double centre(std::size_t i, const Coord& o, int dim, const Geometry& g, bool& near) const override
     {
@@ -272,6 +393,7 @@ public:
         if (mIdentity) sphereLeafContribution(s, o, g, v, done);
         else leafContribution(detail::PlacedDistance<Sphere>{s, mLin, mShift, mScale}, o, g, v, done);
     }
+    const Sphere* sphereAt(std::size_t i) const override { return mIdentity ? &(*mSet.spheres)[i] : nullptr; }
 
 private:
     const SphereSet& mSet;
@@ -332,21 +454,40 @@ public:
         std::vector<std::uint32_t> itemGroup;
         std::vector<std::uint32_t> itemSub;
         std::map<Coord, std::vector<std::uint32_t>> tops; // root child origin → items
-        for (std::size_t gi = 0; gi < mGroups.size(); ++gi) {
-            const Group& grp = *mGroups[gi];
-            for (std::size_t i = 0; i < grp.size(); ++i) {
-                const Bounds b = grp.bounds(i);
-                const CoordBBox clip = detail::activeIndexBox(b, mS);
-                if (clip.empty()) continue;
-                const auto id = std::uint32_t(mOuter.size());
-                itemGroup.push_back(std::uint32_t(gi));
-                itemSub.push_back(std::uint32_t(i));
-                mOuter.push_back(outerBox(b));
-                const Coord lo = clip.min() & ~(Int2T::DIM - 1), hi = clip.max();
-                for (int x = lo.x(); x <= hi.x(); x += Int2T::DIM)
-                    for (int y = lo.y(); y <= hi.y(); y += Int2T::DIM)
-                        for (int z = lo.z(); z <= hi.z(); z += Int2T::DIM) tops[Coord(x, y, z)].push_back(id);
+        // The particle path (buildInt1Particles()) when every item is a small sphere at the
+        // identity placement, the band is a float (background == band) and the domain clips
+        // nothing (see there why the grid is then the same).
+        // Particles go in the Morton order of their leaves, so that a job reads its spheres and
+        // writes its leaves in nearby memory; the other items in the leaves' order.
+        std::vector<Sphere> visit; // the particles in order
+        mParticles = particlePath(visit);
+        // An item: its bounds (world), the groups and items it came from (none for particles,
+        // whose field is mPart[id]'s).
+        auto addItem = [&](const Bounds& b, std::uint32_t gi, std::uint32_t i, const Sphere* sp) {
+            const CoordBBox clip = detail::activeIndexBox(b, mS);
+            if (clip.empty()) return;
+            const auto id = std::uint32_t(mOuter.size());
+            if (sp) {
+                mPart.push_back(*sp);
+            } else {
+                itemGroup.push_back(gi);
+                itemSub.push_back(i);
             }
+            mOuter.push_back(outerBox(b));
+            const Coord lo = clip.min() & ~(Int2T::DIM - 1), hi = clip.max();
+            for (int x = lo.x(); x <= hi.x(); x += Int2T::DIM)
+                for (int y = lo.y(); y <= hi.y(); y += Int2T::DIM)
+                    for (int z = lo.z(); z <= hi.z(); z += Int2T::DIM) tops[Coord(x, y, z)].push_back(id);
+        };
+        if (mParticles) {
+            // Sphere::bounds(): the same numbers as the groups' bounds at the identity placement.
+            mPart.reserve(visit.size());
+            for (const Sphere& sp : visit) addItem(sp.bounds(), 0, 0, &sp);
+            std::vector<Sphere>().swap(visit);
+        } else {
+            for (std::size_t gi = 0; gi < mGroups.size(); ++gi)
+                for (std::size_t i = 0; i < mGroups[gi]->size(); ++i)
+                    addItem(mGroups[gi]->bounds(i), std::uint32_t(gi), std::uint32_t(i), nullptr);
         }
         mItemGroup = std::move(itemGroup);
         mItemSub = std::move(itemSub);
@@ -412,7 +553,9 @@ public:
                         return;
                     }
                     Job& j = jobs[i];
-                    j.result = buildInt1(j.origin, lists[j.list].data() + j.offset, j.count, j.tile);
+                    const std::uint32_t* items = lists[j.list].data() + j.offset;
+                    j.result = mParticles ? buildInt1Particles(j.origin, items, j.count, j.tile)
+                                          : buildInt1(j.origin, items, j.count, j.tile);
                     if (mS.progress) {
                         std::lock_guard<std::mutex> lock(progressMutex);
                         mS.progress(double(++done) / double(jobs.size()), "rasterize");
@@ -452,6 +595,64 @@ private:
         return box;
     }
 
+    /// Whether the particle path applies (see buildInt1Particles()): the background is the band
+    /// (a float), the domain clips nothing, and every item is a small sphere at the identity
+    /// placement. If so, `visit` gets every sphere in the Morton order of the leaves their
+    /// centres are in (ties in the order of the groups and items).
+    bool particlePath(std::vector<Sphere>& visit) const
+    {
+        if (!(double(mG.bg) == mG.band) || !unclippedBox() || mBox.empty()) return false;
+        std::size_t n = 0;
+        for (const auto& g : mGroups) n += g->size();
+        if (n >= std::size_t(1) << 32) return false;
+        struct Key {
+            std::uint64_t morton;
+            std::uint32_t group, item;
+            Sphere sphere; // a copy, so that the items are then read in order
+        };
+        std::vector<Key> keys;
+        keys.reserve(n);
+        const Coord base = mBox.min() >> 3;
+        for (std::size_t gi = 0; gi < mGroups.size(); ++gi) {
+            const Group& grp = *mGroups[gi];
+            for (std::size_t i = 0; i < grp.size(); ++i) {
+                const Sphere* sp = grp.sphereAt(i);
+                if (!sp || !isParticle(*sp)) return false;
+                std::uint64_t m = 0;
+                for (int a = 0; a < 3; ++a) {
+                    const double v = std::floor(sp->center[a] / mG.vs) / 8;
+                    const auto cell = std::uint64_t(std::clamp(std::floor(v) - base[a], 0.0, double((1 << 21) - 1)));
+                    for (int b = 0; b < 21; ++b) m |= ((cell >> b) & 1u) << (3 * b + (2 - a));
+                }
+                keys.push_back({m, std::uint32_t(gi), std::uint32_t(i), *sp});
+            }
+        }
+        tbb::parallel_sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) {
+            return a.morton != b.morton ? a.morton < b.morton : (a.group != b.group ? a.group < b.group : a.item < b.item);
+        });
+        visit.clear();
+        visit.reserve(keys.size());
+        for (const Key& k : keys) visit.push_back(k.sphere);
+        return true;
+    }
+
+    /// True when the domain does not clip the active box of the whole union.
+    bool unclippedBox() const
+    {
+        RasterSettings open = mS;
+        open.domain = Bounds::infinite();
+        return mAll.isFinite() && detail::activeIndexBox(mAll, open) == mBox;
+    }
+
+    /// A sphere small enough for particleScatterWith(): its reach box fits its arrays, and its
+    /// inside deeper than the band is at most 8 voxels deep (the particle path evaluates the
+    /// whole ball, where the general path culls octants deep inside).
+    bool isParticle(const Sphere& sp) const
+    {
+        const double reach = sp.radius + double(mG.bg);
+        return 2 * reach / mG.vs + 4 <= kParticleSpan - 8 && sp.radius <= double(mG.bg) + 8 * mG.vs;
+    }
+
     bool overlaps(const Coord& o, int dim) const { return mBox.hasOverlap(CoordBBox(o, o.offsetBy(dim - 1))); }
 
     /// min over `items` of their centre values on the node of `dim` voxels at `o`; `near` is
@@ -463,7 +664,8 @@ private:
         for (std::size_t k = 0; k < count; ++k) {
             const std::uint32_t id = items[k];
             bool nr = false;
-            const double d = mGroups[mItemGroup[id]]->centre(mItemSub[id], o, dim, mG, nr);
+            const double d = mParticles ? sphereCentre(mPart[id], o, dim, mG, nr)
+                                        : mGroups[mItemGroup[id]]->centre(mItemSub[id], o, dim, mG, nr);
             if (!nr && d < 0) { // the whole node is inside this item: nothing else matters
                 near = false;
                 return d;
@@ -548,20 +750,59 @@ private:
         return node;
     }
 
-    /// The leaf at `o` from its items, clamped and masked as SparseRasterizer::buildLeaf(); null
-    /// when no voxel is in the band (then `first` is the value of voxel 0).
-    LeafT* buildLeaf(const Coord& o, const std::uint32_t* items, std::size_t count, float& first) const
+    /// buildInt1() for particles (mParticles): each sphere of the node is scattered into the
+    /// leaves within its reach (particleScatterWith()), in the items' order (the Morton order of
+    /// the leaves their centres are in, for the cache), with no culling test per sphere and leaf.
+    ///
+    /// The same grid as buildInt1(): with background == band (a float), a voxel's value in
+    /// buildInt1() is decided by u = min over the spheres of float(d) alone — active with value
+    /// u when |u| < bg, else inactive ±bg with u's sign. A sphere culled there (a leaf or octant
+    /// beyond its band) has |d| > band = bg on those voxels, so float(d) is ≥ bg (no change to
+    /// the min) or ≤ −bg (as the −bg it writes); a row beyond its reach has d ≥ bg. Here u is
+    /// computed on every voxel within some sphere's reach (and is ≥ bg elsewhere), so the active
+    /// voxels, their values and the signs of the inactive ones are the same. A leaf is kept when
+    /// it has an active voxel in mBox; buildInt1() keeps the same leaves, and its tiles have the
+    /// sign of u on their voxels: the sign of voxel 0 of a touched leaf slot, + for an untouched
+    /// one (no sphere reaches it; one holding it inside would reach it). With the domain not
+    /// clipping mBox, the leaf slots outside mBox are outside every sphere's band (+) as there.
+    Int1T* buildInt1Particles(const Coord& origin, const std::uint32_t* items, std::size_t count, float& tile) const
     {
-        alignas(64) float v[LeafT::SIZE];
-        std::fill(v, v + LeafT::SIZE, mG.bg);
-        std::uint8_t done = 0;
-        for (std::size_t k = 0; k < count && done != 0xff; ++k) {
-            const std::uint32_t id = items[k];
-            mGroups[mItemGroup[id]]->leaf(mItemSub[id], o, mG, v, done);
+        const float bg = mG.bg;
+        std::vector<LeafT*> leaves(Int1T::NUM_VALUES, nullptr);
+        const ParticleScatterFn scatter = particleScatterFn();
+        for (std::size_t k = 0; k < count; ++k) scatter(mPart[items[k]], origin, mG.vs, bg, leaves.data());
+
+        auto* node = new Int1T(origin, bg, false);
+        bool anyChild = false, anyNeg = false, anyPos = false;
+        for (openvdb::Index n = 0; n < Int1T::NUM_VALUES; ++n) {
+            LeafT* leaf = leaves[n];
+            if (!leaf) {
+                anyPos = true;
+                continue;
+            }
+            if (finishLeaf(*leaf)) {
+                node->addChild(leaf);
+                anyChild = true;
+                continue;
+            }
+            const bool neg = leaf->buffer().data()[0] < 0;
+            delete leaf;
+            (neg ? anyNeg : anyPos) = true;
+            if (neg) node->addTile(n, -bg, false);
         }
+        if (!anyChild && !(anyNeg && anyPos)) {
+            tile = anyNeg ? -bg : bg;
+            delete node;
+            return nullptr;
+        }
+        return node;
+    }
+
+    /// The active mask of the values v of the leaf at `o` (|v| < bg, inside mBox), as words.
+    bool bandMask(const float* v, const Coord& o, std::uint64_t words[LeafT::SIZE / 64]) const
+    {
         const float bg = mG.bg;
         const bool whole = mBox.isInside(CoordBBox(o, o.offsetBy(7)));
-        std::uint64_t words[LeafT::SIZE / 64];
         std::uint64_t any = 0;
         for (int w = 0; w < int(LeafT::SIZE / 64); ++w) {
             std::uint64_t bits = 0;
@@ -581,11 +822,43 @@ private:
             words[w] = bits;
             any |= bits;
         }
-        if (!any) {
+        return any != 0;
+    }
+
+    /// Masks and clamps a leaf holding its values (as buildLeaf() does); false, leaving the
+    /// values as they are, when no voxel is active.
+    bool finishLeaf(LeafT& leaf) const
+    {
+        float* data = leaf.buffer().data();
+        std::uint64_t words[LeafT::SIZE / 64];
+        if (!bandMask(data, leaf.origin(), words)) return false;
+        auto& mask = leaf.getValueMask();
+        for (int w = 0; w < int(LeafT::SIZE / 64); ++w) mask.template getWord<std::uint64_t>(w) = words[w];
+        const float bg = mG.bg;
+        for (int n = 0; n < int(LeafT::SIZE); ++n)
+            if (!((words[n >> 6] >> (n & 63)) & 1)) data[n] = std::copysign(bg, data[n]);
+        return true;
+    }
+
+    /// The leaf at `o` from its items, clamped and masked as SparseRasterizer::buildLeaf(); null
+    /// when no voxel is in the band (then `first` is the value of voxel 0).
+    LeafT* buildLeaf(const Coord& o, const std::uint32_t* items, std::size_t count, float& first) const
+    {
+        alignas(64) float v[LeafT::SIZE];
+        std::fill(v, v + LeafT::SIZE, mG.bg);
+        std::uint8_t done = 0;
+        for (std::size_t k = 0; k < count && done != 0xff; ++k) {
+            const std::uint32_t id = items[k];
+            mGroups[mItemGroup[id]]->leaf(mItemSub[id], o, mG, v, done);
+        }
+        const float bg = mG.bg;
+        std::uint64_t words[LeafT::SIZE / 64];
+        if (!bandMask(v, o, words)) {
             first = v[0];
             return nullptr;
         }
-        auto* leaf = new LeafT(o, bg, false);
+        auto* leaf = new LeafT(openvdb::PartialCreate(), o, bg, false);
+        leaf->buffer().allocate(); // every value is written below: no fill
         float* data = leaf->buffer().data();
         auto& mask = leaf->getValueMask();
         for (int w = 0; w < int(LeafT::SIZE / 64); ++w) mask.template getWord<std::uint64_t>(w) = words[w];
@@ -601,6 +874,8 @@ private:
     CoordBBox mBox;
     std::vector<CoordBBox> mOuter;
     std::vector<std::uint32_t> mItemGroup, mItemSub;
+    bool mParticles = false;
+    std::vector<Sphere> mPart; ///< item → its sphere, on the particle path
 };
 
 } // namespace

@@ -11,6 +11,14 @@
 // that sign. Inside a leaf, each item is culled per leaf and per octant exactly as its own
 // rasterization would be, and the voxel keeps the minimum of the items' float values.
 //
+// Particles (every item a sphere at the identity placement whose reach, radius + band, spans
+// at most 72 voxels and whose radius is at most the band + 8 voxels) take a shorter path when
+// the band is a float (e.g. a voxel size that is a power of two) and the domain clips nothing:
+// the spheres are sorted in the Morton order of their leaves, and each internal node of 128³
+// voxels scatters each of its spheres once into the voxels within its reach (AVX2 where the
+// processor has it), allocating a leaf on first touch, without the per-leaf and per-octant
+// culling tests; the grid is the same (union_raster.cpp says why).
+//
 // The result is bit-identical (values, active set, the signs of inactive tiles, after
 // pruneLevelSet) to rasterizing each item alone and combining the grids with
 // openvdb::tools::csgUnion, for every item whose band is not clipped by the domain (see
