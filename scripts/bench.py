@@ -694,8 +694,9 @@ def main(argv=None):
     # --- 9. particles (issue 15): 1 M spheres from a binary PLY -------------------------------------
     # make_particles.py writes the particles (radius 1.5-3 voxels of 1/1024, in a ball of radius
     # 0.3); bench_particles times lskit's one-pass union against ParticlesToLevelSet in-process;
-    # end to end `lskit build` of a spheres node against vdb_tool -points2ls (one radius: the mean
-    # 2.25 voxels; vdb_tool reads x y z only); the scaling fit over particle counts (in-process).
+    # end to end `lskit build` of a spheres node against vdb_tool -points2ls, both reading the
+    # same x y z file with one radius (the mean, 2.25 voxels: vdb_tool takes one; the file with
+    # radii would override the node's radius); the scaling fit over particle counts (in-process).
     BENCH_PARTICLES = os.path.join(BIN, "bench_particles")
     if want(9) and not os.access(BENCH_PARTICLES, os.X_OK):
         notes.append(f"Task 9 skipped: {BENCH_PARTICLES} is missing (build the bench_particles target).")
@@ -731,7 +732,7 @@ def main(argv=None):
                          f"{bp.get('openvdb_skipped_small', '?')} small particle(s); lskit grid {bp['lskit_mem_bytes'] / 2**20:.0f} MiB",
                     short=f"{count:,} particles in-process")
         sc9 = write_json(f"t9_particles_{count}.json", {"lskit": 1, "voxel_size": vs9, "half_width": HALF_WIDTH, "name": "particles",
-                         "shape": {"type": "spheres", "file": pts, "radius": 2.25 * vs9}})
+                         "shape": {"type": "spheres", "file": pts_xyz, "radius": 2.25 * vs9}})
         lo, vo = tmp("t9_lskit.vdb"), tmp("t9_vdbtool.vdb")
         A = {"cmd": [LSKIT, "build", sc9, "-o", lo, "--quiet"], "out": [lo]}
         B = {"cmd": [VDB_TOOL, "-read", pts_xyz, "-points2ls", f"voxel={vs9!r}", "radius=2.25", f"width={HALF_WIDTH}",
@@ -741,11 +742,11 @@ def main(argv=None):
         raw["9b_particles_end_to_end"] = {"lskit": la, "vdb_tool": vb, "meta": meta, "lskit_file": li, "vdb_tool_file": vi}
         mem_note = ""
         if la.get("ok") and "lskit_mem_bytes" in bp:
-            mem_note = (f"; lskit peak RSS {la['median_rss_kib'] * 1024 / bp['lskit_mem_bytes']:.2f}× its grid's memory "
-                        f"(target ≤ 2×)")
+            mem_note = (f"; lskit peak RSS {la['median_rss_kib'] * 1024 / bp['lskit_mem_bytes']:.2f}× the in-process grid's memory "
+                        f"(radii 1.5–3 voxels; target ≤ 2×)")
         add_row("9b", f"{count:,} particles from a binary PLY, `lskit build` (spheres node) end to end", la,
                 "vdb_tool -read -points2ls radius=2.25 -write", vb, 0.5, voxels=(li.get("active_voxels"), vi.get("active_voxels")),
-                note=f"vdb_tool: one radius (the mean, 2.25 voxels) for all, x y z only{mem_note}; "
+                note=f"both sides read the x y z file with one radius (the mean, 2.25 voxels) for all{mem_note}; "
                      f"{CFG['particle_repeats']} run(s) a side, no warm-up", short=f"{count:,} particles end to end")
         sizes, times = [], []
         for n in CFG["particle_sizes"]:
