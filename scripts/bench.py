@@ -108,14 +108,16 @@ def main(argv=None):
     BIN = os.path.join(opt["build"], "bin")
     LSKIT, BENCH_SPHERE, BENCH_SCENE = (os.path.join(BIN, n) for n in ("lskit", "bench_sphere", "bench_scene"))
     VDB_TOOL, VDB_PRINT, PERF = shutil.which("vdb_tool"), shutil.which("vdb_print"), shutil.which("perf")
-    # The benchmark programs are not in the default build (tools/CMakeLists.txt): build the missing ones.
-    needed = [("lskit", LSKIT)] + ([("bench_sphere", BENCH_SPHERE), ("bench_scene", BENCH_SCENE)] if want_old else []) \
-        + ([("bench_particles", os.path.join(BIN, "bench_particles"))] if want(9) else [])
-    missing = [t for t, p in needed if not os.access(p, os.X_OK)]
-    if missing and os.path.exists(os.path.join(opt["build"], "CMakeCache.txt")):
-        print(f"bench.py: building {' '.join(missing)} in {opt['build']}", file=sys.stderr, flush=True)
-        subprocess.run(["cmake", "--build", opt["build"], "--target", *missing], check=False,
-                       stdout=subprocess.DEVNULL)
+    # The benchmark programs are not in the default build (tools/CMakeLists.txt), so an existing one
+    # may be older than the sources: build every program the tasks need (a no-op when up to date),
+    # and stop if that fails rather than time a stale binary.
+    needed = ["lskit_cli"] + (["bench_sphere", "bench_scene"] if want_old else []) \
+        + (["bench_particles"] if want(9) else [])
+    if os.path.exists(os.path.join(opt["build"], "CMakeCache.txt")):
+        print(f"bench.py: building {' '.join(needed)} in {opt['build']}", file=sys.stderr, flush=True)
+        built = subprocess.run(["cmake", "--build", opt["build"], "--target", *needed], stdout=subprocess.DEVNULL)
+        if built.returncode != 0:
+            sys.exit(f"bench.py: building {' '.join(needed)} in {opt['build']} failed (exit {built.returncode})")
     for p, what in ((LSKIT, "lskit"), (BENCH_SPHERE, "bench_sphere"), (BENCH_SCENE, "bench_scene")):
         if what != "lskit" and not want_old: continue  # tasks 8 to 11 need lskit (and bench_particles) only
         if not os.access(p, os.X_OK):
