@@ -28,6 +28,7 @@
 
 #include <fcntl.h>
 #include <sys/resource.h>
+#include <time.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -570,9 +571,13 @@ TEST(FuzzRegression, SingularTrsScaleIsASceneErrorWithItsPointer)
 /// Runs `argv` (argv[0] a path) directly, stderr to a file, and measures that child alone: its
 /// exit code, wall time and peak resident memory (wait4's rusage, so other children of the test
 /// process do not count).
+/// A finished child process: its exit code, its CPU time (user + system, all its threads) and
+/// peak RSS from wait4, and its standard error. The fuzz regressions below bound the CPU time,
+/// not the wall time: what they guard against is work (loops of 30–40 s over a failed stream),
+/// and CPU time does not grow when other builds share the machine.
 struct Measured {
     int exitCode = -1;
-    double seconds = 0;
+    double cpuSeconds = 0;
     long maxRssKiB = 0;
     std::string err;
 };
@@ -584,7 +589,6 @@ Measured runMeasured(const std::vector<std::string>& argv)
     std::vector<char*> args;
     for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
     args.push_back(nullptr);
-    const auto t0 = std::chrono::steady_clock::now();
     const pid_t pid = ::fork();
     if (pid == 0) {
         const int fd = ::open(errPath.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
@@ -601,11 +605,19 @@ Measured runMeasured(const std::vector<std::string>& argv)
     int status = 0;
     struct rusage ru {};
     if (::wait4(pid, &status, 0, &ru) != pid) return m;
-    m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    m.cpuSeconds = double(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) + 1e-6 * double(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
     m.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
     m.maxRssKiB = ru.ru_maxrss;
     m.err = lskit_test::readFile(errPath);
     return m;
+}
+
+/// CPU time (user + system, all threads) of this process so far.
+double processCpuSeconds()
+{
+    timespec t {};
+    ::clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
 }
 
 /// Peak RSS of `lskit --version`: what the process costs before it reads anything (the libraries,
@@ -623,7 +635,7 @@ TEST(FuzzRegression, VdbWithAHugeMetadataLengthIsRejectedBeforeOpenVdbReadsIt)
     // (31.7 s and 5.0 GB peak RSS for `lskit info`). lskit's structural check (vdb_validate.h)
     // now rejects the length against the file size before OpenVDB sees the file.
     const std::string path = lskit_test::sourcePath("tests/data/fuzz/vdb-metadata-huge-length.vdb").string();
-    const auto t0 = std::chrono::steady_clock::now();
+    const double cpu0 = processCpuSeconds();
     try {
         lskit::readVdb(path);
         ADD_FAILURE() << "accepted";
@@ -633,15 +645,15 @@ TEST(FuzzRegression, VdbWithAHugeMetadataLengthIsRejectedBeforeOpenVdbReadsIt)
             << e.what();
         EXPECT_TRUE(contains(e.what(), "is 1701603686 bytes long, but only 10322 bytes remain in the file")) << e.what();
     }
-    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
+    EXPECT_LT(processCpuSeconds() - cpu0, 1.0) << "CPU seconds";
 
-    // The command line: exit 2 with that message, well under a second, and with no more memory
+    // The command line: exit 2 with that message, well under a CPU second, and with no more memory
     // than the process needs anyway: at most 150 MiB above `lskit --version` (about 35 MiB in a
     // release build, several times that under AddressSanitizer); the old path peaked at 5.0 GB.
     const Measured m = runMeasured({LSKIT_CLI, "info", path});
     EXPECT_EQ(m.exitCode, 2) << m.err;
     EXPECT_TRUE(contains(m.err, path + ": truncated or corrupt VDB file: at byte 537")) << m.err;
-    EXPECT_LT(m.seconds, 1.0) << m.err;
+    EXPECT_LT(m.cpuSeconds, 1.0) << "CPU seconds; " << m.err;
     EXPECT_GT(m.maxRssKiB, 0);
     EXPECT_LT(m.maxRssKiB, baselineRssKiB() + 150 * 1024) << "peak RSS in KiB";
 }
@@ -657,7 +669,7 @@ TEST(FuzzRegression, VdbRootNodeCountsBeyondTheFileAreRejectedAtOnce)
     EXPECT_TRUE(contains(m.err, path + ": truncated or corrupt VDB file: at byte 1075: the root node of grid "
                                        "\"spheres_union\" claims 577073249 tiles and 175841338 child nodes"))
         << m.err;
-    EXPECT_LT(m.seconds, 1.0) << m.err;
+    EXPECT_LT(m.cpuSeconds, 1.0) << "CPU seconds; " << m.err;
 }
 
 TEST(FuzzRegression, VdbLeafBufferWithAHugeCompressedSizeIsABadFile)
@@ -670,7 +682,7 @@ TEST(FuzzRegression, VdbLeafBufferWithAHugeCompressedSizeIsABadFile)
     const Measured m = runMeasured({LSKIT_CLI, "info", path});
     EXPECT_EQ(m.exitCode, 2) << m.err;
     EXPECT_TRUE(contains(m.err, path + ": truncated or corrupt VDB file: at byte ")) << m.err;
-    EXPECT_LT(m.seconds, 1.0) << m.err;
+    EXPECT_LT(m.cpuSeconds, 1.0) << "CPU seconds; " << m.err;
     EXPECT_LT(m.maxRssKiB, baselineRssKiB() + 150 * 1024) << "peak RSS in KiB";
 }
 
