@@ -181,6 +181,15 @@ struct Poller {
 
 using LeafT = TreeT::LeafNodeType;
 
+/// The voxel at local (x, y, z) of a leaf (each in [−8, 16)) whose 27 neighbours' numbers are `nb`
+/// (index (a + 1)·9 + (b + 1)·3 + c + 1 for the leaf offset by 8·(a, b, c), −1: none), as leaf
+/// number · 512 + offset, or −1.
+inline int64_t neighbourVoxel(const std::array<int32_t, 27>& nb, int x, int y, int z)
+{
+    const int32_t l = nb[((x >> 3) + 1) * 9 + ((y >> 3) + 1) * 3 + (z >> 3) + 1];
+    return l < 0 ? -1 : int64_t(l) * 512 + (((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
+}
+
 /// The 27 leaves around each leaf of a LeafManager (its own in the middle), as leaf indices (−1:
 /// no leaf there), so that a stencil reads its neighbours straight from the buffers. A voxel is
 /// named by its leaf's index and its local coordinates, each in [−8, 16).
@@ -209,8 +218,7 @@ public:
     /// The voxel at local (x, y, z) of leaf n as leaf index · 512 + offset, or −1.
     int64_t at(size_t n, int x, int y, int z) const
     {
-        const int32_t l = mNb[n][((x >> 3) + 1) * 9 + ((y >> 3) + 1) * 3 + (z >> 3) + 1];
-        return l < 0 ? -1 : int64_t(l) * 512 + (((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
+        return neighbourVoxel(mNb[n], x, y, z);
     }
 
 private:
@@ -252,8 +260,7 @@ public:
     /// The voxel at local (x, y, z) of leaf n (each in [−8, 16)) as leaf number · 512 + offset, or −1.
     int64_t at(int32_t n, int x, int y, int z) const
     {
-        const int32_t l = mNb[n][((x >> 3) + 1) * 9 + ((y >> 3) + 1) * 3 + (z >> 3) + 1];
-        return l < 0 ? -1 : int64_t(l) * 512 + (((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
+        return neighbourVoxel(mNb[n], x, y, z);
     }
 
 private:
