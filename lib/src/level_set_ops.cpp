@@ -256,6 +256,9 @@ public:
         return n;
     }
     size_t size() const { return mOrigin.size(); }
+    /// The number of leaf n's neighbour k of the 27 ((a + 1)·9 + (b + 1)·3 + c + 1 for the leaf
+    /// offset by 8·(a, b, c)), or −1.
+    int32_t neighbour(int32_t n, int k) const { return mNb[n][k]; }
     const Coord& origin(int32_t n) const { return mOrigin[n]; }
     /// The voxel at local (x, y, z) of leaf n (each in [−8, 16)) as leaf number · 512 + offset, or −1.
     int64_t at(int32_t n, int x, int y, int z) const
@@ -273,6 +276,24 @@ private:
     std::vector<Coord> mOrigin;
     std::vector<std::array<int32_t, 27>> mNb;
 };
+
+/// The 512 voxels of a leaf as bits: word x holds bit (y << 3) | z, so bit `pos` of the leaf's
+/// offset (x << 6 | y << 3 | z) is bit pos & 63 of word pos >> 6 (the layout of OpenVDB's NodeMask<3>).
+struct LeafBits {
+    uint64_t w[8] = {};
+    bool any() const
+    {
+        uint64_t o = 0;
+        for (uint64_t v : w) o |= v;
+        return o != 0;
+    }
+    bool test(int pos) const { return (w[pos >> 6] >> (pos & 63)) & 1u; }
+};
+
+constexpr uint64_t kZ0 = 0x0101010101010101ull; // the voxels with z = 0 of a word
+constexpr uint64_t kZ7 = 0x8080808080808080ull; // z = 7
+constexpr uint64_t kY0 = 0x00000000000000ffull; // y = 0
+constexpr uint64_t kY7 = 0xff00000000000000ull; // y = 7
 
 /// Reads a voxel near leaf n (local coordinates in [−8, 16)) straight from the leaf buffers; where
 /// there is no leaf, from the tree (a tile or the background).
@@ -448,6 +469,9 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
     return out;
 }
 
+openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
+                                        double exactHi, const std::function<bool()>& interrupted);
+
 /// The input extended to cover the levels [lo, hi] widened by the result's band plus the
 /// interpolant's reach (3 voxels) on the sides where voxels are projected; `exactAbove`
 /// (`exactBelow`): beyond hi (below lo) values are taken as they are, the result's band suffices.
@@ -456,8 +480,16 @@ openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, doubl
 {
     const double vs = grid.voxelSize()[0], w = s.halfWidth * vs, reach = 3.5 * vs;
     const bool exact = s.exactInput;
-    return extendBand(grid, lo - w - (exact && exactBelow ? vs : reach), hi + w + (exact && exactAbove ? vs : reach),
-                      s.interrupted);
+    const double below = lo - w - (exact && exactBelow ? vs : reach), above = hi + w + (exact && exactAbove ? vs : reach);
+    // Exact distances are needed where the result takes them as they are (its own values) and
+    // within the interpolant's reach of the levels (the taps around a point on a level). Beyond
+    // that, on a side where an exact input's voxels are tested by the ray (lowerBoundAttainedOnGrid)
+    // or projected, the extension's voxels are only taps of the interpolant's gradient at the
+    // result's voxels (a direction: a carried foot's distance, a few hundredths of a voxel over
+    // the exact one, is good enough) and need not be refined.
+    const double exactLo = exact && !exactBelow ? lo - std::max(w, reach) : below;
+    const double exactHi = exact && !exactAbove ? hi + std::max(w, reach) : above;
+    return extendBandExact(grid, below, above, exactLo, exactHi, s.interrupted);
 }
 
 } // namespace
@@ -552,8 +584,79 @@ void LevelSetOp::validate() const
     }
 }
 
-openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, double hi,
-                                   const std::function<bool()>& interrupted)
+namespace {
+
+/// The per-voxel state of extendBand for one registered leaf: each voxel's foot (offset from the
+/// voxel, world units) and the layer it was reached in.
+struct ExtLeaf {
+    openvdb::Vec3f foot[512];
+    uint16_t layer[512];
+};
+
+/// The 26-neighbour dilation of the bits `f` of every registered leaf, by axis (z, then y, then
+/// x: the cube is the product of three segments), each pass reading the leaf's neighbours across
+/// that axis's faces. Every leaf that can receive a bit must be registered.
+void dilate26(const LeafRegistry& reg, const std::vector<LeafBits>& f, std::vector<LeafBits>& out)
+{
+    const size_t n = f.size();
+    std::vector<LeafBits> a(n), b(n);
+    auto forLeaves = [n](auto&& fn) {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, n), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t i = r.begin(); i < r.end(); ++i) fn(int32_t(i));
+        });
+    };
+    forLeaves([&](int32_t i) {
+        const int32_t zm = reg.neighbour(i, 12), zp = reg.neighbour(i, 14);
+        for (int x = 0; x < 8; ++x) {
+            const uint64_t v = f[i].w[x];
+            uint64_t r = v | ((v << 1) & ~kZ0) | ((v >> 1) & ~kZ7);
+            if (zm >= 0) r |= (f[zm].w[x] & kZ7) >> 7;
+            if (zp >= 0) r |= (f[zp].w[x] & kZ0) << 7;
+            a[i].w[x] = r;
+        }
+    });
+    forLeaves([&](int32_t i) {
+        const int32_t ym = reg.neighbour(i, 10), yp = reg.neighbour(i, 16);
+        for (int x = 0; x < 8; ++x) {
+            const uint64_t v = a[i].w[x];
+            uint64_t r = v | (v << 8) | (v >> 8);
+            if (ym >= 0) r |= a[ym].w[x] >> 56;
+            if (yp >= 0) r |= a[yp].w[x] << 56;
+            b[i].w[x] = r;
+        }
+    });
+    out.resize(n);
+    forLeaves([&](int32_t i) {
+        const int32_t xm = reg.neighbour(i, 4), xp = reg.neighbour(i, 22);
+        for (int x = 0; x < 8; ++x) {
+            uint64_t r = b[i].w[x];
+            if (x > 0) r |= b[i].w[x - 1];
+            else if (xm >= 0) r |= b[xm].w[7];
+            if (x < 7) r |= b[i].w[x + 1];
+            else if (xp >= 0) r |= b[xp].w[0];
+            out[i].w[x] = r;
+        }
+    });
+}
+
+/// Whether the 26-neighbour dilation of `m` reaches the neighbour leaf offset by (a, b, c) ∈ {−1, 0, 1}³.
+bool reachesNeighbour(const LeafBits& m, int a, int b, int c)
+{
+    const uint64_t ym = b > 0 ? kY7 : b < 0 ? kY0 : ~uint64_t(0), zm = c > 0 ? kZ7 : c < 0 ? kZ0 : ~uint64_t(0);
+    for (int x = 0; x < 8; ++x) {
+        if ((a > 0 && x != 7) || (a < 0 && x != 0)) continue;
+        if (m.w[x] & ym & zm) return true;
+    }
+    return false;
+}
+
+/// extendBand() with exact distances only where asked: every voxel with distance in [lo, hi] is
+/// made active, and those in [exactLo, exactHi] (within [lo, hi]) get the distance to their foot
+/// refined on φ̃'s zero set; the others keep the distance to the foot carried from a neighbour
+/// (an upper bound, off by a few hundredths of a voxel), which the operations read only through
+/// the interpolant's gradient direction (see covered()).
+openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
+                                        double exactHi, const std::function<bool()>& interrupted)
 {
     checkLevelSetGrid(grid);
     const double vs = grid.voxelSize()[0];
@@ -569,33 +672,37 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
         int(std::ceil((std::max(std::abs(lo), std::abs(hi)) + 2 * vs - seedDepth) / vs)) + 2;
 
     // The output: the input with the new background; its leaves, and those added as the band
-    // grows, are numbered by `reg`, and every per-voxel array below is indexed by number · 512 +
-    // offset: the foot (offset from the voxel, world units) and the layer the voxel was reached in.
+    // grows, are numbered by `reg`; per leaf number: the feet and layers (ExtLeaf) and, as 512-bit
+    // masks, the voxels known (accepted in a layer before), the frontier (the last layer's) and
+    // the waiting ones (reached with an estimate beyond the layer's limit).
     openvdb::FloatGrid::Ptr out = grid.deepCopy();
     openvdb::tools::changeLevelSetBackground(out->tree(), bgNew);
     LeafRegistry reg;
     std::vector<LeafT*> outLeaf;
-    for (auto it = out->tree().beginLeaf(); it; ++it) {
-        reg.add(it->origin());
-        outLeaf.push_back(&*it);
-    }
+    std::vector<std::unique_ptr<ExtLeaf>> ext;
+    std::vector<LeafBits> known, frontier, waiting;
     constexpr uint16_t kFar = 65535; // not (yet) reached (a layer is a voxel: offsets up to 65 k voxels)
-    std::vector<openvdb::Vec3f> foot(reg.size() * 512);
-    std::vector<uint16_t> layerOf(reg.size() * 512, kFar);
-    auto grow = [&] {
-        foot.resize(reg.size() * 512);
-        layerOf.resize(reg.size() * 512, kFar);
+    auto addLeaf = [&](const Coord& origin, LeafT* leaf) {
+        reg.add(origin);
+        outLeaf.push_back(leaf);
+        ext.emplace_back(new ExtLeaf);
+        std::fill(ext.back()->layer, ext.back()->layer + 512, kFar);
+        known.emplace_back();
+        frontier.emplace_back();
+        waiting.emplace_back();
     };
+    for (auto it = out->tree().beginLeaf(); it; ++it) addLeaf(it->origin(), &*it);
+    auto footAt = [&](int64_t q) -> openvdb::Vec3f& { return ext[q >> 9]->foot[q & 511]; };
+    auto layerAt = [&](int64_t q) { return ext[q >> 9]->layer[q & 511]; };
 
     // Seed foot points of the known voxels well inside the band: one Newton step onto φ̃ = 0.
-    openvdb::MaskTree known(false);
     {
         openvdb::tree::LeafManager<const TreeT> leaves(grid.tree());
-        std::vector<uint8_t> any(reg.size(), 0);
         leaves.foreach([&](const LeafT& leaf, size_t) {
             if (poll()) return;
             Interpolant f(grid.tree(), vs);
             const int32_t n = reg.find(leaf.origin());
+            ExtLeaf& e = *ext[n];
             const float* d = leaf.buffer().data();
             for (auto it = leaf.cbeginValueOn(); it; ++it) {
                 const double v = d[it.pos()];
@@ -605,21 +712,19 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
                 const double fv = f.value(p, g);
                 const double g2 = glm::dot(g, g);
                 const glm::dvec3 off = g2 > 1e-4 ? -(fv / g2) * g : glm::dvec3(0.0);
-                foot[n * 512 + it.pos()] = openvdb::Vec3f(float(off.x), float(off.y), float(off.z));
-                layerOf[n * 512 + it.pos()] = 0;
-                any[n] = 1;
+                e.foot[it.pos()] = openvdb::Vec3f(float(off.x), float(off.y), float(off.z));
+                e.layer[it.pos()] = 0;
+                known[n].w[it.pos() >> 6] |= uint64_t(1) << (it.pos() & 63);
             }
         });
         poll.check();
-        // The seeded voxels as a mask (the frontier's first layer).
-        for (size_t n = 0; n < reg.size(); ++n) {
-            if (!any[n]) continue;
-            openvdb::MaskTree::LeafNodeType* ml = known.touchLeaf(reg.origin(int32_t(n)));
-            for (int pos = 0; pos < 512; ++pos)
-                if (layerOf[n * 512 + pos] == 0) ml->setValueOn(pos);
-        }
     }
-    if (known.empty()) throw EmptyResult("the level set has no surface to extend the band from");
+    frontier = known;
+    {
+        bool any = false;
+        for (const LeafBits& k : known) any = any || k.any();
+        if (!any) throw EmptyResult("the level set has no surface to extend the band from");
+    }
 
     // Carry the feet outward one layer at a time: each new voxel takes the nearest of its 26
     // neighbours' feet. Only the frontier (the voxels accepted in the last layer) is dilated and
@@ -632,95 +737,110 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
     // voxels near the axes first, from the wrong side, and they kept a foot far from their
     // nearest (the erosion of a sphere by 10 voxels had holes in its extended band near the axes
     // and an error of 0.15 voxel). Accepted voxels beyond the range wanted (plus two voxels) are
-    // dropped. The frontier is a mask (dilated by OpenVDB); the feet and layers are flat arrays
-    // over the registered leaves, read straight by the 26-neighbour stencil.
-    auto frontier = std::make_unique<openvdb::MaskTree>(known);
-    auto waiting = std::make_unique<openvdb::MaskTree>(false);
+    // dropped. The masks are dilated on their words (dilate26); the leaves they reach are
+    // registered first (serially: few per layer).
+    std::vector<LeafBits> next;
     for (int layer = 1; layer <= layers && layer < kFar; ++layer) {
         const double limit = seedDepth + layer * vs;
-        auto next = std::make_unique<openvdb::MaskTree>(*frontier);
-        openvdb::tools::dilateActiveValues(*next, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
-        next->topologyUnion(*waiting);
-        next->topologyDifference(known);
-        openvdb::tools::pruneInactive(*next);
-        if (next->empty()) break;
-        // Register the new leaves (serial; few per layer), then evaluate the candidates in parallel:
-        // each writes only its own foot and its own bits in `next` / `wait`, and reads the feet of
-        // the voxels reached before this layer.
-        for (auto it = next->cbeginLeaf(); it; ++it) reg.add(it->origin());
-        grow();
-        auto wait = std::make_unique<openvdb::MaskTree>(*next);
-        openvdb::tree::LeafManager<openvdb::MaskTree> leaves(*next);
-        leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
-            if (poll()) return;
+        const size_t before = reg.size();
+        for (size_t n = 0; n < before; ++n) {
+            if (!frontier[n].any()) continue;
+            for (int a = -1; a <= 1; ++a)
+                for (int b = -1; b <= 1; ++b)
+                    for (int c = -1; c <= 1; ++c) {
+                        const int k = (a + 1) * 9 + (b + 1) * 3 + c + 1;
+                        if (k == 13 || reg.neighbour(int32_t(n), k) >= 0 || !reachesNeighbour(frontier[n], a, b, c)) continue;
+                        addLeaf(reg.origin(int32_t(n)).offsetBy(8 * a, 8 * b, 8 * c), nullptr);
+                    }
+        }
+        dilate26(reg, frontier, next);
+        std::atomic<bool> anyNext{false};
+        std::vector<LeafBits> accepted(reg.size()), wait(reg.size());
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, reg.size()), [&](const tbb::blocked_range<size_t>& r) {
             openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
             Interpolant f(grid.tree(), vs);
-            const int32_t n = reg.find(leaf.origin());
-            openvdb::MaskTree::LeafNodeType* wl = wait->probeLeaf(leaf.origin());
-            const LeafT* inLeaf = acc.probeConstLeaf(leaf.origin());
-            for (auto it = leaf.beginValueOn(); it; ++it) {
-                const int pos = int(it.pos());
-                const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
-                double best = std::numeric_limits<double>::infinity();
-                openvdb::Vec3f bestOff(0.f);
-                for (int dx = -1; dx <= 1; ++dx)
-                    for (int dy = -1; dy <= 1; ++dy)
-                        for (int dz = -1; dz <= 1; ++dz) {
-                            if (!(dx | dy | dz)) continue;
-                            const int64_t q = reg.at(n, x + dx, y + dy, z + dz);
-                            if (q < 0 || layerOf[q] >= layer) continue;
-                            const openvdb::Vec3f& o = foot[q];
-                            const openvdb::Vec3f r(float(dx * vs) + o.x(), float(dy * vs) + o.y(), float(dz * vs) + o.z());
-                            const double d = r.length();
-                            if (d < best) { best = d; bestOff = r; }
+            for (size_t nn = r.begin(); nn < r.end(); ++nn) {
+                const int32_t n = int32_t(nn);
+                LeafBits cand;
+                bool any = false;
+                for (int x = 0; x < 8; ++x) {
+                    cand.w[x] = (next[n].w[x] | waiting[n].w[x]) & ~known[n].w[x];
+                    any = any || cand.w[x];
+                }
+                if (!any || poll()) continue;
+                anyNext = true;
+                const Coord origin = reg.origin(n);
+                const LeafT* inLeaf = acc.probeConstLeaf(origin);
+                ExtLeaf& e = *ext[n];
+                for (int wx = 0; wx < 8; ++wx)
+                    for (uint64_t bits = cand.w[wx]; bits; bits &= bits - 1) {
+                        const int pos = (wx << 6) | __builtin_ctzll(bits);
+                        const uint64_t bit = uint64_t(1) << (pos & 63);
+                        const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
+                        double best = std::numeric_limits<double>::infinity();
+                        openvdb::Vec3f bestOff(0.f);
+                        for (int dx = -1; dx <= 1; ++dx)
+                            for (int dy = -1; dy <= 1; ++dy)
+                                for (int dz = -1; dz <= 1; ++dz) {
+                                    if (!(dx | dy | dz)) continue;
+                                    const int64_t q = reg.at(n, x + dx, y + dy, z + dz);
+                                    if (q < 0 || layerAt(q) >= layer) continue;
+                                    const openvdb::Vec3f& o = footAt(q);
+                                    const openvdb::Vec3f rr(float(dx * vs) + o.x(), float(dy * vs) + o.y(), float(dz * vs) + o.z());
+                                    const double d = rr.length();
+                                    if (d < best) { best = d; bestOff = rr; }
+                                }
+                        if (std::isfinite(best) && best > limit) { // not yet: visited again next layer
+                            wait[n].w[wx] |= bit;
+                            continue;
                         }
-                if (std::isfinite(best) && best > limit) { // not yet: visited again next layer
-                    leaf.setValueOff(pos);
-                    continue;
-                }
-                wl->setValueOff(pos);
-                const bool inBand = inLeaf ? inLeaf->isValueOn(pos) : false;
-                const float here = inLeaf ? inLeaf->getValue(pos) : acc.getValue(it.getCoord());
-                const double est = (here < 0 ? -1.0 : 1.0) * best;
-                // A voxel of the input band that was not seeded (near its edge) keeps its value
-                // but carries a foot for its neighbours; others only within the range wanted.
-                if (!std::isfinite(best) || (!inBand && (est < keepLo || est > keepHi))) {
-                    leaf.setValueOff(pos);
-                    continue;
-                }
-                // A new voxel in the range wanted: its foot refined on φ̃'s zero set now, so that
-                // the next layers start from exact feet (fewer steps, nearer estimates).
-                if (!inBand && est >= lo - vs && est <= hi + vs) {
-                    const glm::dvec3 p = worldOf(xf, leaf.offsetToGlobalCoord(pos));
-                    glm::dvec3 xx;
-                    if (projectToLevel(f, p, 0.0, p + glm::dvec3(bestOff.x(), bestOff.y(), bestOff.z()), xx)) {
-                        const glm::dvec3 off = xx - p;
-                        bestOff = openvdb::Vec3f(float(off.x), float(off.y), float(off.z));
+                        const bool inBand = inLeaf ? inLeaf->isValueOn(pos) : false;
+                        const Coord c = origin.offsetBy(x, y, z);
+                        const float here = inLeaf ? inLeaf->getValue(pos) : acc.getValue(c);
+                        const double est = (here < 0 ? -1.0 : 1.0) * best;
+                        // A voxel of the input band that was not seeded (near its edge) keeps its value
+                        // but carries a foot for its neighbours; others only within the range wanted.
+                        if (!std::isfinite(best) || (!inBand && (est < keepLo || est > keepHi))) continue;
+                        // A new voxel in the range wanted exactly: its foot refined on φ̃'s zero set
+                        // now, so that the next layers start from exact feet (fewer steps, nearer
+                        // estimates).
+                        if (!inBand && est >= exactLo - vs && est <= exactHi + vs) {
+                            const glm::dvec3 p = worldOf(xf, c);
+                            glm::dvec3 xx;
+                            if (projectToLevel(f, p, 0.0, p + glm::dvec3(bestOff.x(), bestOff.y(), bestOff.z()), xx)) {
+                                const glm::dvec3 off = xx - p;
+                                bestOff = openvdb::Vec3f(float(off.x), float(off.y), float(off.z));
+                            }
+                        }
+                        e.foot[pos] = bestOff;
+                        accepted[n].w[wx] |= bit;
                     }
-                }
-                foot[n * 512 + pos] = bestOff;
             }
         });
         poll.check();
+        if (!anyNext) break;
         // Commit the layer: its accepted voxels are known from the next layer on.
-        leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, size_t) {
-            const int32_t n = reg.find(leaf.origin());
-            for (auto it = leaf.cbeginValueOn(); it; ++it) layerOf[n * 512 + it.pos()] = uint16_t(layer);
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, reg.size()), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t n = r.begin(); n < r.end(); ++n) {
+                ExtLeaf& e = *ext[n];
+                for (int x = 0; x < 8; ++x) {
+                    for (uint64_t bits = accepted[n].w[x]; bits; bits &= bits - 1)
+                        e.layer[(x << 6) | __builtin_ctzll(bits)] = uint16_t(layer);
+                    known[n].w[x] |= accepted[n].w[x];
+                }
+            }
         });
-        openvdb::tools::pruneInactive(*wait);
+        frontier = std::move(accepted);
         waiting = std::move(wait);
-        known.topologyUnion(*next);
-        frontier = std::move(next);
     }
 
     // Every new voxel in the range wanted takes the distance to its (refined) foot, straight into
     // the output's leaves (added for the new leaves first, serially).
     const size_t nReg = reg.size();
-    outLeaf.resize(nReg, nullptr);
     std::vector<uint8_t> hasNew(nReg, 0);
     for (size_t n = 0; n < nReg; ++n)
         for (int pos = 0; pos < 512 && !hasNew[n]; ++pos) {
-            const uint16_t l = layerOf[n * 512 + pos];
+            const uint16_t l = ext[n]->layer[pos];
             if (l != kFar && l > 0) hasNew[n] = 1;
         }
     for (size_t n = 0; n < nReg; ++n)
@@ -731,10 +851,11 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
             if (!hasNew[n] || poll()) continue;
             LeafT* ol = outLeaf[n];
             const LeafT* inLeaf = acc.probeConstLeaf(reg.origin(int32_t(n)));
+            const ExtLeaf& e = *ext[n];
             for (int pos = 0; pos < 512; ++pos) {
-                const uint16_t l = layerOf[n * 512 + pos];
+                const uint16_t l = e.layer[pos];
                 if (l == kFar || l == 0 || (inLeaf && inLeaf->isValueOn(pos))) continue;
-                const openvdb::Vec3f& o = foot[n * 512 + pos];
+                const openvdb::Vec3f& o = e.foot[pos];
                 const double sgn = ol->getValue(pos) < 0 ? -1.0 : 1.0;
                 const double d = std::sqrt(double(o.x()) * o.x() + double(o.y()) * o.y() + double(o.z()) * o.z());
                 if (sgn * d < lo - vs || sgn * d > hi + vs || !(d < double(bgNew))) continue;
@@ -746,6 +867,14 @@ openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, do
     // The leaves touched but left without a new voxel (all beyond the range) become tiles again.
     openvdb::tools::pruneLevelSet(out->tree());
     return out;
+}
+
+} // namespace
+
+openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, double hi,
+                                   const std::function<bool()>& interrupted)
+{
+    return extendBandExact(grid, lo, hi, lo, hi, interrupted);
 }
 
 openvdb::FloatGrid::Ptr levelSetAt(const openvdb::FloatGrid& grid, double level, const LevelSetOpSettings& settings)
@@ -807,56 +936,76 @@ openvdb::FloatGrid::Ptr closeLevelSet(const openvdb::FloatGrid& grid, double r, 
 
 namespace {
 
+/// The face neighbours (6-connected) of the voxels of `m` and of the neighbouring leaves' voxels
+/// across the faces (`face[k]`: the leaf at −x, +x, −y, +y, −z, +z, or null), as the bits of this leaf.
+LeafBits dilateFaces(const LeafBits& m, const LeafBits* const face[6])
+{
+    LeafBits d;
+    for (int x = 0; x < 8; ++x) {
+        const uint64_t v = m.w[x];
+        uint64_t r = ((v << 1) & ~kZ0) | ((v >> 1) & ~kZ7) | (v << 8) | (v >> 8);
+        if (x > 0) r |= m.w[x - 1];
+        else if (face[0]) r |= face[0]->w[7];
+        if (x < 7) r |= m.w[x + 1];
+        else if (face[1]) r |= face[1]->w[0];
+        if (face[2]) r |= face[2]->w[x] >> 56;         // their y = 7 is next to our y = 0
+        if (face[3]) r |= face[3]->w[x] << 56;         // their y = 0, our y = 7
+        if (face[4]) r |= (face[4]->w[x] & kZ7) >> 7;  // their z = 7, our z = 0
+        if (face[5]) r |= (face[5]->w[x] & kZ0) << 7;  // their z = 0, our z = 7
+        d.w[x] = r;
+    }
+    return d;
+}
+
 /// Grows the band of a level set outward by up to `layers` face-neighbour layers with first-order
 /// upwind (Godunov) Eikonal values from the voxels already known, and sets its background to `bg`.
 /// Exact for a plane (a linear distance); elsewhere off by about the curvature times the square
 /// of the distance grown. Only the smoothing filters' input beyond the result's band is grown
 /// this way, so that the filters read distances there and not the clamped background. Voxels
-/// whose value would reach `bg` stay inactive. The topology is dilated once by all the layers;
-/// layer k (the voxels with a face neighbour in layer k − 1) is then filled leaf-parallel on the
-/// leaf buffers, three passes (the first from the layers before only, the next two also from the
-/// layer's own values of the pass before: an upwind neighbour can be in the same layer; a value
-/// only ever decreases), each pass computing into a scratch array that is committed after it.
+/// whose value would reach `bg` stay inactive. Layer k is the unreached face neighbours of layer
+/// k − 1, found on 512-bit masks per leaf (shifts, and the neighbour leaves' facing rows), so the
+/// work is proportional to the voxels reached; a leaf is added only where a layer reaches its
+/// face. Each layer is filled on the leaf buffers in three passes (the first from the layers
+/// before only, the next two also from the layer's own values of the pass before: an upwind
+/// neighbour can be in the same layer; a value only ever decreases), each computing into a
+/// per-leaf list that is committed after it.
 void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
 {
     const double h = g.voxelSize()[0];
     openvdb::tools::changeLevelSetBackground(g.tree(), bg);
     if (layers <= 0) return;
-    openvdb::MaskTree known(g.tree(), false, openvdb::TopologyCopy());
-    {
-        openvdb::MaskTree grown(known);
-        openvdb::tools::dilateActiveValues(grown, layers, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
-        g.tree().topologyUnion(grown); // the new voxels are active with ±bg (their sign kept)
+    LeafRegistry reg;
+    std::vector<LeafT*> leafOf;
+    std::vector<float*> dataOf;
+    for (auto it = g.tree().beginLeaf(); it; ++it) {
+        reg.add(it->origin());
+        leafOf.push_back(&*it);
+        dataOf.push_back(it->buffer().data());
     }
-    openvdb::tree::LeafManager<TreeT> leaves(g.tree());
-    const size_t nLeaves = leaves.leafCount();
-    const LeafNeighbours nb(leaves);
-    // Per voxel: the layer it was reached in (0: known), kUnreached before that.
-    constexpr uint16_t kUnreached = 65535;
-    std::vector<uint16_t> layerOf(nLeaves * 512, kUnreached);
-    std::vector<float> scratch(nLeaves * 512, 0.f);
-    std::vector<std::vector<uint16_t>> members(nLeaves); // the leaf's voxels of the current layer
-    std::vector<uint8_t> open(nLeaves, 1);               // the leaf still has unreached voxels
-    leaves.foreach([&](LeafT& leaf, size_t n) {
-        uint16_t* st = &layerOf[n * 512];
-        if (const openvdb::MaskTree::LeafNodeType* k = known.probeConstLeaf(leaf.origin()))
-            for (auto it = k->cbeginValueOn(); it; ++it) st[it.pos()] = 0;
+    // Per leaf: the voxels known before the current layer, the last layer's and the current one's.
+    std::vector<LeafBits> reached(leafOf.size()), prev, cur;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, leafOf.size()), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t n = r.begin(); n < r.end(); ++n)
+            for (int x = 0; x < 8; ++x) reached[n].w[x] = leafOf[n]->getValueMask().template getWord<uint64_t>(x);
     });
-    float* const* data = nullptr;
-    std::vector<float*> bufs(nLeaves);
-    for (size_t n = 0; n < nLeaves; ++n) bufs[n] = leaves.leaf(n).buffer().data();
-    data = bufs.data();
-    auto value = [&](int64_t v) -> float { return data[v >> 9][v & 511]; };
+    prev = reached;
+    cur.resize(leafOf.size());
+    std::vector<std::vector<std::pair<uint16_t, float>>> members(leafOf.size());
+    static constexpr int kFace[6] = {4, 22, 10, 16, 12, 14}; // −x, +x, −y, +y, −z, +z in the 27
     // The largest u with Σ max(u − m_a, 0)² = h², m_a the smaller |φ| of the two face neighbours
-    // along axis a that are in layers ≤ maxLayer.
-    auto update = [&](size_t n, int pos, int maxLayer) {
+    // along axis a that are known (in `reached`, and in `cur` when withCurrent).
+    auto update = [&](int32_t n, int pos, bool withCurrent) {
         const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
         double m[3];
         for (int a = 0; a < 3; ++a) {
             m[a] = std::numeric_limits<double>::infinity();
             for (int s : {-1, 1}) {
-                const int64_t q = nb.at(n, x + (a == 0) * s, y + (a == 1) * s, z + (a == 2) * s);
-                if (q >= 0 && layerOf[q] <= maxLayer) m[a] = std::min(m[a], double(std::abs(value(q))));
+                const int64_t q = reg.at(n, x + (a == 0) * s, y + (a == 1) * s, z + (a == 2) * s);
+                if (q < 0) continue;
+                const int32_t l = int32_t(q >> 9);
+                const int qp = int(q & 511);
+                if (reached[l].test(qp) || (withCurrent && cur[l].test(qp)))
+                    m[a] = std::min(m[a], double(std::abs(dataOf[l][qp])));
             }
         }
         std::sort(m, m + 3);
@@ -871,77 +1020,102 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
         }
         return u;
     };
-    for (int layer = 1; layer <= layers && layer < kUnreached; ++layer) {
-        // Pass 0: the layer's voxels (unreached, with a face neighbour in the layer before) and
-        // their values from the layers before.
-        std::atomic<size_t> found{0};
-        leaves.foreach([&](LeafT&, size_t n) {
-            members[n].clear();
-            if (!open[n] || poll()) return;
-            const uint16_t* st = &layerOf[n * 512];
-            bool any = false;
-            for (int pos = 0; pos < 512; ++pos) {
-                if (st[pos] != kUnreached) continue;
-                any = true;
-                const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
-                bool reached = false;
-                for (int a = 0; a < 3 && !reached; ++a)
-                    for (int s : {-1, 1}) {
-                        const int64_t q = nb.at(n, x + (a == 0) * s, y + (a == 1) * s, z + (a == 2) * s);
-                        if (q >= 0 && layerOf[q] == layer - 1) { reached = true; break; }
-                    }
-                if (!reached) continue;
-                scratch[n * 512 + pos] = float(update(n, pos, layer - 1));
-                members[n].push_back(uint16_t(pos));
+    auto forLeaves = [&](auto&& fn) {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, leafOf.size()), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t n = r.begin(); n < r.end(); ++n) fn(int32_t(n));
+        });
+    };
+    for (int layer = 1; layer <= layers; ++layer) {
+        // Add the leaves across the faces the last layer reached (serial; few per layer).
+        const size_t before = leafOf.size();
+        for (size_t n = 0; n < before; ++n) {
+            const LeafBits& p = prev[n];
+            if (!p.any()) continue;
+            uint64_t y0 = 0, y7 = 0, z0 = 0, z7 = 0;
+            for (uint64_t v : p.w) {
+                y0 |= v & kY0;
+                y7 |= v & kY7;
+                z0 |= v & kZ0;
+                z7 |= v & kZ7;
             }
-            if (!any) open[n] = 0;
+            const bool reaches[6] = {p.w[0] != 0, p.w[7] != 0, y0 != 0, y7 != 0, z0 != 0, z7 != 0};
+            for (int f = 0; f < 6; ++f) {
+                if (!reaches[f] || reg.neighbour(int32_t(n), kFace[f]) >= 0) continue;
+                const int a = kFace[f] / 9 - 1, b = kFace[f] / 3 % 3 - 1, c = kFace[f] % 3 - 1;
+                const Coord o = reg.origin(int32_t(n)).offsetBy(8 * a, 8 * b, 8 * c);
+                reg.add(o);
+                leafOf.push_back(g.tree().touchLeaf(o)); // the tile's value: ±bg by its sign
+                dataOf.push_back(leafOf.back()->buffer().data());
+            }
+        }
+        reached.resize(leafOf.size());
+        prev.resize(leafOf.size());
+        cur.resize(leafOf.size());
+        members.resize(leafOf.size());
+        // Pass 0: the layer's voxels (unreached face neighbours of the last layer) and their
+        // values from the layers before.
+        std::atomic<size_t> found{0};
+        forLeaves([&](int32_t n) {
+            members[n].clear();
+            const LeafBits* face[6];
+            bool any = prev[n].any();
+            for (int f = 0; f < 6; ++f) {
+                const int32_t m = reg.neighbour(n, kFace[f]);
+                face[f] = m >= 0 && prev[m].any() ? &prev[m] : nullptr;
+                any = any || face[f];
+            }
+            LeafBits& c = cur[n];
+            if (!any || poll()) {
+                c = LeafBits();
+                return;
+            }
+            c = dilateFaces(prev[n], face);
+            for (int x = 0; x < 8; ++x) c.w[x] &= ~reached[n].w[x];
+            for (int x = 0; x < 8; ++x)
+                for (uint64_t v = c.w[x]; v; v &= v - 1) {
+                    const int pos = (x << 6) | __builtin_ctzll(v);
+                    members[n].emplace_back(uint16_t(pos), float(update(n, pos, false)));
+                }
             found += members[n].size();
         });
         poll.check();
         if (found == 0) break;
-        auto commit = [&](bool first) {
-            leaves.foreach([&](LeafT&, size_t n) {
-                float* d = data[n];
-                for (uint16_t pos : members[n]) {
-                    const float u = scratch[n * 512 + pos];
-                    d[pos] = d[pos] < 0 ? -u : u;
-                    if (first) layerOf[n * 512 + pos] = uint16_t(layer);
-                }
+        auto commit = [&] {
+            forLeaves([&](int32_t n) {
+                float* d = dataOf[n];
+                for (const auto& [pos, u] : members[n]) d[pos] = d[pos] < 0 ? -u : u;
             });
         };
-        commit(true);
+        commit();
         // Passes 1 and 2: also from the layer's own values of the pass before.
         for (int pass = 1; pass < 3; ++pass) {
-            leaves.foreach([&](LeafT&, size_t n) {
-                if (poll()) return;
-                for (uint16_t pos : members[n]) {
-                    const double u = update(n, pos, layer);
-                    const float cur = std::abs(data[n][pos]);
-                    scratch[n * 512 + pos] = u < cur ? float(u) : cur;
-                }
+            forLeaves([&](int32_t n) {
+                if (members[n].empty() || poll()) return;
+                const float* d = dataOf[n];
+                for (auto& [pos, u] : members[n]) u = std::min(float(update(n, pos, true)), std::abs(d[pos]));
             });
             poll.check();
-            commit(false);
+            commit();
         }
-        // Values that reach bg stay unreached (inactive), and are not read by the next layers.
-        leaves.foreach([&](LeafT&, size_t n) {
-            for (uint16_t pos : members[n])
-                if (!(std::abs(data[n][pos]) < bg)) {
-                    data[n][pos] = data[n][pos] < 0 ? -bg : bg;
-                    layerOf[n * 512 + pos] = kUnreached;
+        // The layer's voxels become known (active); those that reach bg stay unreached
+        // (inactive at ±bg) and are not read by the next layers.
+        forLeaves([&](int32_t n) {
+            LeafT& leaf = *leafOf[n];
+            float* d = dataOf[n];
+            LeafBits& c = cur[n];
+            for (const auto& [pos, u] : members[n]) {
+                if (std::abs(d[pos]) < bg) {
+                    leaf.setValueOn(pos);
+                } else {
+                    d[pos] = d[pos] < 0 ? -bg : bg;
+                    c.w[pos >> 6] &= ~(uint64_t(1) << (pos & 63));
                 }
-        });
-    }
-    leaves.foreach([&](LeafT& leaf, size_t n) {
-        const uint16_t* st = &layerOf[n * 512];
-        float* d = data[n];
-        for (int pos = 0; pos < 512; ++pos)
-            if (st[pos] == kUnreached) {
-                d[pos] = d[pos] < 0 ? -bg : bg;
-                leaf.setValueOff(pos);
             }
-    });
-    openvdb::tools::pruneLevelSet(g.tree()); // inactive nodes become ±bg tiles by their sign
+            for (int x = 0; x < 8; ++x) reached[n].w[x] |= c.w[x];
+        });
+        std::swap(prev, cur);
+    }
+    openvdb::tools::pruneLevelSet(g.tree()); // leaves left without an active voxel become ±bg tiles
 }
 
 /// Divides every active φ with |φ| < limit (world units) by its central-difference |∇φ| where
@@ -1102,6 +1276,88 @@ std::unique_ptr<openvdb::MaskTree> badGradient(const openvdb::FloatGrid& g, doub
     return mask;
 }
 
+/// Projects, in place, the active voxels of `g` that are on in `mask` onto the zero set of g's
+/// interpolant (the distance to their foot, signed as before), then lets each take the distance
+/// to a projected face/edge/corner neighbour's foot where that is nearer (as distanceToLevels:
+/// near creases the projection can find a foot that is only locally nearest). All read the grid
+/// as it was; the values are written after. Voxels whose projection does not converge keep
+/// theirs. For the smoothing filters, where few voxels are projected: no copy of the grid.
+void projectMasked(openvdb::FloatGrid& g, const openvdb::MaskTree& mask, Poller& poll)
+{
+    const double vs = g.voxelSize()[0];
+    const openvdb::math::Transform& xf = g.transform();
+    struct Foot {
+        Coord c;
+        float value;
+        openvdb::Vec3f off; // foot − voxel centre, world units
+    };
+    openvdb::tree::LeafManager<const openvdb::MaskTree> maskLeaves(mask);
+    std::vector<std::vector<Foot>> found(maskLeaves.leafCount());
+    maskLeaves.foreach([&](const openvdb::MaskTree::LeafNodeType& ml, size_t n) {
+        if (poll()) return;
+        const LeafT* leaf = g.tree().probeConstLeaf(ml.origin());
+        if (!leaf) return;
+        Interpolant f(g.tree(), vs);
+        const float* data = leaf->buffer().data();
+        for (auto it = ml.cbeginValueOn(); it; ++it) {
+            if (!leaf->isValueOn(it.pos())) continue;
+            const glm::dvec3 p = worldOf(xf, it.getCoord());
+            glm::dvec3 x;
+            if (!projectToLevel(f, p, 0.0, p, x)) continue;
+            const glm::dvec3 off = x - p;
+            found[n].push_back({it.getCoord(), float(std::copysign(glm::length(off), double(data[it.pos()]))),
+                                openvdb::Vec3f(float(off.x), float(off.y), float(off.z))});
+        }
+    });
+    poll.check();
+    VecTreeT feet(openvdb::Vec3f(0.f));
+    {
+        openvdb::tree::ValueAccessor<VecTreeT> facc(feet);
+        for (const auto& list : found)
+            for (const Foot& ft : list) facc.setValueOn(ft.c, ft.off);
+    }
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, found.size()), [&](const tbb::blocked_range<size_t>& r) {
+        openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
+        for (size_t n = r.begin(); n < r.end(); ++n)
+            for (Foot& ft : found[n]) {
+                double best = std::abs(double(ft.value));
+                for (int dx = -1; dx <= 1; ++dx)
+                    for (int dy = -1; dy <= 1; ++dy)
+                        for (int dz = -1; dz <= 1; ++dz) {
+                            if (!(dx | dy | dz)) continue;
+                            openvdb::Vec3f off;
+                            if (!facc.probeValue(ft.c.offsetBy(dx, dy, dz), off)) continue;
+                            best = std::min(best, glm::length(glm::dvec3(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z())));
+                        }
+                ft.value = float(std::copysign(best, double(ft.value)));
+            }
+    });
+    openvdb::tree::ValueAccessor<TreeT> acc(g.tree());
+    for (const auto& list : found)
+        for (const Foot& ft : list) acc.setValueOnly(ft.c, ft.value);
+}
+
+/// badGradient() restricted to the voxels on in `region` (after a projection: the only voxels
+/// whose central differences can have changed are the projected ones and their neighbours).
+std::unique_ptr<openvdb::MaskTree> badGradientIn(const openvdb::FloatGrid& g, const openvdb::MaskTree& region,
+                                                 double limit, double tol)
+{
+    auto mask = std::make_unique<openvdb::MaskTree>(false);
+    const double inv2h = 0.5 / g.voxelSize()[0];
+    openvdb::tree::ValueAccessor<const TreeT> acc(g.tree());
+    openvdb::tree::ValueAccessor<openvdb::MaskTree> macc(*mask);
+    for (auto it = region.cbeginValueOn(); it; ++it) {
+        const Coord c = it.getCoord();
+        float v;
+        if (!acc.probeValue(c, v) || !(std::abs(v) < limit)) continue;
+        const double gx = acc.getValue(c.offsetBy(1, 0, 0)) - acc.getValue(c.offsetBy(-1, 0, 0));
+        const double gy = acc.getValue(c.offsetBy(0, 1, 0)) - acc.getValue(c.offsetBy(0, -1, 0));
+        const double gz = acc.getValue(c.offsetBy(0, 0, 1)) - acc.getValue(c.offsetBy(0, 0, -1));
+        if (std::abs(std::sqrt(gx * gx + gy * gy + gz * gz) * inv2h - 1) > tol) macc.setValueOn(c);
+    }
+    return mask;
+}
+
 /// OpenVDB's LevelSetFilter (its tracker renormalizes after every pass), then every band voxel
 /// projected onto the filtered zero set: mean curvature and Laplacian flow.
 openvdb::FloatGrid::Ptr flowLevelSet(const openvdb::FloatGrid& grid, SmoothFilter filter, int iterations,
@@ -1187,19 +1443,18 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     const double bgOut = bandBackground(vs, s.halfWidth);
     // A projected voxel changes the central differences of its neighbours: the mask is widened by
     // one voxel (26 neighbours), and the check repeated (inside the trimmed band) until it passes.
+    // In place (few voxels): the projection reads the grid as it was and writes after; the
+    // check is repeated only around the projected voxels, the rest is unchanged.
     std::unique_ptr<openvdb::MaskTree> bad = badGradient(*g, bgOut, 0.01, poll);
-    openvdb::FloatGrid::Ptr out = g;
-    LevelSetOpSettings renorm = s;
-    renorm.exactInput = false;
-    renorm.inputField = nullptr;
     for (int round = 0; round < 4 && !bad->empty(); ++round) {
         openvdb::tools::dilateActiveValues(*bad, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
-        out = distanceToLevels(*out, 0.0, false, renorm, bad.get());
-        bad = badGradient(*out, bgOut - 1.5 * vs, 0.01, poll);
+        projectMasked(*g, *bad, poll);
+        openvdb::tools::dilateActiveValues(*bad, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
+        bad = badGradientIn(*g, *bad, bgOut - 1.5 * vs, 0.01);
     }
-    if (out == g) trimToBand(*out, float(bgOut));
-    requireSurface(*out, "the smoothing leaves no surface in the grid");
-    return out;
+    trimToBand(*g, float(bgOut));
+    requireSurface(*g, "the smoothing leaves no surface in the grid");
+    return g;
 }
 
 openvdb::FloatGrid::Ptr applyLevelSetOp(const openvdb::FloatGrid& grid, const LevelSetOp& op,
