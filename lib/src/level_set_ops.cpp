@@ -475,20 +475,25 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
 /// The input extended to cover the levels [lo, hi] widened by the result's band plus the
 /// interpolant's reach (3 voxels) on the sides where voxels are projected; `exactAbove`
 /// (`exactBelow`): beyond hi (below lo) values are taken as they are, the result's band suffices.
+/// The result's band is settings.halfWidth voxels on both sides, or wBelow / wAbove voxels below
+/// lo / above hi when given (≥ 0).
 openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, double hi, const LevelSetOpSettings& s,
-                                bool exactBelow = false, bool exactAbove = false)
+                                bool exactBelow = false, bool exactAbove = false, double wBelow = -1, double wAbove = -1)
 {
-    const double vs = grid.voxelSize()[0], w = s.halfWidth * vs, reach = 3.5 * vs;
+    const double vs = grid.voxelSize()[0], reach = 3.5 * vs;
+    const double wLo = (wBelow < 0 ? s.halfWidth : wBelow) * vs, wHi = (wAbove < 0 ? s.halfWidth : wAbove) * vs;
     const bool exact = s.exactInput;
-    const double below = lo - w - (exact && exactBelow ? vs : reach), above = hi + w + (exact && exactAbove ? vs : reach);
+    const double below = lo - wLo - (exact && exactBelow ? vs : reach), above = hi + wHi + (exact && exactAbove ? vs : reach);
     // Exact distances are needed where the result takes them as they are (its own values) and
     // within the interpolant's reach of the levels (the taps around a point on a level). Beyond
     // that, on a side where an exact input's voxels are tested by the ray (lowerBoundAttainedOnGrid)
     // or projected, the extension's voxels are only taps of the interpolant's gradient at the
     // result's voxels (a direction: a carried foot's distance, a few hundredths of a voxel over
     // the exact one, is good enough) and need not be refined.
-    const double exactLo = exact && !exactBelow ? lo - std::max(w, reach) : below;
-    const double exactHi = exact && !exactAbove ? hi + std::max(w, reach) : above;
+    // On an exact side the result's values reach w beyond the level (the extension one voxel more,
+    // so that the band's edge is whole).
+    const double exactLo = !exact ? below : exactBelow ? lo - wLo : lo - std::max(wLo, reach);
+    const double exactHi = !exact ? above : exactAbove ? hi + wHi : hi + std::max(wHi, reach);
     return extendBandExact(grid, below, above, exactLo, exactHi, s.interrupted);
 }
 
@@ -801,10 +806,11 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
                         // A voxel of the input band that was not seeded (near its edge) keeps its value
                         // but carries a foot for its neighbours; others only within the range wanted.
                         if (!std::isfinite(best) || (!inBand && (est < keepLo || est > keepHi))) continue;
-                        // A new voxel in the range wanted exactly: its foot refined on φ̃'s zero set
-                        // now, so that the next layers start from exact feet (fewer steps, nearer
-                        // estimates).
-                        if (!inBand && est >= exactLo - vs && est <= exactHi + vs) {
+                        // A new voxel in the range wanted exactly (with half a voxel of margin: a
+                        // carried estimate is over the exact distance by far less): its foot refined
+                        // on φ̃'s zero set now, so that the next layers start from exact feet (fewer
+                        // steps, nearer estimates).
+                        if (!inBand && est >= exactLo - 0.5 * vs && est <= exactHi + 0.5 * vs) {
                             const glm::dvec3 p = worldOf(xf, c);
                             glm::dvec3 xx;
                             if (projectToLevel(f, p, 0.0, p + glm::dvec3(bestOff.x(), bestOff.y(), bestOff.z()), xx)) {
@@ -883,17 +889,30 @@ openvdb::FloatGrid::Ptr levelSetAt(const openvdb::FloatGrid& grid, double level,
     return distanceToLevels(grid, level, false, settings);
 }
 
-openvdb::FloatGrid::Ptr offsetLevelSet(const openvdb::FloatGrid& grid, double d, const LevelSetOpSettings& s)
+namespace {
+/// offsetLevelSet() with a result band of wBelow voxels inside the new surface and wAbove outside
+/// (trimmed to the larger; the input is extended only as far as each side needs).
+openvdb::FloatGrid::Ptr offsetBand(const openvdb::FloatGrid& grid, double d, const LevelSetOpSettings& s,
+                                   double wBelow, double wAbove)
 {
-    checkLevelSetGrid(grid);
-    if (!std::isfinite(d)) throw InputError("offset distance must be a finite number, got " + show(d));
-    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, s, d < 0, d > 0);
-    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, s);
+    LevelSetOpSettings t = s;
+    t.halfWidth = std::max(wBelow, wAbove);
+    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, t, d < 0, d > 0, wBelow, wAbove);
+    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, t);
     if (out->activeVoxelCount() == 0 || !hasInside(*out))
         throw EmptyResult(d < 0 ? "the erosion by " + show(-d) + " removes the whole shape (nothing is thicker than "
                                       + show(-2 * d) + ")"
                                 : "the offset leaves no surface in the grid");
     return out;
+}
+} // namespace
+
+openvdb::FloatGrid::Ptr offsetLevelSet(const openvdb::FloatGrid& grid, double d, const LevelSetOpSettings& s)
+{
+    checkLevelSetGrid(grid);
+    checkHalfWidth(s.halfWidth);
+    if (!std::isfinite(d)) throw InputError("offset distance must be a finite number, got " + show(d));
+    return offsetBand(grid, d, s, s.halfWidth, s.halfWidth);
 }
 
 openvdb::FloatGrid::Ptr shellLevelSet(const openvdb::FloatGrid& grid, double t, const LevelSetOpSettings& s)
@@ -909,10 +928,15 @@ openvdb::FloatGrid::Ptr shellLevelSet(const openvdb::FloatGrid& grid, double t, 
 namespace {
 openvdb::FloatGrid::Ptr twoStage(const openvdb::FloatGrid& grid, double first, const LevelSetOpSettings& s)
 {
-    const double vs = grid.voxelSize()[0];
-    LevelSetOpSettings wide = s;
-    wide.halfWidth = s.halfWidth + std::abs(first) / vs + 1.5;
-    openvdb::FloatGrid::Ptr a = offsetLevelSet(grid, first, wide);
+    // The second stage (the offset by −first, its input exact) reads the first's band over
+    // [d2 − h − 1, d2 + h + 3.5] voxels (d2 = −first < 0: the side below is exact, above it the
+    // interpolant's reach) or [d2 − h − 3.5, d2 + h + 1] (d2 > 0); the first stage's band covers
+    // that and half a voxel more on each side, not |first| + h on both (for an opening by 3 voxels
+    // with h = 3: [−4, 7.5] instead of ±7.5, so the erosion extends the input 8 voxels inward, not 11.5).
+    checkHalfWidth(s.halfWidth);
+    const double vs = grid.voxelSize()[0], h = s.halfWidth, d2 = -first / vs;
+    const double lo2 = d2 - h - (d2 < 0 ? 1.0 : 3.5), hi2 = d2 + h + (d2 > 0 ? 1.0 : 3.5);
+    openvdb::FloatGrid::Ptr a = offsetBand(grid, first, s, std::max(1.0, -lo2 + 0.5), std::max(1.0, hi2 + 0.5));
     LevelSetOpSettings second = s;
     second.exactInput = true;
     second.inputField = nullptr; // the second stage's input is the first stage's grid
@@ -1247,115 +1271,128 @@ void medianPass(openvdb::tree::LeafManager<TreeT>& leaves, int w, Poller& poll)
     leaves.swapLeafBuffer(1);
 }
 
-/// The active voxels with |φ| < limit (world units) where the central-difference gradient's length
-/// is off 1 by more than `tol`: where the filtered field is not (yet) a signed distance.
-std::unique_ptr<openvdb::MaskTree> badGradient(const openvdb::FloatGrid& g, double limit, double tol, Poller& poll)
+/// The leaves of a grid whose topology no longer changes, numbered with their 27 neighbours and
+/// buffers, so that stencils and per-voxel masks (LeafBits per leaf) work on flat arrays: no
+/// mask or vector tree (each would allocate the tree's internal-node tables again).
+struct LeafTable {
+    LeafRegistry reg;
+    std::vector<LeafT*> leaf;
+    std::vector<float*> data;
+    explicit LeafTable(TreeT& tree)
+    {
+        for (auto it = tree.beginLeaf(); it; ++it) {
+            reg.add(it->origin());
+            leaf.push_back(&*it);
+            data.push_back(it->buffer().data());
+        }
+    }
+    size_t size() const { return leaf.size(); }
+    /// The value at local (x, y, z) ∈ [−8, 16)³ of leaf n; where there is no leaf, the tree's.
+    float get(int32_t n, int x, int y, int z, openvdb::tree::ValueAccessor<const TreeT>& acc) const
+    {
+        if (((x | y | z) & ~7) == 0) return data[n][(x << 6) | (y << 3) | z];
+        const int64_t q = reg.at(n, x, y, z);
+        return q >= 0 ? data[q >> 9][q & 511] : acc.getValue(leaf[n]->origin().offsetBy(x, y, z));
+    }
+    template <typename Fn> void forLeaves(Fn&& fn) const
+    {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, size()), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t n = r.begin(); n < r.end(); ++n) fn(int32_t(n));
+        });
+    }
+};
+
+/// The active voxels with |φ| < limit (world units), among those on in `region` when given,
+/// where the central-difference gradient's length is off 1 by more than `tol`: where the
+/// filtered field is not (yet) a signed distance.
+std::vector<LeafBits> badGradientBits(const TreeT& tree, const LeafTable& t, const std::vector<LeafBits>* region,
+                                      double limit, double tol, double h, Poller& poll)
 {
-    auto mask = std::make_unique<openvdb::MaskTree>(g.tree(), false, openvdb::TopologyCopy());
-    const double inv2h = 0.5 / g.voxelSize()[0];
-    // The grid is only read: a LeafManager of its const tree.
-    openvdb::tree::LeafManager<TreeT> leaves(const_cast<TreeT&>(g.tree()));
-    const LeafStencil st(leaves);
-    leaves.foreach([&](const LeafT& leaf, size_t n) {
+    std::vector<LeafBits> bad(t.size());
+    const double inv2h = 0.5 / h;
+    t.forLeaves([&](int32_t n) {
         if (poll()) return;
-        openvdb::tree::ValueAccessor<const TreeT> acc(g.tree());
-        openvdb::MaskTree::LeafNodeType* ml = mask->probeLeaf(leaf.origin());
-        if (!ml) return;
-        const float* d = st.data(n);
-        const Coord o = leaf.origin();
-        for (auto it = leaf.cbeginValueOn(); it; ++it) {
-            const int pos = int(it.pos());
-            if (std::abs(d[pos]) < limit &&
-                std::abs(st.gradient2h(n, pos >> 6, (pos >> 3) & 7, pos & 7, o, acc) * inv2h - 1) > tol)
-                continue;
-            ml->setValueOff(pos);
+        openvdb::tree::ValueAccessor<const TreeT> acc(tree);
+        const auto& vm = t.leaf[n]->getValueMask();
+        const float* d = t.data[n];
+        for (int wx = 0; wx < 8; ++wx) {
+            uint64_t bits = vm.template getWord<uint64_t>(wx);
+            if (region) bits &= (*region)[n].w[wx];
+            for (; bits; bits &= bits - 1) {
+                const int pos = (wx << 6) | __builtin_ctzll(bits);
+                if (!(std::abs(d[pos]) < limit)) continue;
+                const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
+                const double gx = t.get(n, x + 1, y, z, acc) - t.get(n, x - 1, y, z, acc);
+                const double gy = t.get(n, x, y + 1, z, acc) - t.get(n, x, y - 1, z, acc);
+                const double gz = t.get(n, x, y, z + 1, acc) - t.get(n, x, y, z - 1, acc);
+                if (std::abs(std::sqrt(gx * gx + gy * gy + gz * gz) * inv2h - 1) > tol)
+                    bad[n].w[wx] |= uint64_t(1) << (pos & 63);
+            }
         }
     });
     poll.check();
-    openvdb::tools::pruneInactive(*mask);
-    return mask;
+    return bad;
 }
 
-/// Projects, in place, the active voxels of `g` that are on in `mask` onto the zero set of g's
+bool anyBits(const std::vector<LeafBits>& m)
+{
+    for (const LeafBits& b : m)
+        if (b.any()) return true;
+    return false;
+}
+
+/// Projects, in place, the active voxels of `g` on in `mask` onto the zero set of g's
 /// interpolant (the distance to their foot, signed as before), then lets each take the distance
-/// to a projected face/edge/corner neighbour's foot where that is nearer (as distanceToLevels:
-/// near creases the projection can find a foot that is only locally nearest). All read the grid
-/// as it was; the values are written after. Voxels whose projection does not converge keep
-/// theirs. For the smoothing filters, where few voxels are projected: no copy of the grid.
-void projectMasked(openvdb::FloatGrid& g, const openvdb::MaskTree& mask, Poller& poll)
+/// to a projected neighbour's (26) foot where that is nearer (as distanceToLevels: near creases
+/// the projection can find a foot that is only locally nearest). All read the grid as it was;
+/// the values are written after. Voxels whose projection does not converge keep theirs. For the
+/// smoothing filters, where few voxels are projected: no copy of the grid, feet only for the
+/// leaves with projected voxels.
+void projectBits(const openvdb::FloatGrid& g, const LeafTable& t, const std::vector<LeafBits>& mask, Poller& poll)
 {
     const double vs = g.voxelSize()[0];
     const openvdb::math::Transform& xf = g.transform();
-    struct Foot {
-        Coord c;
-        float value;
-        openvdb::Vec3f off; // foot − voxel centre, world units
-    };
-    openvdb::tree::LeafManager<const openvdb::MaskTree> maskLeaves(mask);
-    std::vector<std::vector<Foot>> found(maskLeaves.leafCount());
-    maskLeaves.foreach([&](const openvdb::MaskTree::LeafNodeType& ml, size_t n) {
-        if (poll()) return;
-        const LeafT* leaf = g.tree().probeConstLeaf(ml.origin());
-        if (!leaf) return;
+    std::vector<std::unique_ptr<openvdb::Vec3f[]>> feet(t.size()); // foot − voxel centre, world units
+    std::vector<LeafBits> projected(t.size());
+    std::vector<std::vector<std::pair<uint16_t, float>>> values(t.size());
+    t.forLeaves([&](int32_t n) {
+        if (!mask[n].any() || poll()) return;
         Interpolant f(g.tree(), vs);
-        const float* data = leaf->buffer().data();
-        for (auto it = ml.cbeginValueOn(); it; ++it) {
-            if (!leaf->isValueOn(it.pos())) continue;
-            const glm::dvec3 p = worldOf(xf, it.getCoord());
-            glm::dvec3 x;
-            if (!projectToLevel(f, p, 0.0, p, x)) continue;
-            const glm::dvec3 off = x - p;
-            found[n].push_back({it.getCoord(), float(std::copysign(glm::length(off), double(data[it.pos()]))),
-                                openvdb::Vec3f(float(off.x), float(off.y), float(off.z))});
-        }
-    });
-    poll.check();
-    VecTreeT feet(openvdb::Vec3f(0.f));
-    {
-        openvdb::tree::ValueAccessor<VecTreeT> facc(feet);
-        for (const auto& list : found)
-            for (const Foot& ft : list) facc.setValueOn(ft.c, ft.off);
-    }
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, found.size()), [&](const tbb::blocked_range<size_t>& r) {
-        openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
-        for (size_t n = r.begin(); n < r.end(); ++n)
-            for (Foot& ft : found[n]) {
-                double best = std::abs(double(ft.value));
-                for (int dx = -1; dx <= 1; ++dx)
-                    for (int dy = -1; dy <= 1; ++dy)
-                        for (int dz = -1; dz <= 1; ++dz) {
-                            if (!(dx | dy | dz)) continue;
-                            openvdb::Vec3f off;
-                            if (!facc.probeValue(ft.c.offsetBy(dx, dy, dz), off)) continue;
-                            best = std::min(best, glm::length(glm::dvec3(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z())));
-                        }
-                ft.value = float(std::copysign(best, double(ft.value)));
+        const LeafT& leaf = *t.leaf[n];
+        const auto& vm = leaf.getValueMask();
+        for (int wx = 0; wx < 8; ++wx)
+            for (uint64_t bits = mask[n].w[wx] & vm.template getWord<uint64_t>(wx); bits; bits &= bits - 1) {
+                const int pos = (wx << 6) | __builtin_ctzll(bits);
+                const glm::dvec3 p = worldOf(xf, leaf.offsetToGlobalCoord(pos));
+                glm::dvec3 x;
+                if (!projectToLevel(f, p, 0.0, p, x)) continue;
+                if (!feet[n]) feet[n].reset(new openvdb::Vec3f[512]);
+                const glm::dvec3 off = x - p;
+                feet[n][pos] = openvdb::Vec3f(float(off.x), float(off.y), float(off.z));
+                projected[n].w[wx] |= uint64_t(1) << (pos & 63);
+                values[n].emplace_back(uint16_t(pos), float(std::copysign(glm::length(off), double(t.data[n][pos]))));
             }
     });
-    openvdb::tree::ValueAccessor<TreeT> acc(g.tree());
-    for (const auto& list : found)
-        for (const Foot& ft : list) acc.setValueOnly(ft.c, ft.value);
-}
-
-/// badGradient() restricted to the voxels on in `region` (after a projection: the only voxels
-/// whose central differences can have changed are the projected ones and their neighbours).
-std::unique_ptr<openvdb::MaskTree> badGradientIn(const openvdb::FloatGrid& g, const openvdb::MaskTree& region,
-                                                 double limit, double tol)
-{
-    auto mask = std::make_unique<openvdb::MaskTree>(false);
-    const double inv2h = 0.5 / g.voxelSize()[0];
-    openvdb::tree::ValueAccessor<const TreeT> acc(g.tree());
-    openvdb::tree::ValueAccessor<openvdb::MaskTree> macc(*mask);
-    for (auto it = region.cbeginValueOn(); it; ++it) {
-        const Coord c = it.getCoord();
-        float v;
-        if (!acc.probeValue(c, v) || !(std::abs(v) < limit)) continue;
-        const double gx = acc.getValue(c.offsetBy(1, 0, 0)) - acc.getValue(c.offsetBy(-1, 0, 0));
-        const double gy = acc.getValue(c.offsetBy(0, 1, 0)) - acc.getValue(c.offsetBy(0, -1, 0));
-        const double gz = acc.getValue(c.offsetBy(0, 0, 1)) - acc.getValue(c.offsetBy(0, 0, -1));
-        if (std::abs(std::sqrt(gx * gx + gy * gy + gz * gz) * inv2h - 1) > tol) macc.setValueOn(c);
-    }
-    return mask;
+    poll.check();
+    t.forLeaves([&](int32_t n) {
+        for (auto& [pos, v] : values[n]) {
+            const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
+            double best = std::abs(double(v));
+            for (int dx = -1; dx <= 1; ++dx)
+                for (int dy = -1; dy <= 1; ++dy)
+                    for (int dz = -1; dz <= 1; ++dz) {
+                        if (!(dx | dy | dz)) continue;
+                        const int64_t q = t.reg.at(n, x + dx, y + dy, z + dz);
+                        if (q < 0 || !projected[q >> 9].test(int(q & 511))) continue;
+                        const openvdb::Vec3f& o = feet[q >> 9][q & 511];
+                        best = std::min(best, glm::length(glm::dvec3(dx * vs + o.x(), dy * vs + o.y(), dz * vs + o.z())));
+                    }
+            v = float(std::copysign(best, double(v)));
+        }
+    });
+    t.forLeaves([&](int32_t n) {
+        for (const auto& [pos, v] : values[n]) t.data[n][pos] = v;
+    });
 }
 
 /// OpenVDB's LevelSetFilter (its tracker renormalizes after every pass), then every band voxel
@@ -1445,12 +1482,14 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     // one voxel (26 neighbours), and the check repeated (inside the trimmed band) until it passes.
     // In place (few voxels): the projection reads the grid as it was and writes after; the
     // check is repeated only around the projected voxels, the rest is unchanged.
-    std::unique_ptr<openvdb::MaskTree> bad = badGradient(*g, bgOut, 0.01, poll);
-    for (int round = 0; round < 4 && !bad->empty(); ++round) {
-        openvdb::tools::dilateActiveValues(*bad, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
-        projectMasked(*g, *bad, poll);
-        openvdb::tools::dilateActiveValues(*bad, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
-        bad = badGradientIn(*g, *bad, bgOut - 1.5 * vs, 0.01);
+    const LeafTable table(g->tree());
+    std::vector<LeafBits> bad = badGradientBits(g->tree(), table, nullptr, bgOut, 0.01, vs, poll);
+    for (int round = 0; round < 4 && anyBits(bad); ++round) {
+        std::vector<LeafBits> wide;
+        dilate26(table.reg, bad, wide);
+        projectBits(*g, table, wide, poll);
+        dilate26(table.reg, wide, bad);
+        bad = badGradientBits(g->tree(), table, &bad, bgOut - 1.5 * vs, 0.01, vs, poll);
     }
     trimToBand(*g, float(bgOut));
     requireSurface(*g, "the smoothing leaves no surface in the grid");
