@@ -1021,13 +1021,19 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
     auto update = [&](int32_t n, int pos, bool withCurrent) {
         const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
         double m[3];
+        // Inside the leaf (x, y, z ∈ [1, 6]) the six neighbours are in its own buffer and masks.
+        const bool interior = ((x - 1) | (y - 1) | (z - 1) | (6 - x) | (6 - y) | (6 - z)) >= 0;
         for (int a = 0; a < 3; ++a) {
             m[a] = std::numeric_limits<double>::infinity();
             for (int s : {-1, 1}) {
-                const int64_t q = reg.at(n, x + (a == 0) * s, y + (a == 1) * s, z + (a == 2) * s);
-                if (q < 0) continue;
-                const int32_t l = int32_t(q >> 9);
-                const int qp = int(q & 511);
+                int32_t l = n;
+                int qp = pos + s * (a == 0 ? 64 : a == 1 ? 8 : 1);
+                if (!interior) {
+                    const int64_t q = reg.at(n, x + (a == 0) * s, y + (a == 1) * s, z + (a == 2) * s);
+                    if (q < 0) continue;
+                    l = int32_t(q >> 9);
+                    qp = int(q & 511);
+                }
                 if (reached[l].test(qp) || (withCurrent && cur[l].test(qp)))
                     m[a] = std::min(m[a], double(std::abs(dataOf[l][qp])));
             }
@@ -1442,9 +1448,13 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     // width inward: filter a band `reach` voxels wider than the result's (plus one for the
     // gradient check's stencil), grown by upwind distances, so that the result's band only ever
     // reads distances.
+    // Not for the median: it commutes with the clamping to ±B (a monotone map), so wherever its
+    // result is within ±B it is the same as on an unbounded band; B = the result's band plus
+    // the gradient check's stencil (one voxel) and half a voxel suffices for any iterations.
     const int boxes = filter == SmoothFilter::Gaussian ? 4 : 1; // OpenVDB's Gaussian: 4 box filters
     const double reach = double(iterations) * boxes * width;
-    const double hwWork = s.halfWidth + reach + 1, hwIn = double(grid.background()) / vs;
+    const double hwWork = filter == SmoothFilter::Median ? s.halfWidth + 1.5 : s.halfWidth + reach + 1;
+    const double hwIn = double(grid.background()) / vs;
     const float bgWork = bandBackground(vs, hwWork);
     openvdb::FloatGrid::Ptr g = grid.deepCopy();
     g->setGridClass(openvdb::GRID_LEVEL_SET);

@@ -17,10 +17,12 @@
 // projected neighbours' feet. Where the band must reach beyond the input's it is extended first:
 // the feet of the voxels near the surface are carried outward from the frontier of the last
 // layer only (26 neighbours), the layers ordered by distance, each new voxel's foot refined on
-// φ̃'s zero set as it is accepted (so the next layer starts from exact feet).
+// φ̃'s zero set as it is accepted (so the next layer starts from exact feet) where the operation
+// reads exact distances: the result's values and the interpolant's reach of the new level.
 // Smoothing (mean, gaussian, median) filters leaf-parallel on the leaf buffers a band widened by
-// the filter's reach with upwind distances (the topology dilated once, each layer filled on the
-// leaf buffers), divides φ by its central-difference |∇φ| near the surface where that is within
+// the filter's reach with upwind distances (each face-neighbour layer found on 512-bit leaf masks
+// and filled on the leaf buffers; for the median 1.5 voxels whatever its reach: it commutes with
+// clamping to the band), divides φ by its central-difference |∇φ| near the surface where that is within
 // 5 % of 1 (mean, gaussian: box filters lower |∇φ| by about their variance times the curvature
 // squared; the zero set and the signs are kept), then projects only the voxels whose |∇φ| is still
 // off 1 by more than 1 %; mean curvature and Laplacian flow use OpenVDB's LevelSetFilter
