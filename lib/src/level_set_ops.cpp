@@ -71,13 +71,24 @@ public:
         // background, read through the accessor.
         int s[3];
         for (int a = 0; a < 3; ++a) s[a] = 8 - (i0[a] & 7);
-        const float* leafData[2][2][2] = {};
-        for (int a = 0; a < (s[0] < 4 ? 2 : 1); ++a)
-            for (int b = 0; b < (s[1] < 4 ? 2 : 1); ++b)
-                for (int c = 0; c < (s[2] < 4 ? 2 : 1); ++c) {
-                    const Coord o(i0[0] + a * s[0], i0[1] + b * s[1], i0[2] + c * s[2]);
-                    if (const TreeT::LeafNodeType* leaf = mAcc.probeConstLeaf(o)) leafData[a][b][c] = leaf->buffer().data();
-                }
+        // Successive evaluations (a projection's steps) mostly have the same taps: the leaves are
+        // looked up again only when the first tap moves.
+        if (!(i0[0] == mI0[0] && i0[1] == mI0[1] && i0[2] == mI0[2])) {
+            mI0[0] = i0[0];
+            mI0[1] = i0[1];
+            mI0[2] = i0[2];
+            for (int a = 0; a < 2; ++a)
+                for (int b = 0; b < 2; ++b)
+                    for (int c = 0; c < 2; ++c) mLeafData[a][b][c] = nullptr;
+            for (int a = 0; a < (s[0] < 4 ? 2 : 1); ++a)
+                for (int b = 0; b < (s[1] < 4 ? 2 : 1); ++b)
+                    for (int c = 0; c < (s[2] < 4 ? 2 : 1); ++c) {
+                        const Coord o(i0[0] + a * s[0], i0[1] + b * s[1], i0[2] + c * s[2]);
+                        if (const TreeT::LeafNodeType* leaf = mAcc.probeConstLeaf(o))
+                            mLeafData[a][b][c] = leaf->buffer().data();
+                    }
+        }
+        const float* const(&leafData)[2][2][2] = mLeafData;
         double v = 0, gx = 0, gy = 0, gz = 0;
         for (int i = 0; i < 4; ++i) {
             const int x = i0[0] + i, lx = (x & 7) << 6, a = i >= s[0];
@@ -112,6 +123,8 @@ public:
 private:
     openvdb::tree::ValueAccessor<const TreeT> mAcc;
     double mVs, mInv;
+    int mI0[3] = {std::numeric_limits<int>::min(), 0, 0}; // the first tap of the last evaluation
+    const float* mLeafData[2][2][2] = {};                  // and its leaves' buffers (null: none)
 };
 
 /// The closest point to `p` of the level set {φ̃ = c}, starting from `seed`: Newton steps onto the
