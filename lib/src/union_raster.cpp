@@ -245,28 +245,36 @@ struct BlockAvx2 {
 
 /// Scatters one sphere at the identity placement into the leaves of the internal node of 128³
 /// voxels at `node` (leaves[n] for the node's child n, allocated on first touch and filled with
-/// +background): v = min(v, float(d)) on every voxel within its reach, |p − c|² ≤ (r + bg)²·(1 +
-/// 1e-9), in 4-voxel blocks along z (Block::apply; a block may hold voxels beyond the reach,
-/// whose values are ≥ background and change nothing). The caller guarantees that the reach box
+/// +background; data[n] its value buffer, kept beside it so that a block's store needs no call
+/// into the leaf): v = min(v, float(d)) on every voxel within its reach, |p − c|² ≤ (r + bg)²·(1 +
+/// 1e-9), in 4-voxel blocks along z (Block::apply). A block is visited when one of its voxels may
+/// be within the reach (the smallest dz² of its 4 voxels, tabulated once per sphere, against the
+/// row's lim² − s²); the others hold values ≥ background there, which min() with the initial
+/// +background leaves as they are, so skipping them (and not allocating a leaf that only they
+/// would touch) changes no value and no active state. The caller guarantees that the reach box
 /// spans at most kParticleSpan − 8 voxels.
 template<class Block>
-void particleScatterWith(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves)
+void particleScatterWith(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves, float** data)
 {
     const glm::dvec3 c = s.center;
-    const double r = s.radius, reach = r + double(bg), lim2 = reach * reach * (1 + 1e-9), inv = 1 / vs;
+    const double r = s.radius, reach = r + double(bg), lim2 = reach * reach * (1 + 1e-9);
     int lo[3], hi[3];
     for (int a = 0; a < 3; ++a) {
         lo[a] = std::max(int(std::floor((c[a] - reach) / vs)) - 1, node[a]);
         hi[a] = std::min(int(std::ceil((c[a] + reach) / vs)) + 1, node[a] + int(Int1T::DIM) - 1);
         if (lo[a] > hi[a]) return;
     }
-    // dz² on the 4-aligned z range around the box (a block never leaves the node: it is 128-aligned).
-    const int za = lo[2] & ~3, zb = hi[2] | 3;
+    // dz² on the 4-aligned z range around the box (a block never leaves the node: it is
+    // 128-aligned), and the smallest of each block's four.
+    const int za = lo[2] & ~3, zb = hi[2] | 3, nb = (zb - za + 1) >> 2;
     alignas(32) double dz2[kParticleSpan];
+    double bmin[kParticleSpan / 4];
     for (int z = za; z <= zb; ++z) {
         const double t = double(z) * vs - c.z;
         dz2[z - za] = t * t;
     }
+    for (int b = 0; b < nb; ++b)
+        bmin[b] = std::min(std::min(dz2[4 * b], dz2[4 * b + 1]), std::min(dz2[4 * b + 2], dz2[4 * b + 3]));
     for (int x = lo[0]; x <= hi[0]; ++x) {
         const double dx = double(x) * vs - c.x;
         const double dxx = dx * dx;
@@ -275,41 +283,43 @@ void particleScatterWith(const Sphere& s, const Coord& node, double vs, float bg
         for (int y = lo[1]; y <= hi[1]; ++y) {
             const double dy = double(y) * vs - c.y;
             const double s2 = dxx + dy * dy;
-            if (s2 > lim2) continue; // the whole row is beyond the reach
-            // The voxels of the row within the reach, |z·vs − c.z| ≤ w (a superset: floor, ceil).
-            // (times 1/vs, and a voxel more on each side for its rounding).
-            const double w = std::sqrt(lim2 - s2);
-            const int z0 = std::max(lo[2], int(std::floor((c.z - w) * inv)) - 1);
-            const int z1 = std::min(hi[2], int(std::ceil((c.z + w) * inv)) + 1);
+            const double room = lim2 - s2; // a voxel is within the reach when dz² ≤ room
+            if (room < 0) continue;        // the whole row is beyond the reach
             const int sxy = sx | (((y - node[1]) >> 3) << 4), vxy = vx | ((y & 7) << 3);
-            for (int z = z0 & ~3; z <= z1; z += 4) {
-                LeafT*& leaf = leaves[sxy | ((z - node[2]) >> 3)];
-                if (!leaf) {
-                    leaf = new LeafT(openvdb::PartialCreate(), Coord(x & ~7, y & ~7, z & ~7), bg, false);
+            for (int b = 0; b < nb; ++b) {
+                if (bmin[b] > room) continue;
+                const int z = za + 4 * b;
+                const int slot = sxy | ((z - node[2]) >> 3);
+                float* v = data[slot];
+                if (!v) {
+                    auto* leaf = new LeafT(openvdb::PartialCreate(), Coord(x & ~7, y & ~7, z & ~7), bg, false);
                     leaf->buffer().allocate(); // filled here, once: no fill by the constructor
-                    std::fill(leaf->buffer().data(), leaf->buffer().data() + LeafT::SIZE, bg);
+                    v = leaf->buffer().data();
+                    std::fill(v, v + LeafT::SIZE, bg);
+                    leaves[slot] = leaf;
+                    data[slot] = v;
                 }
-                Block::apply(leaf->buffer().data() + (vxy | (z & 7)), s2, dz2 + (z - za), r);
+                Block::apply(v + (vxy | (z & 7)), s2, dz2 + 4 * b, r);
             }
         }
     }
 }
 
-void particleScatterBase(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves)
+void particleScatterBase(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves, float** data)
 {
-    particleScatterWith<BlockBase>(s, node, vs, bg, leaves);
+    particleScatterWith<BlockBase>(s, node, vs, bg, leaves, data);
 }
 #if LSKIT_PARTICLE_AVX2
 // flatten: everything inlined here, in AVX2 code (BlockAvx2::apply cannot be inlined into a
 // function compiled for the baseline).
 __attribute__((target("avx2"), flatten)) void particleScatterAvx2(const Sphere& s, const Coord& node, double vs,
-                                                                  float bg, LeafT** leaves)
+                                                                  float bg, LeafT** leaves, float** data)
 {
-    particleScatterWith<BlockAvx2>(s, node, vs, bg, leaves);
+    particleScatterWith<BlockAvx2>(s, node, vs, bg, leaves, data);
 }
 #endif
 
-using ParticleScatterFn = void (*)(const Sphere&, const Coord&, double, float, LeafT**);
+using ParticleScatterFn = void (*)(const Sphere&, const Coord&, double, float, LeafT**, float**);
 
 /// particleScatterAvx2 where the processor has AVX2 and LSKIT_SIMD is not "base" (the
 /// quadric kernels' switch, for testing the baseline), else particleScatterBase.
@@ -769,8 +779,9 @@ private:
     {
         const float bg = mG.bg;
         std::vector<LeafT*> leaves(Int1T::NUM_VALUES, nullptr);
+        std::vector<float*> data(Int1T::NUM_VALUES, nullptr);
         const ParticleScatterFn scatter = particleScatterFn();
-        for (std::size_t k = 0; k < count; ++k) scatter(mPart[items[k]], origin, mG.vs, bg, leaves.data());
+        for (std::size_t k = 0; k < count; ++k) scatter(mPart[items[k]], origin, mG.vs, bg, leaves.data(), data.data());
 
         auto* node = new Int1T(origin, bg, false);
         bool anyChild = false, anyNeg = false, anyPos = false;
