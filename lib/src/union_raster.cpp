@@ -469,35 +469,30 @@ public:
         // nothing (see there why the grid is then the same).
         // Particles go in the Morton order of their leaves, so that a job reads its spheres and
         // writes its leaves in nearby memory; the other items in the leaves' order.
-        std::vector<Sphere> visit; // the particles in order
+        std::vector<const Sphere*> visit; // the particles in order
         mParticles = particlePath(visit);
         // An item: its bounds (world), the groups and items it came from (none for particles,
         // whose field is mPart[id]'s).
-        auto addItem = [&](const Bounds& b, std::uint32_t gi, std::uint32_t i, const Sphere* sp) {
-            const CoordBBox clip = detail::activeIndexBox(b, mS);
-            if (clip.empty()) return;
-            const auto id = std::uint32_t(mOuter.size());
-            if (sp) {
-                mPart.push_back(*sp);
-            } else {
-                itemGroup.push_back(gi);
-                itemSub.push_back(i);
-            }
-            mOuter.push_back(outerBox(b));
+        auto addTops = [&](const CoordBBox& clip, std::uint32_t id) {
             const Coord lo = clip.min() & ~(Int2T::DIM - 1), hi = clip.max();
             for (int x = lo.x(); x <= hi.x(); x += Int2T::DIM)
                 for (int y = lo.y(); y <= hi.y(); y += Int2T::DIM)
                     for (int z = lo.z(); z <= hi.z(); z += Int2T::DIM) tops[Coord(x, y, z)].push_back(id);
         };
         if (mParticles) {
-            // Sphere::bounds(): the same numbers as the groups' bounds at the identity placement.
-            mPart.reserve(visit.size());
-            for (const Sphere& sp : visit) addItem(sp.bounds(), 0, 0, &sp);
-            std::vector<Sphere>().swap(visit);
+            addParticles(visit, addTops);
         } else {
             for (std::size_t gi = 0; gi < mGroups.size(); ++gi)
-                for (std::size_t i = 0; i < mGroups[gi]->size(); ++i)
-                    addItem(mGroups[gi]->bounds(i), std::uint32_t(gi), std::uint32_t(i), nullptr);
+                for (std::size_t i = 0; i < mGroups[gi]->size(); ++i) {
+                    const Bounds b = mGroups[gi]->bounds(i);
+                    const CoordBBox clip = detail::activeIndexBox(b, mS);
+                    if (clip.empty()) continue;
+                    const auto id = std::uint32_t(mOuter.size());
+                    itemGroup.push_back(std::uint32_t(gi));
+                    itemSub.push_back(std::uint32_t(i));
+                    mOuter.push_back(outerBox(b));
+                    addTops(clip, id);
+                }
         }
         mItemGroup = std::move(itemGroup);
         mItemSub = std::move(itemSub);
@@ -609,41 +604,93 @@ private:
     /// (a float), the domain clips nothing, and every item is a small sphere at the identity
     /// placement. If so, `visit` gets every sphere in the Morton order of the leaves their
     /// centres are in (ties in the order of the groups and items).
-    bool particlePath(std::vector<Sphere>& visit) const
+    bool particlePath(std::vector<const Sphere*>& visit) const
     {
         if (!(double(mG.bg) == mG.band) || !unclippedBox() || mBox.empty()) return false;
         std::size_t n = 0;
         for (const auto& g : mGroups) n += g->size();
         if (n >= std::size_t(1) << 32) return false;
+        std::vector<const Sphere*> all(n);
+        std::atomic<bool> ok{true};
+        for (std::size_t gi = 0, at = 0; gi < mGroups.size(); at += mGroups[gi]->size(), ++gi) {
+            const Group& grp = *mGroups[gi];
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, grp.size(), 1 << 14),
+                [&](const tbb::blocked_range<std::size_t>& r) {
+                    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                        const Sphere* sp = grp.sphereAt(i);
+                        if (!sp || !isParticle(*sp)) ok = false;
+                        all[at + i] = sp;
+                    }
+                });
+            if (!ok) return false;
+        }
+        // Key: the Morton code of the leaf (x, y, z bits interleaved, x highest), then the
+        // running index of the item over the groups (the order of the groups and items).
         struct Key {
             std::uint64_t morton;
-            std::uint32_t group, item;
-            Sphere sphere; // a copy, so that the items are then read in order
+            std::uint32_t seq;
         };
-        std::vector<Key> keys;
-        keys.reserve(n);
+        std::vector<Key> keys(n);
         const Coord base = mBox.min() >> 3;
-        for (std::size_t gi = 0; gi < mGroups.size(); ++gi) {
-            const Group& grp = *mGroups[gi];
-            for (std::size_t i = 0; i < grp.size(); ++i) {
-                const Sphere* sp = grp.sphereAt(i);
-                if (!sp || !isParticle(*sp)) return false;
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
                 std::uint64_t m = 0;
                 for (int a = 0; a < 3; ++a) {
-                    const double v = std::floor(sp->center[a] / mG.vs) / 8;
+                    const double v = std::floor(all[i]->center[a] / mG.vs) / 8;
                     const auto cell = std::uint64_t(std::clamp(std::floor(v) - base[a], 0.0, double((1 << 21) - 1)));
-                    for (int b = 0; b < 21; ++b) m |= ((cell >> b) & 1u) << (3 * b + (2 - a));
+                    m |= spreadBits3(cell) << (2 - a);
                 }
-                keys.push_back({m, std::uint32_t(gi), std::uint32_t(i), *sp});
+                keys[i] = {m, std::uint32_t(i)};
             }
-        }
-        tbb::parallel_sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) {
-            return a.morton != b.morton ? a.morton < b.morton : (a.group != b.group ? a.group < b.group : a.item < b.item);
         });
-        visit.clear();
-        visit.reserve(keys.size());
-        for (const Key& k : keys) visit.push_back(k.sphere);
+        tbb::parallel_sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) {
+            return a.morton != b.morton ? a.morton < b.morton : a.seq < b.seq;
+        });
+        visit.resize(n);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) visit[i] = all[keys[i].seq];
+        });
         return true;
+    }
+
+    /// The bits 0..20 of `v` moved to bits 0, 3, 6, …, 60 (one axis of a 3-D Morton code).
+    static std::uint64_t spreadBits3(std::uint64_t v)
+    {
+        v &= 0x1fffff;
+        v = (v | v << 32) & 0x1f00000000ffffull;
+        v = (v | v << 16) & 0x1f0000ff0000ffull;
+        v = (v | v << 8) & 0x100f00f00f00f00full;
+        v = (v | v << 4) & 0x10c30c30c30c30c3ull;
+        v = (v | v << 2) & 0x1249249249249249ull;
+        return v;
+    }
+
+    /// The particles `visit` (particlePath()'s order) as items: mPart, mOuter and their root
+    /// children (addTops), the same items and ids as adding them one by one: an item is kept
+    /// when its clipped box is not empty (Sphere::bounds(), the same numbers as the groups'
+    /// bounds at the identity placement), ids in order. The boxes are computed in parallel.
+    template<class AddTops>
+    void addParticles(const std::vector<const Sphere*>& visit, AddTops&& addTops)
+    {
+        const std::size_t n = visit.size();
+        std::vector<CoordBBox> clip(n);
+        std::vector<CoordBBox> outer(n);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const Bounds b = visit[i]->bounds();
+                clip[i] = detail::activeIndexBox(b, mS);
+                outer[i] = outerBox(b);
+            }
+        });
+        mPart.reserve(n);
+        mOuter.reserve(n);
+        for (std::size_t i = 0; i < n; ++i) {
+            if (clip[i].empty()) continue;
+            const auto id = std::uint32_t(mOuter.size());
+            mPart.push_back(*visit[i]);
+            mOuter.push_back(outer[i]);
+            addTops(clip[i], id);
+        }
     }
 
     /// True when the domain does not clip the active box of the whole union.

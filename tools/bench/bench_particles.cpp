@@ -107,10 +107,14 @@ int main(int argc, char** argv)
         std::size_t skipped = 0;
         const auto& list = *std::get<lskit::SphereSet>(set.primitive).spheres;
         for (int k = 0; k <= repeats; ++k) { // run 0 is the warm-up
+            // The previous run's grid is freed before the clock starts, on both sides: the time
+            // is that of making a grid, not of destroying one.
+            ours.reset();
             double t = now();
             ours = lskit::rasterizeUnion({&set}, rs);
             if (k) tl.push_back(now() - t);
             if (skipVdb) continue;
+            theirs.reset();
             t = now();
             theirs = openvdb::createLevelSet<openvdb::FloatGrid>(vs, hw);
             openvdb::tools::ParticlesToLevelSet<openvdb::FloatGrid> raster(*theirs);
