@@ -760,7 +760,10 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
             add_row("9a", f"{count:,} particles (r 1.5–3 voxels, ball r=0.3), voxel 1/1024, in-process: one-pass union vs "
                     f"ParticlesToLevelSet", {"ok": True, "median_s": bp["lskit_s"]}, "ParticlesToLevelSet",
                     {"ok": True, "median_s": bp["openvdb_s"]}, 0.25, voxels=(bp.get("lskit_active"), bp.get("openvdb_active")),
-                    note=f"bench_particles, median of {CFG['particle_repeats']} after a warm-up; ParticlesToLevelSet skipped "
+                    note=f"bench_particles, median of {CFG['particle_repeats']} after a warm-up, each side's previous grid freed before "
+                         f"its clock starts (so both reuse freed memory); the warm-up runs, on fresh memory from the system: "
+                         f"lskit {bp.get('lskit_cold_s', float('nan')):.3f} s, ParticlesToLevelSet {bp.get('openvdb_cold_s', float('nan')):.3f} s "
+                         f"({bp.get('lskit_cold_s', float('nan')) / max(bp.get('openvdb_cold_s', float('nan')), 1e-9):.3f}); ParticlesToLevelSet skipped "
                          f"{bp.get('openvdb_skipped_small', '?')} small particle(s); lskit grid {bp['lskit_mem_bytes'] / 2**20:.0f} MiB",
                     short=f"{count:,} particles in-process")
         sc9 = write_json(f"t9_particles_{count}.json", {"lskit": 1, "voxel_size": vs9, "half_width": HALF_WIDTH, "name": "particles",

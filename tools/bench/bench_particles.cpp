@@ -4,9 +4,11 @@
 //
 //   bench_particles POINTS.ply --voxel V [--half-width W] [--radius R] [--repeats N] [--skip-openvdb]
 //
-// Prints one JSON object: read time, the medians of N timed runs after a warm-up for each side,
-// active voxels and grid memory of each, and the largest value difference on the voxels active
-// in both. ParticlesToLevelSet skips particles smaller than its minimum radius (1.5 voxels by
+// Prints one JSON object: read time, the medians of N timed runs after a warm-up for each side
+// (each side's previous grid is freed before its clock starts, so the timed runs reuse freed
+// memory and do not time a destruction), the warm-up times (*_cold_s: fresh memory from the
+// system, with its page faults, as in a one-shot process), active voxels and grid memory of
+// each, and the largest value difference on the voxels active in both. ParticlesToLevelSet skips particles smaller than its minimum radius (1.5 voxels by
 // default); the count it skipped is reported, so make the radii ≥ 1.5 voxels for a fair run.
 #include "lskit/point_file.h"
 #include "lskit/rasterize.h"
@@ -104,6 +106,7 @@ int main(int argc, char** argv)
 
         openvdb::FloatGrid::Ptr ours, theirs;
         std::vector<double> tl, tv;
+        double coldL = 0, coldV = 0; // run 0: fresh memory from the system (page faults), as a one-shot process
         std::size_t skipped = 0;
         const auto& list = *std::get<lskit::SphereSet>(set.primitive).spheres;
         for (int k = 0; k <= repeats; ++k) { // run 0 is the warm-up
@@ -113,6 +116,7 @@ int main(int argc, char** argv)
             double t = now();
             ours = lskit::rasterizeUnion({&set}, rs);
             if (k) tl.push_back(now() - t);
+            else coldL = now() - t;
             if (skipVdb) continue;
             theirs.reset();
             t = now();
@@ -121,6 +125,7 @@ int main(int argc, char** argv)
             raster.rasterizeSpheres(Particles{&list});
             raster.finalize(true);
             if (k) tv.push_back(now() - t);
+            else coldV = now() - t;
             skipped = raster.getMinCount();
         }
         double maxDiff = 0;
@@ -136,12 +141,13 @@ int main(int argc, char** argv)
         std::printf("{\"points\": %zu, \"voxel\": %.9g, \"half_width\": %g, \"read_s\": %.4f, \"repeats\": %d,\n"
                     " \"lskit_s\": %.4f, \"lskit_active\": %llu, \"lskit_mem_bytes\": %llu,\n"
                     " \"openvdb_s\": %.4f, \"openvdb_active\": %llu, \"openvdb_mem_bytes\": %llu, \"openvdb_skipped_small\": %zu,\n"
-                    " \"ratio\": %.4f, \"common_active\": %zu, \"max_abs_diff_voxels\": %.4g}\n",
+                    " \"ratio\": %.4f, \"common_active\": %zu, \"max_abs_diff_voxels\": %.4g,\n"
+                    " \"lskit_cold_s\": %.4f, \"openvdb_cold_s\": %.4f}\n",
                     list.size(), vs, hw, tRead, repeats, median(tl), (unsigned long long)ours->activeVoxelCount(),
                     (unsigned long long)ours->memUsage(), median(tv),
                     (unsigned long long)(theirs ? theirs->activeVoxelCount() : 0),
                     (unsigned long long)(theirs ? theirs->memUsage() : 0), skipped,
-                    tv.empty() ? 0.0 : median(tl) / median(tv), common, maxDiff / vs);
+                    tv.empty() ? 0.0 : median(tl) / median(tv), common, maxDiff / vs, coldL, coldV);
     } catch (const std::exception& e) {
         std::cerr << "bench_particles: " << e.what() << "\n";
         return 2;
