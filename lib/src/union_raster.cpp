@@ -245,28 +245,36 @@ struct BlockAvx2 {
 
 /// Scatters one sphere at the identity placement into the leaves of the internal node of 128³
 /// voxels at `node` (leaves[n] for the node's child n, allocated on first touch and filled with
-/// +background): v = min(v, float(d)) on every voxel within its reach, |p − c|² ≤ (r + bg)²·(1 +
-/// 1e-9), in 4-voxel blocks along z (Block::apply; a block may hold voxels beyond the reach,
-/// whose values are ≥ background and change nothing). The caller guarantees that the reach box
+/// +background; data[n] its value buffer, kept beside it so that a block's store needs no call
+/// into the leaf): v = min(v, float(d)) on every voxel within its reach, |p − c|² ≤ (r + bg)²·(1 +
+/// 1e-9), in 4-voxel blocks along z (Block::apply). A block is visited when one of its voxels may
+/// be within the reach (the smallest dz² of its 4 voxels, tabulated once per sphere, against the
+/// row's lim² − s²); the others hold values ≥ background there, which min() with the initial
+/// +background leaves as they are, so skipping them (and not allocating a leaf that only they
+/// would touch) changes no value and no active state. The caller guarantees that the reach box
 /// spans at most kParticleSpan − 8 voxels.
 template<class Block>
-void particleScatterWith(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves)
+void particleScatterWith(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves, float** data)
 {
     const glm::dvec3 c = s.center;
-    const double r = s.radius, reach = r + double(bg), lim2 = reach * reach * (1 + 1e-9), inv = 1 / vs;
+    const double r = s.radius, reach = r + double(bg), lim2 = reach * reach * (1 + 1e-9);
     int lo[3], hi[3];
     for (int a = 0; a < 3; ++a) {
         lo[a] = std::max(int(std::floor((c[a] - reach) / vs)) - 1, node[a]);
         hi[a] = std::min(int(std::ceil((c[a] + reach) / vs)) + 1, node[a] + int(Int1T::DIM) - 1);
         if (lo[a] > hi[a]) return;
     }
-    // dz² on the 4-aligned z range around the box (a block never leaves the node: it is 128-aligned).
-    const int za = lo[2] & ~3, zb = hi[2] | 3;
+    // dz² on the 4-aligned z range around the box (a block never leaves the node: it is
+    // 128-aligned), and the smallest of each block's four.
+    const int za = lo[2] & ~3, zb = hi[2] | 3, nb = (zb - za + 1) >> 2;
     alignas(32) double dz2[kParticleSpan];
+    double bmin[kParticleSpan / 4];
     for (int z = za; z <= zb; ++z) {
         const double t = double(z) * vs - c.z;
         dz2[z - za] = t * t;
     }
+    for (int b = 0; b < nb; ++b)
+        bmin[b] = std::min(std::min(dz2[4 * b], dz2[4 * b + 1]), std::min(dz2[4 * b + 2], dz2[4 * b + 3]));
     for (int x = lo[0]; x <= hi[0]; ++x) {
         const double dx = double(x) * vs - c.x;
         const double dxx = dx * dx;
@@ -275,41 +283,43 @@ void particleScatterWith(const Sphere& s, const Coord& node, double vs, float bg
         for (int y = lo[1]; y <= hi[1]; ++y) {
             const double dy = double(y) * vs - c.y;
             const double s2 = dxx + dy * dy;
-            if (s2 > lim2) continue; // the whole row is beyond the reach
-            // The voxels of the row within the reach, |z·vs − c.z| ≤ w (a superset: floor, ceil).
-            // (times 1/vs, and a voxel more on each side for its rounding).
-            const double w = std::sqrt(lim2 - s2);
-            const int z0 = std::max(lo[2], int(std::floor((c.z - w) * inv)) - 1);
-            const int z1 = std::min(hi[2], int(std::ceil((c.z + w) * inv)) + 1);
+            const double room = lim2 - s2; // a voxel is within the reach when dz² ≤ room
+            if (room < 0) continue;        // the whole row is beyond the reach
             const int sxy = sx | (((y - node[1]) >> 3) << 4), vxy = vx | ((y & 7) << 3);
-            for (int z = z0 & ~3; z <= z1; z += 4) {
-                LeafT*& leaf = leaves[sxy | ((z - node[2]) >> 3)];
-                if (!leaf) {
-                    leaf = new LeafT(openvdb::PartialCreate(), Coord(x & ~7, y & ~7, z & ~7), bg, false);
+            for (int b = 0; b < nb; ++b) {
+                if (bmin[b] > room) continue;
+                const int z = za + 4 * b;
+                const int slot = sxy | ((z - node[2]) >> 3);
+                float* v = data[slot];
+                if (!v) {
+                    auto* leaf = new LeafT(openvdb::PartialCreate(), Coord(x & ~7, y & ~7, z & ~7), bg, false);
                     leaf->buffer().allocate(); // filled here, once: no fill by the constructor
-                    std::fill(leaf->buffer().data(), leaf->buffer().data() + LeafT::SIZE, bg);
+                    v = leaf->buffer().data();
+                    std::fill(v, v + LeafT::SIZE, bg);
+                    leaves[slot] = leaf;
+                    data[slot] = v;
                 }
-                Block::apply(leaf->buffer().data() + (vxy | (z & 7)), s2, dz2 + (z - za), r);
+                Block::apply(v + (vxy | (z & 7)), s2, dz2 + 4 * b, r);
             }
         }
     }
 }
 
-void particleScatterBase(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves)
+void particleScatterBase(const Sphere& s, const Coord& node, double vs, float bg, LeafT** leaves, float** data)
 {
-    particleScatterWith<BlockBase>(s, node, vs, bg, leaves);
+    particleScatterWith<BlockBase>(s, node, vs, bg, leaves, data);
 }
 #if LSKIT_PARTICLE_AVX2
 // flatten: everything inlined here, in AVX2 code (BlockAvx2::apply cannot be inlined into a
 // function compiled for the baseline).
 __attribute__((target("avx2"), flatten)) void particleScatterAvx2(const Sphere& s, const Coord& node, double vs,
-                                                                  float bg, LeafT** leaves)
+                                                                  float bg, LeafT** leaves, float** data)
 {
-    particleScatterWith<BlockAvx2>(s, node, vs, bg, leaves);
+    particleScatterWith<BlockAvx2>(s, node, vs, bg, leaves, data);
 }
 #endif
 
-using ParticleScatterFn = void (*)(const Sphere&, const Coord&, double, float, LeafT**);
+using ParticleScatterFn = void (*)(const Sphere&, const Coord&, double, float, LeafT**, float**);
 
 /// particleScatterAvx2 where the processor has AVX2 and LSKIT_SIMD is not "base" (the
 /// quadric kernels' switch, for testing the baseline), else particleScatterBase.
@@ -459,35 +469,30 @@ public:
         // nothing (see there why the grid is then the same).
         // Particles go in the Morton order of their leaves, so that a job reads its spheres and
         // writes its leaves in nearby memory; the other items in the leaves' order.
-        std::vector<Sphere> visit; // the particles in order
+        std::vector<const Sphere*> visit; // the particles in order
         mParticles = particlePath(visit);
         // An item: its bounds (world), the groups and items it came from (none for particles,
         // whose field is mPart[id]'s).
-        auto addItem = [&](const Bounds& b, std::uint32_t gi, std::uint32_t i, const Sphere* sp) {
-            const CoordBBox clip = detail::activeIndexBox(b, mS);
-            if (clip.empty()) return;
-            const auto id = std::uint32_t(mOuter.size());
-            if (sp) {
-                mPart.push_back(*sp);
-            } else {
-                itemGroup.push_back(gi);
-                itemSub.push_back(i);
-            }
-            mOuter.push_back(outerBox(b));
+        auto addTops = [&](const CoordBBox& clip, std::uint32_t id) {
             const Coord lo = clip.min() & ~(Int2T::DIM - 1), hi = clip.max();
             for (int x = lo.x(); x <= hi.x(); x += Int2T::DIM)
                 for (int y = lo.y(); y <= hi.y(); y += Int2T::DIM)
                     for (int z = lo.z(); z <= hi.z(); z += Int2T::DIM) tops[Coord(x, y, z)].push_back(id);
         };
         if (mParticles) {
-            // Sphere::bounds(): the same numbers as the groups' bounds at the identity placement.
-            mPart.reserve(visit.size());
-            for (const Sphere& sp : visit) addItem(sp.bounds(), 0, 0, &sp);
-            std::vector<Sphere>().swap(visit);
+            addParticles(visit, addTops);
         } else {
             for (std::size_t gi = 0; gi < mGroups.size(); ++gi)
-                for (std::size_t i = 0; i < mGroups[gi]->size(); ++i)
-                    addItem(mGroups[gi]->bounds(i), std::uint32_t(gi), std::uint32_t(i), nullptr);
+                for (std::size_t i = 0; i < mGroups[gi]->size(); ++i) {
+                    const Bounds b = mGroups[gi]->bounds(i);
+                    const CoordBBox clip = detail::activeIndexBox(b, mS);
+                    if (clip.empty()) continue;
+                    const auto id = std::uint32_t(mOuter.size());
+                    itemGroup.push_back(std::uint32_t(gi));
+                    itemSub.push_back(std::uint32_t(i));
+                    mOuter.push_back(outerBox(b));
+                    addTops(clip, id);
+                }
         }
         mItemGroup = std::move(itemGroup);
         mItemSub = std::move(itemSub);
@@ -599,41 +604,93 @@ private:
     /// (a float), the domain clips nothing, and every item is a small sphere at the identity
     /// placement. If so, `visit` gets every sphere in the Morton order of the leaves their
     /// centres are in (ties in the order of the groups and items).
-    bool particlePath(std::vector<Sphere>& visit) const
+    bool particlePath(std::vector<const Sphere*>& visit) const
     {
         if (!(double(mG.bg) == mG.band) || !unclippedBox() || mBox.empty()) return false;
         std::size_t n = 0;
         for (const auto& g : mGroups) n += g->size();
         if (n >= std::size_t(1) << 32) return false;
+        std::vector<const Sphere*> all(n);
+        std::atomic<bool> ok{true};
+        for (std::size_t gi = 0, at = 0; gi < mGroups.size(); at += mGroups[gi]->size(), ++gi) {
+            const Group& grp = *mGroups[gi];
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, grp.size(), 1 << 14),
+                [&](const tbb::blocked_range<std::size_t>& r) {
+                    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                        const Sphere* sp = grp.sphereAt(i);
+                        if (!sp || !isParticle(*sp)) ok = false;
+                        all[at + i] = sp;
+                    }
+                });
+            if (!ok) return false;
+        }
+        // Key: the Morton code of the leaf (x, y, z bits interleaved, x highest), then the
+        // running index of the item over the groups (the order of the groups and items).
         struct Key {
             std::uint64_t morton;
-            std::uint32_t group, item;
-            Sphere sphere; // a copy, so that the items are then read in order
+            std::uint32_t seq;
         };
-        std::vector<Key> keys;
-        keys.reserve(n);
+        std::vector<Key> keys(n);
         const Coord base = mBox.min() >> 3;
-        for (std::size_t gi = 0; gi < mGroups.size(); ++gi) {
-            const Group& grp = *mGroups[gi];
-            for (std::size_t i = 0; i < grp.size(); ++i) {
-                const Sphere* sp = grp.sphereAt(i);
-                if (!sp || !isParticle(*sp)) return false;
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
                 std::uint64_t m = 0;
                 for (int a = 0; a < 3; ++a) {
-                    const double v = std::floor(sp->center[a] / mG.vs) / 8;
+                    const double v = std::floor(all[i]->center[a] / mG.vs) / 8;
                     const auto cell = std::uint64_t(std::clamp(std::floor(v) - base[a], 0.0, double((1 << 21) - 1)));
-                    for (int b = 0; b < 21; ++b) m |= ((cell >> b) & 1u) << (3 * b + (2 - a));
+                    m |= spreadBits3(cell) << (2 - a);
                 }
-                keys.push_back({m, std::uint32_t(gi), std::uint32_t(i), *sp});
+                keys[i] = {m, std::uint32_t(i)};
             }
-        }
-        tbb::parallel_sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) {
-            return a.morton != b.morton ? a.morton < b.morton : (a.group != b.group ? a.group < b.group : a.item < b.item);
         });
-        visit.clear();
-        visit.reserve(keys.size());
-        for (const Key& k : keys) visit.push_back(k.sphere);
+        tbb::parallel_sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) {
+            return a.morton != b.morton ? a.morton < b.morton : a.seq < b.seq;
+        });
+        visit.resize(n);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) visit[i] = all[keys[i].seq];
+        });
         return true;
+    }
+
+    /// The bits 0..20 of `v` moved to bits 0, 3, 6, …, 60 (one axis of a 3-D Morton code).
+    static std::uint64_t spreadBits3(std::uint64_t v)
+    {
+        v &= 0x1fffff;
+        v = (v | v << 32) & 0x1f00000000ffffull;
+        v = (v | v << 16) & 0x1f0000ff0000ffull;
+        v = (v | v << 8) & 0x100f00f00f00f00full;
+        v = (v | v << 4) & 0x10c30c30c30c30c3ull;
+        v = (v | v << 2) & 0x1249249249249249ull;
+        return v;
+    }
+
+    /// The particles `visit` (particlePath()'s order) as items: mPart, mOuter and their root
+    /// children (addTops), the same items and ids as adding them one by one: an item is kept
+    /// when its clipped box is not empty (Sphere::bounds(), the same numbers as the groups'
+    /// bounds at the identity placement), ids in order. The boxes are computed in parallel.
+    template<class AddTops>
+    void addParticles(const std::vector<const Sphere*>& visit, AddTops&& addTops)
+    {
+        const std::size_t n = visit.size();
+        std::vector<CoordBBox> clip(n);
+        std::vector<CoordBBox> outer(n);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const Bounds b = visit[i]->bounds();
+                clip[i] = detail::activeIndexBox(b, mS);
+                outer[i] = outerBox(b);
+            }
+        });
+        mPart.reserve(n);
+        mOuter.reserve(n);
+        for (std::size_t i = 0; i < n; ++i) {
+            if (clip[i].empty()) continue;
+            const auto id = std::uint32_t(mOuter.size());
+            mPart.push_back(*visit[i]);
+            mOuter.push_back(outer[i]);
+            addTops(clip[i], id);
+        }
     }
 
     /// True when the domain does not clip the active box of the whole union.
@@ -769,8 +826,9 @@ private:
     {
         const float bg = mG.bg;
         std::vector<LeafT*> leaves(Int1T::NUM_VALUES, nullptr);
+        std::vector<float*> data(Int1T::NUM_VALUES, nullptr);
         const ParticleScatterFn scatter = particleScatterFn();
-        for (std::size_t k = 0; k < count; ++k) scatter(mPart[items[k]], origin, mG.vs, bg, leaves.data());
+        for (std::size_t k = 0; k < count; ++k) scatter(mPart[items[k]], origin, mG.vs, bg, leaves.data(), data.data());
 
         auto* node = new Int1T(origin, bg, false);
         bool anyChild = false, anyNeg = false, anyPos = false;
