@@ -8,6 +8,7 @@
 #include "redistance_search.h"
 
 #include <cmath>
+#include <limits>
 
 namespace lskit::detail {
 
@@ -43,7 +44,9 @@ struct WarpedField {
 class WarpFoot {
 public:
     WarpFoot(const Shape& s, double voxelSize)
-        : mW(s.warp()), mChild(s.children.front()), mLeaf(mChild.isLeaf() ? &mChild.leaf() : nullptr), mA(glm::dmat3(s.warp().toWorld.matrix())), mVs(voxelSize),
+        : mW(s.warp()), mChild(s.children.front()), mLeaf(mChild.isLeaf() ? &mChild.leaf() : nullptr),
+          mBox(sharpBox(mLeaf)),
+          mA(glm::dmat3(s.warp().toWorld.matrix())), mVs(voxelSize),
           mH(1e-4 * voxelSize / s.warp().toWorld.scale()), mTol(1e-9 * voxelSize / s.warp().toWorld.scale())
     {
     }
@@ -53,6 +56,14 @@ public:
 
     /// The child's point of a world point.
     glm::dvec3 childOf(const glm::dvec3& world) const { return mW.toChild(mW.toWorld.applyInverse(world)); }
+    /// The node's field at a world point from the child's point c = childOf(world): the same value,
+    /// bit for bit, as Shape::evaluate (warp.h's evaluate(): σ_min · g(c) / L) for twist and bend;
+    /// taper's field is continued below k_eps (warp.h), so it is evaluated in full.
+    double fieldAt(const Shape& s, const glm::dvec3& world, const glm::dvec3& c) const
+    {
+        if (mW.kind == Warp::Kind::Taper) return s.evaluate(world);
+        return mW.toWorld.scale() * g(c) / mW.lipschitz();
+    }
 
     /// The foot point (world) of world point `p` on the warped surface, from child point `c`
     /// (any point near S: it is first projected onto S). False when the iteration does not
@@ -100,6 +111,12 @@ public:
     }
 
 private:
+    /// The leaf's box when it is a sharp one (no rounding) placed by a similarity, else null.
+    static const Box* sharpBox(const PlacedPrimitive* leaf)
+    {
+        const Box* b = leaf && leaf->toWorld.isSimilarity() ? std::get_if<Box>(&leaf->primitive) : nullptr;
+        return b && b->rounding == 0 ? b : nullptr;
+    }
     /// The child's field (a leaf's directly: most of the search's time is these calls).
     double g(const glm::dvec3& c) const { return mLeaf ? mLeaf->distance(c) : mChild.evaluate(c); }
     /// The child's gradient at c, where its field is v, by forward differences (three
@@ -119,6 +136,100 @@ private:
                           g(c + glm::dvec3(0, h, 0)) - g(c - glm::dvec3(0, h, 0)),
                           g(c + glm::dvec3(0, 0, h)) - g(c - glm::dvec3(0, 0, h))) / (2 * h);
     }
+    /// A box child (mBox): c ← its closest point on S and n its outward unit normal there (at an
+    /// edge or a corner, seen from outside, the direction from the foot to c), in closed form: one
+    /// evaluation's cost where the Newton projection takes four to eight, and exact at the box's
+    /// edges, where a forward difference within its step of the edge straddles it (its length is
+    /// then wrong and Newton steps bounce across the face: 0.3 % of a twisted box's band, the
+    /// voxels outside its edges, fell back to redistance.h's footPoint, 40 % of the first pass).
+    void boxFoot(glm::dvec3& c, glm::dvec3& n) const
+    {
+        const Affine& m = mLeaf->toWorld;
+        const glm::dvec3 q = m.applyInverse(c) - mBox->center, h = mBox->halfSize;
+        const glm::dvec3 a = glm::abs(q) - h;
+        glm::dvec3 f, nl;
+        if (a.x > 0 || a.y > 0 || a.z > 0) {
+            f = glm::clamp(q, -h, h);
+            nl = q - f;
+            nl /= glm::length(nl);
+        } else {
+            // Inside (or on S): the nearest face, the one of the largest a.
+            const int i = a.x >= a.y && a.x >= a.z ? 0 : a.y >= a.z ? 1 : 2;
+            f = q;
+            f[i] = q[i] < 0 ? -h[i] : h[i];
+            nl = glm::dvec3(0.0);
+            nl[i] = q[i] < 0 ? -1.0 : 1.0;
+        }
+        c = m.apply(f + mBox->center);
+        n = m.applyLinear(nl); // a similarity: still normal to S (its length does not matter)
+    }
+    /// For a box child: whether c, a point of one of its edges or corners (F(c) = p − r), is p's
+    /// foot point to first order: moving from c along S in any direction takes F(c) no nearer.
+    /// The directions along S from an edge point are the edge's and, into each of its two faces,
+    /// the other face's inward normal; from a corner the three edges' (they span the faces'
+    /// directions): r · J u ≤ 0 for each, u = −sign(q_k) e_k for each axis k where c is on a face
+    /// (|q_k| = h_k, q the box's own coordinates). False at a point on one face only (no such
+    /// direction lies along S there). The crease solve can end on the wrong edge of a corner (the
+    /// two sheets it took are another edge's) or on an edge where p's foot is on a face beside it.
+    bool boxEdgeIsFoot(const glm::dvec3& c, const glm::dvec3& r, const glm::dmat3& J) const
+    {
+        const Affine& m = mLeaf->toWorld;
+        const glm::dvec3 q = m.applyInverse(c) - mBox->center, h = mBox->halfSize;
+        const double on = 1e3 * mTol / m.scale(); // on a face plane, box units
+        const double tol = 1e-3 * mVs;              // world units along a unit direction
+        int active = 0, free = -1;
+        for (int k = 0; k < 3; ++k) {
+            if (!(std::abs(q[k]) > h[k] - on)) {
+                free = k;
+                continue;
+            }
+            ++active;
+            glm::dvec3 e(0.0);
+            e[k] = q[k] < 0 ? 1.0 : -1.0; // into the box: along the other face(s) at c
+            const glm::dvec3 u = J * m.applyLinear(e);
+            if (glm::dot(r, u) > tol * glm::length(u)) return false;
+        }
+        if (active == 2) {
+            // Along the edge, both ways.
+            glm::dvec3 e(0.0);
+            e[free] = 1.0;
+            const glm::dvec3 u = J * m.applyLinear(e);
+            if (std::abs(glm::dot(r, u)) > tol * glm::length(u)) return false;
+        }
+        return active >= 2;
+    }
+    /// For a box child: p's foot on the edge of S nearest the child point c0 (the edge of its two
+    /// faces nearest it), by Gauss–Newton along the edge, clamped to its ends (its corners); true
+    /// when that point passes boxEdgeIsFoot.
+    bool boxEdgeFoot(const glm::dvec3& p, const glm::dvec3& c0, glm::dvec3& foot) const
+    {
+        const Affine& m = mLeaf->toWorld;
+        const glm::dvec3 q0 = m.applyInverse(c0) - mBox->center, h = mBox->halfSize;
+        const glm::dvec3 a = glm::abs(q0) - h;
+        // The free axis: the one farthest inside its faces (smallest a).
+        const int k = a.x <= a.y && a.x <= a.z ? 0 : a.y <= a.z ? 1 : 2;
+        glm::dvec3 q;
+        for (int i = 0; i < 3; ++i) q[i] = i == k ? std::clamp(q0[i], -h[i], h[i]) : (q0[i] < 0 ? -h[i] : h[i]);
+        glm::dvec3 ek(0.0);
+        ek[k] = 1.0;
+        const glm::dvec3 dk = m.applyLinear(ek); // d(child point)/d(q_k)
+        glm::dvec3 c, X;
+        glm::dmat3 J;
+        for (int it = 0; it < 12; ++it) {
+            c = m.apply(q + mBox->center);
+            map(c, X, J);
+            const glm::dvec3 v = J * dk;
+            const double s = std::clamp(q[k] + glm::dot(v, p - X) / glm::dot(v, v), -h[k], h[k]);
+            const double moved = std::abs(s - q[k]) * glm::length(v);
+            q[k] = s;
+            if (moved < 1e-5 * mVs) break;
+        }
+        c = m.apply(q + mBox->center);
+        map(c, X, J);
+        if (!boxEdgeIsFoot(c, p - X, J)) return false;
+        foot = X;
+        return true;
+    }
     /// The foot on a crease of S (two sheets meeting at an angle: a box's edge), where the smooth
     /// iteration alternates between the sheets. The two iterates whose normals differ most stand
     /// for the sheets; their tangent planes meet in a line of the child's space (the crease itself
@@ -127,24 +238,75 @@ private:
     /// are left to the caller's fallback).
     bool creaseFoot(const glm::dvec3& p, const glm::dvec3* cs, const glm::dvec3* ns, int count, glm::dvec3& foot) const
     {
-        int ia = -1, ib = -1;
-        double lowest = 0.99;
+        // The pairs of iterates whose normals differ most (by more than 8°), most different
+        // first: next to a box's corner the iterates visit three faces and the pair decides which
+        // edge is solved, so the next pairs are tried when a box's foot fails boxEdgeIsFoot.
+        constexpr int kPairs = 4;
+        int pa[kPairs], pb[kPairs];
+        double pd[kPairs];
+        int pairs = 0;
         glm::dvec3 nn[16];
         for (int i = 0; i < count; ++i) nn[i] = glm::normalize(ns[i]);
         for (int i = 0; i < count; ++i)
             for (int j = i + 1; j < count; ++j) {
                 const double d = glm::dot(nn[i], nn[j]);
-                if (d < lowest) {
-                    lowest = d;
-                    ia = i;
-                    ib = j;
+                if (!(d < 0.99)) continue;
+                // Skip a pair of the same two sheets as one kept (both normals within 1e-6).
+                bool same = false;
+                for (int k = 0; k < pairs && !same; ++k)
+                    same = (glm::dot(nn[i], nn[pa[k]]) > 1 - 1e-6 && glm::dot(nn[j], nn[pb[k]]) > 1 - 1e-6) ||
+                           (glm::dot(nn[i], nn[pb[k]]) > 1 - 1e-6 && glm::dot(nn[j], nn[pa[k]]) > 1 - 1e-6);
+                if (same) continue;
+                int at;
+                if (pairs < kPairs) at = pairs++;
+                else if (d < pd[kPairs - 1]) at = kPairs - 1;
+                else continue;
+                while (at > 0 && d < pd[at - 1]) {
+                    pa[at] = pa[at - 1];
+                    pb[at] = pb[at - 1];
+                    pd[at] = pd[at - 1];
+                    --at;
                 }
+                pa[at] = i;
+                pb[at] = j;
+                pd[at] = d;
             }
-        if (ia < 0) return false; // one sheet: not a crease
+        // A box: the edges nearest the last iterates, solved along the edge itself (the tangent
+        // planes of two iterates' normals need not meet in it: next to an edge's end an iterate's
+        // normal is the direction from the other edge), then the corner.
+        if (mBox)
+            for (int i = count - 1; i >= std::max(0, count - 4); --i)
+                if (boxEdgeFoot(p, cs[i], foot)) return true;
+        // Other children: the most different pair, as before.
+        if (!mBox && pairs > 0 && creaseLine(p, cs, ns, count, pa[0], pb[0], foot)) return true;
+        // A box's corner, when the iterates alternate between two of its edges right next to it
+        // (each projection lands on an edge, never on the corner): the corner nearest the last
+        // iterate, if it is the foot.
+        if (mBox) {
+            const Affine& m = mLeaf->toWorld;
+            const glm::dvec3 q = m.applyInverse(cs[count - 1]) - mBox->center, h = mBox->halfSize;
+            const glm::dvec3 c = m.apply(glm::dvec3(q.x < 0 ? -h.x : h.x, q.y < 0 ? -h.y : h.y, q.z < 0 ? -h.z : h.z) +
+                                         mBox->center);
+            glm::dvec3 X;
+            glm::dmat3 J;
+            map(c, X, J);
+            if (boxEdgeIsFoot(c, p - X, J)) {
+                foot = X;
+                return true;
+            }
+        }
+        return false;
+    }
+    /// creaseFoot's solve for the sheets of iterates ia and ib.
+    bool creaseLine(const glm::dvec3& p, const glm::dvec3* cs, const glm::dvec3* ns, int count, int ia, int ib,
+                    glm::dvec3& foot) const
+    {
         // The two sheets' normals again by central differences: next to the crease a forward
         // difference can reach across it, and a tilted plane moves the foot along the crease
         // (by 1e-3 voxel above a twisted cylinder's rim).
-        const glm::dvec3 ga = gradCentral(cs[ia]), gb = gradCentral(cs[ib]);
+        // (A box's normals are exact already: at an edge point, where the closed form gives the
+        // direction of the voxel's child point from it, central differences see both sheets.)
+        const glm::dvec3 ga = mBox ? ns[ia] : gradCentral(cs[ia]), gb = mBox ? ns[ib] : gradCentral(cs[ib]);
         if (!(glm::length(ga) > 1e-12) || !(glm::length(gb) > 1e-12)) return false;
         const glm::dvec3 na = glm::normalize(ga), nb = glm::normalize(gb);
         glm::dvec3 tau = glm::cross(na, nb);
@@ -164,8 +326,18 @@ private:
             const double ds = glm::dot(v, r) / glm::dot(v, v);
             c += ds * tau;
             if (std::abs(ds) * glm::length(v) < 1e-5 * mVs) {
-                if (!(std::abs(g(c)) < 1e3 * mTol)) return false;
+                const double gc = g(c);
+                if (!(std::abs(gc) < 1e3 * mTol)) {
+                    // The line's nearest point is off S: the crease ends (a box's corner, where a
+                    // third sheet meets it) and the foot is its end, the closest point of S to c
+                    // (on the line beyond the corner: the corner itself). Closed-form for a box;
+                    // other children fall back to the caller's search.
+                    if (!mBox) return false;
+                    glm::dvec3 nv;
+                    boxFoot(c, nv);
+                }
                 map(c, X, J);
+                if (mBox && !boxEdgeIsFoot(c, p - X, J)) return false;
                 foot = X;
                 return true;
             }
@@ -181,6 +353,10 @@ private:
     /// The same from c where the child's field is v.
     bool project(glm::dvec3& c, double v, glm::dvec3& n) const
     {
+        if (mBox) {
+            boxFoot(c, n);
+            return true;
+        }
         for (int i = 0; i < 12; ++i) {
             n = grad(c, v);
             if (std::abs(v) < mTol) return true;
@@ -226,6 +402,8 @@ private:
     const Warp& mW;
     const Shape& mChild;
     const PlacedPrimitive* mLeaf; ///< the child when it is a leaf
+    /// The child when it is a sharp box placed by a similarity: its closest point is closed-form.
+    const Box* mBox;
     glm::dmat3 mA;   ///< the linear part of toWorld
     double mVs;      ///< voxel size, world units
     double mH, mTol; ///< difference step and zero-set tolerance, child units
@@ -238,11 +416,26 @@ void redistanceWarp(openvdb::FloatGrid& grid, const Shape& s, double halfWidth,
                     const std::function<bool()>& interrupted, const std::function<void(double)>& progress)
 {
     const double vs = grid.voxelSize()[0];
-    const Field field = [&s](const glm::dvec3& x) { return s.evaluate(x); };
     const WarpFoot solver(s, vs);
+    // The first pass evaluates the field at a voxel's centre p and then searches its foot from p's
+    // child point: the field's evaluation keeps that point (per thread) so the search does not
+    // compute it again (a sine and cosine, the inverse transform).
+    struct Last {
+        const WarpFoot* solver = nullptr;
+        glm::dvec3 p{0.0}, c{0.0};
+    };
+    static thread_local Last last;
+    const Field field = [&s, &solver](const glm::dvec3& p) {
+        last.solver = &solver;
+        last.p = p;
+        last.c = solver.childOf(p);
+        return solver.fieldAt(s, p, last.c);
+    };
+    const Field plainField = [&s](const glm::dvec3& x) { return s.evaluate(x); };
     const FootSearch search{
         [&](const glm::dvec3& p, glm::dvec3& x) {
-            return solver.solve(p, solver.childOf(p), x) || footPoint(field, p, vs, x);
+            const glm::dvec3 c = last.solver == &solver && p == last.p ? last.c : solver.childOf(p);
+            return solver.solve(p, c, x) || footPoint(plainField, p, vs, x);
         },
         [&](const glm::dvec3& p, const glm::dvec3& seed, glm::dvec3& x) {
             return solver.solve(p, solver.childOf(seed), x);
