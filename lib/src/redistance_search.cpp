@@ -6,10 +6,14 @@
 
 #include <openvdb/tree/LeafManager.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <mutex>
+#include <utility>
+#include <vector>
 
 namespace lskit {
 
@@ -29,7 +33,8 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                                   const std::function<void(double)>& progress)
 {
     using TreeT = openvdb::FloatTree;
-    using VecTreeT = openvdb::Vec3fTree;
+    using LeafT = TreeT::LeafNodeType;
+    using MaskT = LeafT::NodeMaskType;
     const double vs = grid.voxelSize()[0];
     const openvdb::math::Transform& xform = grid.transform();
     const float bg = bandBackground(vs, halfWidth);
@@ -41,8 +46,23 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
 
     // Pass 1: the foot point of every voxel that may be in the band, stored as the offset
     // x − p (float keeps it to ~1e-7 of its length). A voxel whose foot point is not found keeps
-    // the first-order estimate f/|∇f| and stores no foot point (marked inactive).
-    VecTreeT feet(grid.tree(), openvdb::Vec3f(0.f), openvdb::TopologyCopy());
+    // the first-order estimate f/|∇f| and stores no foot point (its bit in `hasFoot` is off).
+    // The feet are kept in one flat array, 512 voxels of 3 floats per leaf in the leaf manager's
+    // order, not in a Vec3f tree of the grid's topology: the tree's copy (a node allocation per
+    // leaf, zero-filled) took a quarter of the first pass's time on a twisted box.
+    openvdb::tree::LeafManager<TreeT> leaves(grid.tree());
+    const std::size_t leafCount = leaves.leafCount();
+    std::unique_ptr<float[]> feet(new float[leafCount * LeafT::SIZE * 3]); // written before read
+    std::vector<MaskT> hasFoot(leafCount);
+    // A leaf's index from its address (for the neighbours of pass 2).
+    std::vector<std::pair<const LeafT*, std::size_t>> leafIndex(leafCount);
+    for (std::size_t i = 0; i < leafCount; ++i) leafIndex[i] = {&leaves.leaf(i), i};
+    std::sort(leafIndex.begin(), leafIndex.end());
+    auto indexOf = [&](const LeafT* l) -> std::ptrdiff_t {
+        if (!l) return -1;
+        const auto it = std::lower_bound(leafIndex.begin(), leafIndex.end(), std::make_pair(l, std::size_t(0)));
+        return it != leafIndex.end() && it->first == l ? std::ptrdiff_t(it->second) : -1;
+    };
     // Interruption and progress, per leaf: pass 1 (the foot points) is nearly all the work.
     std::atomic<bool> stop{false};
     std::size_t done = 0; // guarded by progressMutex
@@ -56,22 +76,20 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
         return false;
     };
     {
-        openvdb::tree::LeafManager<TreeT> leaves(grid.tree());
-        const std::size_t leafCount = leaves.leafCount();
         const std::size_t step = std::max<std::size_t>(1, leafCount / 1000);
         if (progress) progress(0.0);
-        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t leafIdx) {
             if (poll()) return;
             if (progress) {
                 std::lock_guard<std::mutex> lock(progressMutex);
                 if (++done % step == 0) progress(0.95 * double(done) / double(leafCount));
             }
             float* data = leaf.buffer().data();
-            VecTreeT::LeafNodeType* fl = feet.probeLeaf(leaf.origin());
+            float* fl = feet.get() + leafIdx * LeafT::SIZE * 3;
+            MaskT& has = hasFoot[leafIdx];
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const glm::dvec3 p = worldOf(it.getCoord());
                 const double f = field(p);
-                fl->setValueOff(it.pos());
                 // The field is 1-Lipschitz: |f| ≥ band means the distance is too.
                 if (std::abs(f) >= bandWidth) {
                     data[it.pos()] = std::signbit(f) ? -bg : bg;
@@ -81,7 +99,11 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                 if (search.fromCentre(p, x)) {
                     data[it.pos()] = float(std::copysign(glm::length(p - x), f));
                     const glm::dvec3 off = x - p;
-                    fl->setValueOn(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
+                    float* o = fl + 3 * it.pos();
+                    o[0] = float(off.x);
+                    o[1] = float(off.y);
+                    o[2] = float(off.z);
+                    has.setOn(it.pos());
                 } else {
                     const glm::dvec3 g = gradient(field, p, 1e-4 * vs);
                     const double gl = glm::length(g);
@@ -107,10 +129,10 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
     // from different sides, are in that plane; feet on another sheet at distance s are about s
     // off it). Where that sheet could be nearer: |p − x_q| < own distance + 2|e| (its distance
     // from p is at least |p − x_q| − 2|e|, by the triangle inequality twice).
+    //   The pass writes the grid in place: a voxel reads only its own pass-1 value (before it
+    // writes it) and its neighbours' feet, never their values.
     if (stop) throw Interrupted();
-    openvdb::FloatTree result(grid.tree());
     {
-        openvdb::tree::LeafManager<TreeT> leaves(result);
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
             if (poll()) return;
             // The feet of the leaf's voxels and of its one-voxel halo, x_q − q, copied into a
@@ -120,9 +142,14 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
             float block[N * N * N][3];
             const openvdb::Coord origin = leaf.origin();
             {
-                const VecTreeT::LeafNodeType* near[27];
-                for (int i = 0; i < 27; ++i)
-                    near[i] = feet.probeConstLeaf(origin.offsetBy(8 * (i / 9 - 1), 8 * (i / 3 % 3 - 1), 8 * (i % 3 - 1)));
+                const float* near[27];
+                const MaskT* nearHas[27];
+                for (int i = 0; i < 27; ++i) {
+                    const std::ptrdiff_t n = indexOf(grid.tree().probeConstLeaf(
+                        origin.offsetBy(8 * (i / 9 - 1), 8 * (i / 3 % 3 - 1), 8 * (i % 3 - 1))));
+                    near[i] = n < 0 ? nullptr : feet.get() + std::size_t(n) * LeafT::SIZE * 3;
+                    nearHas[i] = n < 0 ? nullptr : &hasFoot[std::size_t(n)];
+                }
                 const float nan = std::numeric_limits<float>::quiet_NaN();
                 for (int i = 0; i < N; ++i)
                     for (int j = 0; j < N; ++j)
@@ -131,14 +158,14 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                             const int li = i - 1, lj = j - 1, lk = k - 1;
                             const int ni = li < 0 ? 0 : li > 7 ? 2 : 1, nj = lj < 0 ? 0 : lj > 7 ? 2 : 1,
                                       nk = lk < 0 ? 0 : lk > 7 ? 2 : 1;
-                            const VecTreeT::LeafNodeType* l = near[9 * ni + 3 * nj + nk];
+                            const int at = 9 * ni + 3 * nj + nk;
                             const openvdb::Index n = ((li & 7) << 6) | ((lj & 7) << 3) | (lk & 7);
                             float* out = block[(i * N + j) * N + k];
-                            if (l && l->isValueOn(n)) {
-                                const openvdb::Vec3f& f = l->getValue(n);
-                                out[0] = f.x();
-                                out[1] = f.y();
-                                out[2] = f.z();
+                            if (near[at] && nearHas[at]->isOn(n)) {
+                                const float* f = near[at] + 3 * n;
+                                out[0] = f[0];
+                                out[1] = f[1];
+                                out[2] = f[2];
                             } else {
                                 out[0] = out[1] = out[2] = nan;
                             }
@@ -150,8 +177,6 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                 off = openvdb::Vec3f(f[0], f[1], f[2]);
                 return true;
             };
-            // `result` is a copy of the pass-1 grid: each voxel reads its own pass-1 value before
-            // overwriting it, and the neighbours' feet come from `feet`, not from these values.
             float* data = leaf.buffer().data();
             // Squared lengths throughout the neighbour loop (26 square roots a voxel were most
             // of this pass's time): cos²30° = 3/4; the feet within 1e-3 voxel of their voxel have
@@ -163,7 +188,7 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                 const float v = data[it.pos()];
                 const openvdb::Coord c = it.getCoord();
                 const int centre = ((c.x() - origin.x() + 1) * N + (c.y() - origin.y() + 1)) * N + (c.z() - origin.z() + 1);
-                openvdb::Vec3f ownF;
+                openvdb::Vec3f ownF(0.f);
                 const bool hasOwn = footOf(centre, ownF);
                 // Beyond the band: no foot (|f| ≥ band in pass 1), or one at least as far, which
                 // may be a local one (a neighbour's may bring the voxel into the band).
@@ -223,8 +248,6 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
         });
     }
     if (stop) throw Interrupted();
-    grid.tree().clear();
-    grid.tree().merge(result);
     trimToBand(grid, bg);
     if (progress) progress(1.0);
 }

@@ -16,17 +16,6 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-/// The rasterizer's function for a warp node: bandDistance() divides by the Lipschitz bound over
-/// the ball the culling asks about (see warp.h), operator() is the node's field.
-struct WarpedField {
-    const Shape& s;
-    double operator()(const glm::dvec3& p) const { return s.evaluate(p); }
-    double bandDistance(const glm::dvec3& p, double band) const
-    {
-        const Shape& c = s.children.front();
-        return s.warp().bandValue(p, band, [&c](const glm::dvec3& q) { return c.evaluate(q); });
-    }
-};
 
 /// The closest point of a warped surface to a world point, found in the child's space.
 ///
@@ -45,14 +34,34 @@ class WarpFoot {
 public:
     WarpFoot(const Shape& s, double voxelSize)
         : mW(s.warp()), mChild(s.children.front()), mLeaf(mChild.isLeaf() ? &mChild.leaf() : nullptr),
-          mBox(sharpBox(mLeaf)),
+          mBox(sharpBox(mLeaf)), mAxisBox(s.warp().kind == Warp::Kind::Twist && mBox && axisAligned(mLeaf->toWorld)),
           mA(glm::dmat3(s.warp().toWorld.matrix())), mVs(voxelSize),
           mH(1e-4 * voxelSize / s.warp().toWorld.scale()), mTol(1e-9 * voxelSize / s.warp().toWorld.scale())
     {
+        if (mAxisBox) {
+            const glm::dvec3 o = mLeaf->toWorld.apply(mBox->center), h = mLeaf->toWorld.scale() * mBox->halfSize;
+            const double rx = std::abs(o.x) + h.x, ry = std::abs(o.y) + h.y;
+            mTwistRate = std::abs(mW.amount) * kPi / 180;
+            mRhoMax = std::sqrt(rx * rx + ry * ry);
+        }
     }
 
     /// Whether this solver applies (twist, bend, taper: smooth maps with a closed-form Jacobian).
     static bool applies(const Warp& w) { return w.kind != Warp::Kind::Elongate; }
+
+    /// Whether twistBoxBound applies (a twist of a sharp box parallel to the child's axes).
+    bool hasTwistBoxBound() const { return mAxisBox; }
+    /// Warp::bandValue (warp.h: the rasterizer's culling value) raised to twistBoxBound where
+    /// that is larger: both are lower bounds on the distance, with the solid's sign. Fewer
+    /// voxels are then rasterized beyond the exact band, and none of them searched.
+    double twistBoxBandValue(const glm::dvec3& world, double band) const
+    {
+        const glm::dvec3 x = mW.toWorld.applyInverse(world), c = mW.toChild(x);
+        const double sc = mW.toWorld.scale(), v = g(c);
+        const double L = mW.lipschitzNear(x, band / sc);
+        const double f = std::isfinite(L) ? sc * v / L : 0.0;
+        return std::copysign(std::max(std::abs(f), twistBoxBound(c, band)), v);
+    }
 
     /// The child's point of a world point.
     glm::dvec3 childOf(const glm::dvec3& world) const { return mW.toChild(mW.toWorld.applyInverse(world)); }
@@ -63,6 +72,44 @@ public:
     {
         if (mW.kind == Warp::Kind::Taper) return s.evaluate(world);
         return mW.toWorld.scale() * g(c) / mW.lipschitz();
+    }
+    /// A lower bound on the distance (world units) from the world point of child point c to the
+    /// warped surface, tighter than the field's, for a twist of a sharp box whose faces are
+    /// parallel to the child's axes (placed by a translation and a uniform scale), else 0.
+    ///   For a point s of a face at height c_z + δ, rotating both by −a'c_z (an isometry):
+    /// |F(c) − F(s)|² = |c_xy − Rz(a'δ) s_xy|² + δ² ≥ (A₀ − k|δ|)₊² + δ², with A₀ the distance in
+    /// the xy plane from c_xy to the face's projection (a side face's segment, the top's square),
+    /// k = |a'|ρ and ρ ≥ |s_xy| (a rotation by a'δ moves s_xy by at most |a'δ|·ρ); and |δ| ≥ δ₀,
+    /// the distance from c_z to the face's height range. The least of that over |δ| ≥ δ₀ is
+    /// A₀²/(1 + k²) where its unconstrained minimum δ* = A₀k/(1 + k²) ≥ δ₀, else its value at δ₀;
+    /// the bound is the least over the six faces. ρ is the box's largest distance from the z axis,
+    /// or |c_xy| + band (local units) when smaller: the result is then a lower bound wherever the
+    /// distance is below `band` (a face point s within `band` of the point has
+    /// |s_xy| = |F(s)_xy| < |c_xy| + band), and so everywhere (where it is not, the distance is ≥
+    /// band, and a bound ≥ band agrees that the point is beyond the band).
+    ///   The field's bound is the box's distance over the shear norm of a'·(r₀ + band) (warp.h):
+    /// 1.3 on task 12's box, where this is 1.08-1.14 beside the faces and exact above the top and
+    /// bottom: a fifth of the band rasterized by the field's bound lies beyond the exact band.
+    double twistBoxBound(const glm::dvec3& c, double band) const
+    {
+        if (!mAxisBox) return 0;
+        const Affine& m = mLeaf->toWorld;
+        const double sc = m.scale(), ws = mW.toWorld.scale();
+        const glm::dvec3 q = glm::abs(c - m.apply(mBox->center)), h = sc * mBox->halfSize; // the box in the child's frame
+        const glm::dvec3 out = glm::max(q - h, 0.0), d = glm::abs(q - h); // beyond the slabs; from the planes
+        const double rho = std::min(mRhoMax, std::sqrt(c.x * c.x + c.y * c.y) + band / ws);
+        const double k = mTwistRate * rho;
+        auto face = [k](double a0, double d0) {
+            const double star = a0 * k / (1 + k * k);
+            if (star >= d0) return a0 / std::sqrt(1 + k * k);
+            const double e = std::max(a0 - k * d0, 0.0);
+            return std::sqrt(e * e + d0 * d0);
+        };
+        // The nearer side face of each pair (x = ±h_x: its segment |y| ≤ h_y; y likewise), and the
+        // nearer of top and bottom (A₀: c_xy to the square).
+        const double fx = face(std::hypot(d.x, out.y), out.z), fy = face(std::hypot(d.y, out.x), out.z);
+        const double fz = face(std::hypot(out.x, out.y), d.z);
+        return ws * std::min(fz, std::min(fx, fy));
     }
 
     /// The foot point (world) of world point `p` on the warped surface, from child point `c`
@@ -111,6 +158,16 @@ public:
     }
 
 private:
+    /// True when the affine map is a translation and a uniform scale (no rotation or reflection).
+    static bool axisAligned(const Affine& m)
+    {
+        const glm::dmat4& a = m.matrix();
+        const double s = m.scale();
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j)
+                if (std::abs(a[i][j] - (i == j ? s : 0.0)) > 1e-12 * s) return false;
+        return m.isSimilarity();
+    }
     /// The leaf's box when it is a sharp one (no rounding) placed by a similarity, else null.
     static const Box* sharpBox(const PlacedPrimitive* leaf)
     {
@@ -404,9 +461,27 @@ private:
     const PlacedPrimitive* mLeaf; ///< the child when it is a leaf
     /// The child when it is a sharp box placed by a similarity: its closest point is closed-form.
     const Box* mBox;
+    /// A twist of mBox with its faces parallel to the child's axes (twistBoxBound applies).
+    bool mAxisBox;
+    double mTwistRate = 0, mRhoMax = 0; ///< |a'| (radians per unit height); the box's largest distance from the z axis
     glm::dmat3 mA;   ///< the linear part of toWorld
     double mVs;      ///< voxel size, world units
     double mH, mTol; ///< difference step and zero-set tolerance, child units
+};
+
+/// The rasterizer's function for a warp node: bandDistance() divides by the Lipschitz bound over
+/// the ball the culling asks about (see warp.h), operator() is the node's field; for a twist of a box WarpFoot's tighter bound
+/// (twistBoxBandValue).
+struct WarpedField {
+    const Shape& s;
+    const WarpFoot& foot;
+    double operator()(const glm::dvec3& p) const { return s.evaluate(p); }
+    double bandDistance(const glm::dvec3& p, double band) const
+    {
+        if (foot.hasTwistBoxBound()) return foot.twistBoxBandValue(p, band);
+        const Shape& c = s.children.front();
+        return s.warp().bandValue(p, band, [&c](const glm::dvec3& q) { return c.evaluate(q); });
+    }
 };
 
 /// redistanceToField (redistance.h) for a warp node: the same two passes
@@ -417,6 +492,7 @@ void redistanceWarp(openvdb::FloatGrid& grid, const Shape& s, double halfWidth,
 {
     const double vs = grid.voxelSize()[0];
     const WarpFoot solver(s, vs);
+    const double band = double(bandBackground(vs, halfWidth)); // the first pass's band
     // The first pass evaluates the field at a voxel's centre p and then searches its foot from p's
     // child point: the field's evaluation keeps that point (per thread) so the search does not
     // compute it again (a sine and cosine, the inverse transform).
@@ -425,11 +501,13 @@ void redistanceWarp(openvdb::FloatGrid& grid, const Shape& s, double halfWidth,
         glm::dvec3 p{0.0}, c{0.0};
     };
     static thread_local Last last;
-    const Field field = [&s, &solver](const glm::dvec3& p) {
+    const Field field = [&s, &solver, band](const glm::dvec3& p) {
         last.solver = &solver;
         last.p = p;
         last.c = solver.childOf(p);
-        return solver.fieldAt(s, p, last.c);
+        const double f = solver.fieldAt(s, p, last.c);
+        // Both are lower bounds on the distance with its sign: the larger skips more searches.
+        return std::copysign(std::max(std::abs(f), solver.twistBoxBound(last.c, band)), f);
     };
     const Field plainField = [&s](const glm::dvec3& x) { return s.evaluate(x); };
     const FootSearch search{
@@ -448,7 +526,8 @@ void redistanceWarp(openvdb::FloatGrid& grid, const Shape& s, double halfWidth,
 openvdb::FloatGrid::Ptr buildWarp(const Shape& s, const RasterSettings& settings,
                                   const std::function<void(double)>& progress)
 {
-    const WarpedField f{s};
+    const WarpFoot solver(s, settings.voxelSize);
+    const WarpedField f{s, solver};
     openvdb::FloatGrid::Ptr g = rasterizeFunction(f, s.bounds(), settings);
     if (!s.warp().needsRedistance()) {
         if (progress) progress(1.0);
