@@ -107,8 +107,10 @@ public:
         };
         // The nearer side face of each pair (x = ±h_x: its segment |y| ≤ h_y; y likewise), and the
         // nearer of top and bottom (A₀: c_xy to the square).
-        const double fx = face(std::hypot(d.x, out.y), out.z), fy = face(std::hypot(d.y, out.x), out.z);
-        const double fz = face(std::hypot(out.x, out.y), d.z);
+        // (sqrt, not std::hypot: these need no overflow guard, and hypot is several times slower.)
+        const double fx = face(std::sqrt(d.x * d.x + out.y * out.y), out.z);
+        const double fy = face(std::sqrt(d.y * d.y + out.x * out.x), out.z);
+        const double fz = face(std::sqrt(out.x * out.x + out.y * out.y), d.z);
         return ws * std::min(fz, std::min(fx, fy));
     }
 
@@ -151,6 +153,11 @@ public:
             // Still on S (a flat sheet: the step stays on it): the normal is the same, one
             // evaluation instead of a projection's four. (On a curved sheet |g| < tol only after
             // a step so small that the normal turns by less than 1e-6.)
+            // (A box: its closed-form projection, cheaper than one evaluation of its field.)
+            if (mBox) {
+                boxFoot(c, n);
+                continue;
+            }
             const double v = g(c);
             if (!(std::abs(v) < mTol) && !project(c, v, n)) return false;
         }
