@@ -259,6 +259,42 @@ TEST(TwistNode, BoxIsADistanceToTheWarpedBox)
     expectRedistancedWarp(*g, field, vs);
 }
 
+TEST(TwistNode, OffCentreBoxIsADistanceAndItsBandIsComplete)
+{
+    // An off-centre box (WarpFoot's closed-form box and twistBoxBound, whose culling bound uses the
+    // box's distance from the z axis): the distances as for the centred box, and no voxel culled
+    // that is within the band: at every inactive voxel the analytic field keeps the voxel's sign
+    // over the ball of radius 0.999 band (sampled), so its distance is at least that.
+    const double vs = 0.02, a = 90.0 * kPi / 180;
+    const auto g = build(R"({"type": "twist", "angle": 90, "child": {"type": "box", "size": [0.3, 0.2, 0.6], "center": [0.12, -0.05, 0.1]}})", vs);
+    auto field = [&](const dvec3& p) {
+        const double t = -a * p.z, c = std::cos(t), s = std::sin(t);
+        return boxDistance(dvec3(c * p.x - s * p.y, s * p.x + c * p.y, p.z) - dvec3(0.12, -0.05, 0.1), dvec3(0.15, 0.1, 0.3));
+    };
+    expectRedistancedWarp(*g, field, vs);
+    const double band = g->background();
+    static const std::vector<dvec3> dirs = sphereDirections(400);
+    auto acc = g->getConstAccessor();
+    std::size_t checked = 0, missing = 0;
+    for (int i = -25; i <= 25; ++i)
+        for (int j = -25; j <= 25; ++j)
+            for (int k = -15; k <= 25; ++k) {
+                const openvdb::Coord c(i, j, k);
+                if (acc.isValueOn(c)) continue;
+                const dvec3 p = world(*g, c);
+                const double f = field(p);
+                if (std::abs(f) > 2 * band) continue; // the box's distance is at most 1.5x the warped one here
+                ++checked;
+                bool crossed = false;
+                for (double r : {0.999 * band, 0.5 * band})
+                    for (const dvec3& d : dirs)
+                        if ((field(p + r * d) < 0) != (f < 0)) crossed = true;
+                if (crossed) ++missing;
+            }
+    EXPECT_GT(checked, 2000u);
+    EXPECT_EQ(missing, 0u) << "of " << checked;
+}
+
 TEST(TaperNode, CylinderIsTheConeFrustum)
 {
     // Radius 0.2 at z = 0, rate 1: 0.14 at z = −0.3, 0.26 at z = 0.3.

@@ -17,10 +17,12 @@ namespace lskit::detail {
 /// holds every voxel within halfWidth of the warped surface), then, unless the field is already
 /// exact (Warp::needsRedistance()), every band voxel gets its exact distance to the field's zero
 /// set: for twist, bend and taper by redistance.h's two passes with the foot points searched in the
-/// child's frame through the warp's closed-form Jacobian (warp_build.cpp's WarpFoot; redistance.h's
-/// footPoint where that does not converge, at the child's creases; the second pass searches
+/// child's frame through the warp's closed-form Jacobian (warp_build.cpp's WarpFoot: a sharp box
+/// child projected in closed form, its edges and corners solved exactly; redistance.h's footPoint
+/// where WarpFoot does not converge, at other children's creases; the second pass searches
 /// again from neighbours' feet on another sheet, redistance_search.h), for elongate by
-/// redistanceToField. `progress` (optional) gets the redistancing's fraction done.
+/// redistanceToField. A twist of an axis-parallel sharp box is culled by a tighter bound than
+/// warp.h's Lipschitz one (WarpFoot::twistBoxBound, still a lower bound on the distance). `progress` (optional) gets the redistancing's fraction done.
 /// Known defect: an elongation of a child whose depth at a cut plane is below the band's half width
 /// has a flat bound (zero gradient) across the gap there, and those interior voxels keep it.
 openvdb::FloatGrid::Ptr buildWarp(const Shape& s, const RasterSettings& settings,
