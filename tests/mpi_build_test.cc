@@ -78,6 +78,37 @@ TEST(MpiBuild, OneRankWritesTheOneProcessFile) { expectRanksWriteTheOneProcessFi
 TEST(MpiBuild, TwoRanksWriteTheOneProcessFile) { expectRanksWriteTheOneProcessFile(2); }
 TEST(MpiBuild, ThreeRanksWriteTheOneProcessFile) { expectRanksWriteTheOneProcessFile(3); }
 
+/// A scene inside one 4096³ root node spanning a few 128³ nodes (shard_test.cc has the same):
+/// the ranks' pieces cut that root node, and rank 0 rebuilds its record from theirs.
+constexpr const char* kOneRoot = R"({"lskit": 1, "voxel_size": 0.008, "name": "octant", "shape": {"type": "union", "children": [
+  {"type": "difference", "children": [
+    {"type": "box", "size": [0.7, 0.7, 0.7], "transform": {"translate": [0.45, 0.45, 0.45]}},
+    {"type": "sphere", "radius": 0.42, "center": [0.45, 0.45, 0.45]}]},
+  {"type": "intersection", "transform": {"translate": [1.5, 0.5, 0.4]}, "children": [
+    {"type": "ellipsoid", "radii": [0.5, 0.35, 0.3]},
+    {"type": "box", "size": [0.9, 0.9, 0.5]}]},
+  {"type": "capsule", "a": [0.3, 0.9, 1.1], "b": [2.1, 0.2, 0.3], "radius": 0.06}]}})";
+
+TEST(MpiBuild, RanksCuttingOneRootNodeWriteTheOneProcessFile)
+{
+    if (!kHaveMpi) GTEST_SKIP() << "lskit is built without MPI (LSKIT_MPI off)";
+    lskit_test::TempDir dir;
+    const std::string scene = (dir.path() / "one_root.json").string();
+    lskit_test::writeFile(scene, kOneRoot);
+    const std::vector<std::pair<int, std::vector<std::string>>> runs = {{2, {}}, {3, {"--half", "--fog"}}};
+    for (const auto& [ranks, options] : runs) {
+        const std::string whole = (dir.path() / "whole.vdb").string(), mpi = (dir.path() / "mpi.vdb").string();
+        std::vector<std::string> a{"build", scene, "-q", "--threads", "1", "-o", whole};
+        a.insert(a.end(), options.begin(), options.end());
+        const auto one = runCli(a);
+        ASSERT_EQ(one.exitCode, 0) << describe(one);
+        a[a.size() - 1 - options.size()] = mpi;
+        const auto r = runMpi(ranks, a);
+        ASSERT_EQ(r.exitCode, 0) << describe(r);
+        EXPECT_TRUE(lskit_test::readFile(whole) == lskit_test::readFile(mpi)) << ranks << " ranks: the file differs from the one-process build";
+    }
+}
+
 TEST(MpiBuild, TheSummaryCountsTheRanks)
 {
     if (!kHaveMpi) GTEST_SKIP() << "lskit is built without MPI (LSKIT_MPI off)";
@@ -107,13 +138,14 @@ TEST(MpiBuild, AFailingRankStopsEveryRankAndNothingIsWritten)
     EXPECT_NE(r.exitCode, 0) << describe(r);
     EXPECT_TRUE(contains(r.err, "lskit: error: rank 0 of 3: ")) << describe(r);
     EXPECT_TRUE(contains(r.err, "no-such-dir")) << describe(r);
-    // Rank 1 alone fails (over its memory limit): a sphere with 1/6 of its surface in the root
-    // node of piece 0/2 (x < 0) and 5/6 in piece 1/2's; the limit is between the two pieces'
-    // estimated peaks (about 44 and 58 MiB: the 40 MiB process baseline plus 1.1 × the piece's share of the
-    // whole build's 20.7 MiB over it; the whole build: 60.7 MiB).
+    // Rank 1 alone fails (over its memory limit): two spheres, each inside one 128³ node, the
+    // small one (1/6 of the surface) first in the nodes' order: piece 0/2 holds it, piece 1/2 the
+    // big one. The limit is between the two pieces' estimated peaks (about 40.7 and 43.4 MiB: the
+    // 40 MiB process baseline plus 1.1 × the piece's share of the whole build's 3.7 MiB over it).
     const std::string scene = (dir.path() / "s.json").string();
-    lskit_test::writeFile(scene, R"({"lskit": 1, "voxel_size": 0.005, "shape": {"type": "sphere", "radius": 0.75, "center": [0.5, 1, 1]}})");
-    r = runMpi(2, {"build", scene, "-o", out, "--threads", "1", "--max-memory", "52M"});
+    lskit_test::writeFile(scene, R"({"lskit": 1, "voxel_size": 0.002, "shape": {"type": "union", "children": [
+      {"type": "sphere", "radius": 0.05, "center": [0.128, 0.128, 0.128]}, {"type": "sphere", "radius": 0.11, "center": [0.64, 0.128, 0.128]}]}})");
+    r = runMpi(2, {"build", scene, "-o", out, "--threads", "1", "--max-memory", "42M"});
     EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "lskit: error: rank 1 of 2: ")) << describe(r);
     EXPECT_FALSE(contains(r.err, "rank 0 of 2")) << describe(r);

@@ -15,6 +15,7 @@
 #include <gtest/gtest.h>
 #include <openvdb/openvdb.h>
 
+#include <algorithm>
 #include <cstring>
 #include <fstream>
 #include <memory>
@@ -53,11 +54,11 @@ TEST(ShardPlan, SlotsAreSortedDisjointConsecutiveAndBalanced)
         R"({"lskit": 1, "voxel_size": 0.0009765625, "half_width": 3, "shape": {"type": "sphere", "radius": 1}})", "s.json");
     for (int n : {1, 2, 3, 4, 8}) {
         const lskit::ShardPlan plan = lskit::planShards(scene, n);
-        ASSERT_EQ(plan.slots.size(), plan.owner.size());
-        for (std::size_t i = 1; i < plan.slots.size(); ++i) {
-            EXPECT_TRUE(plan.slots[i - 1] < plan.slots[i]) << "root-table order";
-            EXPECT_LE(plan.owner[i - 1], plan.owner[i]) << "consecutive runs";
-        }
+        ASSERT_EQ(plan.begin.size(), std::size_t(n) + 1);
+        EXPECT_EQ(plan.begin.front(), 0);
+        EXPECT_EQ(plan.begin.back(), std::int64_t(plan.slots.size()) * lskit::kShardNodesPerSlot) << "every unit in a piece";
+        for (int i = 0; i < n; ++i) EXPECT_LE(plan.begin[std::size_t(i)], plan.begin[std::size_t(i) + 1]) << "consecutive runs";
+        for (std::size_t i = 1; i < plan.slots.size(); ++i) EXPECT_TRUE(plan.slots[i - 1] < plan.slots[i]) << "root-table order";
         double total = 0;
         std::size_t withCost = 0;
         for (std::size_t i = 0; i < plan.slots.size(); ++i) {
@@ -66,12 +67,34 @@ TEST(ShardPlan, SlotsAreSortedDisjointConsecutiveAndBalanced)
             for (int a = 0; a < 3; ++a) EXPECT_EQ(plan.slots[i][a] % lskit::kShardSlotVoxels, 0);
         }
         EXPECT_EQ(withCost, 8u);
-        // 8 about equal slots (the voxel planes through 0 belong to the positive slots: they
-        // differ by ~0.05 %): N = 1, 2, 4, 8 split them evenly; N = 3 gives 3, 3, 2 (within 1/8
-        // of the total).
-        for (int p = 0; p < n; ++p)
-            EXPECT_NEAR(plan.costOf(p), total / n, (n == 3 ? 0.126 : 2e-3) * total) << "N " << n << " piece " << p;
+        // Cut between 128³ nodes (about 6,000 near the surface), every N is even to a fraction of a
+        // percent, N = 3 included (whole root slots gave it 3, 3, 2 eighths).
+        double sum = 0;
+        for (int p = 0; p < n; ++p) {
+            EXPECT_NEAR(plan.costOf(p), total / n, 5e-3 * total) << "N " << n << " piece " << p;
+            sum += plan.costOf(p);
+        }
+        EXPECT_NEAR(sum, total, 1e-6 * total);
+        // Each slot's nodes belong to consecutive pieces, all of them to some piece.
+        for (std::size_t i = 0; i < plan.slots.size(); ++i) {
+            int covered = 0, a = 0, b = 0;
+            for (int p = 0; p < n; ++p)
+                if (plan.nodesOf(p, i, a, b)) {
+                    EXPECT_EQ(a, covered);
+                    covered = b;
+                }
+            EXPECT_EQ(covered, lskit::kShardNodesPerSlot);
+        }
     }
+}
+
+TEST(ShardPlan, NodeOriginsFollowOpenVdbOffsets)
+{
+    using Int2 = openvdb::FloatTree::RootNodeType::ChildNodeType;
+    const openvdb::Coord slot(-4096, 0, 8192);
+    Int2 node(slot, 0.f);
+    for (int n : {0, 1, 31, 32, 1023, 1024, 20000, 32767})
+        EXPECT_EQ(lskit::shardNodeOrigin(slot, n), node.offsetToGlobalCoord(openvdb::Index(n))) << n;
 }
 
 /// Every active voxel of the pieces is the whole build's, with the same value, and there are
@@ -183,6 +206,94 @@ TEST(ShardBuild, LeavesCrossingThePieceCutKeepTheWholeBuildsValues)
         ASSERT_EQ(r.exitCode, 0) << describe(r);
         EXPECT_TRUE(lskit_test::readFile(b.whole) == lskit_test::readFile(merged)) << "the merged bars differ from the one-process build";
     }
+}
+
+/// Scenes inside one 4096³ root node (x, y, z > 0, far from the slot's faces) spanning several
+/// 128³ nodes: the pieces cut that root node between its 128³ nodes, and the merge rebuilds its
+/// record (masks and tile values) from theirs. Sharp CSG with a quadric (built with the small
+/// margin), and a smooth blend (redistanced: the wide one).
+constexpr const char* kOneRootSharp = R"({"lskit": 1, "voxel_size": 0.008, "name": "octant", "shape": {"type": "union", "children": [
+  {"type": "difference", "children": [
+    {"type": "box", "size": [0.7, 0.7, 0.7], "transform": {"translate": [0.45, 0.45, 0.45]}},
+    {"type": "sphere", "radius": 0.42, "center": [0.45, 0.45, 0.45]}]},
+  {"type": "intersection", "transform": {"translate": [1.5, 0.5, 0.4]}, "children": [
+    {"type": "ellipsoid", "radii": [0.5, 0.35, 0.3]},
+    {"type": "box", "size": [0.9, 0.9, 0.5]}]},
+  {"type": "capsule", "a": [0.3, 0.9, 1.1], "b": [2.1, 0.2, 0.3], "radius": 0.06}]}})";
+constexpr const char* kOneRootSmooth = R"({"lskit": 1, "voxel_size": 0.016, "name": "octant_smooth", "shape": {"type": "union", "blend": 0.1, "children": [
+  {"type": "sphere", "radius": 0.5, "center": [0.7, 0.7, 0.7]},
+  {"type": "box", "size": [2.6, 0.3, 0.3], "transform": {"translate": [1.6, 0.7, 0.9]}}]}})";
+
+TEST(ShardMerge, PiecesInsideOneRootNodeMergeToTheOneProcessFile)
+{
+    lskit::initializeOpenVdb();
+    struct Case {
+        const char* text;
+        std::vector<int> counts;
+        std::vector<std::string> options;
+    };
+    const std::vector<Case> cases = {
+        {kOneRootSharp, {2, 3, 8}, {}},
+        {kOneRootSharp, {3}, {"--half", "--fog"}},
+        {kOneRootSharp, {2}, {"--codec", "none"}},
+        {kOneRootSharp, {2}, {"--codec", "zip"}},
+        {kOneRootSmooth, {2, 3}, {"--codec", "active"}},
+    };
+    for (const Case& c : cases) {
+        const lskit::Scene scene = lskit::parseScene(c.text, "one_root.json");
+        const lskit::ShardPlan plan = lskit::planShards(scene, 2);
+        std::size_t slotsWithCost = 0;
+        for (double cost : plan.cost) slotsWithCost += cost > 0 ? 1 : 0;
+        ASSERT_EQ(slotsWithCost, 1u) << "the test needs a scene inside one root node";
+        for (int n : c.counts) {
+            Built b;
+            lskit_test::writeFile((b.dir.path() / "one_root.json").string(), c.text);
+            buildBoth(b, (b.dir.path() / "one_root.json").string(), n, c.options);
+            // The pieces are valid .vdb files, and several of them hold part of the one root node
+            // (the scene has about six 128³ nodes: of 8 pieces some are empty).
+            int holding = 0;
+            for (const std::string& p : b.pieces) {
+                const lskit::VdbContents vc = lskit::readVdb(p);
+                ASSERT_FALSE(vc.grids.empty());
+                holding += vc.grids[0]->activeVoxelCount() > 0 ? 1 : 0;
+            }
+            EXPECT_GE(holding, std::min(n, 3)) << scene.name << " N " << n;
+            const std::string merged = (b.dir.path() / "merged.vdb").string();
+            const auto r = merge(b.pieces, merged);
+            ASSERT_EQ(r.exitCode, 0) << describe(r);
+            const std::string want = lskit_test::readFile(b.whole), got = lskit_test::readFile(merged);
+            EXPECT_EQ(got.size(), want.size()) << scene.name << " N " << n;
+            EXPECT_TRUE(got == want) << scene.name << " N " << n << ": the merged file differs from the one-process build";
+        }
+    }
+    // The pieces' voxels are the whole build's (in process, no files).
+    expectUnionIsTheWholeBuild(lskit::parseScene(kOneRootSharp, "one_root.json"), "one root node", 3);
+}
+
+TEST(ShardMerge, RefusesPiecesOfOneRootNodeThatDoNotFit)
+{
+    // Pieces cut inside one root node: a missing one, one of another split, a damaged one.
+    Built b;
+    lskit_test::writeFile((b.dir.path() / "one_root.json").string(), kOneRootSharp);
+    buildBoth(b, (b.dir.path() / "one_root.json").string(), 3, {});
+    const std::string out = (b.dir.path() / "out.vdb").string();
+    auto r = merge({b.pieces[0], b.pieces[2]}, out);
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "piece(s) 1/3 missing")) << describe(r);
+    Built two;
+    lskit_test::writeFile((two.dir.path() / "one_root.json").string(), kOneRootSharp);
+    buildBoth(two, (two.dir.path() / "one_root.json").string(), 2, {});
+    r = merge({b.pieces[0], b.pieces[1], two.pieces[1]}, out);
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "pieces of different splits")) << describe(r);
+    std::string bytes = lskit_test::readFile(b.pieces[1]);
+    bytes[bytes.size() - 100] = char(bytes[bytes.size() - 100] ^ 0x10);
+    const std::string damaged = (b.dir.path() / "damaged.vdb").string();
+    lskit_test::writeFile(damaged, bytes);
+    r = merge({b.pieces[0], damaged, b.pieces[2]}, out);
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "damaged")) << describe(r);
+    EXPECT_FALSE(std::ifstream(out).good()) << "nothing written";
 }
 
 TEST(ShardMerge, MergeIsByteIdenticalToTheOneProcessBuild)

@@ -10,7 +10,10 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <map>
+#include <memory>
+#include <variant>
 
 namespace lskit {
 
@@ -33,35 +36,173 @@ ShardSpec parseShardSpec(const std::string& text)
     return sp;
 }
 
+openvdb::Coord shardNodeOrigin(const openvdb::Coord& slot, int offset)
+{
+    const int k = kShardNodeVoxels;
+    return slot + openvdb::Coord((offset >> 10) * k, ((offset >> 5) & 31) * k, (offset & 31) * k);
+}
+
+bool ShardPlan::nodesOf(int index, std::size_t slot, int& first, int& end) const
+{
+    if (index < 0 || index >= count || begin.size() != std::size_t(count) + 1) return false;
+    const std::int64_t s0 = std::int64_t(slot) * kShardNodesPerSlot, s1 = s0 + kShardNodesPerSlot;
+    const std::int64_t a = std::max(begin[std::size_t(index)], s0), b = std::min(begin[std::size_t(index) + 1], s1);
+    if (a >= b) return false;
+    first = int(a - s0);
+    end = int(b - s0);
+    return true;
+}
+
 std::vector<openvdb::Coord> ShardPlan::slotsOf(int index) const
 {
     std::vector<openvdb::Coord> out;
+    int a = 0, b = 0;
     for (std::size_t i = 0; i < slots.size(); ++i)
-        if (owner[i] == index) out.push_back(slots[i]);
+        if (nodesOf(index, i, a, b)) out.push_back(slots[i]);
     return out;
 }
+
+namespace {
+
+/// The share of slot `i`'s cost in its nodes [a, b).
+double nodesShare(const ShardPlan& plan, std::size_t i, int a, int b)
+{
+    if (plan.nodeShare[i].empty()) return double(b - a) / kShardNodesPerSlot;
+    double s = 0;
+    for (int n = a; n < b; ++n) s += plan.nodeShare[i][std::size_t(n)];
+    return s;
+}
+
+/// Cuts the units of `plan` (its slots, costs and node shares) into `count` runs: unit u goes to
+/// the piece whose share of the total holds the middle of its cost, so each piece gets about
+/// total/N (the split depends only on the costs).
+void cutPlan(ShardPlan& plan, int count)
+{
+    plan.count = std::max(1, count);
+    plan.begin.assign(std::size_t(plan.count) + 1, std::int64_t(plan.slots.size()) * kShardNodesPerSlot);
+    plan.begin[0] = 0;
+    if (plan.count == 1) return;
+    double total = 0;
+    for (double c : plan.cost) total += c;
+    const std::int64_t units = std::int64_t(plan.slots.size()) * kShardNodesPerSlot;
+    int piece = 0;
+    // Sets the start of every piece after `piece` up to `to` at unit `u`.
+    const auto advance = [&](int to, std::int64_t u) {
+        to = std::min(to, plan.count - 1);
+        for (; piece < to; ++piece) plan.begin[std::size_t(piece) + 1] = u;
+    };
+    if (!(total > 0)) {
+        for (int i = 1; i < plan.count; ++i) plan.begin[std::size_t(i)] = units * i / plan.count;
+        return;
+    }
+    double before = 0;
+    for (std::size_t i = 0; i < plan.slots.size(); ++i) {
+        const std::int64_t u0 = std::int64_t(i) * kShardNodesPerSlot;
+        const double c = plan.cost[i];
+        if (!(c > 0)) { // no cost: every node goes where the running total is
+            advance(int(std::floor(before / total * plan.count)), u0);
+            continue;
+        }
+        for (int n = 0; n < kShardNodesPerSlot; ++n) {
+            const double cn = c * (plan.nodeShare[i].empty() ? 1.0 / kShardNodesPerSlot : plan.nodeShare[i][std::size_t(n)]);
+            advance(int(std::floor((before + 0.5 * cn) / total * plan.count)), u0 + n);
+            before += cn;
+        }
+    }
+}
+
+} // namespace
 
 double ShardPlan::costOf(int index) const
 {
     double c = 0;
+    int a = 0, b = 0;
     for (std::size_t i = 0; i < slots.size(); ++i)
-        if (owner[i] == index) c += cost[i];
+        if (nodesOf(index, i, a, b)) c += cost[i] * nodesShare(*this, i, a, b);
     return c;
+}
+
+ShardPlan ShardPlan::withCount(int n) const
+{
+    ShardPlan p = *this;
+    cutPlan(p, n);
+    return p;
 }
 
 namespace {
 
 double resolved(double override, double fromScene) { return override > 0 ? override : fromScene; }
 
-/// The world box of the slot at `origin` grown by `margin` voxels (voxel centres at i·vs).
-Bounds slotBounds(const openvdb::Coord& origin, double vs, double margin)
+/// The world box of the index box [lo, hi] (voxels) grown by `margin` voxels (voxel centres at i·vs).
+Bounds indexBounds(const openvdb::Coord& lo, const openvdb::Coord& hi, double vs, double margin)
 {
     Bounds b;
     for (int a = 0; a < 3; ++a) {
-        b.min[a] = (double(origin[a]) - margin - 0.5) * vs;
-        b.max[a] = (double(origin[a]) + kShardSlotVoxels - 1 + margin + 0.5) * vs;
+        b.min[a] = (double(lo[a]) - margin - 0.5) * vs;
+        b.max[a] = (double(hi[a]) + margin + 0.5) * vs;
     }
     return b;
+}
+
+/// The world box of the slot at `origin` grown by `margin` voxels.
+Bounds slotBounds(const openvdb::Coord& origin, double vs, double margin)
+{
+    return indexBounds(origin, origin.offsetBy(kShardSlotVoxels - 1), vs, margin);
+}
+
+/// The index box of the nodes [first, end) of the slot at `origin` (end > first): the nodes of
+/// one z row, of whole rows of one x layer, or of whole x layers.
+openvdb::CoordBBox nodesBox(const openvdb::Coord& origin, int first, int end)
+{
+    const int last = end - 1;
+    int lo[3] = {first >> 10, (first >> 5) & 31, first & 31}, hi[3] = {last >> 10, (last >> 5) & 31, last & 31};
+    if (lo[0] != hi[0]) lo[1] = 0, hi[1] = 31, lo[2] = 0, hi[2] = 31;
+    else if (lo[1] != hi[1]) lo[2] = 0, hi[2] = 31;
+    const int k = kShardNodeVoxels;
+    return openvdb::CoordBBox(origin + openvdb::Coord(lo[0] * k, lo[1] * k, lo[2] * k),
+                              origin + openvdb::Coord(hi[0] * k + k - 1, hi[1] * k + k - 1, hi[2] * k + k - 1));
+}
+
+/// Each node's share of the cost of the slot at `origin` (32768 values summing to 1, or empty
+/// when no node is found to hold any): nodes the band cannot reach (the scene's field, a
+/// distance bound, farther from the node's centre than its half diagonal and the band) hold
+/// none; the others their estimate clipped to the node (estimate.h), plus one leaf's worth for
+/// the node itself. Boxes of 2ᵏ nodes are tested first, so that a slot the surface crosses in
+/// a few places costs a few hundred field evaluations, not 32768 estimates.
+std::vector<float> nodeShares(const Scene& scene, const openvdb::Coord& origin, double vs, double hw)
+{
+    std::vector<float> share(kShardNodesPerSlot, 0.f);
+    double sum = 0;
+    RasterSettings st;
+    st.voxelSize = vs;
+    st.halfWidth = hw;
+    const double reach = (hw + 8) * vs;
+    // (x, y, z, size) in nodes within the slot.
+    const std::function<void(int, int, int, int)> visit = [&](int x, int y, int z, int size) {
+        const openvdb::Coord lo = origin + openvdb::Coord(x * kShardNodeVoxels, y * kShardNodeVoxels, z * kShardNodeVoxels);
+        const Bounds box = indexBounds(lo, lo.offsetBy(size * kShardNodeVoxels - 1), vs, 0);
+        const Bounds clipped = scene.domain ? scene.domain->intersected(box) : box;
+        if (clipped.isEmpty()) return;
+        const glm::dvec3 c = 0.5 * (box.min + box.max);
+        const double half = 0.5 * glm::length(box.max - box.min);
+        const double f = scene.shape.evaluate(c);
+        if (std::isfinite(f) && std::fabs(f) > half + reach) return;
+        if (size > 1) {
+            const int h = size / 2;
+            for (int i = 0; i < 8; ++i) visit(x + (i & 4 ? h : 0), y + (i & 2 ? h : 0), z + (i & 1 ? h : 0), h);
+            return;
+        }
+        st.domain = clipped;
+        double e = estimateBuild(scene.shape, st).activeVoxels;
+        if (!std::isfinite(e) || e < 0) e = 0;
+        e = std::min(e, double(kShardNodeVoxels) * kShardNodeVoxels * kShardNodeVoxels) + 512;
+        share[std::size_t((x << 10) | (y << 5) | z)] = float(e);
+        sum += e;
+    };
+    visit(0, 0, 0, kShardSlotVoxels / kShardNodeVoxels);
+    if (!(sum > 0)) return {};
+    for (float& v : share) v = float(v / sum);
+    return share;
 }
 
 Bounds sceneRegion(const Scene& scene)
@@ -112,7 +253,10 @@ ShardPlan planShards(const Scene& scene, int count, double vsOverride, double hw
     ShardPlan plan;
     plan.count = std::max(1, count);
     openvdb::Coord lo, hi;
-    if (!slotRange(scene, vs, hw, lo, hi)) return plan;
+    if (!slotRange(scene, vs, hw, lo, hi)) {
+        cutPlan(plan, plan.count);
+        return plan;
+    }
     const double slotsTotal = double(hi[0] - lo[0] + kShardSlotVoxels) * double(hi[1] - lo[1] + kShardSlotVoxels)
                               * double(hi[2] - lo[2] + kShardSlotVoxels) / std::pow(double(kShardSlotVoxels), 3);
     if (slotsTotal > 1e6)
@@ -131,27 +275,37 @@ ShardPlan planShards(const Scene& scene, int count, double vsOverride, double hw
                 plan.slots.push_back(o);
                 plan.cost.push_back(c);
             }
-    // Consecutive runs: slot i goes to the piece whose share of the total holds the middle of its
-    // cost, so each piece gets about total/N (the split depends only on the costs).
-    double total = 0;
-    for (double c : plan.cost) total += c;
-    double before = 0;
-    plan.owner.resize(plan.slots.size());
-    for (std::size_t i = 0; i < plan.slots.size(); ++i) {
-        const double mid = before + 0.5 * plan.cost[i];
-        int piece = total > 0 ? int(std::floor(mid / total * plan.count)) : int(i * plan.count / plan.slots.size());
-        piece = std::clamp(piece, i > 0 ? plan.owner[i - 1] : 0, plan.count - 1);
-        plan.owner[i] = piece;
-        before += plan.cost[i];
-    }
+    plan.nodeShare.resize(plan.slots.size());
+    if (plan.count > 1)
+        for (std::size_t i = 0; i < plan.slots.size(); ++i)
+            if (plan.cost[i] > 0) plan.nodeShare[i] = nodeShares(scene, plan.slots[i], vs, hw);
+    cutPlan(plan, plan.count);
     return plan;
+}
+
+int shardMarginVoxels(const Shape& shape)
+{
+    const std::function<bool(const Shape&)> sharp = [&](const Shape& n) {
+        if (n.isLeaf()) return n.leaf().exact() && !std::holds_alternative<MeshSolid>(n.leaf().primitive);
+        if (n.isLevelSetOp() || n.isWarp() || n.blend > 0) return false;
+        for (const Shape& c : n.children)
+            if (!sharp(c)) return false;
+        return true;
+    };
+    return sharp(shape) && !shape.needsRedistance() ? kShardSharpMarginVoxels : kShardMarginVoxels;
 }
 
 Bounds shardBuildDomain(const Scene& scene, const ShardPlan& plan, int index, double vsOverride)
 {
     const double vs = resolved(vsOverride, scene.voxelSize);
+    const double margin = shardMarginVoxels(scene.shape);
     Bounds box;
-    for (const openvdb::Coord& o : plan.slotsOf(index)) box = box.united(slotBounds(o, vs, kShardMarginVoxels));
+    int a = 0, b = 0;
+    for (std::size_t i = 0; i < plan.slots.size(); ++i)
+        if (plan.nodesOf(index, i, a, b)) {
+            const openvdb::CoordBBox nb = nodesBox(plan.slots[i], a, b);
+            box = box.united(indexBounds(nb.min(), nb.max(), vs, margin));
+        }
     if (box.isEmpty()) return box;
     return scene.domain ? scene.domain->intersected(box) : box;
 }
@@ -181,22 +335,52 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
             if (!e.file().empty() || e.line() != 0) throw;
             throw SceneError(scene.fileName, e.pointer(), e.detail());
         }
-        // Keep the root entries (children and tiles) of the piece's slots, drop the rest.
-        out = openvdb::FloatGrid::create(g->background());
+        // Keep the root entries (children and tiles) of the piece's slots, and in a slot it
+        // shares the 128³ nodes and tiles of its own offsets; drop the rest.
+        const float bg = g->background();
+        out = openvdb::FloatGrid::create(bg);
         out->setTransform(g->transform().copy());
         auto& dst = out->tree().root();
         auto& src = g->tree().root();
+        using ChildT = openvdb::FloatTree::RootNodeType::ChildNodeType;
+        using Int1T = ChildT::ChildNodeType;
         // The root's tiles (table entries without a child), by origin.
         std::map<openvdb::Coord, std::pair<float, bool>> tiles;
         for (auto it = src.cbeginValueAll(); it; ++it) tiles[it.getCoord()] = {*it, it.isValueOn()};
-        for (const openvdb::Coord& o : mine) {
-            using ChildT = openvdb::FloatTree::RootNodeType::ChildNodeType;
-            if (ChildT* child = src.template probeNode<ChildT>(o)) {
-                src.template stealNode<ChildT>(o, g->background(), false); // (returns `child`, now the piece's)
-                dst.addChild(child);
-            } else if (auto t = tiles.find(o); t != tiles.end()) {
-                dst.addTile(o, t->second.first, t->second.second);
+        int first = 0, end = 0;
+        for (std::size_t i = 0; i < plan.slots.size(); ++i) {
+            if (!plan.nodesOf(spec.index, i, first, end)) continue;
+            const openvdb::Coord& o = plan.slots[i];
+            ChildT* child = src.template probeNode<ChildT>(o);
+            const auto t = tiles.find(o);
+            if (first == 0 && end == kShardNodesPerSlot) {
+                if (child) {
+                    src.template stealNode<ChildT>(o, bg, false); // (returns `child`, now the piece's)
+                    dst.addChild(child);
+                } else if (t != tiles.end()) {
+                    dst.addTile(o, t->second.first, t->second.second);
+                }
+                continue;
             }
+            auto node = std::make_unique<ChildT>(o, bg, false);
+            bool kept = false;
+            for (int n = first; n < end; ++n) {
+                const openvdb::Coord at = shardNodeOrigin(o, n);
+                float value = bg;
+                bool on = false;
+                if (child && child->isChildMaskOn(openvdb::Index(n))) {
+                    node->addChild(child->template stealNode<Int1T>(at, bg, false));
+                    kept = true;
+                    continue;
+                }
+                if (child) value = child->getValue(at), on = child->isValueOn(at);
+                else if (t != tiles.end()) value = t->second.first, on = t->second.second;
+                if (on || value != bg) {
+                    node->addTile(openvdb::Index(n), value, on);
+                    kept = true;
+                }
+            }
+            if (kept) dst.addChild(node.release());
         }
     } else {
         out = openvdb::FloatGrid::create(float(hw * vs));
@@ -210,6 +394,17 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
     out->insertMeta("lskit_scene", openvdb::StringMetadata(scene.text));
     out->insertMeta("lskit_redistanced", openvdb::BoolMetadata(local.redistanced));
     out->insertMeta("lskit_shard", openvdb::StringMetadata(spec.str()));
+    // The piece's units: the first one's slot and offset, the last one's slot and end offset.
+    std::string nodes;
+    const std::int64_t u0 = plan.begin[std::size_t(spec.index)], u1 = plan.begin[std::size_t(spec.index) + 1];
+    if (u0 < u1) {
+        const openvdb::Coord& a = plan.slots[std::size_t(u0 / kShardNodesPerSlot)];
+        const openvdb::Coord& b = plan.slots[std::size_t((u1 - 1) / kShardNodesPerSlot)];
+        nodes = std::to_string(a[0]) + " " + std::to_string(a[1]) + " " + std::to_string(a[2]) + " "
+                + std::to_string(u0 % kShardNodesPerSlot) + " " + std::to_string(b[0]) + " " + std::to_string(b[1]) + " "
+                + std::to_string(b[2]) + " " + std::to_string((u1 - 1) % kShardNodesPerSlot + 1);
+    }
+    out->insertMeta("lskit_shard_nodes", openvdb::StringMetadata(nodes));
     out->insertMeta("lskit_shard_key", openvdb::StringMetadata(settingsKey));
     if (stats) *stats = local;
     return out;

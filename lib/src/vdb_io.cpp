@@ -317,11 +317,16 @@ private:
         gd.writeStreamPos(os); // (zeros unless seekable: patched below)
         if (mSeekable) gd.setGridPos(os.tellp());
         setGridCompression(os, grid);
-        if (io::getWriteGridStatsMetadata(os)) {
+        const auto* pieceGrid = dynamic_cast<const FloatGrid*>(&grid);
+        if (!mSeekable || !grid.getMetadata<StringMetadata>("lskit_shard_nodes")) pieceGrid = nullptr;
+        if (io::getWriteGridStatsMetadata(os) || pieceGrid) {
             GridBase::Ptr copy = ConstPtrCast<GridBase>(grid.copyGrid()); // shallow
-            copy->addStatsMetadata();
-            copy->insertMeta(GridBase::META_FILE_COMPRESSION,
-                             StringMetadata(io::compressionToString(io::getDataCompression(os))));
+            if (io::getWriteGridStatsMetadata(os)) {
+                copy->addStatsMetadata();
+                copy->insertMeta(GridBase::META_FILE_COMPRESSION,
+                                 StringMetadata(io::compressionToString(io::getDataCompression(os))));
+            }
+            if (pieceGrid) addPieceRecordMetadata(*pieceGrid, io::getDataCompression(os), *copy);
             copy->writeMeta(os);
         } else {
             grid.writeMeta(os);
@@ -340,6 +345,41 @@ private:
             gd.writeStreamPos(os);
             gd.seekToEnd(os);
         }
+    }
+
+    /// For a piece of a sharded build (shard.h; vdb_merge.h reads these): the bytes of the
+    /// topology records (origin included) of its first and last root children, which the merge
+    /// rebuilds when the piece shares their slots (lskit_shard_records = "FIRST LAST", 0 for
+    /// none), and the background at full precision (lskit_shard_background: with --half the file
+    /// holds it truncated, and the tile values' coding compares with the full one). The records
+    /// are written as writeTopology() will write them, to a stream that only counts.
+    static void addPieceRecordMetadata(const openvdb::FloatGrid& grid, std::uint32_t compression, openvdb::GridBase& meta)
+    {
+        using namespace openvdb;
+        struct Counter : std::streambuf {
+            std::uint64_t n = 0;
+            std::streamsize xsputn(const char*, std::streamsize k) override { n += std::uint64_t(k); return k; }
+            int_type overflow(int_type c) override { ++n; return traits_type::not_eof(c); }
+        };
+        const auto& root = grid.tree().root();
+        const float bg = root.background();
+        const auto recordBytes = [&](const FloatTree::RootNodeType::ChildNodeType& child) {
+            Counter counter;
+            std::ostream cs(&counter);
+            io::setDataCompression(cs, compression);
+            io::setGridBackgroundValuePtr(cs, &bg);
+            child.writeTopology(cs, grid.saveFloatAsHalf());
+            return counter.n + 3 * sizeof(Int32);
+        };
+        std::uint64_t first = 0, last = 0;
+        const FloatTree::RootNodeType::ChildNodeType* lastChild = nullptr;
+        for (auto it = root.cbeginChildOn(); it; ++it) {
+            if (!lastChild) first = recordBytes(*it);
+            lastChild = &*it;
+        }
+        if (lastChild) last = recordBytes(*lastChild);
+        meta.insertMeta("lskit_shard_records", StringMetadata(std::to_string(first) + " " + std::to_string(last)));
+        meta.insertMeta("lskit_shard_background", FloatMetadata(bg));
     }
 
     /// FloatGrid::writeBuffers(os), in parallel: chunks of leaves are serialised into strings by

@@ -8,6 +8,7 @@
 #include "vdb_archive.h"
 
 #include <openvdb/io/GridDescriptor.h>
+#include <openvdb/io/Compression.h>
 #include <openvdb/io/io.h>
 
 #include <algorithm>
@@ -16,6 +17,7 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <set>
 #include <sstream>
 
 namespace lskit {
@@ -29,6 +31,28 @@ const char* const kShardMeta = "lskit_shard";
 const char* const kShardKeyMeta = "lskit_shard_key";
 const char* const kFogMinTileMeta = "lskit_shard_fog_min_tile";
 const char* const kFogMinVoxelMeta = "lskit_shard_fog_min_voxel";
+const char* const kNodesMeta = "lskit_shard_nodes";           // shard.h: the piece's units
+const char* const kRecordsMeta = "lskit_shard_records";       // vdb_io.cpp: first and last root child records' bytes
+const char* const kBackgroundMeta = "lskit_shard_background"; // vdb_io.cpp: the background, full precision
+const char* const kPieceOnlyMeta[] = {kShardMeta, kShardKeyMeta, kFogMinTileMeta, kFogMinVoxelMeta,
+                                      kNodesMeta, kRecordsMeta, kBackgroundMeta};
+
+using Int2T = openvdb::FloatTree::RootNodeType::ChildNodeType; // the 4096³ node
+using Mask2 = Int2T::NodeMaskType;
+constexpr int kNodes2 = int(Int2T::NUM_VALUES);
+
+/// The 4096³ node record of a slot a piece shares with others (its first or last): the piece's
+/// nodes [first, end) of it, and, when the piece has the slot's node, its masks and tile values
+/// (decoded) and where the records of its 128³ children lie.
+struct SharedRecord {
+    openvdb::Coord slot;
+    int first = 0, end = 0;
+    bool present = false;
+    Mask2 childMask, valueMask;
+    std::vector<float> values;
+    std::int64_t childrenStart = 0, recordEnd = 0; ///< the 128³ records, [childrenStart, recordEnd)
+    std::int64_t recordStart = 0;
+};
 
 /// The parts of one grid of one piece: the glue (copied or merged) and the byte ranges copied.
 struct GridPart {
@@ -42,6 +66,16 @@ struct GridPart {
     openvdb::CoordBBox bbox;
     bool fog = false; ///< a piece's fog volume (makePieceFogVolume)
     float fogMinTile = 0, fogMinVoxel = 0;
+    // The piece's units (shard.h): from (firstSlot, firstNode) to (lastSlot, lastEnd).
+    bool hasNodes = false;
+    openvdb::Coord firstSlot, lastSlot;
+    int firstNode = 0, lastEnd = 0;
+    float fullBackground = 0;
+    std::uint32_t flags = 0; ///< the grid's compression flags
+    std::vector<std::pair<openvdb::Coord, std::string>> tileList; ///< the root's tiles (origin, raw entry)
+    /// The records of the slots the piece shares (0, 1 or 2: its first and its last; one when both
+    /// are the same slot).
+    std::vector<SharedRecord> shared;
 };
 
 struct Piece {
@@ -65,6 +99,11 @@ std::size_t valueBytes(const std::string& valueType, const std::string& path)
     return it->second;
 }
 
+std::string coordText(const openvdb::Coord& c)
+{
+    return "(" + std::to_string(c[0]) + ", " + std::to_string(c[1]) + ", " + std::to_string(c[2]) + ")";
+}
+
 std::string readRaw(std::istream& is, std::size_t n, const std::string& path)
 {
     std::string s(n, '\0');
@@ -86,6 +125,93 @@ auto metaValue(const GridBase& g, const char* name, const std::string& path)
     const auto m = g.getMetadata<MetaT>(name);
     if (!m) throw BadFileError(path, std::string("grid \"") + g.getName() + "\" has no " + name + " metadata: not a piece of lskit build --shard");
     return m->value();
+}
+
+openvdb::Coord readCoord(std::istream& is)
+{
+    std::int32_t c[3] = {0, 0, 0};
+    is.read(reinterpret_cast<char*>(c), sizeof c);
+    return openvdb::Coord(c[0], c[1], c[2]);
+}
+
+/// Reads a piece's units (lskit_shard_nodes), its root tiles, and the 4096³ records of the
+/// slots it shares with other pieces (the first and last slot of its units when it holds only
+/// some of their nodes): their masks and tile values decoded as InternalNode::readTopology
+/// decodes them. `is` is positioned at the first child record; it is left anywhere.
+void readSharedRecords(std::istream& is, GridPart& part, std::size_t vb, std::int64_t blockPos, const std::string& path)
+{
+    const std::string name = part.gd.uniqueName();
+    const auto corrupt = [&](const std::string& what) {
+        return BadFileError(path, "grid \"" + name + "\": " + what + " (not a piece of this lskit's sharded build?)");
+    };
+    for (std::size_t t = 0; t < part.tileCount; ++t) {
+        const std::string entry = part.tiles.substr(t * (12 + vb + 1), 12 + vb + 1);
+        std::int32_t c[3];
+        std::memcpy(c, entry.data(), sizeof c);
+        part.tileList.emplace_back(openvdb::Coord(c[0], c[1], c[2]), entry);
+    }
+    const std::string nodes = metaValue<openvdb::StringMetadata>(*part.grid, kNodesMeta, path);
+    if (nodes.empty()) return;
+    std::istringstream ns(nodes);
+    int v[8];
+    for (int& x : v) ns >> x;
+    if (!ns || v[3] < 0 || v[3] >= kNodes2 || v[7] < 1 || v[7] > kNodes2) throw corrupt("bad lskit_shard_nodes \"" + nodes + "\"");
+    part.hasNodes = true;
+    part.firstSlot = openvdb::Coord(v[0], v[1], v[2]);
+    part.firstNode = v[3];
+    part.lastSlot = openvdb::Coord(v[4], v[5], v[6]);
+    part.lastEnd = v[7];
+    if (part.lastSlot < part.firstSlot || (part.lastSlot == part.firstSlot && part.lastEnd <= part.firstNode))
+        throw corrupt("bad lskit_shard_nodes \"" + nodes + "\"");
+    const bool sameSlot = part.firstSlot == part.lastSlot;
+    const bool firstShared = part.firstNode != 0 || (sameSlot && part.lastEnd != kNodes2);
+    const bool lastShared = !sameSlot && part.lastEnd != kNodes2;
+    if (!firstShared && !lastShared) return;
+    if (part.grid->baseTree().valueType() != "float") throw corrupt("a grid of " + part.grid->baseTree().valueType() + " values cut inside a root node");
+    part.fullBackground = metaValue<openvdb::FloatMetadata>(*part.grid, kBackgroundMeta, path);
+    std::memcpy(&part.flags, part.compression.data(), 4);
+    std::uint64_t bytes[2] = {0, 0};
+    {
+        std::istringstream rs(metaValue<openvdb::StringMetadata>(*part.grid, kRecordsMeta, path));
+        rs >> bytes[0] >> bytes[1];
+        if (!rs) throw corrupt("bad lskit_shard_records");
+    }
+    const bool half = part.gd.saveFloatAsHalf();
+    // One shared slot: its record is the first (or the last) child record, if the piece has it.
+    const auto read = [&](const openvdb::Coord& slot, int first, int end, bool atStart) {
+        SharedRecord r;
+        r.slot = slot;
+        r.first = first;
+        r.end = end;
+        for (const auto& [at, entry] : part.tileList)
+            if (at == slot) throw corrupt("a root tile in the slot it shares with another piece");
+        const std::uint64_t n = atStart ? bytes[0] : bytes[1];
+        if (part.childCount > 0 && n > 0) {
+            const std::int64_t start = atStart ? part.childStart : blockPos - std::int64_t(n);
+            if (start < part.childStart || start + std::int64_t(n) > blockPos) throw corrupt("bad lskit_shard_records");
+            is.clear();
+            is.seekg(start);
+            if (readCoord(is) == slot) {
+                r.present = true;
+                r.recordStart = start;
+                r.recordEnd = start + std::int64_t(n);
+                r.childMask.load(is);
+                r.valueMask.load(is);
+                r.values.assign(kNodes2, 0.f);
+                openvdb::io::setDataCompression(is, part.flags);
+                openvdb::io::setGridBackgroundValuePtr(is, &part.fullBackground);
+                openvdb::io::readCompressedValues(is, r.values.data(), openvdb::Index(kNodes2), r.valueMask, half);
+                openvdb::io::setGridBackgroundValuePtr(is, nullptr);
+                r.childrenStart = is.tellg();
+                if (!is || r.childrenStart > r.recordEnd) throw corrupt("truncated or corrupt 4096³ node record");
+                for (auto it = r.childMask.beginOn(); it; ++it)
+                    if (int(it.pos()) < first || int(it.pos()) >= end) throw corrupt("a 128³ node outside its own nodes");
+            }
+        }
+        part.shared.push_back(std::move(r));
+    };
+    if (firstShared) read(part.firstSlot, part.firstNode, sameSlot ? part.lastEnd : kNodes2, true);
+    if (lastShared) read(part.lastSlot, 0, part.lastEnd, false);
 }
 
 Piece readPiece(const PieceStream& source)
@@ -167,8 +293,10 @@ Piece readPiece(const PieceStream& source)
                 part.fogMinTile = t->value();
                 part.fogMinVoxel = metaValue<openvdb::FloatMetadata>(*part.grid, kFogMinVoxelMeta, path);
             }
+            readSharedRecords(is, part, vb, blockPos, path);
             openvdb::MetaMap same(*part.grid);
-            for (const char* name : {kShardMeta, kShardKeyMeta, kFogMinTileMeta, kFogMinVoxelMeta, GridBase::META_FILE_VOXEL_COUNT, GridBase::META_FILE_MEM_BYTES,
+            for (const char* name : kPieceOnlyMeta) same.removeMeta(name);
+            for (const char* name : {GridBase::META_FILE_VOXEL_COUNT, GridBase::META_FILE_MEM_BYTES,
                                      GridBase::META_FILE_BBOX_MIN, GridBase::META_FILE_BBOX_MAX})
                 same.removeMeta(name);
             part.sameAcrossPieces = part.gd.uniqueName() + '\0' + part.gd.gridType() + '\0' + char('0' + part.gd.saveFloatAsHalf())
@@ -286,6 +414,104 @@ void checkPieces(std::vector<Piece>& pieces)
     if (voxels == 0) throw InputError("cannot merge: the pieces hold no active voxels (the level set would be empty)");
 }
 
+/// What the merge writes for grid `g` in place of the pieces' own root records where pieces
+/// share a slot.
+struct SlotMerge {
+    std::vector<std::pair<openvdb::Coord, std::string>> tiles; ///< every root tile, in root-table order
+    std::map<openvdb::Coord, std::string> headers; ///< a shared slot's merged record up to its 128³ records ("" when none)
+    std::int64_t droppedRecords = 0; ///< the pieces' records of shared slots less the merged ones written
+    std::uint64_t extraNodes = 0;    ///< 4096³ nodes the pieces' memory counts hold more than once
+};
+
+/// Checks that the pieces' units follow one another (each piece starts where the one before
+/// ended) and merges each shared slot's records: each node's child bit, active bit and tile
+/// value from the piece that holds the node, encoded as InternalNode::writeTopology encodes them
+/// (io::writeCompressedValues with the grid's codec). A slot left with no 128³ node and one value
+/// everywhere becomes what pruning makes of it in the whole build: a root tile, or nothing when
+/// that value is the inactive background.
+SlotMerge mergeSharedSlots(const std::vector<Piece>& pieces, std::size_t g)
+{
+    SlotMerge m;
+    const std::string& where = pieces.front().path;
+    const GridPart* previous = nullptr;
+    const Piece* previousPiece = nullptr;
+    for (const Piece& p : pieces) {
+        const GridPart& part = p.grids[g];
+        if (!part.hasNodes) continue;
+        const bool follows = previous ? (previous->lastEnd == kNodes2 ? part.firstNode == 0 && previous->lastSlot < part.firstSlot
+                                                                     : part.firstSlot == previous->lastSlot && part.firstNode == previous->lastEnd)
+                                      : part.firstNode == 0;
+        if (!follows)
+            throw BadFileError(p.path, "grid \"" + part.gd.uniqueName() + "\": its nodes do not follow "
+                                           + (previousPiece ? previousPiece->path + "'s" : std::string("the start of the plan"))
+                                           + " (lskit_shard_nodes): not pieces of one plan");
+        previous = &part;
+        previousPiece = &p;
+    }
+    if (previous && previous->lastEnd != kNodes2)
+        throw BadFileError(previousPiece->path, "grid \"" + previous->gd.uniqueName() + "\": the last piece ends inside a root node");
+    // The shared slots, each with its pieces' parts in piece order.
+    std::map<openvdb::Coord, std::vector<std::pair<const GridPart*, const SharedRecord*>>> shared;
+    for (const Piece& p : pieces)
+        for (const SharedRecord& r : p.grids[g].shared) shared[r.slot].emplace_back(&p.grids[g], &r);
+    std::set<openvdb::Coord> sharedSlots;
+    for (const auto& [slot, parts] : shared) sharedSlots.insert(slot);
+    for (const Piece& p : pieces)
+        for (const auto& t : p.grids[g].tileList)
+            if (!sharedSlots.count(t.first)) m.tiles.push_back(t);
+    for (const auto& [slot, parts] : shared) {
+        const GridPart& any = *parts.front().first;
+        const float bg = any.fullBackground;
+        Mask2 childMask, valueMask;
+        std::vector<float> values(kNodes2, bg);
+        int records = 0, covered = 0;
+        for (const auto& [part, r] : parts) {
+            if (r->first != covered) throw BadFileError(where, "the pieces' nodes of the slot at " + coordText(slot) + " do not follow one another");
+            covered = r->end;
+            if (!r->present) continue;
+            ++records;
+            for (int n = r->first; n < r->end; ++n) {
+                if (r->childMask.isOn(openvdb::Index(n))) childMask.setOn(openvdb::Index(n));
+                if (r->valueMask.isOn(openvdb::Index(n))) valueMask.setOn(openvdb::Index(n));
+                values[std::size_t(n)] = r->values[std::size_t(n)];
+            }
+        }
+        if (covered != kNodes2) throw BadFileError(where, "the pieces do not cover the slot at " + coordText(slot));
+        m.droppedRecords += records;
+        if (records > 0) m.extraNodes += std::uint64_t(records);
+        // Pruned in the whole build: no 128³ node and one value (and state) everywhere.
+        bool constant = childMask.isOff() && (valueMask.isOn() || valueMask.isOff());
+        for (int n = 1; constant && n < kNodes2; ++n) constant = values[std::size_t(n)] == values[0];
+        if (constant) {
+            const bool on = valueMask.isOn();
+            if (on || values[0] != bg) {
+                std::string entry(12 + 4 + 1, '\0');
+                std::memcpy(entry.data(), slot.asPointer(), 12);
+                std::memcpy(entry.data() + 12, &values[0], 4);
+                entry[16] = char(on);
+                m.tiles.emplace_back(slot, entry);
+            }
+            m.headers[slot] = "";
+            continue;
+        }
+        --m.droppedRecords;
+        --m.extraNodes; // (the merged node itself is counted once)
+        for (openvdb::Index n = 0; n < openvdb::Index(kNodes2); ++n)
+            if (childMask.isOn(n)) values[n] = 0.f;
+        std::ostringstream os(std::ios::binary);
+        os.write(reinterpret_cast<const char*>(slot.asPointer()), 12);
+        childMask.save(os);
+        valueMask.save(os);
+        openvdb::io::setDataCompression(os, any.flags);
+        openvdb::io::setGridBackgroundValuePtr(os, &bg);
+        openvdb::io::writeCompressedValues(os, values.data(), openvdb::Index(kNodes2), valueMask, childMask, any.gd.saveFloatAsHalf());
+        openvdb::io::setGridBackgroundValuePtr(os, nullptr);
+        m.headers[slot] = std::move(os).str();
+    }
+    std::sort(m.tiles.begin(), m.tiles.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    return m;
+}
+
 } // namespace
 
 openvdb::FloatGrid::Ptr makePieceFogVolume(const openvdb::FloatGrid& piece, const std::string& name)
@@ -353,10 +579,8 @@ MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& sources, const s
                 // the union of the boxes, the sums of the counts, and the memory of one tree (each
                 // piece's count includes an empty tree's root and tree objects).
                 openvdb::MetaMap meta(*fp.grid);
-                meta.removeMeta(kShardMeta);
-                meta.removeMeta(kShardKeyMeta);
-                meta.removeMeta(kFogMinTileMeta);
-                meta.removeMeta(kFogMinVoxelMeta);
+                for (const char* name : kPieceOnlyMeta) meta.removeMeta(name);
+                const SlotMerge slots = mergeSharedSlots(pieces, g);
                 openvdb::CoordBBox box;
                 std::uint64_t voxels = 0, mem = 0;
                 std::uint32_t tiles = 0, children = 0;
@@ -369,6 +593,9 @@ MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& sources, const s
                     children += part.childCount;
                 }
                 mem -= (pieces.size() - 1) * fp.emptyTreeBytes;
+                mem -= slots.extraNodes * Int2T(openvdb::Coord(0), 0.f).memUsage(); // a shared 4096³ node counted once
+                tiles = std::uint32_t(slots.tiles.size());
+                children = std::uint32_t(std::int64_t(children) - slots.droppedRecords);
                 meta.insertMeta(GridBase::META_FILE_BBOX_MIN, openvdb::Vec3IMetadata(box.min().asVec3i()));
                 meta.insertMeta(GridBase::META_FILE_BBOX_MAX, openvdb::Vec3IMetadata(box.max().asVec3i()));
                 meta.insertMeta(GridBase::META_FILE_MEM_BYTES, openvdb::Int64Metadata(openvdb::Int64(mem)));
@@ -382,10 +609,31 @@ MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& sources, const s
                 out.write(fp.background.data(), std::streamsize(fp.background.size()));
                 out.write(reinterpret_cast<const char*>(&tiles), 4);
                 out.write(reinterpret_cast<const char*>(&children), 4);
-                for (const Piece& p : pieces) out.write(p.grids[g].tiles.data(), std::streamsize(p.grids[g].tiles.size()));
+                for (const auto& [at, entry] : slots.tiles) out.write(entry.data(), std::streamsize(entry.size()));
+                // The child records, piece by piece; a shared slot's 4096³ record (its masks and
+                // tile values, rebuilt) before the first of its pieces' 128³ records.
+                std::set<openvdb::Coord> written;
                 for (std::size_t i = 0; i < pieces.size(); ++i) {
-                    readers[i]->pass(pieces[i].grids[g].childStart, nullptr);
-                    readers[i]->pass(pieces[i].grids[g].gd.getBlockPos(), &out);
+                    const GridPart& part = pieces[i].grids[g];
+                    readers[i]->pass(part.childStart, nullptr);
+                    const auto sharedPart = [&](const SharedRecord& r) {
+                        if (written.insert(r.slot).second) {
+                            const std::string& h = slots.headers.at(r.slot);
+                            out.write(h.data(), std::streamsize(h.size()));
+                        }
+                        if (!r.present) return;
+                        readers[i]->pass(r.recordStart, &out); // (nothing before a first record)
+                        readers[i]->pass(r.childrenStart, nullptr);
+                        readers[i]->pass(r.recordEnd, &out);
+                    };
+                    const SharedRecord* head = nullptr;
+                    const SharedRecord* tail = nullptr;
+                    for (const SharedRecord& r : part.shared) (r.slot == part.firstSlot ? head : tail) = &r;
+                    if (head) sharedPart(*head);
+                    const std::int64_t middleEnd = tail && tail->present ? tail->recordStart : part.gd.getBlockPos();
+                    readers[i]->pass(middleEnd, &out);
+                    if (tail) sharedPart(*tail);
+                    readers[i]->pass(part.gd.getBlockPos(), &out);
                 }
                 for (std::size_t i = 0; i < pieces.size(); ++i) readers[i]->pass(pieces[i].grids[g].gd.getEndPos(), &out);
             }

@@ -59,7 +59,7 @@ void addLimitOptions(CLI::App* sub, LimitOptions& l)
     sub->add_option("--max-memory", l.maxMemory,
                     "Memory limit, SIZE (e.g. 500M, 8G; default: 80% of the available memory): a build whose "
                     "estimated peak exceeds it is built out of core, piece by piece into the one output "
-                    "(byte-identical), or refused when one piece (a 4096^3 root node) would exceed it");
+                    "(byte-identical), or refused when one piece would exceed it");
 }
 
 struct MemoryLimit {
@@ -276,24 +276,29 @@ std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene
     constexpr std::size_t kMaxSlots = 4096;
     if (shardSlotCount(scene, vs, hw) > kMaxSlots) return std::nullopt;
     // A piece's peak: the process baseline plus the rest of the whole build's, in proportion to
-    // the piece's estimated grid, plus 10 % for the margin it builds around its slots
-    // (kShardMarginVoxels of 4096 on each side).
-    ShardPlan plan = planShards(scene, 1, vs, hw);
+    // the piece's estimated grid, plus 10 % for the margin it builds around its nodes.
+    // (The nodes' costs are estimated once, the cuts made for each N from them.)
+    const ShardPlan base = planShards(scene, 2, vs, hw);
+    ShardPlan plan = base;
     double total = 0;
     std::size_t nonEmpty = 0;
-    for (double c : plan.cost) total += c, nonEmpty += c > 0 ? 1 : 0;
+    for (std::size_t i = 0; i < base.slots.size(); ++i) {
+        total += base.cost[i];
+        if (base.cost[i] > 0 && base.nodeShare[i].empty()) nonEmpty += kShardNodesPerSlot;
+        for (float f : base.nodeShare[i]) nonEmpty += f > 0 ? 1 : 0;
+    }
     double worst = 0;
     for (int n = std::max(2, int(std::ceil(e.peakBytes / limit.bytes))); total > 0 && n <= int(kMaxSlots); n = std::max(n + 1, int(n * 1.25))) {
-        plan = planShards(scene, n, vs, hw);
+        plan = base.withCount(n);
         worst = 0;
         for (int i = 0; i < n; ++i)
             worst = std::max(worst, kProcessBaselineBytes + 1.1 * (e.peakBytes - kProcessBaselineBytes) * plan.costOf(i) / total);
         if (worst <= limit.bytes) return plan;
-        if (std::size_t(n) >= nonEmpty) break; // one root node per piece already
+        if (std::size_t(n) >= nonEmpty) break; // one 128³ node per piece already
     }
     throw InputError(scene.fileName + ": the build would need " + describeEstimate(e) + ", more than the limit of "
                      + formatBytes(limit.bytes) + " (" + limit.source + "), and built out of core piece by piece its "
-                     + "largest piece (a 4096³ root node) would still need " + formatBytes(worst)
+                     + "largest piece would still need " + formatBytes(worst)
                      + "; use a larger voxel_size, a smaller domain, or raise --max-memory");
 }
 
@@ -461,7 +466,12 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         return agreed.code;
     }
     const std::vector<double> all = mpi::gather({double(bytes.size()), voxels, buildSeconds, serializeSeconds});
-    if (world.rank != 0) return mpi::serve(bytes.data(), bytes.size());
+    if (world.rank != 0) {
+        double sendSeconds = 0;
+        const int released = mpi::serve(bytes.data(), bytes.size(), &sendSeconds);
+        mpi::gather({sendSeconds}); // (for rank 0's summary)
+        return released;
+    }
     // Rank 0: the one file, streamed from the pieces.
     const auto tw = std::chrono::steady_clock::now();
     MergeStats merged;
@@ -483,9 +493,13 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         setPendingTempFile("");
         std::string m;
         mpi::release(failureExitCode(std::current_exception(), m));
+        mpi::gather({0.0}); // (the ranks' send times: every rank takes part)
         throw;
     }
     mpi::release(0);
+    const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
+    const double waitSeconds = mpi::receiveWaitSeconds();
+    const std::vector<double> sends = mpi::gather({0.0});
     if (!c.quiet) {
         double slowest = 0, serialize = 0, pieceBytes = 0;
         for (int r = 0; r < world.size; ++r) {
@@ -493,13 +507,16 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
             serialize = std::max(serialize, all[std::size_t(4 * r + 3)]);
             pieceBytes += all[std::size_t(4 * r)];
         }
-        const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
+        double sendSeconds = 0;
+        for (double v : sends) sendSeconds = std::max(sendSeconds, v);
         std::cout << "lskit build: wrote " << o.output << " from " << world.size << " MPI ranks (one piece each)\n"
                   << "  level set: " << merged.activeVoxels << " active voxels, " << formatBytes(double(merged.bytes))
                   << " (" << formatBytes(pieceBytes) << " of pieces sent to rank 0)\n"
                   << "  time: build " << formatSeconds(slowest) << " (slowest rank), serialize " << formatSeconds(serialize)
                   << " (slowest rank), gather and write " << formatSeconds(writeSeconds) << " (rank 0); "
-                  << formatSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()) << " in all\n";
+                  << formatSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()) << " in all\n"
+                  << "  gather and write: rank 0 waited " << formatSeconds(waitSeconds) << " for the other ranks' bytes (their sends: "
+                  << formatSeconds(sendSeconds) << " on the slowest), and read, checked and wrote for the rest\n";
     }
     return 0;
 }
@@ -664,7 +681,7 @@ Action addBuild(CLI::App& app, Common& common)
                     "Also write the same grids as a NanoVDB file (.nvdb, 32-bit floats; see 'lskit convert' for "
                     "quantized ones)");
     sub->add_option("--shard", o->shard,
-                    "Build only piece I of N (0-based, e.g. 0/4): whole VDB root nodes, balanced by the estimate; "
+                    "Build only piece I of N (0-based, e.g. 0/4): a run of whole 128^3 VDB nodes, balanced by the estimate; "
                     "merge the N pieces with lskit merge (docs/scale-out.md)");
     sub->add_flag("-q,--quiet", common.quiet, "Print nothing on success (and no progress bar)");
     addLimitOptions(sub, o->limits);

@@ -2,6 +2,7 @@
 #include "mpi_world.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cstdlib>
 #include <map>
 #include <stdexcept>
@@ -24,6 +25,16 @@ constexpr int kTagRequest = 18001; ///< rank 0 → rank r: {offset, length} (len
 constexpr int kTagData = 18002;    ///< rank r → rank 0: the bytes asked for
 /// Bytes rank 0 asks for at once: large enough that the round trip is small beside the copy.
 constexpr std::int64_t kBlockBytes = 4 << 20;
+
+/// Rank 0's time waiting for remote bytes (receiveWaitSeconds()).
+double gReceiveWait = 0;
+
+/// Adds the time from its construction to its destruction to `total`.
+struct Timed {
+    double& total;
+    std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+    ~Timed() { total += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); }
+};
 
 bool launchedByMpi()
 {
@@ -59,6 +70,7 @@ protected:
         const std::int64_t pos = position();
         if (pos >= mSize) return traits_type::eof();
         int got = 0;
+        Timed timed{gReceiveWait};
         if (mPending && mNextStart == pos) {
             got = waitNext();
             mBuf.swap(mNext);
@@ -199,15 +211,22 @@ std::vector<double> gather(const std::vector<double>& values)
     return all;
 }
 
-int serve(const char* data, std::size_t bytes)
+double receiveWaitSeconds() { return gReceiveWait; }
+
+int serve(const char* data, std::size_t bytes, double* sendSeconds)
 {
+    double sending = 0;
     for (;;) {
         std::int64_t request[2] = {0, 0};
         MPI_Recv(request, 2, MPI_INT64_T, 0, kTagRequest, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
-        if (request[1] < 0) return int(request[0]);
+        if (request[1] < 0) {
+            if (sendSeconds) *sendSeconds = sending;
+            return int(request[0]);
+        }
         const std::int64_t size = std::int64_t(bytes);
         const std::int64_t from = std::clamp<std::int64_t>(request[0], 0, size);
         const std::int64_t n = std::clamp<std::int64_t>(request[1], 0, size - from);
+        Timed timed{sending};
         MPI_Send(data + from, int(n), MPI_BYTE, 0, kTagData, MPI_COMM_WORLD);
     }
 }
@@ -237,7 +256,8 @@ Outcome agree(int code, const std::string& message)
     return out;
 }
 std::vector<double> gather(const std::vector<double>& values) { return values; }
-int serve(const char*, std::size_t) { throw std::logic_error("mpi::serve without MPI"); }
+int serve(const char*, std::size_t, double*) { throw std::logic_error("mpi::serve without MPI"); }
+double receiveWaitSeconds() { return 0; }
 std::unique_ptr<std::istream> remoteStream(int, std::uint64_t) { throw std::logic_error("mpi::remoteStream without MPI"); }
 void release(int) {}
 

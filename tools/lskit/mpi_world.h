@@ -53,7 +53,11 @@ std::vector<double> gather(const std::vector<double>& values);
 
 /// On a rank > 0: answers rank 0's reads of the `size` bytes at `data` (sent from there, not
 /// copied) until rank 0 calls release(); returns the code it released with (0: the file is written).
-int serve(const char* data, std::size_t size);
+/// `sendSeconds`, when given, receives the time spent in the sends (not in waiting for requests).
+int serve(const char* data, std::size_t size, double* sendSeconds = nullptr);
+
+/// On rank 0: the time its remote streams have spent waiting for bytes so far (seconds).
+double receiveWaitSeconds();
 
 /// On rank 0: a seekable stream over the `size` bytes rank `rank` serves.
 std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size);

@@ -1,17 +1,16 @@
 // SPDX-License-Identifier: Apache-2.0
-// lskit/shard.h — pieces of a build: disjoint sets of whole VDB root children.
+// lskit/shard.h — pieces of a build: runs of whole 128³ VDB nodes, in the order OpenVDB writes them.
 //
-// A level set's tree (OpenVDB's FloatTree: root → 4096³ → 128³ → 8³ voxel nodes) is cut at its
-// root: every root slot (a 4096³-voxel block of index space, origin a multiple of 4096) belongs to
-// exactly one piece. The slots are taken in the root table's order (x, then y, then z of their
-// origins) and cut into N consecutive runs of about the same estimated cost (estimate.h), so
-// that the pieces, written one after the other, give the same topology and the same leaf buffers
-// in the same order as the whole tree (vdb_merge.h concatenates them). Every process that plans
-// the same scene with the same N gets the same plan: no communication is needed to agree on it.
-//
-// Limits: a piece is whole root children, so N pieces are balanced only when the surface spans
-// several slots (an r = 1 sphere at voxel 1/1024 spans 8; a scene inside one 4096³ block gives
-// one non-empty piece and N − 1 empty ones, which are valid and merge fine).
+// A level set's tree (OpenVDB's FloatTree: root → 4096³ → 128³ → 8³ voxel nodes) is written root
+// slot by root slot (a slot is a 4096³-voxel block of index space, origin a multiple of 4096, in
+// the root table's order: x, then y, then z of the origins), and within a slot's 4096³ node its
+// 128³ children by offset (x-major: offset = 1024·x + 32·y + z of the child's position in the
+// node). The units of a plan are those 128³ nodes of every slot the scene can touch, in that
+// order; a piece is a run of consecutive units, the N runs of about the same estimated cost
+// (estimate.h, clipped to each node). Written one after the other, the pieces give the whole
+// tree's topology and leaf buffers in the same order, except that a slot shared by several
+// pieces has one 4096³ node record made from theirs (vdb_merge.h rebuilds it). Every process
+// that plans the same scene with the same N gets the same plan: no communication is needed.
 #pragma once
 
 #include "lskit/build.h"
@@ -37,19 +36,36 @@ ShardSpec parseShardSpec(const std::string& text);
 
 /// Edge of a root slot in voxels (FloatTree's root children: 4096).
 constexpr int kShardSlotVoxels = 4096;
+/// Edge of a unit of a plan in voxels (FloatTree's 128³ internal nodes).
+constexpr int kShardNodeVoxels = 128;
+/// Units in one slot: (4096 / 128)³.
+constexpr int kShardNodesPerSlot = 32768;
+
+/// The origin (index space) of node `offset` (0 ≤ offset < kShardNodesPerSlot) of the slot at
+/// `slot`: offset = 1024·x + 32·y + z (OpenVDB's InternalNode offsets).
+openvdb::Coord shardNodeOrigin(const openvdb::Coord& slot, int offset);
 
 /// The plan of a sharded build: the candidate root slots (every slot the level set can touch:
 /// the shape's bounds ∩ the domain, grown by the band and a margin), in root-table order, each
-/// with its estimated cost (bytes of grid) and its piece.
+/// with its estimated cost (bytes of grid), and the pieces as runs of units (unit u is node
+/// u mod 32768 of slot u / 32768).
 struct ShardPlan {
     std::vector<openvdb::Coord> slots; ///< origins, index space, sorted as OpenVDB's root table
     std::vector<double> cost;          ///< estimated grid bytes of each slot
-    std::vector<int> owner;            ///< the piece of each slot (non-decreasing)
+    /// The share of each of a slot's 32768 nodes in its cost (summing to 1); empty: equal shares.
+    std::vector<std::vector<float>> nodeShare;
+    /// Piece i holds the units [begin[i], begin[i + 1]) (count + 1 entries, non-decreasing).
+    std::vector<std::int64_t> begin;
     int count = 1;
-    /// The slots of piece `index`.
+    /// The slots piece `index` holds units of (some or all of their nodes).
     std::vector<openvdb::Coord> slotsOf(int index) const;
-    /// The estimated cost of piece `index` (sum of its slots').
+    /// The nodes of slot `slot` (an index into slots) piece `index` holds: [first, end) offsets;
+    /// false when it holds none.
+    bool nodesOf(int index, std::size_t slot, int& first, int& end) const;
+    /// The estimated cost of piece `index` (its nodes' shares of their slots' costs).
     double costOf(int index) const;
+    /// The same units and costs cut into `n` pieces.
+    ShardPlan withCount(int n) const;
 };
 
 /// The number of candidate root slots of `scene` (what planShards() would estimate), without
@@ -60,15 +76,18 @@ std::size_t shardSlotCount(const Scene& scene, double voxelSize = 0, double half
 /// the scene's). Deterministic. Throws SceneError when the shape is unbounded and has no domain.
 ShardPlan planShards(const Scene& scene, int count, double voxelSize = 0, double halfWidth = 0);
 
-/// The box piece `index` of `plan` is built in: its slots grown by kShardMarginVoxels, within
+/// The box piece `index` of `plan` is built in: its nodes' box grown by shardMarginVoxels(), within
 /// the scene's domain (world units; empty for a piece without slots). For estimates of a piece.
 Bounds shardBuildDomain(const Scene& scene, const ShardPlan& plan, int index, double voxelSize = 0);
 
-/// Builds piece `spec` of `scene`: the level set of buildScene() restricted to the root slots of
+/// Builds piece `spec` of `scene`: the level set of buildScene() restricted to the 128³ nodes of
 /// the piece, voxel for voxel the same values, tiles and topology there as the whole build
-/// (the build runs with the domain clipped to the piece's slots grown by kShardMarginVoxels, and
-/// whatever it made outside the piece's slots is dropped). Metadata as buildScene() plus
-/// `lskit_shard` = "I/N". The grid may be empty (a piece with no surface). `settingsKey` is
+/// (the build runs with the domain clipped to the box of the piece's nodes grown by
+/// shardMarginVoxels(), and whatever it made outside the piece's nodes is dropped: a slot the
+/// piece shares keeps a 4096³ node with the piece's nodes and inactive background tiles at the
+/// others'). Metadata as buildScene() plus `lskit_shard` = "I/N" and `lskit_shard_nodes` (the
+/// piece's units: "X Y Z OFFSET X Y Z END", the first node's slot origin and offset and the
+/// last slot's origin and end offset, or "" for none; vdb_merge.h reads it). The grid may be empty (a piece with no surface). `settingsKey` is
 /// stored as `lskit_shard_key`: what the caller wants every piece of one build to share (the
 /// merge refuses pieces whose keys differ); shardKey() makes one.
 openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, const std::string& settingsKey,
@@ -76,9 +95,16 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
                                    double halfWidthOverride = 0, std::function<bool()> interrupted = {},
                                    RasterSettings::ProgressFn progress = {});
 
-/// Voxels beyond a piece's slots that its build still computes (so that nothing a node of the
-/// piece holds depends on where the build's domain was cut).
+/// Voxels beyond a piece's nodes that its build still computes (so that nothing a node of the
+/// piece holds depends on where the build's domain was cut): what smooth blends' widened bands,
+/// level-set operations, warps and redistancing reach.
 constexpr int kShardMarginVoxels = 128;
+/// The margin for a shape of sharp CSG over exact primitives (no mesh, no blend, operation,
+/// warp or redistancing): every value and tile sign of a node is computed from the distances at
+/// its own voxels, so only the band's reach past the node's faces matters.
+constexpr int kShardSharpMarginVoxels = 16;
+/// The margin `shape`'s pieces are built with: kShardSharpMarginVoxels or kShardMarginVoxels.
+int shardMarginVoxels(const Shape& shape);
 
 /// A key for `lskit_shard_key`: 32 hex digits digesting the scene text, the voxel size, the band,
 /// the lskit version and `options` (the caller's words for its write options).
