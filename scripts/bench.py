@@ -831,13 +831,16 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
     # --threads 2 (the same cores used by threads instead of ranks), end to end (mpirun's start-up
     # included), loopback only; the split (rasterization on the ranks, the serial gather and write
     # on rank 0) from one more run's summary. The 10,000-sphere scene of task 6 lies in the unit
-    # cube, inside one 4096³ root node at 1/512: one piece holds it all (shard.h's pieces are whole
-    # root nodes), so the same spheres centred on the origin (8 root nodes) are measured too.
+    # cube, inside one 4096³ root node at 1/512 (the pieces cut it between its 128³ nodes), and the
+    # same spheres centred on the origin (8 root nodes) are measured too.
     MPIRUN = shutil.which("mpirun")
     if want(11) and not MPIRUN:
         notes.append("Task 11 skipped: mpirun is missing (Debian: apt-get install openmpi-bin libopenmpi-dev, then rebuild).")
     elif want(11):
-        mpi = [MPIRUN, "--oversubscribe", "--allow-run-as-root", "--mca", "btl", "self,tcp", "--mca", "btl_tcp_if_include", "lo"]
+        # --bind-to none: OpenMPI binds each rank to one core by default, which on a loaded shared
+        # machine pins a rank behind another process while the one-process anchor moves freely.
+        mpi = [MPIRUN, "--oversubscribe", "--allow-run-as-root", "--bind-to", "none", "--mca", "btl", "self,tcp",
+               "--mca", "btl_tcp_if_include", "lo"]
         n11, reps = CFG["mpi_n"], CFG["mpi_repeats"]
         spheres11 = random_spheres(CFG["mpi_many"])
         centred = [(r, tuple(round(x - 0.5, 6) for x in c)) for r, c in spheres11]
@@ -852,7 +855,10 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
                           r"gather and write ([\d.]+) (ms|s)", r.stdout)
             if not m: return {"error": (r.stderr or r.stdout)[-500:]}
             sec = lambda v, u: float(v) / (1000 if u == "ms" else 1)
-            return {"build_s": sec(m[1], m[2]), "serialize_s": sec(m[3], m[4]), "write_s": sec(m[5], m[6]), "summary": r.stdout.strip()}
+            out = {"build_s": sec(m[1], m[2]), "serialize_s": sec(m[3], m[4]), "write_s": sec(m[5], m[6]), "summary": r.stdout.strip()}
+            w = re.search(r"rank 0 waited ([\d.]+) (ms|s) for the other ranks' bytes \(their sends: ([\d.]+) (ms|s)", r.stdout)
+            if w: out.update(wait_s=sec(w[1], w[2]), send_s=sec(w[3], w[4]))
+            return out
         for no, label, scene, short in scenes11:
             mo, oo = tmp(f"t{no}_mpi.vdb"), tmp(f"t{no}_one.vdb")
             A = {"cmd": mpi + ["-np", "2", LSKIT, "build", scene, "-o", mo, "--quiet", "--threads", "1"], "out": [mo]}
@@ -867,6 +873,8 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
                                 "split": split, "identical": same, "file": li}
             sp = (f"split (one more run): build {split['build_s']:.2f} s on the slowest rank, serialize {split['serialize_s']:.2f} s, "
                   f"gather and write on rank 0 {split['write_s']:.2f} s" if "build_s" in split else "split: not parsed")
+            if "wait_s" in split:
+                sp += f" (of which waiting for the other rank's bytes {split['wait_s']:.2f} s; its sends {split['send_s']:.2f} s)"
             add_row(f"{no}", f"{label}: `mpirun -np 2` × `--threads 1` vs 1 process `--threads 1`, end to end", la,
                     "lskit build --threads 1", b1, 0.6, voxels=(li.get("active_voxels"), None),
                     note=f"{reps} run(s) a side; files {'identical (cmp)' if same else 'DIFFER'}; {sp}", short=f"MPI 2×1 vs 1×1, {short}")

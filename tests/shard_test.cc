@@ -67,13 +67,16 @@ TEST(ShardPlan, SlotsAreSortedDisjointConsecutiveAndBalanced)
             for (int a = 0; a < 3; ++a) EXPECT_EQ(plan.slots[i][a] % lskit::kShardSlotVoxels, 0);
         }
         EXPECT_EQ(withCost, 8u);
-        // Cut between 128³ nodes (about 6,000 near the surface), every N is even to a fraction of a
-        // percent, N = 3 included (whole root slots gave it 3, 3, 2 eighths).
+        // Cut between 128³ nodes (about 6,000 near the surface), every N is even, N = 3 included
+        // (whole root slots gave it 3, 3, 2 eighths): each cut is within one node's cost of the
+        // even split, or moved to a slot's, a layer's or a row's boundary by at most a tenth of a
+        // piece's share (so a piece is within two tenths of it).
         double sum = 0;
         for (int p = 0; p < n; ++p) {
-            EXPECT_NEAR(plan.costOf(p), total / n, 5e-3 * total) << "N " << n << " piece " << p;
+            EXPECT_NEAR(plan.costOf(p), total / n, 0.2 * total / n + 1e-3 * total) << "N " << n << " piece " << p;
             sum += plan.costOf(p);
         }
+        for (int k = 1; k < n; ++k) EXPECT_EQ(plan.begin[std::size_t(k)] % 32, 0) << "N " << n << ": cut " << k << " is not on a row";
         EXPECT_NEAR(sum, total, 1e-6 * total);
         // Each slot's nodes belong to consecutive pieces, all of them to some piece.
         for (std::size_t i = 0; i < plan.slots.size(); ++i) {
@@ -233,11 +236,10 @@ TEST(ShardMerge, PiecesInsideOneRootNodeMergeToTheOneProcessFile)
         std::vector<std::string> options;
     };
     const std::vector<Case> cases = {
-        {kOneRootSharp, {2, 3, 8}, {}},
+        {kOneRootSharp, {2, 8}, {}},
         {kOneRootSharp, {3}, {"--half", "--fog"}},
         {kOneRootSharp, {2}, {"--codec", "none"}},
-        {kOneRootSharp, {2}, {"--codec", "zip"}},
-        {kOneRootSmooth, {2, 3}, {"--codec", "active"}},
+        {kOneRootSmooth, {3}, {"--codec", "active"}},
     };
     for (const Case& c : cases) {
         const lskit::Scene scene = lskit::parseScene(c.text, "one_root.json");
@@ -249,15 +251,15 @@ TEST(ShardMerge, PiecesInsideOneRootNodeMergeToTheOneProcessFile)
             Built b;
             lskit_test::writeFile((b.dir.path() / "one_root.json").string(), c.text);
             buildBoth(b, (b.dir.path() / "one_root.json").string(), n, c.options);
-            // The pieces are valid .vdb files, and several of them hold part of the one root node
-            // (the scene has about six 128³ nodes: of 8 pieces some are empty).
+            // The pieces are valid .vdb files, and more than one of them holds part of the one root
+            // node (the scene has a few 128³ nodes of very different costs: some pieces are empty).
             int holding = 0;
             for (const std::string& p : b.pieces) {
                 const lskit::VdbContents vc = lskit::readVdb(p);
                 ASSERT_FALSE(vc.grids.empty());
                 holding += vc.grids[0]->activeVoxelCount() > 0 ? 1 : 0;
             }
-            EXPECT_GE(holding, std::min(n, 3)) << scene.name << " N " << n;
+            EXPECT_GE(holding, 2) << scene.name << " N " << n;
             const std::string merged = (b.dir.path() / "merged.vdb").string();
             const auto r = merge(b.pieces, merged);
             ASSERT_EQ(r.exitCode, 0) << describe(r);

@@ -109,6 +109,41 @@ void cutPlan(ShardPlan& plan, int count)
             before += cn;
         }
     }
+    // A piece is built in the box of its nodes (shardBuildDomain()): a cut inside an x layer of
+    // a slot's nodes makes both pieces around it build the whole layer. Move each cut to the
+    // slot's or the layer's boundary (or, for a piece inside one layer, a row's) when that keeps
+    // the pieces within a tenth of a piece's share of where the cut was.
+    std::vector<double> slotBefore(plan.slots.size() + 1, 0);
+    for (std::size_t i = 0; i < plan.slots.size(); ++i) slotBefore[i + 1] = slotBefore[i] + plan.cost[i];
+    const auto costBefore = [&](std::int64_t u) {
+        const std::size_t i = std::size_t(u / kShardNodesPerSlot);
+        if (i >= plan.slots.size()) return total;
+        const int o = int(u % kShardNodesPerSlot);
+        double share = 0;
+        if (plan.nodeShare[i].empty()) share = double(o) / kShardNodesPerSlot;
+        else for (int n = 0; n < o; ++n) share += plan.nodeShare[i][std::size_t(n)];
+        return slotBefore[i] + plan.cost[i] * share;
+    };
+    const double tolerance = 0.1 * total / plan.count;
+    for (int k = 1; k < plan.count; ++k) {
+        const std::int64_t u = plan.begin[std::size_t(k)];
+        if (u % kShardNodesPerSlot == 0) continue;
+        const double at = costBefore(u);
+        const std::int64_t lo = plan.begin[std::size_t(k) - 1], hi = plan.begin[std::size_t(k) + 1];
+        for (const std::int64_t grain : {std::int64_t(kShardNodesPerSlot), std::int64_t(1024), std::int64_t(32)}) {
+            std::int64_t best = -1;
+            double bestError = tolerance;
+            for (const std::int64_t cand : {u / grain * grain, (u / grain + 1) * grain}) {
+                if (cand < lo || cand > hi) continue;
+                const double error = std::fabs(costBefore(cand) - at);
+                if (error <= bestError) best = cand, bestError = error;
+            }
+            if (best >= 0) {
+                plan.begin[std::size_t(k)] = best;
+                break;
+            }
+        }
+    }
 }
 
 } // namespace
@@ -163,19 +198,30 @@ openvdb::CoordBBox nodesBox(const openvdb::Coord& origin, int first, int end)
                               origin + openvdb::Coord(hi[0] * k + k - 1, hi[1] * k + k - 1, hi[2] * k + k - 1));
 }
 
+/// The surface area (world units²) the estimate gives `shape` inside `clip` (estimatedArea() of
+/// its primitives, summed): a cheap measure of the work in one node for the plan (no grid
+/// estimate, no settings copied per node).
+double areaIn(const Shape& shape, const Bounds& clip)
+{
+    if (shape.isLeaf()) {
+        const double a = estimatedArea(shape.leaf(), clip);
+        return std::isfinite(a) && a > 0 ? a : 0;
+    }
+    double a = 0;
+    for (const Shape& c : shape.children) a += areaIn(c, clip);
+    return a;
+}
+
 /// Each node's share of the cost of the slot at `origin` (32768 values summing to 1, or empty
 /// when no node is found to hold any): nodes the band cannot reach (the scene's field, a
 /// distance bound, farther from the node's centre than its half diagonal and the band) hold
-/// none; the others their estimate clipped to the node (estimate.h), plus one leaf's worth for
-/// the node itself. Boxes of 2ᵏ nodes are tested first, so that a slot the surface crosses in
-/// a few places costs a few hundred field evaluations, not 32768 estimates.
+/// none; the others the estimate's surface area in the node (its band's voxels, areaIn()), plus
+/// a leaf's worth for the node itself. Boxes of 2ᵏ nodes are tested first, so that a slot the
+/// surface crosses in a few places costs a few hundred field evaluations, not 32768.
 std::vector<float> nodeShares(const Scene& scene, const openvdb::Coord& origin, double vs, double hw)
 {
     std::vector<float> share(kShardNodesPerSlot, 0.f);
     double sum = 0;
-    RasterSettings st;
-    st.voxelSize = vs;
-    st.halfWidth = hw;
     const double reach = (hw + 8) * vs;
     // (x, y, z, size) in nodes within the slot.
     const std::function<void(int, int, int, int)> visit = [&](int x, int y, int z, int size) {
@@ -192,9 +238,7 @@ std::vector<float> nodeShares(const Scene& scene, const openvdb::Coord& origin, 
             for (int i = 0; i < 8; ++i) visit(x + (i & 4 ? h : 0), y + (i & 2 ? h : 0), z + (i & 1 ? h : 0), h);
             return;
         }
-        st.domain = clipped;
-        double e = estimateBuild(scene.shape, st).activeVoxels;
-        if (!std::isfinite(e) || e < 0) e = 0;
+        double e = areaIn(scene.shape, clipped.expanded(hw * vs)) * 2 * hw / (vs * vs);
         e = std::min(e, double(kShardNodeVoxels) * kShardNodeVoxels * kShardNodeVoxels) + 512;
         share[std::size_t((x << 10) | (y << 5) | z)] = float(e);
         sum += e;
