@@ -38,12 +38,14 @@ in-process against ParticlesToLevelSet (bin/bench_particles), end to end against
 vdb_tool -points2ls, and the fitted exponent of time vs particle count 10^3-10^6. Task 10
 (issue 16): a repeat node of 20x20x20 spheres at voxel 1/512 against the same spheres written out
 in one union. Task 12 (issue 16; 11 is issue 18's MPI row): a box (0.5 x 0.5 x 1) twisted by 90 degrees over its height at
-voxel 1/256 against the same box untwisted, end to end.
+voxel 1/256 against the same box untwisted, end to end. Task 13 (issue 18): `lskit merge` of the 8 pieces of the r = 1
+sphere at voxel 1/2048 against the write step of the one-process build of the same grid (its own summary), and the
+merge's peak RSS against that build's.
 
 Needs: python3, vdb_tool and vdb_print (libopenvdb-tools), perf (optional, for the profile).
 """
 # Standard library only; runs under Debian's /usr/bin/python3. scripts/bench.sh runs this file.
-import datetime, json, math, os, platform, random, re, shlex, shutil, statistics, subprocess, sys, tempfile, time
+import datetime, filecmp, json, math, os, platform, random, re, shlex, shutil, statistics, subprocess, sys, tempfile, time
 import argparse
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -70,13 +72,14 @@ def parse_args(argv=None):
                    help="do not wait for other processes to finish before a task")
     p.add_argument("--only", metavar="LIST", default=None,
                    help="comma-separated tasks to run, e.g. 8,9,10 (tasks 1-7 run together as one block: any of them "
-                        "runs all seven; 8: the level-set operations, 9: the particles, 10: a repeat node, 11: MPI ranks, 12: a twist)")
+                        "runs all seven; 8: the level-set operations, 9: the particles, 10: a repeat node, 11: MPI ranks, 12: a twist, "
+                        "13: the merge of 8 pieces)")
     a = p.parse_args(argv)
     only = None
     if a.only:
         only = set(t.strip() for t in a.only.split(",") if t.strip())
-        bad = only - set(str(k) for k in range(1, 13))
-        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 12")
+        bad = only - set(str(k) for k in range(1, 14))
+        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 13")
         only = sorted(only)  # a list: the options are stored in results.json
     return {"quick": a.quick, "thorough": a.thorough, "keep": a.keep, "profile": a.profile, "wait": a.wait, "only": only,
             "build": os.path.abspath(a.build), "out": os.path.abspath(a.out),
@@ -90,13 +93,13 @@ def main(argv=None):
                    many_count=500, many_n=256, many_repeats=2, many_warmup=0, many_sub=None, many_sub_repeats=0,
                    split_count=500, profile_count=500, ops_n=50, ops_repeats=1, particles=100000,
                    particle_sizes=[1000, 10000, 100000], particle_repeats=2, repeat_count=6, repeat_n=128,
-                   mpi_n=256, mpi_many=500, mpi_repeats=1, twist_n=128)
+                   mpi_n=256, mpi_many=500, mpi_repeats=1, twist_n=128, merge_n=256)
     else:
         CFG = dict(mode="full", repeats=5, warmup=1, t1_n=512, csg_n=256, mesh_n=256, sizes=[128, 256, 512, 1024],
                    many_count=10000, many_n=512, many_repeats=1, many_warmup=0, many_sub=1000, many_sub_repeats=5,
                    split_count=2000, profile_count=2000, ops_n=100, ops_repeats=2, particles=1000000,
                    particle_sizes=[1000, 10000, 100000, 1000000], particle_repeats=3, repeat_count=20, repeat_n=512,
-                   mpi_n=1024, mpi_many=10000, mpi_repeats=3, twist_n=256)
+                   mpi_n=1024, mpi_many=10000, mpi_repeats=3, twist_n=256, merge_n=2048)
         if opt["thorough"]:
             CFG.update(mode="thorough", many_repeats=5, many_warmup=1)
     R, W = CFG["repeats"], CFG["warmup"]
@@ -893,6 +896,38 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
                    f"12. box twisted by 90 degrees over its height at 1/{tn} vs the box untwisted",
                    f"box 0.5×0.5×1 twisted by 90° over its height, voxel 1/{tn}: end to end (rasterize + redistance)",
                    "lskit, the same box untwisted", 3.0, "twist vs box")
+
+    # --- 13. the streaming merge (issue 18): 8 pieces against writing the grid in one piece --------
+    # The pieces are built first (not timed); the merge is timed end to end (3 runs) against the
+    # write step of the one-process build (its summary's "write" time, one run: the build holds
+    # the whole grid, 3.7 GiB at 1/2048), and its peak RSS against that build's.
+    if want(13):
+        mn = CFG["merge_n"]
+        scene13 = sphere_scene(mn)
+        pieces13 = [tmp(f"t13_piece{i}.vdb") for i in range(8)]
+        whole13, merged13 = tmp("t13_whole.vdb"), tmp("t13_merged.vdb")
+        log(f"13. sphere 1/{mn}: the one-process build (once) and its 8 pieces")
+        one = run_once([LSKIT, "build", scene13, "-o", whole13], [whole13])
+        with open(tmp("stdout.txt"), errors="replace") as f:
+            m13 = re.search(r"write ([\d.]+) (ms|s)", f.read())
+        write_s = (float(m13[1]) / (1000 if m13[2] == "ms" else 1)) if m13 else None
+        built = all(run_once([LSKIT, "build", scene13, "-o", p, "-q", "--shard", f"{i}/8"], [p])["rc"] == 0
+                    for i, p in enumerate(pieces13))
+        if one["rc"] != 0 or not built or write_s is None:
+            notes.append("Task 13 failed: " + (one.get("err") or "a piece's build failed or the build's summary has no write time"))
+        else:
+            ms, meta13 = measure_one(f"13. lskit merge of the 8 pieces of the sphere at 1/{mn}",
+                                     {"cmd": [LSKIT, "merge", *pieces13, "-o", merged13, "-q"], "out": [merged13]},
+                                     repeats=3, warmup=0)
+            same = os.path.exists(merged13) and filecmp.cmp(whole13, merged13, shallow=False)
+            anchor13 = {"ok": True, "median_s": write_s, "median_rss_kib": one["rss_kib"]}
+            raw["13_merge"] = {"merge": ms, "whole_build": one, "write_s": write_s, "identical": same, "meta": meta13}
+            rss_ratio = ms["median_rss_kib"] / one["rss_kib"] if ms.get("ok") and one["rss_kib"] else None
+            add_row("13", f"`lskit merge` of the 8 pieces of the sphere r=1 at voxel 1/{mn} vs the write step of the one-process build",
+                    ms, "write step of lskit build (its summary)", anchor13, 1.2, voxels=(vdb_info(merged13).get("active_voxels"), None),
+                    note=(f"merge 3 runs; the build once; files {'identical (cmp)' if same else 'DIFFER'}; peak RSS merge / build "
+                          + (f"{rss_ratio:.3f} (target ≤ 0.3: {'met' if rss_ratio <= 0.3 else 'not met'})" if rss_ratio else "—")),
+                    short=f"merge of 8 pieces, sphere 1/{mn}")
 
     # ---------------------------------------------------------------------------------------------
     # Report
