@@ -310,11 +310,13 @@ ShardPlan planShards(const Scene& scene, int count, double vsOverride, double hw
         for (int y = lo[1]; y <= hi[1]; y += kShardSlotVoxels)
             for (int z = lo[2]; z <= hi[2]; z += kShardSlotVoxels) {
                 const openvdb::Coord o(x, y, z);
-                Scene clipped = scene;
                 const Bounds box = slotBounds(o, vs, 0);
-                clipped.domain = scene.domain ? scene.domain->intersected(box) : box;
+                RasterSettings st; // (the scene clipped to the slot, without copying the scene)
+                st.voxelSize = vs;
+                st.halfWidth = hw;
+                st.domain = scene.domain ? scene.domain->intersected(box) : box;
                 double c = 0;
-                if (!clipped.domain->isEmpty()) c = estimateScene(clipped, vs, hw).gridBytes;
+                if (!st.domain.isEmpty()) c = estimateBuild(scene.shape, st).gridBytes;
                 if (!std::isfinite(c) || c < 0) c = 0;
                 plan.slots.push_back(o);
                 plan.cost.push_back(c);
@@ -359,7 +361,17 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
                                    std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
 {
     const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
-    const ShardPlan plan = planShards(scene, spec.count, vs, hw);
+    return buildShard(scene, planShards(scene, spec.count, vs, hw), spec, settingsKey, stats, vsOverride, hwOverride,
+                      std::move(interrupted), std::move(progress));
+}
+
+openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, const ShardSpec& spec, const std::string& settingsKey,
+                                   BuildStats* stats, double vsOverride, double hwOverride,
+                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
+{
+    const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
+    if (plan.count != spec.count || plan.begin.size() != std::size_t(plan.count) + 1)
+        throw InputError("piece " + spec.str() + ": the plan given is for " + std::to_string(plan.count) + " pieces");
     const std::vector<openvdb::Coord> mine = plan.slotsOf(spec.index);
     openvdb::FloatGrid::Ptr out;
     BuildStats local;

@@ -332,7 +332,7 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
                     bar.update((i + f) / plan.count, ("piece " + std::to_string(i + 1) + "/" + std::to_string(plan.count)).c_str());
                 };
             openvdb::FloatGrid::Ptr grid =
-                buildShard(scene, {i, plan.count}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
+                buildShard(scene, plan, {i, plan.count}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
             if (interruptRequested()) throw Interrupted();
             voxels += grid->activeVoxelCount();
             openvdb::GridCPtrVec grids{grid};
@@ -420,8 +420,8 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         // a piece's), against this rank's memory limit.
         const BuildEstimate e = estimateScene(scene, vs, hw);
         const MemoryLimit limit = memoryLimit(o.limits);
+        const ShardPlan plan = planShards(scene, world.size, vs, hw); // (made once: the check and the build use it)
         if (limit.bytes > 0 && std::isfinite(e.peakBytes)) {
-            const ShardPlan plan = planShards(scene, world.size, vs, hw);
             double total = 0;
             for (double cost : plan.cost) total += cost;
             const double share = total > 0 ? plan.costOf(world.rank) / total : 0;
@@ -434,7 +434,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         }
         const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
         openvdb::FloatGrid::Ptr grid =
-            buildShard(scene, {world.rank, world.size}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, {});
+            buildShard(scene, plan, {world.rank, world.size}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, {});
         if (interruptRequested()) throw Interrupted();
         voxels = double(grid->activeVoxelCount());
         const auto t1 = std::chrono::steady_clock::now();

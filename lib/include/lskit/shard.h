@@ -95,6 +95,14 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
                                    double halfWidthOverride = 0, std::function<bool()> interrupted = {},
                                    RasterSettings::ProgressFn progress = {});
 
+/// buildShard() with `plan` = planShards(scene, spec.count, voxelSize, halfWidth) made by the
+/// caller (who needed it already: the MPI build's memory check, the out-of-core build); throws
+/// InputError when the plan is not for spec.count pieces.
+openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, const ShardSpec& spec,
+                                   const std::string& settingsKey, BuildStats* stats = nullptr,
+                                   double voxelSizeOverride = 0, double halfWidthOverride = 0,
+                                   std::function<bool()> interrupted = {}, RasterSettings::ProgressFn progress = {});
+
 /// Voxels beyond a piece's nodes that its build still computes (so that nothing a node of the
 /// piece holds depends on where the build's domain was cut): what smooth blends' widened bands,
 /// level-set operations, warps and redistancing reach.
