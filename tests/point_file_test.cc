@@ -168,7 +168,7 @@ TEST(SpheresNode, BitIdenticalToSphereNodesInAUnion)
         separate += std::string(i ? "," : "") + R"({"type": "sphere", "radius": )" + lskit_test::num17(p.w) + R"(, "center": [)" +
                     lskit_test::num17(p.x) + "," + lskit_test::num17(p.y) + "," + lskit_test::num17(p.z) + "]}";
     }
-    for (const std::string transform : {std::string(), std::string(R"(, "transform": {"translate": [0.1, 0, -0.2], "rotate": [10, 20, 30], "scale": 1.5})")}) {
+    for (const std::string& transform : {std::string(), std::string(R"(, "transform": {"translate": [0.1, 0, -0.2], "rotate": [10, 20, 30], "scale": 1.5})")}) {
         const auto ref = lskit::buildScene(lskit::parseScene(
             lskit_test::sceneText(R"({"type": "union")" + transform + R"(, "children": [)" + separate + "]}", 0.01)));
         const auto inl = lskit::buildScene(lskit::parseScene(

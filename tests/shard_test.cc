@@ -16,6 +16,7 @@
 #include <openvdb/openvdb.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <memory>
@@ -209,6 +210,52 @@ TEST(ShardBuild, LeavesCrossingThePieceCutKeepTheWholeBuildsValues)
         ASSERT_EQ(r.exitCode, 0) << describe(r);
         EXPECT_TRUE(lskit_test::readFile(b.whole) == lskit_test::readFile(merged)) << "the merged bars differ from the one-process build";
     }
+}
+
+/// A cloud of small spheres at a voxel size whose band is a float (1/128: the particle path of
+/// union_raster.h), across the origin's eight root slots and inside one of them: as a `spheres`
+/// node and as a union of `sphere` nodes. The pieces' domains cut the cloud, and the pieces still
+/// take the whole build's particle path (build_piece.h): the pieces are the whole build voxel
+/// for voxel, and their merge its file byte for byte.
+std::string particleCloud(bool asUnion, double shift)
+{
+    std::uint32_t state = 12345u;
+    auto next = [&state] {
+        state = state * 1664525u + 1013904223u;
+        return double(state >> 8) / double(1u << 24);
+    };
+    std::ostringstream centres, radii, spheres;
+    for (auto* o : {&centres, &radii, &spheres}) o->precision(9);
+    for (int i = 0; i < 400; ++i) {
+        const double x = shift + 0.6 * (next() - 0.5), y = shift + 0.6 * (next() - 0.5), z = shift + 0.6 * (next() - 0.5);
+        const double r = (1.5 + 1.5 * next()) / 128; // 1.5 to 3 voxels
+        const char* sep = i ? ", " : "";
+        centres << sep << "[" << x << ", " << y << ", " << z << "]";
+        radii << sep << r;
+        spheres << sep << R"({"type": "sphere", "radius": )" << r << R"(, "center": [)" << x << ", " << y << ", " << z << "]}";
+    }
+    const std::string head = R"({"lskit": 1, "voxel_size": 0.0078125, "half_width": 3, "name": "cloud", "shape": )";
+    if (asUnion) return head + R"({"type": "union", "children": [)" + spheres.str() + "]}}";
+    return head + R"({"type": "spheres", "centers": [)" + centres.str() + R"(], "radii": [)" + radii.str() + "]}}";
+}
+
+TEST(ShardMerge, PiecesOfAParticleCloudAreTheWholeBuildsParticlePath)
+{
+    lskit::initializeOpenVdb();
+    for (const bool asUnion : {false, true})
+        for (const double shift : {0.0, 0.6}) { // across the origin's 8 root slots; inside one
+            const std::string text = particleCloud(asUnion, shift);
+            const std::string what = std::string(asUnion ? "union of spheres" : "spheres node") + (shift > 0 ? ", one root node" : "");
+            expectUnionIsTheWholeBuild(lskit::parseScene(text, "cloud.json"), what, 3);
+            Built b;
+            lskit_test::writeFile((b.dir.path() / "cloud.json").string(), text);
+            buildBoth(b, (b.dir.path() / "cloud.json").string(), 3, {});
+            const std::string merged = (b.dir.path() / "merged.vdb").string();
+            const auto r = merge(b.pieces, merged);
+            ASSERT_EQ(r.exitCode, 0) << describe(r);
+            EXPECT_TRUE(lskit_test::readFile(b.whole) == lskit_test::readFile(merged))
+                << what << ": the merged file differs from the one-process build";
+        }
 }
 
 /// Scenes inside one 4096³ root node (x, y, z > 0, far from the slot's faces) spanning several

@@ -203,7 +203,7 @@ openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t
         fs.progress = [unit](double f, const char*) { unit(f); };
     else
         fs.progress = nullptr;
-    openvdb::FloatGrid::Ptr acc = rasterizeUnion(fast, fs);
+    openvdb::FloatGrid::Ptr acc = detail::rasterizeUnionOfPiece(fast, fs, whole);
     if (rest.empty()) return acc;
     openvdb::FloatGrid::Ptr others = reduceSharp(s, rest, CsgOp::Union, settings, whole, tracker);
     poll(settings);
@@ -222,7 +222,10 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
             leafSettings.progress = [unit](double f, const char*) { unit(f); };
         else
             leafSettings.progress = nullptr;
-        openvdb::FloatGrid::Ptr g = rasterize(p, leafSettings);
+        // A point cloud in a piece is scattered as in the whole build (rasterizeUnionOfPiece()).
+        openvdb::FloatGrid::Ptr g = std::holds_alternative<SphereSet>(p.primitive)
+                                        ? detail::rasterizeUnionOfPiece({&p}, leafSettings, whole)
+                                        : rasterize(p, leafSettings);
         if (p.exact()) return g;
         // A bound, not a distance: its band {|φ₀| < w} contains the true band. Redistance it.
         redistanceToField(*g, [&p](const glm::dvec3& x) { return p.distance(x); }, settings.halfWidth,

@@ -20,4 +20,12 @@ namespace lskit::detail {
 openvdb::FloatGrid::Ptr buildLevelSetPiece(const Shape& shape, const RasterSettings& settings,
                                            const Bounds& wholeDomain, BuildStats* stats);
 
+/// rasterizeUnion(leaves, settings) where `settings.domain` is `wholeDomain` cut by a piece's box:
+/// the particle path (union_raster.h) is taken when the build with `wholeDomain` takes it, so a
+/// piece of a particle cloud is scattered as the whole cloud is (inside the piece's nodes the same
+/// bits), not pushed onto the general path by its cut. rasterizeUnion() is this with
+/// wholeDomain = settings.domain.
+openvdb::FloatGrid::Ptr rasterizeUnionOfPiece(const std::vector<const PlacedPrimitive*>& leaves,
+                                              const RasterSettings& settings, const Bounds& wholeDomain);
+
 } // namespace lskit::detail

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "lskit/union_raster.h"
 
+#include "build_piece.h"
 #include "distance_functors.h"
 #include "rasterize_kernel.h"
 
@@ -440,7 +441,10 @@ std::unique_ptr<Group> makeGroup(const PlacedPrimitive& p)
 
 class UnionRasterizer {
 public:
-    UnionRasterizer(const std::vector<const PlacedPrimitive*>& leaves, const RasterSettings& s) : mS(s)
+    /// `whole`: the domain of the whole build that `s.domain` is a piece's cut of (s.domain itself
+    /// outside a sharded build); the particle path is taken as the whole build takes it.
+    UnionRasterizer(const std::vector<const PlacedPrimitive*>& leaves, const RasterSettings& s, const Bounds& whole)
+        : mS(s), mWhole(whole)
     {
         mG.vs = s.voxelSize;
         mG.band = s.halfWidth * s.voxelSize;
@@ -694,11 +698,18 @@ private:
     }
 
     /// True when the domain does not clip the active box of the whole union.
+    /// True when the whole build's domain does not clip the active box of the whole union. In a
+    /// piece (mS.domain = mWhole cut by the piece's box) the particle path is then taken too:
+    /// inside the piece's nodes, which the cut keeps with a margin, it computes what the whole
+    /// build's particle path computes (the same spheres reach those nodes, in the same order, and
+    /// the nodes' overlap with mBox is the whole build's), and what differs beyond the cut (tile
+    /// signs of leaves outside mBox) lies outside the nodes the piece keeps.
     bool unclippedBox() const
     {
-        RasterSettings open = mS;
+        RasterSettings open = mS, whole = mS;
         open.domain = Bounds::infinite();
-        return mAll.isFinite() && detail::activeIndexBox(mAll, open) == mBox;
+        whole.domain = mWhole;
+        return mAll.isFinite() && detail::activeIndexBox(mAll, open) == detail::activeIndexBox(mAll, whole);
     }
 
     /// A sphere small enough for particleScatterWith(): its reach box fits its arrays, and its
@@ -926,6 +937,7 @@ private:
     }
 
     const RasterSettings& mS;
+    Bounds mWhole;
     Geometry mG;
     std::vector<std::unique_ptr<Group>> mGroups;
     Bounds mAll;
@@ -956,6 +968,14 @@ bool unclippedByDomain(const PlacedPrimitive& p, const RasterSettings& settings)
 openvdb::FloatGrid::Ptr rasterizeUnion(const std::vector<const PlacedPrimitive*>& leaves,
                                        const RasterSettings& settings)
 {
+    return detail::rasterizeUnionOfPiece(leaves, settings, settings.domain);
+}
+
+namespace detail {
+
+openvdb::FloatGrid::Ptr rasterizeUnionOfPiece(const std::vector<const PlacedPrimitive*>& leaves,
+                                              const RasterSettings& settings, const Bounds& wholeDomain)
+{
     if (!(settings.voxelSize > 0) || !std::isfinite(settings.voxelSize))
         throw InputError("voxel size must be a finite number > 0");
     if (!(settings.halfWidth >= 1) || !std::isfinite(settings.halfWidth))
@@ -963,7 +983,9 @@ openvdb::FloatGrid::Ptr rasterizeUnion(const std::vector<const PlacedPrimitive*>
     for (const PlacedPrimitive* p : leaves)
         if (!std::holds_alternative<SphereSet>(p->primitive) && !unionRasterizable(*p))
             throw InputError(std::string("rasterizeUnion: a ") + p->typeName() + " leaf needs its own grid");
-    return UnionRasterizer(leaves, settings).run();
+    return UnionRasterizer(leaves, settings, wholeDomain).run();
 }
+
+} // namespace detail
 
 } // namespace lskit
