@@ -871,7 +871,10 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
             B1 = {"cmd": [LSKIT, "build", scene, "-o", oo, "--quiet", "--threads", "1"], "out": [oo]}
             B2 = {"cmd": [LSKIT, "build", scene, "-o", oo, "--quiet", "--threads", "2"], "out": [oo]}
             la, b1, meta1 = measure_pair(f"{no}. {label}: 2 ranks x 1 thread vs 1 process x 1 thread", A, B1, repeats=reps, warmup=0)
-            same = os.path.exists(mo) and os.path.exists(oo) and open(mo, "rb").read() == open(oo, "rb").read()
+            # filecmp reads in blocks: reading both files whole would grow this process by their size, and
+            # every later child would report at least that as its peak RSS (Linux carries a forked
+            # process's high-water mark across exec).
+            same = os.path.exists(mo) and os.path.exists(oo) and filecmp.cmp(mo, oo, shallow=False)
             la2, b2, meta2 = measure_pair(f"{no}. {label}: 2 ranks x 1 thread vs 1 process x 2 threads", A, B2, repeats=reps, warmup=0)
             split = split_of([c for c in A["cmd"] if c != "--quiet"])
             li = vdb_info(mo)
