@@ -46,7 +46,7 @@ set(LSKIT_TEST_SOURCES
   vdb_validate_test.cc
   vdb_write_test.cc
   warp_test.cc)
-add_executable(lskit_tests ${LSKIT_TEST_SOURCES} test_main.cc central4_derivation.h grid_compare.h test_random.h test_util.h)
+add_executable(lskit_tests ${LSKIT_TEST_SOURCES} test_main.cc central4_derivation.h grid_compare.h shard_scenes.h test_random.h test_util.h)
 # The suite covers all three layers and the CLI.
 target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest
   nlohmann_json::nlohmann_json lskit_flags)

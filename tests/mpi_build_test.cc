@@ -4,6 +4,7 @@
 // one-process build, for sharp and smooth CSG, quadrics and a mesh node; a rank that fails makes
 // every rank exit non-zero with the failure's message, and nothing is written. Skipped when lskit
 // is built without MPI (LSKIT_MPI off).
+#include "shard_scenes.h"
 #include "test_util.h"
 
 #include <gtest/gtest.h>
@@ -78,16 +79,8 @@ TEST(MpiBuild, OneRankWritesTheOneProcessFile) { expectRanksWriteTheOneProcessFi
 TEST(MpiBuild, TwoRanksWriteTheOneProcessFile) { expectRanksWriteTheOneProcessFile(2); }
 TEST(MpiBuild, ThreeRanksWriteTheOneProcessFile) { expectRanksWriteTheOneProcessFile(3); }
 
-/// A scene inside one 4096³ root node spanning a few 128³ nodes (shard_test.cc has the same):
-/// the ranks' pieces cut that root node, and rank 0 rebuilds its record from theirs.
-constexpr const char* kOneRoot = R"({"lskit": 1, "voxel_size": 0.008, "name": "octant", "shape": {"type": "union", "children": [
-  {"type": "difference", "children": [
-    {"type": "box", "size": [0.7, 0.7, 0.7], "transform": {"translate": [0.45, 0.45, 0.45]}},
-    {"type": "sphere", "radius": 0.42, "center": [0.45, 0.45, 0.45]}]},
-  {"type": "intersection", "transform": {"translate": [1.5, 0.5, 0.4]}, "children": [
-    {"type": "ellipsoid", "radii": [0.5, 0.35, 0.3]},
-    {"type": "box", "size": [0.9, 0.9, 0.5]}]},
-  {"type": "capsule", "a": [0.3, 0.9, 1.1], "b": [2.1, 0.2, 0.3], "radius": 0.06}]}})";
+/// The ranks' pieces cut the one root node of shard_scenes.h's scene, and rank 0 rebuilds its record from theirs.
+constexpr const char* kOneRoot = lskit_test::kOneRootSharpScene;
 
 TEST(MpiBuild, RanksCuttingOneRootNodeWriteTheOneProcessFile)
 {

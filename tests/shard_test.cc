@@ -2,6 +2,7 @@
 // Tests of pieces of a build (lskit/shard.h) and their streaming merge (lskit/vdb_merge.h): the
 // union of the pieces is the one-process build voxel for voxel, and `lskit merge` of the pieces
 // is byte for byte (cmp) the file `lskit build` writes; bad sets of pieces are refused.
+#include "shard_scenes.h"
 #include "test_util.h"
 
 #include "lskit/build.h"
@@ -262,14 +263,7 @@ TEST(ShardMerge, PiecesOfAParticleCloudAreTheWholeBuildsParticlePath)
 /// 128³ nodes: the pieces cut that root node between its 128³ nodes, and the merge rebuilds its
 /// record (masks and tile values) from theirs. Sharp CSG with a quadric (built with the small
 /// margin), and a smooth blend (redistanced: the wide one).
-constexpr const char* kOneRootSharp = R"({"lskit": 1, "voxel_size": 0.008, "name": "octant", "shape": {"type": "union", "children": [
-  {"type": "difference", "children": [
-    {"type": "box", "size": [0.7, 0.7, 0.7], "transform": {"translate": [0.45, 0.45, 0.45]}},
-    {"type": "sphere", "radius": 0.42, "center": [0.45, 0.45, 0.45]}]},
-  {"type": "intersection", "transform": {"translate": [1.5, 0.5, 0.4]}, "children": [
-    {"type": "ellipsoid", "radii": [0.5, 0.35, 0.3]},
-    {"type": "box", "size": [0.9, 0.9, 0.5]}]},
-  {"type": "capsule", "a": [0.3, 0.9, 1.1], "b": [2.1, 0.2, 0.3], "radius": 0.06}]}})";
+constexpr const char* kOneRootSharp = lskit_test::kOneRootSharpScene;
 constexpr const char* kOneRootSmooth = R"({"lskit": 1, "voxel_size": 0.016, "name": "octant_smooth", "shape": {"type": "union", "blend": 0.1, "children": [
   {"type": "sphere", "radius": 0.5, "center": [0.7, 0.7, 0.7]},
   {"type": "box", "size": [2.6, 0.3, 0.3], "transform": {"translate": [1.6, 0.7, 0.9]}}]}})";
