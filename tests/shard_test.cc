@@ -176,6 +176,25 @@ lskit_test::RunResult merge(const std::vector<std::string>& pieces, const std::s
     return runCli(args);
 }
 
+/// buildBoth() of the scene `text`, written to scene.json in `b`'s folder.
+void buildBothFromText(Built& b, const std::string& text, int n, const std::vector<std::string>& options)
+{
+    const std::string scene = (b.dir.path() / "scene.json").string();
+    lskit_test::writeFile(scene, text);
+    buildBoth(b, scene, n, options);
+}
+
+/// `lskit merge` of `b`'s pieces writes the one-process file byte for byte.
+void expectMergeIsTheOneProcessFile(const Built& b, const std::string& what)
+{
+    const std::string merged = (b.dir.path() / "merged.vdb").string();
+    const auto r = merge(b.pieces, merged);
+    ASSERT_EQ(r.exitCode, 0) << what << ": " << describe(r);
+    const std::string want = lskit_test::readFile(b.whole), got = lskit_test::readFile(merged);
+    EXPECT_EQ(got.size(), want.size()) << what;
+    EXPECT_TRUE(got == want) << what << ": the merged file differs from the one-process build";
+}
+
 /// Unions whose leaves reach further than the pieces' 128-voxel margin across the root slots'
 /// faces (x, y, z = 0 at voxel 0.01: bars 2.4 long), so that each piece's domain cuts them. The
 /// pieces build such unions in one pass as the whole build does (build_piece.h), and where the
@@ -204,12 +223,8 @@ TEST(ShardBuild, LeavesCrossingThePieceCutKeepTheWholeBuildsValues)
     // are what a piece built another way than the whole build would get wrong).
     for (const std::string& t : {std::string(kCrossingBars), text}) {
         Built b;
-        lskit_test::writeFile((b.dir.path() / "bars.json").string(), t);
-        buildBoth(b, (b.dir.path() / "bars.json").string(), 3, {});
-        const std::string merged = (b.dir.path() / "merged.vdb").string();
-        const auto r = merge(b.pieces, merged);
-        ASSERT_EQ(r.exitCode, 0) << describe(r);
-        EXPECT_TRUE(lskit_test::readFile(b.whole) == lskit_test::readFile(merged)) << "the merged bars differ from the one-process build";
+        buildBothFromText(b, t, 3, {});
+        expectMergeIsTheOneProcessFile(b, "bars");
     }
 }
 
@@ -249,13 +264,8 @@ TEST(ShardMerge, PiecesOfAParticleCloudAreTheWholeBuildsParticlePath)
             const std::string what = std::string(asUnion ? "union of spheres" : "spheres node") + (shift > 0 ? ", one root node" : "");
             expectUnionIsTheWholeBuild(lskit::parseScene(text, "cloud.json"), what, 3);
             Built b;
-            lskit_test::writeFile((b.dir.path() / "cloud.json").string(), text);
-            buildBoth(b, (b.dir.path() / "cloud.json").string(), 3, {});
-            const std::string merged = (b.dir.path() / "merged.vdb").string();
-            const auto r = merge(b.pieces, merged);
-            ASSERT_EQ(r.exitCode, 0) << describe(r);
-            EXPECT_TRUE(lskit_test::readFile(b.whole) == lskit_test::readFile(merged))
-                << what << ": the merged file differs from the one-process build";
+            buildBothFromText(b, text, 3, {});
+            expectMergeIsTheOneProcessFile(b, what);
         }
 }
 
@@ -290,8 +300,7 @@ TEST(ShardMerge, PiecesInsideOneRootNodeMergeToTheOneProcessFile)
         ASSERT_EQ(slotsWithCost, 1u) << "the test needs a scene inside one root node";
         for (int n : c.counts) {
             Built b;
-            lskit_test::writeFile((b.dir.path() / "one_root.json").string(), c.text);
-            buildBoth(b, (b.dir.path() / "one_root.json").string(), n, c.options);
+            buildBothFromText(b, c.text, n, c.options);
             // The pieces are valid .vdb files, and more than one of them holds part of the one root
             // node (the scene has a few 128³ nodes of very different costs: some pieces are empty).
             int holding = 0;
@@ -301,12 +310,7 @@ TEST(ShardMerge, PiecesInsideOneRootNodeMergeToTheOneProcessFile)
                 holding += vc.grids[0]->activeVoxelCount() > 0 ? 1 : 0;
             }
             EXPECT_GE(holding, 2) << scene.name << " N " << n;
-            const std::string merged = (b.dir.path() / "merged.vdb").string();
-            const auto r = merge(b.pieces, merged);
-            ASSERT_EQ(r.exitCode, 0) << describe(r);
-            const std::string want = lskit_test::readFile(b.whole), got = lskit_test::readFile(merged);
-            EXPECT_EQ(got.size(), want.size()) << scene.name << " N " << n;
-            EXPECT_TRUE(got == want) << scene.name << " N " << n << ": the merged file differs from the one-process build";
+            expectMergeIsTheOneProcessFile(b, scene.name + " N " + std::to_string(n));
         }
     }
     // The pieces' voxels are the whole build's (in process, no files).
@@ -317,15 +321,13 @@ TEST(ShardMerge, RefusesPiecesOfOneRootNodeThatDoNotFit)
 {
     // Pieces cut inside one root node: a missing one, one of another split, a damaged one.
     Built b;
-    lskit_test::writeFile((b.dir.path() / "one_root.json").string(), kOneRootSharp);
-    buildBoth(b, (b.dir.path() / "one_root.json").string(), 3, {});
+    buildBothFromText(b, kOneRootSharp, 3, {});
     const std::string out = (b.dir.path() / "out.vdb").string();
     auto r = merge({b.pieces[0], b.pieces[2]}, out);
     EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "piece(s) 1/3 missing")) << describe(r);
     Built two;
-    lskit_test::writeFile((two.dir.path() / "one_root.json").string(), kOneRootSharp);
-    buildBoth(two, (two.dir.path() / "one_root.json").string(), 2, {});
+    buildBothFromText(two, kOneRootSharp, 2, {});
     r = merge({b.pieces[0], b.pieces[1], two.pieces[1]}, out);
     EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "pieces of different splits")) << describe(r);
