@@ -341,6 +341,38 @@ TEST(ShardMerge, RefusesPiecesOfOneRootNodeThatDoNotFit)
     EXPECT_FALSE(std::ifstream(out).good()) << "nothing written";
 }
 
+/// Spheres in the positive octant whose band reaches a few voxels past the planes x, y, z = 0:
+/// the 7 root slots at negative coordinates hold thin slivers, the slot at the origin the rest
+/// (several 128³ nodes). Piece 0 of 2 holds the 7 slivers and part of the origin's slot, in
+/// root-table order: one box around them all would span the whole scene, so the piece is built
+/// box by box (shard.cpp's buildGroups(), the harness's task 11b).
+constexpr const char* kCornerScene = R"({"lskit": 1, "voxel_size": 0.005, "name": "corner", "shape": {"type": "union", "children": [
+  {"type": "sphere", "radius": 0.3, "center": [0.31, 0.31, 0.31]},
+  {"type": "sphere", "radius": 0.2, "center": [1.0, 0.21, 0.5]},
+  {"type": "box", "size": [0.4, 0.4, 0.4], "transform": {"translate": [0.5, 1.0, 0.21]}}]}})";
+
+TEST(ShardMerge, PiecesOfSlotsAroundASharedOneMergeToTheOneProcessFile)
+{
+    lskit::initializeOpenVdb();
+    const lskit::Scene scene = lskit::parseScene(kCornerScene, "corner.json");
+    const lskit::ShardPlan plan = lskit::planShards(scene, 2);
+    ASSERT_EQ(plan.slots.size(), 8u) << "the test needs the band to reach the 7 slots at negative coordinates";
+    std::size_t withCost = 0;
+    for (double cost : plan.cost) withCost += cost > 0 ? 1 : 0;
+    ASSERT_EQ(withCost, 8u);
+    int first = 0, end = 0;
+    for (std::size_t i = 0; i + 1 < plan.slots.size(); ++i)
+        ASSERT_TRUE(plan.nodesOf(0, i, first, end) && first == 0 && end == lskit::kShardNodesPerSlot) << "slot " << i;
+    ASSERT_TRUE(plan.nodesOf(0, 7, first, end) && first == 0 && end < lskit::kShardNodesPerSlot)
+        << "piece 0 must share the origin's slot";
+    expectUnionIsTheWholeBuild(scene, "corner", 2);
+    for (int n : {2, 3}) {
+        Built b;
+        buildBothFromText(b, kCornerScene, n, n == 3 ? std::vector<std::string>{"--half"} : std::vector<std::string>{});
+        expectMergeIsTheOneProcessFile(b, "corner N " + std::to_string(n));
+    }
+}
+
 TEST(ShardMerge, MergeIsByteIdenticalToTheOneProcessBuild)
 {
     struct Case {

@@ -365,6 +365,137 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
                       std::move(interrupted), std::move(progress));
 }
 
+namespace {
+
+/// One build of a piece: a domain and the slots (indices into the plan's) whose nodes it makes.
+struct BuildGroup {
+    Bounds domain;
+    std::vector<std::size_t> slots;
+};
+
+/// The builds that make piece `index`: its slots' node boxes (grown by the margin), grouped so
+/// that no build covers much more of the scene than its slots do. One box around all of them
+/// would not do: a piece holding the slots of one x of the root table before a slot it shares
+/// (root-table order is x, then y, then z) gets a box over every slot in between, and would
+/// build most of the scene to keep a tenth of it (the 10,000 spheres of the harness's task 11b
+/// in a unit cube, whose band reaches the slots at y < 0 and z < 0: piece 0 of 2 built them
+/// all). A box joins a group when the group's box grown to take it covers, within the shape's
+/// bounds grown by the band and the margin, at most 10 % more than the two did apart; a box
+/// outside the scene's reach (those bounds grown by the band and twice kShardMarginVoxels, as the
+/// plan's slots are) is not built (nothing there but the background). Each node's values are the same in any build whose domain holds
+/// the node and its margin (buildShard()'s premise), so the builds give the whole build's bytes.
+std::vector<BuildGroup> buildGroups(const Scene& scene, const ShardPlan& plan, int index, double vs, double hw)
+{
+    const double margin = shardMarginVoxels(scene.shape);
+    const Bounds region = sceneRegion(scene);
+    const Bounds reach = region.expanded((hw + 2.0 * kShardMarginVoxels) * vs);
+    // (The volumes compared: within the shape's bounds grown by the band and the margin, where
+    // a build's work is; the reach above only decides what need not be built at all.)
+    const Bounds work = region.expanded((hw + margin) * vs);
+    const auto volume = [&](const Bounds& b) {
+        const Bounds c = b.intersected(work);
+        if (c.isEmpty()) return 0.0;
+        const glm::dvec3 e = c.extent();
+        return e.x * e.y * e.z;
+    };
+    std::vector<BuildGroup> groups;
+    std::vector<double> volumes;
+    int a = 0, b = 0;
+    for (std::size_t i = 0; i < plan.slots.size(); ++i) {
+        if (!plan.nodesOf(index, i, a, b)) continue;
+        const openvdb::CoordBBox nb = nodesBox(plan.slots[i], a, b);
+        Bounds box = indexBounds(nb.min(), nb.max(), vs, margin);
+        if (scene.domain) box = scene.domain->intersected(box);
+        if (box.intersected(reach).isEmpty()) continue;
+        const double v = volume(box);
+        bool joined = false;
+        for (std::size_t k = 0; k < groups.size() && !joined; ++k) {
+            const Bounds grown = groups[k].domain.united(box);
+            const double vg = volume(grown);
+            if (vg <= 1.1 * (volumes[k] + v)) {
+                groups[k].domain = grown;
+                groups[k].slots.push_back(i);
+                volumes[k] = vg;
+                joined = true;
+            }
+        }
+        if (!joined) {
+            groups.push_back({box, {i}});
+            volumes.push_back(v);
+        }
+    }
+    // Groups that together make a box (the two halves of a slab of slots) become one build.
+    for (bool merged = true; merged;) {
+        merged = false;
+        for (std::size_t k = 0; k < groups.size() && !merged; ++k)
+            for (std::size_t j = k + 1; j < groups.size() && !merged; ++j) {
+                const Bounds grown = groups[k].domain.united(groups[j].domain);
+                const double vg = volume(grown);
+                if (vg <= 1.1 * (volumes[k] + volumes[j])) {
+                    groups[k].domain = grown;
+                    groups[k].slots.insert(groups[k].slots.end(), groups[j].slots.begin(), groups[j].slots.end());
+                    volumes[k] = vg;
+                    groups.erase(groups.begin() + std::ptrdiff_t(j));
+                    volumes.erase(volumes.begin() + std::ptrdiff_t(j));
+                    merged = true;
+                }
+            }
+    }
+    return groups;
+}
+
+/// Moves from `src` (a build of piece `index`) into `dst` the root entries (children and tiles)
+/// of the piece's slots among `slots`, and in a slot it shares the 128³ nodes and tiles of its
+/// own offsets; the rest stays behind.
+void keepPieceNodes(openvdb::FloatGrid& srcGrid, openvdb::FloatTree::RootNodeType& dst, const ShardPlan& plan, int index,
+                    const std::vector<std::size_t>& slots)
+{
+    const float bg = srcGrid.background();
+    auto& src = srcGrid.tree().root();
+    using ChildT = openvdb::FloatTree::RootNodeType::ChildNodeType;
+    using Int1T = ChildT::ChildNodeType;
+    // The root's tiles (table entries without a child), by origin.
+    std::map<openvdb::Coord, std::pair<float, bool>> tiles;
+    for (auto it = src.cbeginValueAll(); it; ++it) tiles[it.getCoord()] = {*it, it.isValueOn()};
+    int first = 0, end = 0;
+    for (const std::size_t i : slots) {
+        if (!plan.nodesOf(index, i, first, end)) continue;
+        const openvdb::Coord& o = plan.slots[i];
+        ChildT* child = src.template probeNode<ChildT>(o);
+        const auto t = tiles.find(o);
+        if (first == 0 && end == kShardNodesPerSlot) {
+            if (child) {
+                src.template stealNode<ChildT>(o, bg, false); // (returns `child`, now the piece's)
+                dst.addChild(child);
+            } else if (t != tiles.end()) {
+                dst.addTile(o, t->second.first, t->second.second);
+            }
+            continue;
+        }
+        auto node = std::make_unique<ChildT>(o, bg, false);
+        bool kept = false;
+        for (int n = first; n < end; ++n) {
+            const openvdb::Coord at = shardNodeOrigin(o, n);
+            float value = bg;
+            bool on = false;
+            if (child && child->isChildMaskOn(openvdb::Index(n))) {
+                node->addChild(child->template stealNode<Int1T>(at, bg, false));
+                kept = true;
+                continue;
+            }
+            if (child) value = child->getValue(at), on = child->isValueOn(at);
+            else if (t != tiles.end()) value = t->second.first, on = t->second.second;
+            if (on || value != bg) {
+                node->addTile(openvdb::Index(n), value, on);
+                kept = true;
+            }
+        }
+        if (kept) dst.addChild(node.release());
+    }
+}
+
+} // namespace
+
 openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, const ShardSpec& spec, const std::string& settingsKey,
                                    BuildStats* stats, double vsOverride, double hwOverride,
                                    std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
@@ -372,71 +503,42 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, co
     const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
     if (plan.count != spec.count || plan.begin.size() != std::size_t(plan.count) + 1)
         throw InputError("piece " + spec.str() + ": the plan given is for " + std::to_string(plan.count) + " pieces");
-    const std::vector<openvdb::Coord> mine = plan.slotsOf(spec.index);
+    const std::vector<BuildGroup> groups = buildGroups(scene, plan, spec.index, vs, hw);
     openvdb::FloatGrid::Ptr out;
     BuildStats local;
-    if (!mine.empty()) {
-        RasterSettings s;
-        s.voxelSize = vs;
-        s.halfWidth = hw;
-        s.domain = shardBuildDomain(scene, plan, spec.index, vs);
-        s.interrupted = std::move(interrupted);
-        s.progress = std::move(progress);
-        openvdb::FloatGrid::Ptr g;
-        try {
-            // (Unions are built as the whole build builds them: one pass even where a leaf crosses
-            // the piece's cut; see build_piece.h.)
-            g = detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), &local);
-        } catch (const SceneError& e) {
-            if (!e.file().empty() || e.line() != 0) throw;
-            throw SceneError(scene.fileName, e.pointer(), e.detail());
+    if (!groups.empty()) {
+        const float bg = float(hw * vs); // (the background every build of the scene has)
+        for (const BuildGroup& group : groups) {
+            RasterSettings s;
+            s.voxelSize = vs;
+            s.halfWidth = hw;
+            s.domain = group.domain;
+            s.interrupted = interrupted;
+            s.progress = progress;
+            openvdb::FloatGrid::Ptr g;
+            BuildStats part;
+            try {
+                // (Unions are built as the whole build builds them: one pass even where a leaf crosses
+                // the piece's cut; see build_piece.h.)
+                g = detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), &part);
+            } catch (const SceneError& e) {
+                if (!e.file().empty() || e.line() != 0) throw;
+                throw SceneError(scene.fileName, e.pointer(), e.detail());
+            }
+            if (s.interrupted && s.interrupted()) break;
+            local.leafShapes = part.leafShapes;
+            local.csgOperations = part.csgOperations;
+            local.redistanced = local.redistanced || part.redistanced;
+            local.seconds += part.seconds;
+            if (!out) {
+                out = openvdb::FloatGrid::create(g->background());
+                out->setTransform(g->transform().copy());
+            }
+            keepPieceNodes(*g, out->tree().root(), plan, spec.index, group.slots);
         }
-        // Keep the root entries (children and tiles) of the piece's slots, and in a slot it
-        // shares the 128³ nodes and tiles of its own offsets; drop the rest.
-        const float bg = g->background();
-        out = openvdb::FloatGrid::create(bg);
-        out->setTransform(g->transform().copy());
-        auto& dst = out->tree().root();
-        auto& src = g->tree().root();
-        using ChildT = openvdb::FloatTree::RootNodeType::ChildNodeType;
-        using Int1T = ChildT::ChildNodeType;
-        // The root's tiles (table entries without a child), by origin.
-        std::map<openvdb::Coord, std::pair<float, bool>> tiles;
-        for (auto it = src.cbeginValueAll(); it; ++it) tiles[it.getCoord()] = {*it, it.isValueOn()};
-        int first = 0, end = 0;
-        for (std::size_t i = 0; i < plan.slots.size(); ++i) {
-            if (!plan.nodesOf(spec.index, i, first, end)) continue;
-            const openvdb::Coord& o = plan.slots[i];
-            ChildT* child = src.template probeNode<ChildT>(o);
-            const auto t = tiles.find(o);
-            if (first == 0 && end == kShardNodesPerSlot) {
-                if (child) {
-                    src.template stealNode<ChildT>(o, bg, false); // (returns `child`, now the piece's)
-                    dst.addChild(child);
-                } else if (t != tiles.end()) {
-                    dst.addTile(o, t->second.first, t->second.second);
-                }
-                continue;
-            }
-            auto node = std::make_unique<ChildT>(o, bg, false);
-            bool kept = false;
-            for (int n = first; n < end; ++n) {
-                const openvdb::Coord at = shardNodeOrigin(o, n);
-                float value = bg;
-                bool on = false;
-                if (child && child->isChildMaskOn(openvdb::Index(n))) {
-                    node->addChild(child->template stealNode<Int1T>(at, bg, false));
-                    kept = true;
-                    continue;
-                }
-                if (child) value = child->getValue(at), on = child->isValueOn(at);
-                else if (t != tiles.end()) value = t->second.first, on = t->second.second;
-                if (on || value != bg) {
-                    node->addTile(openvdb::Index(n), value, on);
-                    kept = true;
-                }
-            }
-            if (kept) dst.addChild(node.release());
+        if (!out) { // interrupted before the first build ended
+            out = openvdb::FloatGrid::create(bg);
+            out->setTransform(openvdb::math::Transform::createLinearTransform(vs));
         }
     } else {
         out = openvdb::FloatGrid::create(float(hw * vs));
