@@ -38,6 +38,13 @@ void MappedWriteBuf::reserve(std::size_t bytes)
     if (p == MAP_FAILED) throw std::bad_alloc();
     mBase = static_cast<char*>(p);
     mMapped = want;
+#ifdef MADV_HUGEPAGE
+    // Transparent huge pages where the kernel offers them on request (the "madvise" setting):
+    // fresh memory costs a page fault per 4 KiB page otherwise (about 7 µs each here: 0.3 s for
+    // the 170 MiB piece of an MPI rank of the 1/1024 sphere), one per 2 MiB with them. The bytes
+    // are written front to back, so no huge page is mostly unused. Advice only: ignored elsewhere.
+    ::madvise(mBase, mMapped, MADV_HUGEPAGE);
+#endif
 }
 
 std::streamsize MappedWriteBuf::xsputn(const char* s, std::streamsize n)
