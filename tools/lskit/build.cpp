@@ -34,10 +34,15 @@
 #include <cstdint>
 #include <iostream>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <optional>
 #include <sstream>
 #include <streambuf>
+
+#include <sys/resource.h>
+#include <time.h>
+#include <unistd.h>
 
 namespace lskit::cli {
 
@@ -391,6 +396,103 @@ private:
     } mBuf;
 };
 
+/// The steps of one rank's part of an MPI build, for the summary's timeline: when each ended
+/// (wall clock, comparable across the ranks of one machine), and the process's CPU time and
+/// minor page faults at that point (so that a step's own CPU and faults are differences: on a
+/// shared machine the wall clock alone cannot tell a slow step from a descheduled one).
+class RankTimeline {
+public:
+    /// The steps, in order; "start" is the process's start (from /proc/self/stat), "init" the
+    /// start and end of MPI_Init (mpi::initTimes()).
+    static constexpr const char* kSteps[] = {"start", "MPI_Init begin", "MPI_Init", "load", "plan", "build", "serialize",
+                                             "agree", "send or write"};
+    static constexpr std::size_t kCount = sizeof kSteps / sizeof kSteps[0];
+    RankTimeline()
+    {
+        mValues.assign(3 * kCount, 0.0);
+        set(0, processStart(), 0, 0);
+        const mpi::InitTimes init = mpi::initTimes();
+        set(1, init.before, 0, 0);
+        set(2, init.after, 0, 0);
+    }
+    /// Records the end of step `name` now.
+    void mark(const char* name)
+    {
+        for (std::size_t i = 0; i < kCount; ++i)
+            if (std::string(kSteps[i]) == name) {
+                timespec cpu{};
+                clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu);
+                rusage ru{};
+                getrusage(RUSAGE_SELF, &ru);
+                set(i, epoch(), double(cpu.tv_sec) + 1e-9 * double(cpu.tv_nsec), double(ru.ru_minflt));
+            }
+    }
+    /// 3 values per step (wall, cpu, faults): the same count on every rank, for mpi::gather().
+    const std::vector<double>& values() const { return mValues; }
+
+    /// The lines of the summary from every rank's values() (concatenated in rank order).
+    static std::string describe(const std::vector<double>& all, int ranks)
+    {
+        double origin = 0;
+        for (int r = 0; r < ranks; ++r) {
+            const double t = all[std::size_t(r) * 3 * kCount];
+            if (t > 0 && (origin == 0 || t < origin)) origin = t;
+        }
+        std::ostringstream s;
+        s.setf(std::ios::fixed);
+        s.precision(2);
+        s << "  timeline (seconds from the first rank's start; each step's end, then its CPU seconds and minor page faults):\n";
+        for (int r = 0; r < ranks; ++r) {
+            const double* v = all.data() + std::size_t(r) * 3 * kCount;
+            s << "    rank " << r << ": start " << (v[0] - origin) << ", MPI_Init " << (v[3] - origin) << "–" << (v[6] - origin);
+            double cpu = 0, faults = 0;
+            for (std::size_t i = 3; i < kCount; ++i) {
+                if (v[3 * i] == 0) continue;
+                s << ", " << kSteps[i] << " " << (v[3 * i] - origin) << " (" << (v[3 * i + 1] - cpu) << " cpu, "
+                  << std::int64_t(v[3 * i + 2] - faults) << " faults)";
+                cpu = v[3 * i + 1];
+                faults = v[3 * i + 2];
+            }
+            s << "\n";
+        }
+        return s.str();
+    }
+
+private:
+    void set(std::size_t i, double wall, double cpu, double faults)
+    {
+        mValues[3 * i] = wall;
+        mValues[3 * i + 1] = cpu;
+        mValues[3 * i + 2] = faults;
+    }
+    static double epoch()
+    {
+        return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+    }
+    /// The process's start (seconds since the epoch; 0 when /proc is not readable): its start
+    /// in clock ticks since boot, field 22 of /proc/self/stat, against CLOCK_BOOTTIME.
+    static double processStart()
+    {
+        std::FILE* f = std::fopen("/proc/self/stat", "r");
+        if (!f) return 0;
+        char buf[1024];
+        const std::size_t n = std::fread(buf, 1, sizeof buf - 1, f);
+        std::fclose(f);
+        buf[n] = 0;
+        const char* p = std::strrchr(buf, ')'); // (the command name may hold spaces)
+        if (!p) return 0;
+        unsigned long long ticks = 0;
+        // Fields 3 to 21 after the name, then starttime.
+        if (std::sscanf(p + 1, " %*c %*d %*d %*d %*d %*d %*u %*u %*u %*u %*u %*u %*u %*d %*d %*d %*d %*d %*d %llu", &ticks) != 1)
+            return 0;
+        timespec boot{};
+        clock_gettime(CLOCK_BOOTTIME, &boot);
+        const double sinceBoot = double(boot.tv_sec) + 1e-9 * double(boot.tv_nsec);
+        return epoch() - sinceBoot + double(ticks) / double(sysconf(_SC_CLK_TCK));
+    }
+    std::vector<double> mValues;
+};
+
 /// mpirun -np N lskit build (issue 18): rank r builds piece r of N (shard.h) and serializes it
 /// in memory; when every rank has succeeded, rank 0 reads the pieces over MPI and streams the
 /// one file through the merge (vdb_merge.h): the bytes of the one-process build. A failure on
@@ -399,6 +501,7 @@ private:
 int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
 {
     const auto t0 = std::chrono::steady_clock::now();
+    RankTimeline timeline;
     VdbBytes bytes; // this rank's piece, a .vdb in the seekable layout, in memory
     double voxels = 0, buildSeconds = 0, serializeSeconds = 0;
     int code = 0;
@@ -415,6 +518,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         requireExtension("--output", o.output, {".vdb"});
         if (world.rank == 0) resolveOutputTarget(o.output); // the output's directory exists: before any work
         const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
+        timeline.mark("load");
         const double vs = o.voxelSize > 0 ? o.voxelSize : scene.voxelSize, hw = o.halfWidth > 0 ? o.halfWidth : scene.halfWidth;
         // This rank's share of the whole build's estimated peak (as the out-of-core build counts
         // a piece's), against this rank's memory limit.
@@ -433,9 +537,11 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
                                  + "); run more ranks, use a larger voxel_size, or raise --max-memory");
         }
         const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
+        timeline.mark("plan");
         openvdb::FloatGrid::Ptr grid =
             buildShard(scene, plan, {world.rank, world.size}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, {});
         if (interruptRequested()) throw Interrupted();
+        timeline.mark("build");
         voxels = double(grid->activeVoxelCount());
         const auto t1 = std::chrono::steady_clock::now();
         buildSeconds = std::chrono::duration<double>(t1 - t0).count();
@@ -449,11 +555,13 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         grids.clear();
         grid.reset(); // the grid's memory back before the bytes travel
         serializeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+        timeline.mark("serialize");
     } catch (...) {
         code = failureExitCode(std::current_exception(), message);
         bytes.clear();
     }
     const mpi::Outcome agreed = mpi::agree(code, message);
+    timeline.mark("agree");
     if (agreed.code != 0) {
         if (world.rank == 0) {
             for (const auto& [ranks, m] : agreed.messages) {
@@ -469,7 +577,10 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
     if (world.rank != 0) {
         double sendSeconds = 0;
         const int released = mpi::serve(bytes.data(), bytes.size(), &sendSeconds);
-        mpi::gather({sendSeconds}); // (for rank 0's summary)
+        timeline.mark("send or write");
+        std::vector<double> mine = timeline.values();
+        mine.push_back(sendSeconds);
+        mpi::gather(mine); // (for rank 0's summary)
         return released;
     }
     // Rank 0: the one file, streamed from the pieces.
@@ -493,13 +604,25 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         setPendingTempFile("");
         std::string m;
         mpi::release(failureExitCode(std::current_exception(), m));
-        mpi::gather({0.0}); // (the ranks' send times: every rank takes part)
+        std::vector<double> mine = timeline.values();
+        mine.push_back(0.0);
+        mpi::gather(mine); // (the ranks' timelines and send times: every rank takes part)
         throw;
     }
     mpi::release(0);
+    timeline.mark("send or write");
     const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
     const double waitSeconds = mpi::receiveWaitSeconds();
-    const std::vector<double> sends = mpi::gather({0.0});
+    std::vector<double> mine = timeline.values();
+    mine.push_back(0.0);
+    const std::vector<double> gathered = mpi::gather(mine);
+    const std::size_t per = mine.size();
+    std::vector<double> sends, timelines;
+    for (int r = 0; r < world.size; ++r) {
+        timelines.insert(timelines.end(), gathered.begin() + std::ptrdiff_t(per * std::size_t(r)),
+                         gathered.begin() + std::ptrdiff_t(per * std::size_t(r) + per - 1));
+        sends.push_back(gathered[per * std::size_t(r) + per - 1]);
+    }
     if (!c.quiet) {
         double slowest = 0, serialize = 0, pieceBytes = 0;
         for (int r = 0; r < world.size; ++r) {
@@ -516,7 +639,8 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
                   << " (slowest rank), gather and write " << formatSeconds(writeSeconds) << " (rank 0); "
                   << formatSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()) << " in all\n"
                   << "  gather and write: rank 0 waited " << formatSeconds(waitSeconds) << " for the other ranks' bytes (their sends: "
-                  << formatSeconds(sendSeconds) << " on the slowest), and read, checked and wrote for the rest\n";
+                  << formatSeconds(sendSeconds) << " on the slowest), and read, checked and wrote for the rest\n"
+                  << RankTimeline::describe(timelines, world.size);
     }
     return 0;
 }

@@ -7,6 +7,7 @@
 #include <map>
 #include <stdexcept>
 #include <streambuf>
+#include <thread>
 
 #ifdef LSKIT_HAVE_MPI
 // The C API only: not OpenMPI's or MPICH's (deprecated) C++ bindings, which need their own library.
@@ -28,6 +29,13 @@ constexpr std::int64_t kBlockBytes = 4 << 20;
 
 /// Rank 0's time waiting for remote bytes (receiveWaitSeconds()).
 double gReceiveWait = 0;
+/// world()'s MPI initialization (initTimes()).
+InitTimes gInit;
+
+double epochSeconds()
+{
+    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
 
 /// Adds the time from its construction to its destruction to `total`.
 struct Timed {
@@ -35,6 +43,25 @@ struct Timed {
     std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
     ~Timed() { total += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); }
 };
+
+/// MPI_Wait(request) without holding a core: OpenMPI's blocking calls poll without rest, so a
+/// rank that waits — for the slowest rank to finish its piece (agree()), for rank 0's next
+/// request (serve()) — would take CPU from the ranks still working whenever the machine has
+/// fewer free cores than ranks (a loaded or oversubscribed machine). This polls at full speed for
+/// the first 2 ms (the gaps between the blocks of a transfer stay that fast), then sleeps 0.2 ms
+/// between polls, 1 ms after 20 ms.
+void waitPolitely(MPI_Request& request, MPI_Status* status)
+{
+    const auto start = std::chrono::steady_clock::now();
+    for (;;) {
+        int done = 0;
+        MPI_Test(&request, &done, status);
+        if (done) return;
+        const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        if (waited < 0.002) continue;
+        std::this_thread::sleep_for(std::chrono::microseconds(waited < 0.02 ? 200 : 1000));
+    }
+}
 
 bool launchedByMpi()
 {
@@ -157,13 +184,17 @@ std::string rankList(const std::vector<int>& ranks, int size)
 
 bool available() { return true; }
 
+InitTimes initTimes() { return gInit; }
+
 World world()
 {
     static const World w = [] {
         World r;
         if (!launchedByMpi()) return r;
         int provided = 0;
+        gInit.before = epochSeconds();
         MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided);
+        gInit.after = epochSeconds();
         std::atexit(finalize);
         MPI_Comm_rank(MPI_COMM_WORLD, &r.rank);
         MPI_Comm_size(MPI_COMM_WORLD, &r.size);
@@ -176,7 +207,9 @@ Outcome agree(int code, const std::string& message)
 {
     const World w = world();
     std::vector<int> codes(std::size_t(w.size), 0);
-    MPI_Allgather(&code, 1, MPI_INT, codes.data(), 1, MPI_INT, MPI_COMM_WORLD);
+    MPI_Request request = MPI_REQUEST_NULL;
+    MPI_Iallgather(&code, 1, MPI_INT, codes.data(), 1, MPI_INT, MPI_COMM_WORLD, &request);
+    waitPolitely(request, MPI_STATUS_IGNORE); // (the ranks that finished first wait here for the slowest)
     Outcome out;
     for (int r = 0; r < w.size && out.rank < 0; ++r)
         if (codes[std::size_t(r)] != 0) out.rank = r, out.code = codes[std::size_t(r)];
@@ -218,7 +251,9 @@ int serve(const char* data, std::size_t bytes, double* sendSeconds)
     double sending = 0;
     for (;;) {
         std::int64_t request[2] = {0, 0};
-        MPI_Recv(request, 2, MPI_INT64_T, 0, kTagRequest, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+        MPI_Request pending = MPI_REQUEST_NULL;
+        MPI_Irecv(request, 2, MPI_INT64_T, 0, kTagRequest, MPI_COMM_WORLD, &pending);
+        waitPolitely(pending, MPI_STATUS_IGNORE);
         if (request[1] < 0) {
             if (sendSeconds) *sendSeconds = sending;
             return int(request[0]);
@@ -248,6 +283,7 @@ void release(int code)
 #else // without MPI: a world of one process
 
 bool available() { return false; }
+InitTimes initTimes() { return {}; }
 World world() { return {}; }
 Outcome agree(int code, const std::string& message)
 {

@@ -29,6 +29,14 @@ struct World {
 /// True when lskit was built with MPI.
 bool available();
 
+/// Wall-clock times (seconds since the epoch, std::chrono::system_clock: comparable across the
+/// ranks of one machine) just before and just after MPI's initialization in world(); both 0
+/// when MPI was not initialized. For the per-rank timeline of the build's summary.
+struct InitTimes {
+    double before = 0, after = 0;
+};
+InitTimes initTimes();
+
 /// This process's world. MPI is initialized (once; finalized at exit) only when a launcher's
 /// environment is present (OMPI_COMM_WORLD_SIZE, PMIX_RANK, PMI_RANK or PMI_SIZE: mpirun,
 /// mpiexec, srun) — a plain `lskit build` does not pay OpenMPI's singleton start-up (≈ 1.7 s
