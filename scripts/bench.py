@@ -845,8 +845,11 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
     elif want(11):
         # --bind-to none: OpenMPI binds each rank to one core by default, which on a loaded shared
         # machine pins a rank behind another process while the one-process anchor moves freely.
-        mpi = [MPIRUN, "--oversubscribe", "--allow-run-as-root", "--bind-to", "none", "--mca", "btl", "self,tcp",
-               "--mca", "btl_tcp_if_include", "lo"]
+        # One machine: the bytes travel through shared memory (btl vader), not TCP over loopback
+        # (whose sends of the 1/1024 sphere's 171 MiB piece took 1.1 s); pml ob1 skips probing
+        # UCX and libfabric at MPI_Init (0.9 s → 0.5 s of start-up per rank, measured at load 7.5).
+        mpi = [MPIRUN, "--oversubscribe", "--allow-run-as-root", "--bind-to", "none", "--mca", "btl", "self,vader",
+               "--mca", "pml", "ob1"]
         n11, reps = CFG["mpi_n"], CFG["mpi_repeats"]
         spheres11 = random_spheres(CFG["mpi_many"])
         centred = [(r, tuple(round(x - 0.5, 6) for x in c)) for r, c in spheres11]
