@@ -120,6 +120,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/render.h
   include/lskit/sample.h
   include/lskit/shard.h
+  include/lskit/shard_grids.h
   include/lskit/scene.h
   include/lskit/shape.h
   include/lskit/sphere_set.h

@@ -39,14 +39,14 @@ lskit_test::RunResult runMpi(int ranks, const std::vector<std::string>& args)
 }
 
 /// The scenes and options the rank counts are checked on: sharp and smooth CSG, a quadric, a
-/// mesh node; the write options (half, fog, codecs) travel through the pieces too. The smooth
+/// mesh node; the write options (half, fog, codecs) and derived grids travel through the pieces too. The smooth
 /// blend and the mesh at coarser voxels than their scenes' (4× and 2×): a second or two each.
 struct Case {
     const char* scene;
     std::vector<std::string> options;
 };
 const std::vector<Case> kCases = {
-    {"classic_csg.json", {}},
+    {"classic_csg.json", {"--grids", "mean_curvature,laplacian"}},
     {"smooth_blend.json", {"--codec", "none", "--voxel-size", "0.08"}},
     {"quadric_gallery.json", {"--half", "--fog"}},
     {"mesh_csg.json", {"--voxel-size", "0.03"}},
@@ -145,9 +145,14 @@ TEST(MpiBuild, AFailingRankStopsEveryRankAndNothingIsWritten)
     EXPECT_TRUE(contains(r.err, "piece 1/2")) << describe(r);
     EXPECT_EQ(lskit_test::readFile(out), "old bytes");
     // Options that need the whole grid in one process are refused under mpirun.
-    r = runMpi(2, {"build", scenePath("classic_csg.json"), "-o", out, "--grids", "normal", "--threads", "1"});
+    r = runMpi(2, {"build", scenePath("classic_csg.json"), "-o", out, "--mesh", (dir.path() / "m.ply").string(), "--threads", "1"});
     EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "not available under mpirun")) << describe(r);
+    EXPECT_EQ(lskit_test::readFile(out), "old bytes");
+    // Derived grids: the scalar ones are built per piece (kCases); vector grids are refused.
+    r = runMpi(2, {"build", scenePath("classic_csg.json"), "-o", out, "--grids", "normal", "--threads", "1"});
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "vector grids are not available for pieces or MPI builds")) << describe(r);
     EXPECT_EQ(lskit_test::readFile(out), "old bytes");
     EXPECT_EQ(dir.list(), (std::vector<std::string>{"out.vdb", "s.json"})) << "no temporary file left";
 }

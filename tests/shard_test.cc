@@ -368,7 +368,10 @@ TEST(ShardMerge, PiecesOfSlotsAroundASharedOneMergeToTheOneProcessFile)
     expectUnionIsTheWholeBuild(scene, "corner", 2);
     for (int n : {2, 3}) {
         Built b;
-        buildBothFromText(b, kCornerScene, n, n == 3 ? std::vector<std::string>{"--half"} : std::vector<std::string>{});
+        // (Derived grids too: computed on the piece's boxes with their halo, then cut.)
+        buildBothFromText(b, kCornerScene, n,
+                          n == 3 ? std::vector<std::string>{"--half", "--grids", "mean_curvature", "--order", "4"}
+                                 : std::vector<std::string>{});
         expectMergeIsTheOneProcessFile(b, "corner N " + std::to_string(n));
     }
 }
@@ -388,6 +391,10 @@ TEST(ShardMerge, MergeIsByteIdenticalToTheOneProcessBuild)
         {"spheres_union.json", 2, {"--codec", "active", "--fog"}},
         {"mesh_csg.json", 3, {}},
         {"transforms.json", 8, {"--half"}},
+        // Derived grids (shard_grids.h): on the level set's band (Central2), and on the wider
+        // band of the 4th-order stencils, then restricted to the level set's voxels.
+        {"classic_csg.json", 3, {"--grids", "mean_curvature,laplacian"}},
+        {"smooth_blend.json", 2, {"--grids", "k1,gaussian_curvature", "--order", "4", "--voxel-size", "0.08", "--half"}},
     };
     for (const Case& c : cases) {
         Built b;
@@ -545,7 +552,10 @@ TEST(ShardBuild, RefusesBadShardOptions)
     EXPECT_TRUE(contains(r.err, "I must be less than N")) << describe(r);
     r = runCli({"build", scenePath("classic_csg.json"), "-o", out, "--shard", "0/2", "--grids", "normal"});
     EXPECT_EQ(r.exitCode, 2) << describe(r);
-    EXPECT_TRUE(contains(r.err, "--grids")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--grids normal: vector grids are not available for pieces")) << describe(r);
+    r = runCli({"build", scenePath("classic_csg.json"), "-o", out, "--shard", "0/2", "--mesh", (dir.path() / "m.ply").string()});
+    EXPECT_EQ(r.exitCode, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--mesh, --preview and --nanovdb are not available for pieces")) << describe(r);
     EXPECT_FALSE(std::ifstream(out).good());
 }
 

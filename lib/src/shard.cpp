@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "lskit/shard.h"
+#include "lskit/shard_grids.h"
 
 #include "build_piece.h"
 #include "lskit/content_uuid.h"
@@ -12,6 +13,9 @@
 #include <cstdlib>
 #include <functional>
 #include <map>
+
+#include <openvdb/tools/LevelSetSphere.h>
+#include <openvdb/tools/Prune.h>
 #include <memory>
 #include <variant>
 
@@ -566,6 +570,82 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, co
     out->insertMeta("lskit_shard_key", openvdb::StringMetadata(settingsKey));
     if (stats) *stats = local;
     return out;
+}
+
+openvdb::GridPtrVec deriveShardGrids(const Scene& scene, const ShardPlan& plan, const ShardSpec& spec,
+                                     const openvdb::FloatGrid& piece, const std::vector<Operator>& ops,
+                                     const OperatorSettings& settings, double vsOverride, double hwOverride,
+                                     std::function<bool()> interrupted)
+{
+    for (Operator op : ops)
+        if (op == Operator::Gradient || op == Operator::Normal)
+            throw InputError(std::string("--grids ") + operatorName(op) + ": vector grids are not available for pieces or MPI "
+                             "builds (the scalar ones are: laplacian, mean_curvature, gaussian_curvature, k1, k2); "
+                             "make them from the merged file (lskit filter)");
+    if (ops.empty()) return {};
+    const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
+    if (plan.count != spec.count || plan.begin.size() != std::size_t(plan.count) + 1)
+        throw InputError("piece " + spec.str() + ": the plan given is for " + std::to_string(plan.count) + " pieces");
+    // As deriveSceneGrids(): the stencils' band when the level set's is narrower (the band is a
+    // float background: 3 voxels may read 2.9999999).
+    const double band = piece.background() / piece.voxelSize()[0];
+    const int need = fullCoverageHalfWidth(settings.scheme, ops);
+    const bool widen = band + 1e-3 < need;
+    const double sourceBand = widen ? double(need) : hw;
+    std::vector<openvdb::FloatGrid::Ptr> out(ops.size());
+    const auto adopt = [&](const openvdb::GridPtrVec& derived) {
+        for (std::size_t k = 0; k < ops.size(); ++k)
+            if (!out[k]) {
+                const auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(derived[k]);
+                if (!f) throw std::logic_error("deriveShardGrids: a scalar operator gave a vector grid");
+                out[k] = f->copyWithNewTree(); // (name, class, transform and metadata; no voxels)
+            }
+    };
+    for (const BuildGroup& group : buildGroups(scene, plan, spec.index, vs, sourceBand)) {
+        RasterSettings s;
+        s.voxelSize = vs;
+        s.halfWidth = sourceBand;
+        s.domain = group.domain;
+        s.interrupted = interrupted;
+        openvdb::FloatGrid::Ptr g;
+        try {
+            g = detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), nullptr);
+        } catch (const SceneError& e) {
+            if (!e.file().empty() || e.line() != 0) throw;
+            throw SceneError(scene.fileName, e.pointer(), e.detail());
+        }
+        if (interrupted && interrupted()) throw Interrupted();
+        if (g->activeVoxelCount() == 0) continue; // (computeOperators refuses an empty level set)
+        g->setName(piece.getName()); // (the derived grids' lskit_source_grid)
+        g->setGridClass(openvdb::GRID_LEVEL_SET);
+        const openvdb::GridPtrVec derived = computeOperators(*g, ops, settings);
+        adopt(derived);
+        for (std::size_t k = 0; k < ops.size(); ++k)
+            keepPieceNodes(*openvdb::gridPtrCast<openvdb::FloatGrid>(derived[k]), out[k]->tree().root(), plan, spec.index,
+                           group.slots);
+    }
+    if (!out.empty() && !out.front()) {
+        // No surface in the piece: empty grids with the derived grids' names and metadata, taken
+        // from the operators on a small sphere (the metadata do not depend on the level set).
+        openvdb::FloatGrid::Ptr probe = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(4.f, openvdb::Vec3f(0.f), 1.f, 3.f);
+        probe->setTransform(piece.transform().copy());
+        probe->setName(piece.getName());
+        probe->setGridClass(openvdb::GRID_LEVEL_SET);
+        adopt(computeOperators(*probe, ops, settings));
+    }
+    openvdb::GridPtrVec grids;
+    for (const openvdb::FloatGrid::Ptr& f : out) {
+        if (widen) { // as deriveSceneGrids' restrictTo(): the level set's active voxels only
+            f->tree().topologyIntersection(piece.tree());
+            for (auto leaf = f->tree().beginLeaf(); leaf; ++leaf)
+                for (auto it = leaf->beginValueOff(); it; ++it) leaf->setValueOnly(it.pos(), 0.f);
+            openvdb::tools::pruneInactive(f->tree());
+        }
+        for (const char* name : {"lskit_shard", "lskit_shard_key", "lskit_shard_nodes"})
+            if (const auto m = piece.getMetadata<openvdb::StringMetadata>(name)) f->insertMeta(name, *m);
+        grids.push_back(f);
+    }
+    return grids;
 }
 
 std::string shardKey(const Scene& scene, double voxelSize, double halfWidth, const std::string& options)

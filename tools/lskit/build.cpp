@@ -21,6 +21,7 @@
 #include "lskit/render.h"
 #include "lskit/scene.h"
 #include "lskit/shard.h"
+#include "lskit/shard_grids.h"
 #include "lskit/vdb_bytes.h"
 #include "lskit/vdb_io.h"
 #include "lskit/vdb_merge.h"
@@ -215,6 +216,25 @@ std::string writeOptionWords(const BuildOptions& o)
     return std::string("codec=") + o.codec + (o.half ? " half" : "") + (o.fog ? " fog" : "");
 }
 
+/// The grids of a piece's file, in the one-process file's order: the level set, the derived
+/// grids of --grids (shard_grids.h), the fog volume of --fog.
+openvdb::GridCPtrVec pieceFileGrids(const BuildOptions& o, const Scene& scene, const ShardPlan& plan, const ShardSpec& spec,
+                                    const openvdb::FloatGrid::Ptr& grid)
+{
+    openvdb::GridPtrVec grids{grid};
+    if (!o.outputs.grids.empty()) {
+        OperatorSettings os;
+        os.scheme = o.outputs.order == 4 ? Scheme::Central4 : Scheme::Central2;
+        os.interrupted = interruptRequested;
+        const openvdb::GridPtrVec derived = deriveShardGrids(scene, plan, spec, *grid, o.outputs.grids, os, o.voxelSize,
+                                                             o.halfWidth, interruptRequested);
+        addDerivedGrids(grids, derived, grid->getName());
+    }
+    openvdb::GridCPtrVec out(grids.begin(), grids.end());
+    if (o.fog) out.push_back(makePieceFogVolume(*grid, "density"));
+    return out;
+}
+
 /// lskit build --shard I/N: piece I of N (shard.h), written in the seekable layout for the merge.
 int runShardBuild(const BuildOptions& o, const Common& c)
 {
@@ -222,8 +242,8 @@ int runShardBuild(const BuildOptions& o, const Common& c)
     const ShardSpec spec = parseShardSpec(o.shard);
     if (o.output.empty()) throw InputError("--output is required (the piece .vdb file to write)");
     requireExtension("--output", o.output, {".vdb"});
-    if (!o.outputs.grids.empty() || !o.outputs.mesh.empty() || !o.outputs.preview.empty() || !o.nanovdb.empty())
-        throw InputError("--shard builds a piece of the level set (and --fog): --grids, --mesh, --preview and --nanovdb "
+    if (!o.outputs.mesh.empty() || !o.outputs.preview.empty() || !o.nanovdb.empty())
+        throw InputError("--shard builds a piece of the level set (with --grids and --fog): --mesh, --preview and --nanovdb "
                          "are not available for pieces (make them from the merged file)");
     const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
     if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
@@ -233,11 +253,11 @@ int runShardBuild(const BuildOptions& o, const Common& c)
     if (bar.enabled()) onProgress = [&bar](double f, const char* step) { bar.update(f, step); };
     BuildStats stats;
     const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
+    const ShardPlan plan = planShards(scene, spec.count, o.voxelSize, o.halfWidth);
     openvdb::FloatGrid::Ptr grid =
-        buildShard(scene, spec, key, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
+        buildShard(scene, plan, spec, key, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
     if (interruptRequested()) throw Interrupted();
-    openvdb::GridCPtrVec grids{grid};
-    if (o.fog) grids.push_back(makePieceFogVolume(*grid, "density"));
+    const openvdb::GridCPtrVec grids = pieceFileGrids(o, scene, plan, spec, grid);
     VdbWriteOptions wo;
     wo.codec = codec;
     wo.half = o.half;
@@ -511,9 +531,9 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
             throw InputError("--shard cannot be used under mpirun: each of the " + std::to_string(world.size)
                              + " ranks builds its own piece (rank/" + std::to_string(world.size) + ")");
         if (o.limits.dryRun) throw InputError("--dry-run is for one process: run it without mpirun");
-        if (!o.outputs.grids.empty() || !o.outputs.mesh.empty() || !o.outputs.preview.empty() || !o.nanovdb.empty())
-            throw InputError("--grids, --mesh, --preview and --nanovdb are not available under mpirun (they need the whole "
-                             "grid in one process): make them from the written file (lskit filter, mesh, render, convert)");
+        if (!o.outputs.mesh.empty() || !o.outputs.preview.empty() || !o.nanovdb.empty())
+            throw InputError("--mesh, --preview and --nanovdb are not available under mpirun (they need the whole "
+                             "grid in one process): make them from the written file (lskit mesh, render, convert)");
         if (o.output.empty()) throw InputError("--output is required (the .vdb file rank 0 writes)");
         requireExtension("--output", o.output, {".vdb"});
         if (world.rank == 0) resolveOutputTarget(o.output); // the output's directory exists: before any work
@@ -545,8 +565,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         voxels = double(grid->activeVoxelCount());
         const auto t1 = std::chrono::steady_clock::now();
         buildSeconds = std::chrono::duration<double>(t1 - t0).count();
-        openvdb::GridCPtrVec grids{grid};
-        if (o.fog) grids.push_back(makePieceFogVolume(*grid, "density"));
+        openvdb::GridCPtrVec grids = pieceFileGrids(o, scene, plan, {world.rank, world.size}, grid);
         VdbWriteOptions wo;
         wo.codec = parseVdbCodec(o.codec);
         wo.half = o.half;
