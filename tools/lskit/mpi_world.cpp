@@ -262,7 +262,12 @@ int serve(const char* data, std::size_t bytes, double* sendSeconds)
         const std::int64_t from = std::clamp<std::int64_t>(request[0], 0, size);
         const std::int64_t n = std::clamp<std::int64_t>(request[1], 0, size - from);
         Timed timed{sending};
-        MPI_Send(data + from, int(n), MPI_BYTE, 0, kTagData, MPI_COMM_WORLD);
+        // (A block of 4 MiB goes by rendezvous: the send ends when rank 0, back in MPI after
+        // writing the block before, has copied it — shared memory: rank 0 reads this rank's
+        // memory itself. A blocking send would spin all that while.)
+        MPI_Request sent = MPI_REQUEST_NULL;
+        MPI_Isend(data + from, int(n), MPI_BYTE, 0, kTagData, MPI_COMM_WORLD, &sent);
+        waitPolitely(sent, MPI_STATUS_IGNORE);
     }
 }
 

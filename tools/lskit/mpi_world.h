@@ -10,7 +10,10 @@
 // answers from its bytes in serve(); the stream asks for the next block before it hands out the
 // current one, so that the rank sends while rank 0 writes — and writes the one file; release()
 // ends the serving.
-// Nothing needs a shared file system. All calls are made from the main thread.
+// Nothing needs a shared file system. All calls are made from the main thread. A rank waiting —
+// for the slowest rank in agree(), for rank 0's next request or for the end of a send in
+// serve() — polls for 2 ms, then sleeps between polls: it does not hold a core that a working
+// rank (or anyone else on the machine) could use, as OpenMPI's blocking calls would.
 #pragma once
 
 #include <cstdint>
