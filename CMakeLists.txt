@@ -96,6 +96,24 @@ if(LSKIT_MPI AND NOT MPI_C_FOUND)
   message(FATAL_ERROR "LSKIT_MPI needs an MPI implementation with its C bindings (Debian: libopenmpi-dev openmpi-bin)")
 endif()
 
+# jemalloc (Debian's libjemalloc-dev) as the lskit executable's malloc, with transparent huge
+# pages: a build touches most of its memory once, and 2 MiB pages cut its page faults ~14×
+# (tools/lskit/allocator.cpp). Optional: without it the CLI runs on the system's malloc.
+# Off with the sanitizers, which bring their own allocator.
+find_package(PkgConfig QUIET)
+if(PKG_CONFIG_FOUND)
+  pkg_check_modules(JEMALLOC QUIET IMPORTED_TARGET jemalloc)
+endif()
+if(JEMALLOC_FOUND AND NOT LSKIT_SANITIZE)
+  set(_lskit_jemalloc_default ON)
+else()
+  set(_lskit_jemalloc_default OFF)
+endif()
+option(LSKIT_JEMALLOC "Link the lskit executable with jemalloc and transparent huge pages (libjemalloc-dev)" ${_lskit_jemalloc_default})
+if(LSKIT_JEMALLOC AND NOT JEMALLOC_FOUND)
+  message(FATAL_ERROR "LSKIT_JEMALLOC needs jemalloc's pkg-config file (Debian: libjemalloc-dev)")
+endif()
+
 # Flags for lskit's own targets only.
 add_library(lskit_flags INTERFACE)
 target_compile_options(lskit_flags INTERFACE -Wall -Wextra -ffp-contract=off -fno-math-errno)

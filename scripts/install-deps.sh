@@ -8,6 +8,7 @@ PACKAGES=(
   libopenvdb-dev libboost-iostreams-dev libtbb-dev libblosc-dev zlib1g-dev libimath-dev
   libglm-dev nlohmann-json3-dev libcli11-dev libpng-dev libfreetype-dev libfontconfig-dev fonts-dejavu-core
   libgtest-dev libgmock-dev
+  libjemalloc-dev
   libopenvdb-tools python3-openvdb python3-jsonschema
   libnanovdb-dev libnanovdb-tools
   libopenmpi-dev openmpi-bin

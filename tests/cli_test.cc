@@ -68,6 +68,24 @@ TEST(Cli, VersionPrintsLskitAndExitsZero)
     EXPECT_TRUE(contains(r.out, lskit::versionString())) << describe(r);
 }
 
+// --version names the allocator the executable runs on. Built with jemalloc (LSKIT_JEMALLOC), it is
+// jemalloc's own report of its options: transparent huge pages must be on (tools/lskit/allocator.cpp's
+// malloc_conf reached jemalloc), and MALLOC_CONF in the environment overrides them as jemalloc(3) says.
+TEST(Cli, VersionNamesTheAllocatorAndItsHugePages)
+{
+    const auto r = runCli({"--version"});
+    ASSERT_EQ(r.exitCode, 0) << describe(r);
+    if (contains(r.out, "allocator: jemalloc ")) {
+        EXPECT_TRUE(contains(r.out, "(thp: always)")) << describe(r);
+        ::setenv("MALLOC_CONF", "thp:never", 1);
+        const auto over = runCli({"--version"});
+        ::unsetenv("MALLOC_CONF");
+        EXPECT_TRUE(contains(over.out, "(thp: never)")) << describe(over);
+    } else {
+        EXPECT_TRUE(contains(r.out, "allocator: the system's malloc")) << describe(r);
+    }
+}
+
 TEST(Cli, HelpExitsZeroAndListsVerbs)
 {
     const auto r = runCli({"--help"});

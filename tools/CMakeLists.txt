@@ -2,6 +2,7 @@
 # The CLI: one file per verb, on top of the three library layers.
 set(LSKIT_CLI_SOURCES
   lskit/accuracy.cpp
+  lskit/allocator.cpp
   lskit/analyze.cpp
   lskit/build.cpp
   lskit/convert.cpp
@@ -30,6 +31,12 @@ target_link_libraries(lskit_cli PRIVATE lskit::core lskit::io lskit::render lski
   nlohmann_json::nlohmann_json lskit_flags)
 target_compile_definitions(lskit_cli PRIVATE LSKIT_VERSION="${PROJECT_VERSION}")
 lskit_use_pch(lskit_cli)
+if(LSKIT_JEMALLOC)
+  # The executable's malloc (see lskit/allocator.cpp); not the library's or the Python module's.
+  target_link_libraries(lskit_cli PRIVATE PkgConfig::JEMALLOC)
+  set_source_files_properties(lskit/allocator.cpp PROPERTIES COMPILE_DEFINITIONS LSKIT_HAVE_JEMALLOC=1
+    SKIP_UNITY_BUILD_INCLUSION ON)
+endif()
 if(LSKIT_UNITY_BUILD)
   set_target_properties(lskit_cli PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 5)
 endif()

@@ -68,4 +68,8 @@ std::string formatSeconds(double seconds);
 /// A number with at most 6 significant digits ("3", "2.5").
 std::string formatNumber(double v);
 
+/// Which malloc this executable runs on and how, for --version: "jemalloc 5.3.0-0-g… (thp: always)"
+/// or "the system's malloc" (defined in allocator.cpp).
+std::string allocatorDescription();
+
 } // namespace lskit::cli

@@ -137,7 +137,7 @@ int main(int argc, char** argv)
     using namespace lskit::cli;
     CLI::App app{"lskit — exact sparse narrow-band level sets from JSON scenes of implicit shapes, on OpenVDB"};
     app.require_subcommand(1);
-    app.set_version_flag("--version", std::string(lskit::versionString()));
+    app.set_version_flag("--version", std::string(lskit::versionString()) + "\nallocator: " + allocatorDescription());
     Common common;
     std::map<CLI::App*, Action> actions;
     auto add = [&](Action (*adder)(CLI::App&, Common&)) {
