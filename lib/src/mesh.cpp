@@ -82,12 +82,31 @@ struct StencilTable {
 };
 const StencilTable kStencil;
 
+/// The 8 leaves of the 2×2×2 block of leaves whose lowest one has origin `base` (a multiple of
+/// 8 on every axis), looked up once and reused while consecutive lookups stay in that block:
+/// volumeToMesh makes its points leaf by leaf, so neighbouring vertices share it.
+struct LeafBlock {
+    openvdb::Coord base{std::numeric_limits<int>::min()};
+    const float* data[8] = {};
+
+    template<class Accessor>
+    void moveTo(Accessor& acc, const openvdb::Coord& b)
+    {
+        if (b == base) return;
+        base = b;
+        for (int k = 0; k < 8; ++k) {
+            const FloatLeaf* leaf = acc.probeConstLeaf(b.offsetBy(8 * (k & 1), 4 * (k & 2), 2 * (k & 4)));
+            data[k] = leaf ? leaf->buffer().data() : nullptr;
+        }
+    }
+};
+
 /// Evaluates the interpolated central-difference gradient of a float tree in index space: the
 /// central differences at the 8 voxel centres around q, trilinearly weighted. The 32 voxels read
-/// lie in at most 8 leaves, which are looked up once and then read directly; where one of them is
-/// missing (a tile) the values come through the accessor.
+/// lie in at most 8 leaves (`block`, kept from the previous call when it is the same), which are
+/// read directly; where one of them is missing (a tile) the values come through the accessor.
 template<class Accessor>
-openvdb::Vec3d indexGradient(Accessor& acc, const openvdb::Vec3d& q)
+openvdb::Vec3d indexGradient(Accessor& acc, LeafBlock& block, const openvdb::Vec3d& q)
 {
     const openvdb::Coord i0(int(std::floor(q[0])), int(std::floor(q[1])), int(std::floor(q[2])));
     const double fx = q[0] - i0[0], fy = q[1] - i0[1], fz = q[2] - i0[2];
@@ -95,14 +114,11 @@ openvdb::Vec3d indexGradient(Accessor& acc, const openvdb::Vec3d& q)
     const openvdb::Coord base(lo[0] & ~7, lo[1] & ~7, lo[2] & ~7);
     // Which axes the 4-voxel block crosses a leaf boundary on.
     const int cross = int((lo[0] & 7) >= 5) | int((lo[1] & 7) >= 5) << 1 | int((lo[2] & 7) >= 5) << 2;
-    const float* data[8] = {};
+    block.moveTo(acc, base);
+    const float* const* data = block.data;
     bool direct = true;
-    for (int k = 0; k < 8 && direct; ++k) {
-        if ((k & ~cross) != 0) continue;
-        const FloatLeaf* leaf = acc.probeConstLeaf(base.offsetBy(8 * (k & 1), 4 * (k & 2), 2 * (k & 4)));
-        if (leaf) data[k] = leaf->buffer().data();
-        else direct = false;
-    }
+    for (int k = 0; k < 8; ++k)
+        if ((k & ~cross) == 0 && !data[k]) direct = false;
     // v[a][b][c] for a, b, c in -1..2 (index +1); the 8 corners of the 4³ block are not needed.
     float v[4][4][4];
     if (direct) {
@@ -161,7 +177,8 @@ glm::vec3 levelSetGradient(const openvdb::FloatGrid& grid, const glm::dvec3& p)
 {
     FastAccessor acc(grid.tree());
     const openvdb::Vec3d q = grid.worldToIndex(toVdb(p));
-    const openvdb::Vec3d g = worldGradient(grid.transform(), indexGradient(acc, q), q);
+    LeafBlock block;
+    const openvdb::Vec3d g = worldGradient(grid.transform(), indexGradient(acc, block, q), q);
     return glm::vec3(float(g[0]), float(g[1]), float(g[2]));
 }
 
@@ -169,7 +186,8 @@ glm::vec3 levelSetNormal(const openvdb::FloatGrid& grid, const glm::dvec3& p)
 {
     FastAccessor acc(grid.tree());
     const openvdb::Vec3d q = grid.worldToIndex(toVdb(p));
-    return normalised(worldGradient(grid.transform(), indexGradient(acc, q), q));
+    LeafBlock block;
+    return normalised(worldGradient(grid.transform(), indexGradient(acc, block, q), q));
 }
 
 Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
@@ -224,18 +242,20 @@ Mesh meshLevelSet(const openvdb::FloatGrid& grid, const MeshSettings& s)
                                            xf.baseMap()->applyIJT(openvdb::Vec3d(0, 0, 1))};
             tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
                 FastAccessor acc(grid.tree());
+                LeafBlock block;
                 for (std::size_t i = r.begin(); i != r.end(); ++i) {
                     const openvdb::Vec3d q = toIndex.transform(toVdbWorld(mesh.points[i]));
-                    const openvdb::Vec3d g = indexGradient(acc, q);
+                    const openvdb::Vec3d g = indexGradient(acc, block, q);
                     mesh.normals[i] = normalised(g[0] * ijt[0] + g[1] * ijt[1] + g[2] * ijt[2]);
                 }
             });
         } else {
             tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
                 FastAccessor acc(grid.tree());
+                LeafBlock block;
                 for (std::size_t i = r.begin(); i != r.end(); ++i) {
                     const openvdb::Vec3d q = xf.worldToIndex(toVdbWorld(mesh.points[i]));
-                    mesh.normals[i] = normalised(worldGradient(xf, indexGradient(acc, q), q));
+                    mesh.normals[i] = normalised(worldGradient(xf, indexGradient(acc, block, q), q));
                 }
             });
         }

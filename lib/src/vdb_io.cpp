@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <set>
 #include <sstream>
 
@@ -33,6 +34,77 @@
 
 namespace lskit {
 
+namespace {
+
+/// A read-only, seekable stream buffer over bytes in memory. OpenVDB's reader asks tellg() for
+/// every leaf (for delayed loading) and seeks over blocks; on a file stream each of those is an
+/// lseek and a refill read() of the discarded buffer: ~80 k system calls for a 22 MiB file.
+class MemoryReadBuf : public std::streambuf {
+public:
+    MemoryReadBuf(char* data, std::size_t size) { setg(data, data, data + size); }
+
+protected:
+    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode which) override
+    {
+        const off_type base = dir == std::ios_base::beg ? 0 : dir == std::ios_base::cur ? gptr() - eback() : egptr() - eback();
+        return seekpos(pos_type(base + off), which);
+    }
+    pos_type seekpos(pos_type pos, std::ios_base::openmode which) override
+    {
+        const off_type p = off_type(pos);
+        if (!(which & std::ios_base::in) || p < 0 || p > egptr() - eback()) return pos_type(off_type(-1));
+        setg(eback(), eback() + p, egptr());
+        return pos;
+    }
+};
+
+/// Files up to this size are read into memory in one read() and decoded from there (see
+/// MemoryReadBuf); larger ones through io::File, so that reading never holds the file's bytes
+/// beside the grids they decode to.
+constexpr std::uint64_t kReadInMemoryMaxBytes = std::uint64_t(256) << 20;
+
+/// The whole file, or throws InputFileError.
+std::unique_ptr<char[]> readAll(const std::string& path, std::uint64_t size)
+{
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) throw InputFileError(path, std::string("cannot open: ") + std::strerror(errno));
+    std::unique_ptr<char[]> bytes(new char[std::max<std::uint64_t>(size, 1)]); // not zero-filled: read() fills it
+    std::uint64_t got = 0;
+    while (got < size) {
+        const ssize_t n = ::read(fd, bytes.get() + got, std::size_t(std::min<std::uint64_t>(size - got, 1u << 30)));
+        if (n < 0 && errno == EINTR) continue;
+        if (n <= 0) {
+            const int err = n < 0 ? errno : 0;
+            ::close(fd);
+            throw InputFileError(path, err ? std::string("cannot read: ") + std::strerror(err)
+                                           : std::string("the file shrank while it was read"));
+        }
+        got += std::uint64_t(n);
+    }
+    ::close(fd);
+    return bytes;
+}
+
+/// Runs `read` (OpenVDB's reader), its exceptions turned into BadFileError naming the file.
+template <typename Reader>
+void decodeVdb(const std::string& path, Reader&& read)
+{
+    try {
+        read();
+    } catch (const openvdb::Exception& e) {
+        std::string what = e.what();
+        if (what.find("not a VDB file") != std::string::npos || what.find("magic number") != std::string::npos)
+            throw BadFileError(path, "not a VDB file");
+        throw BadFileError(path, "cannot read the VDB file (truncated or corrupt?): " + what);
+    } catch (const Error&) {
+        throw;
+    } catch (const std::exception& e) {
+        throw BadFileError(path, std::string("cannot read the VDB file (truncated or corrupt?): ") + e.what());
+    }
+}
+
+} // namespace
+
 VdbContents readVdb(const std::string& path)
 {
     initializeOpenVdb();
@@ -42,25 +114,33 @@ VdbContents readVdb(const std::string& path)
     if (S_ISDIR(st.st_mode)) throw InputFileError(path, "is a directory, not a .vdb file");
     if (::access(path.c_str(), R_OK) != 0)
         throw InputFileError(path, std::string("cannot read: ") + std::strerror(errno));
-    // OpenVDB trusts the file's length fields (a corrupted one makes it allocate gigabytes before
-    // it fails): check them against the file size first. Throws BadFileError with the offset.
-    validateVdbLayout(path);
     VdbContents out;
-    try {
+    const std::uint64_t size = std::uint64_t(st.st_size);
+    if (S_ISREG(st.st_mode) && size <= kReadInMemoryMaxBytes) {
+        const std::unique_ptr<char[]> bytes = readAll(path, size);
+        MemoryReadBuf buf(bytes.get(), std::size_t(size));
+        std::istream in(&buf);
+        // OpenVDB trusts the file's length fields (a corrupted one makes it allocate gigabytes
+        // before it fails): check them against the size first. Throws BadFileError with the offset.
+        validateVdbLayout(in, size, path);
+        in.clear();
+        in.seekg(0);
+        decodeVdb(path, [&] {
+            openvdb::io::Stream stream(in, /*delayLoad=*/false);
+            out.metadata = stream.getMetadata();
+            out.grids = *stream.getGrids();
+        });
+        return out;
+    }
+    validateVdbLayout(path);
+    decodeVdb(path, [&] {
         openvdb::io::File file(path);
         file.setCopyMaxBytes(0);
         file.open(false); // no delayed loading: read everything now and fail here if corrupt
         out.metadata = file.getMetadata();
         out.grids = *file.getGrids();
         file.close();
-    } catch (const openvdb::Exception& e) {
-        std::string what = e.what();
-        if (what.find("not a VDB file") != std::string::npos || what.find("magic number") != std::string::npos)
-            throw BadFileError(path, "not a VDB file");
-        throw BadFileError(path, "cannot read the VDB file (truncated or corrupt?): " + what);
-    } catch (const std::exception& e) {
-        throw BadFileError(path, std::string("cannot read the VDB file (truncated or corrupt?): ") + e.what());
-    }
+    });
     return out;
 }
 
