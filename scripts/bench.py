@@ -40,7 +40,11 @@ vdb_tool -points2ls, and the fitted exponent of time vs particle count 10^3-10^6
 in one union. Task 12 (issue 16; 11 is issue 18's MPI row): a box (0.5 x 0.5 x 1) twisted by 90 degrees over its height at
 voxel 1/256 against the same box untwisted, end to end. Task 13 (issue 18): `lskit merge` of the 8 pieces of the r = 1
 sphere at voxel 1/2048 against the write step of the one-process build of the same grid (its own summary), and the
-merge's peak RSS against that build's.
+merge's peak RSS against that build's. Task 14 (issue 18): the r = 1 sphere at voxel 1/4096 (1.26 G
+voxels, ~15 GiB in memory) built with --max-memory 6G, out of core into one .vdb: its peak RSS
+against the limit, vdb_print reading the file, and 2,000 sample voxels against the exact sphere
+(pyopenvdb, which maps the file and loads only the leaves it touches); it takes minutes, ~6 GiB
+and ~11 GB of scratch disk (the pieces and the output).
 
 Needs: python3, vdb_tool and vdb_print (libopenvdb-tools), perf (optional, for the profile).
 """
@@ -73,13 +77,13 @@ def parse_args(argv=None):
     p.add_argument("--only", metavar="LIST", default=None,
                    help="comma-separated tasks to run, e.g. 8,9,10 (tasks 1-7 run together as one block: any of them "
                         "runs all seven; 8: the level-set operations, 9: the particles, 10: a repeat node, 11: MPI ranks, 12: a twist, "
-                        "13: the merge of 8 pieces)")
+                        "13: the merge of 8 pieces, 14: an out-of-core build under --max-memory)")
     a = p.parse_args(argv)
     only = None
     if a.only:
         only = set(t.strip() for t in a.only.split(",") if t.strip())
-        bad = only - set(str(k) for k in range(1, 14))
-        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 13")
+        bad = only - set(str(k) for k in range(1, 15))
+        if bad: p.error(f"--only: unknown task(s) {', '.join(sorted(bad))}; the tasks are 1 to 14")
         only = sorted(only)  # a list: the options are stored in results.json
     return {"quick": a.quick, "thorough": a.thorough, "keep": a.keep, "profile": a.profile, "wait": a.wait, "only": only,
             "build": os.path.abspath(a.build), "out": os.path.abspath(a.out),
@@ -93,13 +97,15 @@ def main(argv=None):
                    many_count=500, many_n=256, many_repeats=2, many_warmup=0, many_sub=None, many_sub_repeats=0,
                    split_count=500, profile_count=500, ops_n=50, ops_repeats=1, particles=100000,
                    particle_sizes=[1000, 10000, 100000], particle_repeats=2, repeat_count=6, repeat_n=128,
-                   mpi_n=256, mpi_many=500, mpi_repeats=1, twist_n=128, merge_n=256)
+                   mpi_n=256, mpi_many=500, mpi_repeats=1, twist_n=128, merge_n=256,
+                   ooc_n=1024, ooc_limit="400M")
     else:
         CFG = dict(mode="full", repeats=5, warmup=1, t1_n=512, csg_n=256, mesh_n=256, sizes=[128, 256, 512, 1024],
                    many_count=10000, many_n=512, many_repeats=1, many_warmup=0, many_sub=1000, many_sub_repeats=5,
                    split_count=2000, profile_count=2000, ops_n=100, ops_repeats=2, particles=1000000,
                    particle_sizes=[1000, 10000, 100000, 1000000], particle_repeats=3, repeat_count=20, repeat_n=512,
-                   mpi_n=1024, mpi_many=10000, mpi_repeats=3, twist_n=256, merge_n=2048)
+                   mpi_n=1024, mpi_many=10000, mpi_repeats=3, twist_n=256, merge_n=2048,
+                   ooc_n=4096, ooc_limit="6G")
         if opt["thorough"]:
             CFG.update(mode="thorough", many_repeats=5, many_warmup=1)
     R, W = CFG["repeats"], CFG["warmup"]
@@ -934,6 +940,64 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
                     note=(f"merge 3 runs; the build once; files {'identical (cmp)' if same else 'DIFFER'}; peak RSS merge / build "
                           + (f"{rss_ratio:.3f} (target ≤ 0.3: {'met' if rss_ratio <= 0.3 else 'not met'})" if rss_ratio else "—")),
                     short=f"merge of 8 pieces, sphere 1/{mn}")
+
+    # --- 14. out of core (issue 18): a build bigger than --max-memory, streamed into one file --------
+    # The r = 1 sphere at voxel 1/ooc_n with --max-memory ooc_limit: lskit builds it piece by piece
+    # and streams the pieces into the one output. Checked: the exit status, the summary's "out of
+    # core", the peak RSS (wait4's ru_maxrss, what /usr/bin/time -v reports) against the limit,
+    # vdb_print reading the file, and the values at sample voxels against the exact sphere (by
+    # Debian's pyopenvdb, whose read maps the file and loads only the leaves it touches).
+    SAMPLE_CODE = r"""
+import json, math, random, sys, pyopenvdb as vdb
+path, n, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+g = vdb.read(path, vdb.readAllGridMetadata(path)[0].name)
+acc, h, rnd, worst, checked = g.getConstAccessor(), 1.0 / n, random.Random(7), 0.0, 0
+for _ in range(count):
+    z, t = rnd.uniform(-1, 1), rnd.uniform(0, 2 * math.pi)
+    d = (math.sqrt(1 - z * z) * math.cos(t), math.sqrt(1 - z * z) * math.sin(t), z)
+    r = 1.0 + rnd.uniform(-2.5, 2.5) * h
+    ijk = tuple(int(round(c * r * n)) for c in d)
+    value, active = acc.probeValue(ijk)
+    if not active: continue
+    exact = math.sqrt(sum((c * h) ** 2 for c in ijk)) - 1.0
+    worst, checked = max(worst, abs(value - exact) / h), checked + 1
+print(json.dumps({"checked": checked, "max_error_voxels": worst}))
+"""
+    if want(14):
+        on, limit = CFG["ooc_n"], CFG["ooc_limit"]
+        scene14, out14 = sphere_scene(on), tmp("t14_ooc.vdb")
+        busy = wait_quiet()
+        log(f"14. sphere 1/{on} out of core under --max-memory {limit}")
+        r14 = run_once([LSKIT, "build", scene14, "-o", out14, "--max-memory", limit], [out14])
+        with open(tmp("stdout.txt"), errors="replace") as f:
+            summary14 = f.read()
+        limit_kib = float(limit[:-1]) * {"K": 1, "M": 1024, "G": 1024 ** 2}[limit[-1]]
+        pieces = re.search(r"out of core, in (\d+) pieces", summary14)
+        info14 = vdb_info(out14) if r14["rc"] == 0 else {}
+        sample = None
+        if r14["rc"] == 0 and os.access("/usr/bin/python3", os.X_OK):
+            rs = capture(["/usr/bin/python3", "-c", SAMPLE_CODE, out14, str(on), "2000"], timeout=900)
+            try: sample = json.loads(rs.stdout) if rs.returncode == 0 else {"error": rs.stderr[-300:]}
+            except ValueError: sample = {"error": rs.stdout[-300:]}
+        rss_ok = r14["rc"] == 0 and r14["rss_kib"] <= limit_kib
+        values_ok = bool(sample) and sample.get("checked", 0) > 0 and sample.get("max_error_voxels", 1) <= 1e-3
+        readable = bool(info14.get("active_voxels"))
+        raw["14_out_of_core"] = {"run": r14, "summary": summary14[-500:], "vdb_print": info14, "sample": sample,
+                                 "limit": limit, "others_runnable_at_start": busy}
+        if r14["rc"] != 0 or os.path.exists(out14) is False:
+            notes.append("Task 14 failed: " + (r14.get("err") or "no output"))
+        res14 = {"ok": r14["rc"] == 0, "median_s": r14["s"], "median_rss_kib": r14["rss_kib"]}
+        add_row("14", f"sphere r=1, voxel 1/{on}, `lskit build --max-memory {limit}`: out of core into one .vdb (end to end)",
+                res14, "—", None, None, voxels=(info14.get("active_voxels"), None),
+                lskit_text=f"{r14['s']:.1f} s; peak RSS {fmt_rss(r14['rss_kib'])}",
+                note=(f"{pieces[1] if pieces else '?'} pieces; vdb_print {'reads it' if readable else 'FAILED'}; "
+                      + (f"{sample['checked']} sample voxels within {sample['max_error_voxels']:.1e} voxel of the exact sphere"
+                         if sample and "checked" in sample else f"sample check failed: {sample}")
+                      + "; 1 run"),
+                short=f"out of core, sphere 1/{on}")
+        rows[-1].update(exponent_target=True, target=f"{limit} peak RSS", met=rss_ok and values_ok and readable,
+                        lskit_text=f"peak RSS {fmt_rss(r14['rss_kib'])} ({r14['s']:.1f} s)")
+        if os.path.exists(out14) and not opt["keep"]: os.remove(out14)
 
     # ---------------------------------------------------------------------------------------------
     # Report
