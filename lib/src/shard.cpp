@@ -109,8 +109,8 @@ void cutPlan(ShardPlan& plan, int count)
             before += cn;
         }
     }
-    // A piece is built in the box of its nodes (shardBuildDomain()): a cut inside an x layer of
-    // a slot's nodes makes both pieces around it build the whole layer. Move each cut to the
+    // A piece's part of a slot is built in the box of its nodes there (buildShard()): a cut inside
+    // an x layer of a slot's nodes makes both pieces around it build the whole layer. Move each cut to the
     // slot's or the layer's boundary (or, for a piece inside one layer, a row's) when that keeps
     // the pieces within a tenth of a piece's share of where the cut was.
     std::vector<double> slotBefore(plan.slots.size() + 1, 0);
@@ -376,45 +376,69 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, co
     openvdb::FloatGrid::Ptr out;
     BuildStats local;
     if (!mine.empty()) {
-        RasterSettings s;
-        s.voxelSize = vs;
-        s.halfWidth = hw;
-        s.domain = shardBuildDomain(scene, plan, spec.index, vs);
-        s.interrupted = std::move(interrupted);
-        s.progress = std::move(progress);
-        openvdb::FloatGrid::Ptr g;
-        try {
-            // (Unions are built as the whole build builds them: one pass even where a leaf crosses
-            // the piece's cut; see build_piece.h.)
-            g = detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), &local);
-        } catch (const SceneError& e) {
-            if (!e.file().empty() || e.line() != 0) throw;
-            throw SceneError(scene.fileName, e.pointer(), e.detail());
-        }
-        // Keep the root entries (children and tiles) of the piece's slots, and in a slot it
-        // shares the 128³ nodes and tiles of its own offsets; drop the rest.
-        const float bg = g->background();
-        out = openvdb::FloatGrid::create(bg);
-        out->setTransform(g->transform().copy());
-        auto& dst = out->tree().root();
-        auto& src = g->tree().root();
         using ChildT = openvdb::FloatTree::RootNodeType::ChildNodeType;
         using Int1T = ChildT::ChildNodeType;
-        // The root's tiles (table entries without a child), by origin.
-        std::map<openvdb::Coord, std::pair<float, bool>> tiles;
-        for (auto it = src.cbeginValueAll(); it; ++it) tiles[it.getCoord()] = {*it, it.isValueOn()};
+        // Each of the piece's slots is built on its own, in the box of its nodes (plus the margin
+        // that makes the values there the whole build's): the slots of a piece need not be
+        // neighbours (root-table order runs along z, then y, then x), and one box around all of
+        // them could be most of the grid (a piece of 3 of the sphere's 8 slots was the whole
+        // sphere). Built one after the other, only the piece's own nodes stay alive.
+        std::vector<std::size_t> slots;
         int first = 0, end = 0;
-        for (std::size_t i = 0; i < plan.slots.size(); ++i) {
-            if (!plan.nodesOf(spec.index, i, first, end)) continue;
+        for (std::size_t i = 0; i < plan.slots.size(); ++i)
+            if (plan.nodesOf(spec.index, i, first, end)) slots.push_back(i);
+        const double margin = shardMarginVoxels(scene.shape);
+        for (std::size_t k = 0; k < slots.size(); ++k) {
+            const std::size_t i = slots[k];
+            plan.nodesOf(spec.index, i, first, end);
             const openvdb::Coord& o = plan.slots[i];
+            const openvdb::CoordBBox nb = nodesBox(o, first, end);
+            RasterSettings s;
+            s.voxelSize = vs;
+            s.halfWidth = hw;
+            const Bounds box = indexBounds(nb.min(), nb.max(), vs, margin);
+            s.domain = scene.domain ? scene.domain->intersected(box) : box;
+            s.interrupted = interrupted;
+            if (progress) {
+                const double n = double(slots.size());
+                s.progress = [&progress, k, n](double f, const char* what) { progress((double(k) + f) / n, what); };
+            }
+            if (s.domain.isEmpty()) continue;
+            openvdb::FloatGrid::Ptr g;
+            BuildStats part;
+            try {
+                // (Unions are built as the whole build builds them: one pass even where a leaf
+                // crosses the piece's cut; see build_piece.h.)
+                g = detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), &part);
+            } catch (const SceneError& e) {
+                if (!e.file().empty() || e.line() != 0) throw;
+                throw SceneError(scene.fileName, e.pointer(), e.detail());
+            }
+            local.leafShapes = part.leafShapes;
+            local.csgOperations = part.csgOperations;
+            local.redistanced = local.redistanced || part.redistanced;
+            const float bg = g->background();
+            if (!out) {
+                out = openvdb::FloatGrid::create(bg);
+                out->setTransform(g->transform().copy());
+            }
+            // Keep the slot's root entry (child or tile), or in a slot the piece shares, the
+            // 128³ nodes and tiles of its own offsets; drop the rest.
+            auto& dst = out->tree().root();
+            auto& src = g->tree().root();
             ChildT* child = src.template probeNode<ChildT>(o);
-            const auto t = tiles.find(o);
+            float tileValue = bg;
+            bool tileOn = false, tile = false;
+            if (!child) {
+                for (auto it = src.cbeginValueAll(); it; ++it)
+                    if (it.getCoord() == o) tileValue = *it, tileOn = it.isValueOn(), tile = true;
+            }
             if (first == 0 && end == kShardNodesPerSlot) {
                 if (child) {
                     src.template stealNode<ChildT>(o, bg, false); // (returns `child`, now the piece's)
                     dst.addChild(child);
-                } else if (t != tiles.end()) {
-                    dst.addTile(o, t->second.first, t->second.second);
+                } else if (tile) {
+                    dst.addTile(o, tileValue, tileOn);
                 }
                 continue;
             }
@@ -430,7 +454,7 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, co
                     continue;
                 }
                 if (child) value = child->getValue(at), on = child->isValueOn(at);
-                else if (t != tiles.end()) value = t->second.first, on = t->second.second;
+                else if (tile) value = tileValue, on = tileOn;
                 if (on || value != bg) {
                     node->addTile(openvdb::Index(n), value, on);
                     kept = true;
@@ -438,7 +462,8 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, co
             }
             if (kept) dst.addChild(node.release());
         }
-    } else {
+    }
+    if (!out) {
         out = openvdb::FloatGrid::create(float(hw * vs));
         out->setTransform(openvdb::math::Transform::createLinearTransform(vs));
         local.leafShapes = scene.shape.leafCount();

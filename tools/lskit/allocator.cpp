@@ -14,6 +14,8 @@
 // allocator; MALLOC_CONF in the environment still overrides these settings (jemalloc(3)).
 #include "cli.h"
 
+#include <string>
+
 #ifdef LSKIT_HAVE_JEMALLOC
 #include <jemalloc/jemalloc.h>
 
@@ -22,6 +24,8 @@ extern "C" {
 /// on every extent; metadata_thp:auto — huge pages for its own metadata once it is large.
 const char* malloc_conf = "thp:always,metadata_thp:auto";
 }
+#else
+#include <malloc.h>
 #endif
 
 namespace lskit::cli {
@@ -39,6 +43,17 @@ std::string allocatorDescription()
     return std::string("jemalloc ") + version + " (thp: " + thp + ")";
 #else
     return "the system's malloc";
+#endif
+}
+
+void releaseFreedMemory()
+{
+#ifdef LSKIT_HAVE_JEMALLOC
+    // Every arena's dirty and muzzy pages back to the system now, not after their decay time.
+    const std::string purge = "arena." + std::to_string(MALLCTL_ARENAS_ALL) + ".purge";
+    mallctl(purge.c_str(), nullptr, nullptr, nullptr, 0);
+#else
+    malloc_trim(0);
 #endif
 }
 

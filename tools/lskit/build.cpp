@@ -276,7 +276,10 @@ std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene
     constexpr std::size_t kMaxSlots = 4096;
     if (shardSlotCount(scene, vs, hw) > kMaxSlots) return std::nullopt;
     // A piece's peak: the process baseline plus the rest of the whole build's, in proportion to
-    // the piece's estimated grid, plus 10 % for the margin it builds around its nodes.
+    // the piece's estimated grid, plus 20 %: for the margin it builds around its nodes, and for
+    // what the estimate misses (the whole 1/1024 sphere peaks ~4 % above its estimate, and a piece
+    // of it 3 % above its share). The allocator's freed pages go back to the system between
+    // pieces (releaseFreedMemory()).
     // (The nodes' costs are estimated once, the cuts made for each N from them.)
     const ShardPlan base = planShards(scene, 2, vs, hw);
     ShardPlan plan = base;
@@ -292,7 +295,7 @@ std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene
         plan = base.withCount(n);
         worst = 0;
         for (int i = 0; i < n; ++i)
-            worst = std::max(worst, kProcessBaselineBytes + 1.1 * (e.peakBytes - kProcessBaselineBytes) * plan.costOf(i) / total);
+            worst = std::max(worst, kProcessBaselineBytes + 1.2 * (e.peakBytes - kProcessBaselineBytes) * plan.costOf(i) / total);
         if (worst <= limit.bytes) return plan;
         if (std::size_t(n) >= nonEmpty) break; // one 128³ node per piece already
     }
@@ -342,6 +345,9 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
             WriteHooks hooks;
             hooks.interrupted = interruptRequested;
             writeVdb(path, grids, openvdb::MetaMap(), wo, hooks);
+            grids.clear();
+            grid.reset();
+            releaseFreedMemory();
         }
         if (bar.enabled()) bar.update(0.99, "merge");
         WriteHooks hooks;

@@ -71,5 +71,9 @@ std::string formatNumber(double v);
 /// Which malloc this executable runs on and how, for --version: "jemalloc 5.3.0-0-g… (thp: always)"
 /// or "the system's malloc" (defined in allocator.cpp).
 std::string allocatorDescription();
+/// Returns the memory freed so far to the system (jemalloc keeps freed pages for reuse for a few
+/// seconds, glibc at the top of its heaps): between the pieces of an out-of-core build, so that
+/// the next piece's peak does not sit on the last one's leftovers. Defined in allocator.cpp.
+void releaseFreedMemory();
 
 } // namespace lskit::cli

@@ -76,8 +76,10 @@ std::size_t shardSlotCount(const Scene& scene, double voxelSize = 0, double half
 /// the scene's). Deterministic. Throws SceneError when the shape is unbounded and has no domain.
 ShardPlan planShards(const Scene& scene, int count, double voxelSize = 0, double halfWidth = 0);
 
-/// The box piece `index` of `plan` is built in: its nodes' box grown by shardMarginVoxels(), within
-/// the scene's domain (world units; empty for a piece without slots). For estimates of a piece.
+/// The box around all of piece `index`'s nodes, grown by shardMarginVoxels(), within the scene's
+/// domain (world units; empty for a piece without slots). buildShard() does not build this box at
+/// once: it builds each of the piece's slots in its own part of it (a piece's slots need not be
+/// neighbours, and their common box can be most of the grid).
 Bounds shardBuildDomain(const Scene& scene, const ShardPlan& plan, int index, double voxelSize = 0);
 
 /// Builds piece `spec` of `scene`: the level set of buildScene() restricted to the 128³ nodes of
