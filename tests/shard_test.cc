@@ -527,7 +527,7 @@ TEST(OutOfCore, OverTheLimitBuildsPieceByPieceTheSameBytes)
     const std::string scene = writeSceneFile(dir, R"({"lskit": 1, "voxel_size": 0.005, "shape": {"type": "sphere", "radius": 1}})");
     const std::string limit = "48M";
     const auto dry = runCli({"build", scene, "--dry-run", "--max-memory", limit});
-    ASSERT_TRUE(contains(dry.out, "would be refused")) << "the test needs a build over the limit\n" << describe(dry);
+    ASSERT_TRUE(contains(dry.out, "over the limit: the build would go out of core, in ")) << "the test needs a build over the limit\n" << describe(dry);
     const auto whole = dir.path() / "whole.vdb", ooc = dir.path() / "ooc.vdb";
     const auto a = runCli({"build", scene, "-o", whole.string(), "-q"});
     ASSERT_EQ(a.exitCode, 0) << describe(a);
@@ -540,6 +540,9 @@ TEST(OutOfCore, OverTheLimitBuildsPieceByPieceTheSameBytes)
     const auto r = runCli({"build", scene, "-o", (dir.path() / "no.vdb").string(), "--max-memory", "10M"});
     EXPECT_EQ(r.exitCode, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "its largest piece")) << describe(r);
+    const auto dryNo = runCli({"build", scene, "--dry-run", "--max-memory", "10M"});
+    EXPECT_EQ(dryNo.exitCode, 0) << describe(dryNo);
+    EXPECT_TRUE(contains(dryNo.out, "the build would be refused: ") && contains(dryNo.out, "its largest piece")) << describe(dryNo);
     EXPECT_EQ(dir.list(), (std::vector<std::string>{"ooc.vdb", "s.json", "whole.vdb"}));
 }
 

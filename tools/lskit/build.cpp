@@ -95,7 +95,8 @@ std::string describeEstimate(const BuildEstimate& e)
 
 /// Runs before anything is allocated: prints the estimate for --dry-run (returns true: stop
 /// there), or throws InputError (exit 2) when the estimate exceeds the limit.
-bool checkLimits(const LimitOptions& l, const Scene& scene, double vs, double hw)
+/// `overVerdict`: what --dry-run says of a build over the limit (default: that it is refused).
+bool checkLimits(const LimitOptions& l, const Scene& scene, double vs, double hw, const std::string& overVerdict = "")
 {
     const BuildEstimate e = estimateScene(scene, vs, hw);
     const MemoryLimit limit = memoryLimit(l);
@@ -109,7 +110,9 @@ bool checkLimits(const LimitOptions& l, const Scene& scene, double vs, double hw
                       << ps.bounds.max.y << ", " << ps.bounds.max.z << "]\n";
         std::cout
                   << "  limit: " << (limit.bytes > 0 ? formatBytes(limit.bytes) + " (" + limit.source + ")" : limit.source)
-                  << "\n  " << (over ? "the build would be refused (over the limit)" : "the build fits the limit")
+                  << "\n  "
+                  << (!over ? std::string("the build fits the limit")
+                            : !overVerdict.empty() ? overVerdict : std::string("the build would be refused (over the limit)"))
                   << "; nothing written\n";
         return true;
     }
@@ -301,7 +304,10 @@ std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene
     constexpr std::size_t kMaxSlots = 4096;
     if (shardSlotCount(scene, vs, hw) > kMaxSlots) return std::nullopt;
     // A piece's peak: the process baseline plus the rest of the whole build's, in proportion to
-    // the piece's estimated grid, plus 10 % for the margin it builds around its nodes.
+    // the piece's estimated grid, plus 20 %: for the margin it builds around its nodes, and for
+    // what the estimate misses (the whole 1/1024 sphere peaks ~4 % above its estimate, and a piece
+    // of it 3 % above its share). The allocator's freed pages go back to the system between
+    // pieces (releaseFreedMemory()).
     // (The nodes' costs are estimated once, the cuts made for each N from them.)
     const ShardPlan base = planShards(scene, 2, vs, hw);
     ShardPlan plan = base;
@@ -317,7 +323,7 @@ std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene
         plan = base.withCount(n);
         worst = 0;
         for (int i = 0; i < n; ++i)
-            worst = std::max(worst, kProcessBaselineBytes + 1.1 * (e.peakBytes - kProcessBaselineBytes) * plan.costOf(i) / total);
+            worst = std::max(worst, kProcessBaselineBytes + 1.2 * (e.peakBytes - kProcessBaselineBytes) * plan.costOf(i) / total);
         if (worst <= limit.bytes) return plan;
         if (std::size_t(n) >= nonEmpty) break; // one 128³ node per piece already
     }
@@ -367,6 +373,9 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
             WriteHooks hooks;
             hooks.interrupted = interruptRequested;
             writeVdb(path, grids, openvdb::MetaMap(), wo, hooks);
+            grids.clear();
+            grid.reset();
+            releaseFreedMemory();
         }
         if (bar.enabled()) bar.update(0.99, "merge");
         WriteHooks hooks;
@@ -677,7 +686,18 @@ int runBuild(const BuildOptions& o, const Common& c)
     const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
     if (!o.limits.dryRun)
         if (const std::optional<ShardPlan> plan = outOfCorePlan(o, scene)) return runOutOfCoreBuild(o, c, scene, *plan);
-    if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
+    // --dry-run over the limit says what the build would do: go out of core, or be refused and why.
+    std::string overVerdict;
+    if (o.limits.dryRun) {
+        try {
+            if (const std::optional<ShardPlan> plan = outOfCorePlan(o, scene))
+                overVerdict = "over the limit: the build would go out of core, in " + std::to_string(plan->count)
+                              + " pieces built one at a time and streamed into the one output";
+        } catch (const InputError& e) {
+            overVerdict = std::string("the build would be refused: ") + e.what();
+        }
+    }
+    if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth, overVerdict)) return 0;
     // Every output path is checked before any work, and the files are committed together at the
     // end: all of them, or none (an existing output keeps its bytes when a later one fails).
     OutputSet outputs;
