@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <array>
 #include <cstdint>
+#include <cstring>
 #include <atomic>
 #include <cmath>
 #include <limits>
@@ -50,10 +51,17 @@ class Interpolant {
 public:
     Interpolant(const TreeT& tree, double voxelSize) : mAcc(tree), mVs(voxelSize), mInv(1.0 / voxelSize) {}
 
-    double value(const glm::dvec3& world, glm::dvec3& grad)
+    double value(const glm::dvec3& world, glm::dvec3& grad) { return eval<false>(world, grad, nullptr); }
+    /// The value, gradient and Hessian (xx, yy, zz, xy, xz, yz; world units) of the interpolant.
+    /// The Hessian is piecewise (the interpolant is C¹: it jumps across voxel faces).
+    double valueHessian(const glm::dvec3& world, glm::dvec3& grad, double hess[6]) { return eval<true>(world, grad, hess); }
+    double voxelSize() const { return mVs; }
+
+private:
+    template <bool kHess> double eval(const glm::dvec3& world, glm::dvec3& grad, double* hess)
     {
         int i0[3];
-        double w[3][4], dw[3][4];
+        double w[3][4], dw[3][4], ddw[3][4];
         for (int a = 0; a < 3; ++a) {
             const double u = world[a] * mInv, f = std::floor(u), t = u - f, t2 = t * t, t3 = t2 * t;
             i0[a] = int(f) - 1;
@@ -65,6 +73,12 @@ public:
             dw[a][1] = 0.5 * (9 * t2 - 10 * t);
             dw[a][2] = 0.5 * (-9 * t2 + 8 * t + 1);
             dw[a][3] = 0.5 * (3 * t2 - 2 * t);
+            if (kHess) {
+                ddw[a][0] = 0.5 * (-6 * t + 4);
+                ddw[a][1] = 0.5 * (18 * t - 10);
+                ddw[a][2] = 0.5 * (-18 * t + 8);
+                ddw[a][3] = 0.5 * (6 * t - 2);
+            }
         }
         // The 4×4×4 taps lie in at most 2×2×2 leaves: look each up once (s[a] taps along axis a
         // are in the first leaf), then read the buffers directly; a missing leaf is a tile or the
@@ -89,10 +103,10 @@ public:
                     }
         }
         const float* const(&leafData)[2][2][2] = mLeafData;
-        double v = 0, gx = 0, gy = 0, gz = 0;
+        double v = 0, gx = 0, gy = 0, gz = 0, hxx = 0, hyy = 0, hzz = 0, hxy = 0, hxz = 0, hyz = 0;
         for (int i = 0; i < 4; ++i) {
             const int x = i0[0] + i, lx = (x & 7) << 6, a = i >= s[0];
-            double vi = 0, gyi = 0, gzi = 0;
+            double vi = 0, gyi = 0, gzi = 0, hyyi = 0, hyzi = 0, hzzi = 0;
             for (int j = 0; j < 4; ++j) {
                 const int y = i0[1] + j, lxy = lx | ((y & 7) << 3), b = j >= s[1];
                 double row[4];
@@ -101,26 +115,47 @@ public:
                     const float* d = leafData[a][b][k >= s[2]];
                     row[k] = d ? d[lxy | (z & 7)] : mAcc.getValue(Coord(x, y, z));
                 }
-                double vj = 0, gzj = 0;
+                double vj = 0, gzj = 0, hzzj = 0;
                 for (int k = 0; k < 4; ++k) {
                     vj += w[2][k] * row[k];
                     gzj += dw[2][k] * row[k];
+                    if (kHess) hzzj += ddw[2][k] * row[k];
                 }
                 vi += w[1][j] * vj;
                 gyi += dw[1][j] * vj;
                 gzi += w[1][j] * gzj;
+                if (kHess) {
+                    hyyi += ddw[1][j] * vj;
+                    hyzi += dw[1][j] * gzj;
+                    hzzi += w[1][j] * hzzj;
+                }
             }
             v += w[0][i] * vi;
             gx += dw[0][i] * vi;
             gy += w[0][i] * gyi;
             gz += w[0][i] * gzi;
+            if (kHess) {
+                hxx += ddw[0][i] * vi;
+                hyy += w[0][i] * hyyi;
+                hzz += w[0][i] * hzzi;
+                hxy += dw[0][i] * gyi;
+                hxz += dw[0][i] * gzi;
+                hyz += w[0][i] * hyzi;
+            }
         }
         grad = glm::dvec3(gx, gy, gz) * mInv;
+        if (kHess) {
+            const double i2 = mInv * mInv;
+            hess[0] = hxx * i2;
+            hess[1] = hyy * i2;
+            hess[2] = hzz * i2;
+            hess[3] = hxy * i2;
+            hess[4] = hxz * i2;
+            hess[5] = hyz * i2;
+        }
         return v;
     }
-    double voxelSize() const { return mVs; }
 
-private:
     openvdb::tree::ValueAccessor<const TreeT> mAcc;
     double mVs, mInv;
     int mI0[3] = {std::numeric_limits<int>::min(), 0, 0}; // the first tap of the last evaluation
@@ -372,12 +407,93 @@ bool lowerBoundAttainedOnGrid(Interpolant& f, const glm::dvec3& p, double v, dou
     return std::abs(f.value(x, g) - c) < 1e-3 * vs;
 }
 
+/// A point of the input's surface {φ̃ = 0} (world units) with its unit outward normal and the
+/// Hessian of φ̃ divided by |∇φ̃| there (xx, yy, zz, xy, xz, yz; 1/world units): the surface's
+/// normal curvature in a tangent direction τ̂ is τ̂ᵀHτ̂ (positive where it is convex).
+struct SurfaceSeed {
+    glm::dvec3 foot, normal;
+    double hess[6];
+    double curvature; // the Frobenius norm of hess: a bound on the principal curvatures' magnitude
+};
+
+inline double quadForm(const double h[6], const glm::dvec3& a)
+{
+    return h[0] * a.x * a.x + h[1] * a.y * a.y + h[2] * a.z * a.z + 2 * (h[3] * a.x * a.y + h[4] * a.x * a.z + h[5] * a.y * a.z);
+}
+
+/// The signed distance (along the seed's normal: > 0 outside) from x to the surface as the seed's
+/// osculating circle in the plane through the seed's normal and x models it: exact for a plane
+/// and a sphere, second order in the tangential offset elsewhere (for an offset within a voxel of
+/// x's own foot, a few 1e-4 voxel on a cylinder of 50 voxels). NaN where x lies beyond the circle's
+/// centre (the seed cannot be x's nearest there). `dir`: the unit gradient of that distance at x.
+inline double modelDistance(const SurfaceSeed& s, const glm::dvec3& x, glm::dvec3* dir = nullptr)
+{
+    const glm::dvec3 r = x - s.foot;
+    const double h = glm::dot(r, s.normal);
+    const glm::dvec3 tau = r - h * s.normal;
+    const double s2 = glm::dot(tau, tau);
+    const double k = s2 > 0 ? quadForm(s.hess, tau) / s2 : 0.0;
+    const double a = 1 + k * h;
+    if (!(a > 0.05)) return std::numeric_limits<double>::quiet_NaN();
+    if (dir) *dir = glm::normalize(a * s.normal + k * tau);
+    // |x − c| − ρ for the circle of radius ρ = 1/k, written so that k → 0 is the plane's h.
+    return h + s2 * k / (a * (1 + std::sqrt(1 + s2 * k * k / (a * a))));
+}
+
+/// The input's surface as seeds (feet of the voxels next to it) and, for every voxel of the
+/// extended band, the seed nearest to it (by the seeds' modelDistance): see extendBandScatter().
+struct ScatterModel {
+    std::vector<SurfaceSeed> seeds;
+    LeafRegistry reg;
+    std::vector<std::unique_ptr<int32_t[]>> best; // per leaf of reg, per voxel: the seed, −1: none
+    const openvdb::math::Transform* xf = nullptr;
+    /// The seed of the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n, or −1.
+    int32_t seedAt(int32_t n, int x, int y, int z) const
+    {
+        const int64_t q = reg.at(n, x, y, z);
+        return q < 0 ? -1 : best[q >> 9][q & 511];
+    }
+};
+
+/// lowerBoundAttainedOnGrid() by the model instead of the interpolant: the point y = p + (c − v)·n
+/// (n the direction of the model's gradient at p, v p's exact distance) lies on {D = c} when the
+/// seeds of y's voxel and of its six face neighbours put it there to 3e-3 voxel (near a crease
+/// another part of the surface is nearer to y: the bound is not attained). p is the voxel at
+/// local (lx, ly, lz) of the model's leaf n (origin `origin`). False (project) without seeds.
+bool lowerBoundAttainedByModel(const ScatterModel& m, int32_t n, const Coord& origin, int lx, int ly, int lz,
+                               const glm::dvec3& p, double v, double c, double vs)
+{
+    const int32_t sp = m.seedAt(n, lx, ly, lz);
+    if (sp < 0) return false;
+    glm::dvec3 dir;
+    if (!std::isfinite(modelDistance(m.seeds[sp], p, &dir))) return false;
+    const glm::dvec3 y = p + (c - v) * dir;
+    const openvdb::Vec3d yi = m.xf->worldToIndex(openvdb::Vec3d(y.x, y.y, y.z));
+    const int cx = int(std::floor(yi.x() + 0.5)) - origin.x(), cy = int(std::floor(yi.y() + 0.5)) - origin.y(),
+              cz = int(std::floor(yi.z() + 0.5)) - origin.z();
+    if (std::min({cx, cy, cz}) < -7 || std::max({cx, cy, cz}) > 14) return false;
+    static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+    const double sgn = c < 0 ? -1.0 : 1.0;
+    double best = std::numeric_limits<double>::infinity();
+    int32_t seen[7];
+    int nSeen = 0;
+    for (const auto& o : kOff) {
+        const int32_t s = m.seedAt(n, cx + o[0], cy + o[1], cz + o[2]);
+        if (s < 0 || std::find(seen, seen + nSeen, s) != seen + nSeen) continue;
+        seen[nSeen++] = s;
+        const double d = sgn * modelDistance(m.seeds[s], y);
+        if (d < best) best = d; // NaN compares false: skipped
+    }
+    return std::isfinite(best) && std::abs(best - sgn * c) < 3e-3 * vs;
+}
+
 /// The distance of every active voxel of `grid` (band covering the levels) to the boundary of
 /// {φ̃ ≤ c} (shell = false, c = level) or of the wall {|φ̃| ≤ c} (shell = true, c = t/2 > 0).
 /// With `only`, just the voxels active in it are projected; the others take φ − c as it is
 /// (the smoothing filters: only where the filtered field is not yet a distance, badGradient()).
 openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double level, bool shell,
-                                         const LevelSetOpSettings& settings, const openvdb::MaskTree* only = nullptr)
+                                         const LevelSetOpSettings& settings, const openvdb::MaskTree* only = nullptr,
+                                         const ScatterModel* model = nullptr)
 {
     checkHalfWidth(settings.halfWidth);
     const double vs = grid.voxelSize()[0];
@@ -396,6 +512,7 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
             Interpolant f(grid.tree(), vs);
             float* data = leaf.buffer().data();
             const openvdb::MaskTree::LeafNodeType* onlyLeaf = only ? only->probeConstLeaf(leaf.origin()) : nullptr;
+            const int32_t modelLeaf = model ? model->reg.find(leaf.origin()) : -1;
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const double v = data[it.pos()];
                 const double c = shell ? std::copysign(level, v) : level;
@@ -418,7 +535,13 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                     data[it.pos()] = float(e);
                     continue;
                 }
-                if (exactInput && !settings.inputField && lowerBoundAttainedOnGrid(f, p, v, c, vs)) {
+                // With a scatter model its seeds test the bound (no interpolant evaluation); where
+                // they do not confirm it, the interpolant's two evaluations, then the projection.
+                const int pos = int(it.pos());
+                if (exactInput && !settings.inputField &&
+                    ((modelLeaf >= 0 && lowerBoundAttainedByModel(*model, modelLeaf, leaf.origin(), pos >> 6, (pos >> 3) & 7,
+                                                                  pos & 7, p, v, c, vs)) ||
+                     lowerBoundAttainedOnGrid(f, p, v, c, vs))) {
                     data[it.pos()] = float(e);
                     continue;
                 }
@@ -484,6 +607,8 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
 
 openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
                                         double exactHi, const std::function<bool()>& interrupted);
+openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
+                                          double exactHi, ScatterModel& model, const std::function<bool()>& interrupted);
 
 /// The input extended to cover the levels [lo, hi] widened by the result's band plus the
 /// interpolant's reach (3 voxels) on the sides where voxels are projected; `exactAbove`
@@ -491,7 +616,8 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
 /// The result's band is settings.halfWidth voxels on both sides, or wBelow / wAbove voxels below
 /// lo / above hi when given (≥ 0).
 openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, double hi, const LevelSetOpSettings& s,
-                                bool exactBelow = false, bool exactAbove = false, double wBelow = -1, double wAbove = -1)
+                                bool exactBelow = false, bool exactAbove = false, double wBelow = -1, double wAbove = -1,
+                                ScatterModel* model = nullptr)
 {
     const double vs = grid.voxelSize()[0], reach = 3.5 * vs;
     const double wLo = (wBelow < 0 ? s.halfWidth : wBelow) * vs, wHi = (wAbove < 0 ? s.halfWidth : wAbove) * vs;
@@ -507,6 +633,7 @@ openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, doubl
     // so that the band's edge is whole).
     const double exactLo = !exact ? below : exactBelow ? lo - wLo : lo - std::max(wLo, reach);
     const double exactHi = !exact ? above : exactAbove ? hi + wHi : hi + std::max(wHi, reach);
+    if (model) return extendBandScatter(grid, below, above, exactLo, exactHi, *model, s.interrupted);
     return extendBandExact(grid, below, above, exactLo, exactHi, s.interrupted);
 }
 
@@ -888,6 +1015,314 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
     return out;
 }
 
+
+/// extendBandExact() by scattering feet instead of sweeping the slab: the voxels of the input
+/// next to its surface (|φ| < 0.6 voxel) give seeds (their foot on φ̃'s zero set by Newton steps,
+/// the normal and the curvature there: SurfaceSeed); each seed paints the voxels along its normal
+/// ray over the range of distances wanted with (|x − foot|, seed number), the minimum kept per
+/// voxel (a 64-bit atomic minimum: the same result in any order, so reproducible); where the
+/// surface curves so that the rays fan out by more than a voxel and a half, a cube around each
+/// sample. Then every voxel painted or face-adjacent to a painted one takes the smallest
+/// modelDistance() over its own and its six face neighbours' seeds (rays converge and cross on
+/// concave parts: the minimum is the nearest part), and keeps that seed (`model`, for
+/// lowerBoundAttainedByModel). In [exactLo, exactHi] a value is refined on φ̃'s zero set
+/// (projectToLevel from the best seed's foot, kept when below every foot's distance) where the
+/// models of the seeds whose feet lie within 1.5 voxels of the best one disagree by more than
+/// 2e-3 voxel or the model exceeds the nearest foot's distance (high or varying curvature).
+/// Rays start where the input's band ends (its values are exact distances): a voxel whose nearest
+/// surface part is nearer than the range asked for is painted by that part and left out.
+openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
+                                          double exactHi, ScatterModel& model, const std::function<bool()>& interrupted)
+{
+    checkLevelSetGrid(grid);
+    const double vs = grid.voxelSize()[0], inv = 1.0 / vs;
+    const float bgIn = grid.background();
+    const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
+    const openvdb::math::Transform& xf = grid.transform();
+    model.xf = &xf;
+    Poller poll{interrupted};
+
+    // Seeds, per input leaf (then in leaf order: reproducible).
+    {
+        openvdb::tree::LeafManager<const TreeT> leaves(grid.tree());
+        std::vector<std::vector<SurfaceSeed>> perLeaf(leaves.leafCount());
+        leaves.foreach([&](const LeafT& leaf, size_t ln) {
+            if (poll()) return;
+            Interpolant f(grid.tree(), vs);
+            openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+            const float* d = leaf.buffer().data();
+            const Coord o = leaf.origin();
+            auto at = [&](int x, int y, int z) {
+                return ((x | y | z) & ~7) == 0 ? d[(x << 6) | (y << 3) | z] : acc.getValue(o.offsetBy(x, y, z));
+            };
+            for (auto it = leaf.cbeginValueOn(); it; ++it) {
+                const int pos = int(it.pos());
+                const double v = d[pos];
+                if (!(std::abs(v) < 0.6 * vs)) continue;
+                const glm::dvec3 p = worldOf(xf, it.getCoord());
+                // The first Newton step by the grid's central differences (the interpolant takes
+                // the grid's values at voxel centres), the second by the interpolant at the
+                // point reached, which also gives the normal and the Hessian there.
+                const int lx = pos >> 6, ly = (pos >> 3) & 7, lz = pos & 7;
+                glm::dvec3 g(at(lx + 1, ly, lz) - at(lx - 1, ly, lz), at(lx, ly + 1, lz) - at(lx, ly - 1, lz),
+                             at(lx, ly, lz + 1) - at(lx, ly, lz - 1));
+                g *= 0.5 / vs;
+                double g2 = glm::dot(g, g);
+                if (!(g2 > 0.25)) continue;
+                glm::dvec3 x = p - (v / g2) * g;
+                SurfaceSeed s;
+                double fv = f.valueHessian(x, g, s.hess);
+                for (int k = 0; k < 4 && !(std::abs(fv) < 1e-2 * vs); ++k) { // far from linear: more steps
+                    g2 = glm::dot(g, g);
+                    if (!(g2 > 1e-4)) break;
+                    x -= (fv / g2) * g;
+                    fv = f.valueHessian(x, g, s.hess);
+                }
+                if (!(std::abs(fv) < 1e-2 * vs) || glm::dot(x - p, x - p) > 2.25 * vs * vs) continue;
+                const double gl = glm::length(g);
+                if (!(gl > 0.5)) continue;
+                // One more Newton step without evaluating again: off the zero set by O(fv²).
+                s.foot = x - (fv / (gl * gl)) * g;
+                s.normal = g / gl;
+                double fro = 0;
+                for (int a = 0; a < 6; ++a) {
+                    s.hess[a] /= gl;
+                    fro += (a < 3 ? 1 : 2) * s.hess[a] * s.hess[a];
+                }
+                s.curvature = std::sqrt(fro);
+                perLeaf[ln].push_back(s);
+            }
+        });
+        poll.check();
+        for (auto& v : perLeaf) model.seeds.insert(model.seeds.end(), v.begin(), v.end());
+    }
+    if (model.seeds.empty()) throw EmptyResult("the level set has no surface to extend the band from");
+    const size_t nSeeds = model.seeds.size();
+    if (nSeeds >= size_t(std::numeric_limits<int32_t>::max())) throw InputError("the level set's surface is too large");
+
+    // The range of the rays (voxels along the normal): [lo, hi] and, on a side beyond the input's
+    // band, from where its band ends (its values are exact there), one voxel more either way.
+    const double edge = std::max(0.0, double(bgIn) - 2 * vs);
+    double tlo = lo, thi = hi;
+    if (lo > 0) tlo = std::min(lo, edge);
+    if (hi < 0) thi = std::max(hi, -edge);
+    tlo = tlo * inv - 1;
+    thi = thi * inv + 1;
+    const int nSteps = std::max(1, int(std::ceil((thi - tlo) * 2)));
+    // Calls fn(voxel, r) for the samples of seed i's ray: the nearest voxel (index space) and the
+    // half width r of the cube painted around it (0: the voxel alone).
+    auto forRay = [&](size_t i, auto&& fn) {
+        const SurfaceSeed& s = model.seeds[i];
+        const openvdb::Vec3d fi = xf.worldToIndex(openvdb::Vec3d(s.foot.x, s.foot.y, s.foot.z));
+        const double kv = s.curvature * vs;
+        Coord last(std::numeric_limits<int>::min());
+        for (int k = 0; k <= nSteps; ++k) {
+            const double t = tlo + (thi - tlo) * k / nSteps;
+            const Coord c(int(std::floor(fi.x() + t * s.normal.x + 0.5)), int(std::floor(fi.y() + t * s.normal.y + 0.5)),
+                          int(std::floor(fi.z() + t * s.normal.z + 0.5)));
+            const double spread = 1 + std::abs(t) * kv;
+            const int r = spread <= 1.6 ? 0 : std::min(4, int(std::ceil(0.5 * spread)));
+            if (r == 0 && c == last) continue;
+            last = c;
+            fn(c, r, fi);
+        }
+    };
+    // The leaves the rays reach (in chunks of seeds, merged in order), registered serially.
+    {
+        const size_t nChunks = std::min<size_t>(256, nSeeds);
+        std::vector<std::vector<Coord>> origins(nChunks);
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, nChunks), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t ch = r.begin(); ch < r.end(); ++ch) {
+                std::vector<Coord>& o = origins[ch];
+                Coord lastO(std::numeric_limits<int>::min());
+                for (size_t i = nSeeds * ch / nChunks; i < nSeeds * (ch + 1) / nChunks; ++i)
+                    forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d&) {
+                        for (int a = -1; a <= 1; a += 2)
+                            for (int b = -1; b <= 1; b += 2)
+                                for (int e = -1; e <= 1; e += 2) {
+                                    const Coord q(c.x() + a * rr, c.y() + b * rr, c.z() + e * rr);
+                                    const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
+                                    if (oq != lastO) o.push_back(oq);
+                                    lastO = oq;
+                                    if (rr == 0) return;
+                                }
+                    });
+                std::sort(o.begin(), o.end());
+                o.erase(std::unique(o.begin(), o.end()), o.end());
+            }
+        });
+        std::vector<Coord> all;
+        for (auto& o : origins) all.insert(all.end(), o.begin(), o.end());
+        std::sort(all.begin(), all.end());
+        all.erase(std::unique(all.begin(), all.end()), all.end());
+        // Every input leaf too (its voxels take seeds for the bound test), then the rays'.
+        for (auto it = grid.tree().cbeginLeaf(); it; ++it) model.reg.add(it->origin());
+        for (const Coord& o : all) model.reg.add(o);
+    }
+    const size_t nLeaves = model.reg.size();
+    // Paint: per voxel the smallest (|x − foot| as float bits, seed number).
+    constexpr uint64_t kNone = ~uint64_t(0);
+    std::vector<std::unique_ptr<std::atomic<uint64_t>[]>> paint(nLeaves);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t n = r.begin(); n < r.end(); ++n) {
+            paint[n].reset(new std::atomic<uint64_t>[512]);
+            for (int p = 0; p < 512; ++p) paint[n][p].store(kNone, std::memory_order_relaxed);
+        }
+    });
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
+        if (poll()) return;
+        Coord lastO(std::numeric_limits<int>::min());
+        int32_t lastN = -1;
+        for (size_t i = r.begin(); i < r.end(); ++i)
+            forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
+                for (int a = -rr; a <= rr; ++a)
+                    for (int b = -rr; b <= rr; ++b)
+                        for (int e = -rr; e <= rr; ++e) {
+                            const Coord q(c.x() + a, c.y() + b, c.z() + e);
+                            const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
+                            if (oq != lastO) {
+                                lastO = oq;
+                                lastN = model.reg.find(oq);
+                            }
+                            if (lastN < 0) continue;
+                            const double dx = q.x() - fi.x(), dy = q.y() - fi.y(), dz = q.z() - fi.z();
+                            const float ub = float(std::sqrt(dx * dx + dy * dy + dz * dz) * vs);
+                            uint32_t bits;
+                            std::memcpy(&bits, &ub, 4);
+                            const uint64_t key = (uint64_t(bits) << 32) | uint64_t(i);
+                            std::atomic<uint64_t>& slot = paint[lastN][((q.x() & 7) << 6) | ((q.y() & 7) << 3) | (q.z() & 7)];
+                            uint64_t cur = slot.load(std::memory_order_relaxed);
+                            while (key < cur && !slot.compare_exchange_weak(cur, key, std::memory_order_relaxed)) {}
+                        }
+            });
+    });
+    poll.check();
+
+    // Per voxel painted or next to one: the nearest seed by the models of its own and its face
+    // neighbours' seeds; the new voxels' values (beyond the input's band, in [lo, hi] widened by a
+    // voxel) into per-leaf lists, written after.
+    model.best.resize(nLeaves);
+    std::vector<std::vector<std::pair<uint16_t, float>>> values(nLeaves);
+    auto seedOf = [&](int32_t n, int x, int y, int z) -> int32_t {
+        const int64_t q = model.reg.at(n, x, y, z);
+        if (q < 0) return -1;
+        const uint64_t v = paint[q >> 9][q & 511].load(std::memory_order_relaxed);
+        return v == kNone ? -1 : int32_t(v & 0xffffffffu);
+    };
+    // The painted voxels as bits, dilated by one voxel (26 neighbours): the voxels to visit.
+    std::vector<LeafBits> painted(nLeaves), visit;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t n = r.begin(); n < r.end(); ++n)
+            for (int pos = 0; pos < 512; ++pos)
+                if (paint[n][pos].load(std::memory_order_relaxed) != kNone)
+                    painted[n].w[pos >> 6] |= uint64_t(1) << (pos & 63);
+    });
+    dilate26(model.reg, painted, visit);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
+        openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+        Interpolant f(grid.tree(), vs);
+        for (size_t nn = r.begin(); nn < r.end(); ++nn) {
+            const int32_t n = int32_t(nn);
+            model.best[n].reset(new int32_t[512]);
+            int32_t* bestOf = model.best[n].get();
+            std::fill(bestOf, bestOf + 512, -1);
+            if (poll()) continue;
+            const Coord origin = model.reg.origin(n);
+            const LeafT* inLeaf = acc.probeConstLeaf(origin);
+            const glm::dvec3 wo = worldOf(xf, origin); // the map is a uniform scale and a translation
+            for (int wx = 0; wx < 8; ++wx)
+                for (uint64_t bits = visit[n].w[wx]; bits; bits &= bits - 1) {
+                const int pos = (wx << 6) | __builtin_ctzll(bits);
+                const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
+                // The seeds of the voxel and its face neighbours; where the rays left a gap
+                // (they fan out on convex parts), of all 26 neighbours.
+                int32_t cand[27];
+                int nc = 0;
+                static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+                for (const auto& o : kOff) {
+                    const int32_t s = seedOf(n, x + o[0], y + o[1], z + o[2]);
+                    if (s >= 0 && std::find(cand, cand + nc, s) == cand + nc) cand[nc++] = s;
+                }
+                if (nc == 0)
+                    for (int a = -1; a <= 1; ++a)
+                        for (int b = -1; b <= 1; ++b)
+                            for (int e = -1; e <= 1; ++e) {
+                                if (std::abs(a) + std::abs(b) + std::abs(e) < 2) continue; // done above
+                                const int32_t s = seedOf(n, x + a, y + b, z + e);
+                                if (s >= 0 && std::find(cand, cand + nc, s) == cand + nc) cand[nc++] = s;
+                            }
+                if (nc == 0) continue;
+                const bool inBand = inLeaf && inLeaf->isValueOn(pos);
+                if (inBand) { // exact already: the seed only directs the bound test
+                    bestOf[pos] = cand[0];
+                    continue;
+                }
+                // Beyond the input's band the side is the nearest foot's (|D| ≥ 1.4 voxels there).
+                const glm::dvec3 p = wo + vs * glm::dvec3(x, y, z);
+                double ub = std::numeric_limits<double>::infinity();
+                int kub = 0;
+                double ubk[27];
+                for (int k = 0; k < nc; ++k) {
+                    const glm::dvec3 r = p - model.seeds[cand[k]].foot;
+                    ubk[k] = glm::dot(r, r);
+                    if (ubk[k] < ub) { ub = ubk[k]; kub = k; }
+                }
+                ub = std::sqrt(ub);
+                const double sgn = glm::dot(p - model.seeds[cand[kub]].foot, model.seeds[cand[kub]].normal) < 0 ? -1.0 : 1.0;
+                // Range test on the upper bound first where it decides (the near side's edge).
+                if ((sgn > 0 && ub < lo - 2 * vs) || (sgn < 0 && -ub > hi + 2 * vs)) continue;
+                const bool exactHere = sgn * ub >= exactLo - 1.5 * vs && sgn * ub <= exactHi + 1.5 * vs;
+                double best = std::numeric_limits<double>::infinity();
+                int32_t bestS = -1;
+                double md[27];
+                for (int k = 0; k < nc; ++k) {
+                    // Outside the exact range (the interpolant's gradient only) the nearest foot's model.
+                    if (!exactHere && k != kub) { md[k] = std::numeric_limits<double>::quiet_NaN(); continue; }
+                    md[k] = sgn * modelDistance(model.seeds[cand[k]], p);
+                    if (md[k] >= 0 && md[k] < best) {
+                        best = md[k];
+                        bestS = cand[k];
+                    }
+                }
+                if (bestS < 0) continue;
+                bestOf[pos] = bestS;
+                double dist = best;
+                const double est = sgn * best;
+                if (est < lo - vs || est > hi + vs || !(best < double(bgNew))) continue;
+                if (est >= exactLo - 0.5 * vs && est <= exactHi + 0.5 * vs) {
+                    bool refine = best > ub + 1e-4 * vs;
+                    const glm::dvec3& fb = model.seeds[bestS].foot;
+                    for (int k = 0; k < nc && !refine; ++k) {
+                        if (cand[k] == bestS || glm::dot(model.seeds[cand[k]].foot - fb, model.seeds[cand[k]].foot - fb) > 2.25 * vs * vs)
+                            continue;
+                        if (!(std::abs(md[k] - best) <= 2e-3 * vs)) refine = true;
+                    }
+                    if (refine) {
+                        glm::dvec3 xx;
+                        dist = ub;
+                        if (projectToLevel(f, p, 0.0, fb, xx)) dist = std::min(dist, glm::length(p - xx));
+                    }
+                }
+                values[n].emplace_back(uint16_t(pos), float(sgn * dist));
+            }
+        }
+    });
+    poll.check();
+    paint.clear();
+
+    openvdb::FloatGrid::Ptr out = grid.deepCopy();
+    openvdb::tools::changeLevelSetBackground(out->tree(), bgNew);
+    std::vector<LeafT*> outLeaf(nLeaves, nullptr);
+    for (size_t n = 0; n < nLeaves; ++n)
+        if (!values[n].empty()) outLeaf[n] = out->tree().touchLeaf(model.reg.origin(int32_t(n)));
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t n = r.begin(); n < r.end(); ++n)
+            for (const auto& [pos, v] : values[n]) outLeaf[n]->setValueOn(pos, v);
+    });
+    openvdb::tools::pruneLevelSet(out->tree());
+    return out;
+}
+
 } // namespace
 
 openvdb::FloatGrid::Ptr extendBand(const openvdb::FloatGrid& grid, double lo, double hi,
@@ -910,8 +1345,12 @@ openvdb::FloatGrid::Ptr offsetBand(const openvdb::FloatGrid& grid, double d, con
 {
     LevelSetOpSettings t = s;
     t.halfWidth = std::max(wBelow, wAbove);
-    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, t, d < 0, d > 0, wBelow, wAbove);
-    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, t);
+    // An exact grid without an analytic field (`lskit filter`, the second stage of an opening or
+    // closing): the band by scattering feet, and its seeds test the lower bounds.
+    ScatterModel model;
+    const bool scatter = s.exactInput && !s.inputField;
+    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, t, d < 0, d > 0, wBelow, wAbove, scatter ? &model : nullptr);
+    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, t, nullptr, scatter ? &model : nullptr);
     if (out->activeVoxelCount() == 0 || !hasInside(*out))
         throw EmptyResult(d < 0 ? "the erosion by " + show(-d) + " removes the whole shape (nothing is thicker than "
                                       + show(-2 * d) + ")"
