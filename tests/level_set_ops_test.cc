@@ -118,6 +118,46 @@ TEST(LevelSetOps, DeepErosionOfGridSphereIsExactNearTheAxes)
     EXPECT_LT(c.maxErr, 0.01) << "voxels";
 }
 
+// The signed distance of the union of the balls of radius R at x = ∓h (h < R): outside the
+// nearer ball's; inside the distance to the exposed part of either sphere, which near the
+// crease circle (radius √(R² − h²) in the plane x = 0) is the distance to that circle.
+double unionOfBalls(const glm::dvec3& p, double h, double R)
+{
+    const glm::dvec3 c[2] = {{-h, 0, 0}, {h, 0, 0}};
+    const double outside = std::min(glm::length(p - c[0]), glm::length(p - c[1])) - R;
+    if (outside >= 0) return outside;
+    const double circle = std::hypot(p.x, std::hypot(p.y, p.z) - std::sqrt(R * R - h * h));
+    double best = 1e9;
+    for (int i = 0; i < 2; ++i) {
+        const glm::dvec3 foot = c[i] + R * glm::normalize(p - c[i]);
+        best = std::min(best, glm::length(foot - c[1 - i]) >= R ? R - glm::length(p - c[i]) : circle);
+    }
+    return -best;
+}
+
+// A grid offset where the fronts from two parts of the surface meet: the dilation by 5 voxels of
+// the union of two overlapping balls is the union of the bigger balls, whose surface has a
+// concave crease circle. The input's crease, rounded by the grid's interpolant, focuses the rays
+// of the scattered feet within the offset: the offset takes the layered, projecting path. The
+// band is whole and within 0.01 voxel of the sharp union's distance everywhere but within two
+// voxels of the crease plane, where it is the distance to the interpolant's rounded crease (0.063
+// voxel off the sharp one, by either path): within 0.1 voxel there.
+TEST(LevelSetOps, DilationOfGridUnionIsExactAwayFromTheRoundedCrease)
+{
+    const auto g = lskit::buildScene(scene(R"({"type": "union", "children": [
+        {"type": "sphere", "radius": 0.25, "center": [-0.15, 0, 0]}, {"type": "sphere", "radius": 0.25, "center": [0.15, 0, 0]}]})"));
+    const auto out = lskit::offsetLevelSet(*g, 0.1);
+    const auto exact = [](const glm::dvec3& p) { return unionOfBalls(p, 0.15, 0.35); };
+    const openvdb::CoordBBox box(openvdb::Coord(-28, -21, -21), openvdb::Coord(28, 21, 21));
+    const Compare c = compare(*out, exact, box, [](const glm::dvec3& p) { return std::abs(p.x) > 0.05; });
+    EXPECT_GT(c.checked, 10000u);
+    EXPECT_EQ(c.wrongSet, 0u);
+    EXPECT_LT(c.maxErr, 0.01) << "voxels";
+    const Compare cc = compare(*out, exact, box, [](const glm::dvec3& p) { return std::abs(p.x) < 0.05; });
+    EXPECT_GT(cc.checked, 1000u);
+    EXPECT_LT(cc.maxErr, 0.1) << "voxels near the crease";
+}
+
 // The same defect in the operations that erode: a 20-voxel shell (10 voxels inward) and an
 // opening by 10 voxels at voxel 0.02 had holes in their bands (120 and 72 voxels missing).
 TEST(LevelSetOps, ThickShellAndDeepOpeningOfGridSphereHaveNoHoles)

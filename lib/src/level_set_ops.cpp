@@ -9,6 +9,7 @@
 #include <openvdb/tools/LevelSetFilter.h>
 #include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/Prune.h>
+#include <openvdb/tools/SignedFloodFill.h>
 #include <openvdb/tree/LeafManager.h>
 
 #include <tbb/blocked_range.h>
@@ -413,7 +414,7 @@ bool lowerBoundAttainedOnGrid(Interpolant& f, const glm::dvec3& p, double v, dou
 struct SurfaceSeed {
     glm::dvec3 foot, normal;
     double hess[6];
-    double curvature; // the Frobenius norm of hess: a bound on the principal curvatures' magnitude
+    double convex, concave; // max(κ1, 0) and max(−κ2, 0) of the principal curvatures κ1 ≥ κ2
 };
 
 inline double quadForm(const double h[6], const glm::dvec3& a)
@@ -446,6 +447,13 @@ struct ScatterModel {
     std::vector<SurfaceSeed> seeds;
     LeafRegistry reg;
     std::vector<std::unique_ptr<int32_t[]>> best; // per leaf of reg, per voxel: the seed, −1: none
+    /// Per leaf of reg, per voxel: the signed distance in the range asked for (the input's own in
+    /// its band; NaN: none).
+    std::vector<std::unique_ptr<float[]>> dist;
+    /// Set where the model is not to be trusted: a seed's curvature times the
+    /// rays' reach is above 0.5 (near a focal point, or a crease the interpolant rounds), or a
+    /// voxel in the range has no seed whose model holds there.
+    std::atomic<bool> failed{false};
     const openvdb::math::Transform* xf = nullptr;
     /// The seed of the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n, or −1.
     int32_t seedAt(int32_t n, int x, int y, int z) const
@@ -457,9 +465,11 @@ struct ScatterModel {
 
 /// lowerBoundAttainedOnGrid() by the model instead of the interpolant: the point y = p + (c − v)·n
 /// (n the direction of the model's gradient at p, v p's exact distance) lies on {D = c} when the
-/// seeds of y's voxel and of its six face neighbours put it there to 3e-3 voxel (near a crease
-/// another part of the surface is nearer to y: the bound is not attained). p is the voxel at
-/// local (lx, ly, lz) of the model's leaf n (origin `origin`). False (project) without seeds.
+/// seeds of y's voxel and of its six face neighbours put it there to 5e-3 voxel (near a crease
+/// another part of the surface is nearer to y: the bound is not attained; where D(y) = c − δ the
+/// bound accepted is off by at most about δ, so a tolerance of half the 0.01 voxel the offsets
+/// keep; the models themselves are off by up to 4e-3 voxel at y on a sphere of 25 voxels). p is
+/// the voxel at local (lx, ly, lz) of the model's leaf n (origin `origin`). False without seeds.
 bool lowerBoundAttainedByModel(const ScatterModel& m, int32_t n, const Coord& origin, int lx, int ly, int lz,
                                const glm::dvec3& p, double v, double c, double vs)
 {
@@ -484,7 +494,7 @@ bool lowerBoundAttainedByModel(const ScatterModel& m, int32_t n, const Coord& or
         const double d = sgn * modelDistance(m.seeds[s], y);
         if (d < best) best = d; // NaN compares false: skipped
     }
-    return std::isfinite(best) && std::abs(best - sgn * c) < 3e-3 * vs;
+    return std::isfinite(best) && std::abs(best - sgn * c) < 5e-3 * vs;
 }
 
 /// The distance of every active voxel of `grid` (band covering the levels) to the boundary of
@@ -492,8 +502,7 @@ bool lowerBoundAttainedByModel(const ScatterModel& m, int32_t n, const Coord& or
 /// With `only`, just the voxels active in it are projected; the others take φ − c as it is
 /// (the smoothing filters: only where the filtered field is not yet a distance, badGradient()).
 openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double level, bool shell,
-                                         const LevelSetOpSettings& settings, const openvdb::MaskTree* only = nullptr,
-                                         const ScatterModel* model = nullptr)
+                                         const LevelSetOpSettings& settings, const openvdb::MaskTree* only = nullptr)
 {
     checkHalfWidth(settings.halfWidth);
     const double vs = grid.voxelSize()[0];
@@ -512,7 +521,6 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
             Interpolant f(grid.tree(), vs);
             float* data = leaf.buffer().data();
             const openvdb::MaskTree::LeafNodeType* onlyLeaf = only ? only->probeConstLeaf(leaf.origin()) : nullptr;
-            const int32_t modelLeaf = model ? model->reg.find(leaf.origin()) : -1;
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const double v = data[it.pos()];
                 const double c = shell ? std::copysign(level, v) : level;
@@ -535,13 +543,7 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                     data[it.pos()] = float(e);
                     continue;
                 }
-                // With a scatter model its seeds test the bound (no interpolant evaluation); where
-                // they do not confirm it, the interpolant's two evaluations, then the projection.
-                const int pos = int(it.pos());
-                if (exactInput && !settings.inputField &&
-                    ((modelLeaf >= 0 && lowerBoundAttainedByModel(*model, modelLeaf, leaf.origin(), pos >> 6, (pos >> 3) & 7,
-                                                                  pos & 7, p, v, c, vs)) ||
-                     lowerBoundAttainedOnGrid(f, p, v, c, vs))) {
+                if (exactInput && !settings.inputField && lowerBoundAttainedOnGrid(f, p, v, c, vs)) {
                     data[it.pos()] = float(e);
                     continue;
                 }
@@ -607,8 +609,10 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
 
 openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
                                         double exactHi, const std::function<bool()>& interrupted);
-openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
-                                          double exactHi, ScatterModel& model, const std::function<bool()>& interrupted);
+void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
+                       ScatterModel& model, const std::function<bool()>& interrupted);
+openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d, double wBelow, double wAbove,
+                                        const LevelSetOpSettings& s);
 
 /// The input extended to cover the levels [lo, hi] widened by the result's band plus the
 /// interpolant's reach (3 voxels) on the sides where voxels are projected; `exactAbove`
@@ -616,8 +620,7 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
 /// The result's band is settings.halfWidth voxels on both sides, or wBelow / wAbove voxels below
 /// lo / above hi when given (≥ 0).
 openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, double hi, const LevelSetOpSettings& s,
-                                bool exactBelow = false, bool exactAbove = false, double wBelow = -1, double wAbove = -1,
-                                ScatterModel* model = nullptr)
+                                bool exactBelow = false, bool exactAbove = false, double wBelow = -1, double wAbove = -1)
 {
     const double vs = grid.voxelSize()[0], reach = 3.5 * vs;
     const double wLo = (wBelow < 0 ? s.halfWidth : wBelow) * vs, wHi = (wAbove < 0 ? s.halfWidth : wAbove) * vs;
@@ -633,7 +636,6 @@ openvdb::FloatGrid::Ptr covered(const openvdb::FloatGrid& grid, double lo, doubl
     // so that the band's edge is whole).
     const double exactLo = !exact ? below : exactBelow ? lo - wLo : lo - std::max(wLo, reach);
     const double exactHi = !exact ? above : exactAbove ? hi + wHi : hi + std::max(wHi, reach);
-    if (model) return extendBandScatter(grid, below, above, exactLo, exactHi, *model, s.interrupted);
     return extendBandExact(grid, below, above, exactLo, exactHi, s.interrupted);
 }
 
@@ -1016,23 +1018,26 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
 }
 
 
-/// extendBandExact() by scattering feet instead of sweeping the slab: the voxels of the input
-/// next to its surface (|φ| < 0.6 voxel) give seeds (their foot on φ̃'s zero set by Newton steps,
-/// the normal and the curvature there: SurfaceSeed); each seed paints the voxels along its normal
-/// ray over the range of distances wanted with (|x − foot|, seed number), the minimum kept per
-/// voxel (a 64-bit atomic minimum: the same result in any order, so reproducible); where the
-/// surface curves so that the rays fan out by more than a voxel and a half, a cube around each
-/// sample. Then every voxel painted or face-adjacent to a painted one takes the smallest
-/// modelDistance() over its own and its six face neighbours' seeds (rays converge and cross on
-/// concave parts: the minimum is the nearest part), and keeps that seed (`model`, for
+/// The distances to the input's surface over [lo, hi] (world units, signed) by scattering feet
+/// instead of sweeping the slab from the input's band: the voxels of the input next to its
+/// surface (|φ| < 0.55 voxel) give seeds (their foot on φ̃'s zero set by Newton steps, the normal
+/// and the principal curvatures there: SurfaceSeed); each seed paints the voxels along its normal
+/// ray over the range wanted with (|x − foot|, seed number), the minimum kept per voxel (a 64-bit
+/// atomic minimum: the same result in any order, so reproducible); where the surface curves so
+/// that the rays fan out by more than 1.6 voxels, a cube around each sample. Then every voxel
+/// painted or next to a painted one takes the smallest modelDistance() over its own and its six
+/// face neighbours' seeds (all 26 where the rays left a gap; rays converge and cross on concave
+/// parts: the minimum is the nearest part), and keeps that seed (model.best, for
 /// lowerBoundAttainedByModel). In [exactLo, exactHi] a value is refined on φ̃'s zero set
 /// (projectToLevel from the best seed's foot, kept when below every foot's distance) where the
 /// models of the seeds whose feet lie within 1.5 voxels of the best one disagree by more than
-/// 2e-3 voxel or the model exceeds the nearest foot's distance (high or varying curvature).
+/// 2e-3 voxel or the model exceeds the nearest foot's distance (varying curvature).
 /// Rays start where the input's band ends (its values are exact distances): a voxel whose nearest
-/// surface part is nearer than the range asked for is painted by that part and left out.
-openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
-                                          double exactHi, ScatterModel& model, const std::function<bool()>& interrupted)
+/// surface part is nearer than the range asked for is painted by that part and left out. The
+/// distances stay in the model (model.dist, read by offsetByScatter()), which gives up
+/// (model.failed) where it is not to be trusted; the side of a voxel is the input's sign.
+void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
+                       ScatterModel& model, const std::function<bool()>& interrupted)
 {
     checkLevelSetGrid(grid);
     const double vs = grid.voxelSize()[0], inv = 1.0 / vs;
@@ -1040,6 +1045,7 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
     const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
     const openvdb::math::Transform& xf = grid.transform();
     model.xf = &xf;
+    model.failed = false;
     Poller poll{interrupted};
 
     // Seeds, per input leaf (then in leaf order: reproducible).
@@ -1058,7 +1064,7 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
             for (auto it = leaf.cbeginValueOn(); it; ++it) {
                 const int pos = int(it.pos());
                 const double v = d[pos];
-                if (!(std::abs(v) < 0.6 * vs)) continue;
+                if (!(std::abs(v) < 0.55 * vs)) continue;
                 const glm::dvec3 p = worldOf(xf, it.getCoord());
                 // The first Newton step by the grid's central differences (the interpolant takes
                 // the grid's values at voxel centres), the second by the interpolant at the
@@ -1084,12 +1090,22 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
                 // One more Newton step without evaluating again: off the zero set by O(fv²).
                 s.foot = x - (fv / (gl * gl)) * g;
                 s.normal = g / gl;
-                double fro = 0;
-                for (int a = 0; a < 6; ++a) {
-                    s.hess[a] /= gl;
-                    fro += (a < 3 ? 1 : 2) * s.hess[a] * s.hess[a];
+                for (int a = 0; a < 6; ++a) s.hess[a] /= gl;
+                // The principal curvatures κ1 ≥ κ2: the eigenvalues of the tangential block of
+                // H/|∇φ̃| (PHP, P = I − nnᵀ: its third eigenvalue, along n, is 0), from its trace
+                // and Frobenius norm.
+                const glm::dmat3 H(s.hess[0], s.hess[3], s.hess[4], s.hess[3], s.hess[1], s.hess[5], s.hess[4],
+                                   s.hess[5], s.hess[2]);
+                const glm::dmat3 P = glm::dmat3(1.0) - glm::outerProduct(s.normal, s.normal);
+                const glm::dmat3 K = P * H * P;
+                double tr = 0, fro = 0;
+                for (int a = 0; a < 3; ++a) {
+                    tr += K[a][a];
+                    for (int b = 0; b < 3; ++b) fro += K[a][b] * K[a][b];
                 }
-                s.curvature = std::sqrt(fro);
+                const double disc = std::sqrt(std::max(0.0, 2 * fro - tr * tr));
+                s.convex = std::max(0.0, 0.5 * (tr + disc));   // rays outward fan out by 1 + t·κ1
+                s.concave = std::max(0.0, -0.5 * (tr - disc)); // rays inward by 1 + t·(−κ2)
                 perLeaf[ln].push_back(s);
             }
         });
@@ -1101,26 +1117,34 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
     if (nSeeds >= size_t(std::numeric_limits<int32_t>::max())) throw InputError("the level set's surface is too large");
 
     // The range of the rays (voxels along the normal): [lo, hi] and, on a side beyond the input's
-    // band, from where its band ends (its values are exact there), one voxel more either way.
-    const double edge = std::max(0.0, double(bgIn) - 2 * vs);
-    double tlo = lo, thi = hi;
-    if (lo > 0) tlo = std::min(lo, edge);
-    if (hi < 0) thi = std::max(hi, -edge);
-    tlo = tlo * inv - 1;
-    thi = thi * inv + 1;
-    const int nSteps = std::max(1, int(std::ceil((thi - tlo) * 2)));
+    // band, from where its band ends (its values are exact there), half a voxel more either way.
+    const double edge = std::max(0.0, double(bgIn) - 1.5 * vs);
+    double tlo = lo * inv - 0.5, thi = hi * inv + 0.5;
+    if (lo > 0) tlo = std::min(lo, edge) * inv;
+    if (hi < 0) thi = std::max(hi, -edge) * inv;
+    // Samples 0.6 voxel apart: the nearest voxel of each leaves few gaps along a ray (the face
+    // neighbours fill them below).
+    const int nSteps = std::max(1, int(std::ceil((thi - tlo) / 0.6)));
+    {
+        const double reach = std::max(std::abs(tlo), std::abs(thi)) * vs;
+        for (const SurfaceSeed& sd : model.seeds)
+            if (std::max(sd.convex, sd.concave) * reach > 0.5) {
+                model.failed = true;
+                return;
+            }
+    }
     // Calls fn(voxel, r) for the samples of seed i's ray: the nearest voxel (index space) and the
     // half width r of the cube painted around it (0: the voxel alone).
     auto forRay = [&](size_t i, auto&& fn) {
         const SurfaceSeed& s = model.seeds[i];
         const openvdb::Vec3d fi = xf.worldToIndex(openvdb::Vec3d(s.foot.x, s.foot.y, s.foot.z));
-        const double kv = s.curvature * vs;
+        const double kOut = s.convex * vs, kIn = s.concave * vs;
         Coord last(std::numeric_limits<int>::min());
         for (int k = 0; k <= nSteps; ++k) {
             const double t = tlo + (thi - tlo) * k / nSteps;
             const Coord c(int(std::floor(fi.x() + t * s.normal.x + 0.5)), int(std::floor(fi.y() + t * s.normal.y + 0.5)),
                           int(std::floor(fi.z() + t * s.normal.z + 0.5)));
-            const double spread = 1 + std::abs(t) * kv;
+            const double spread = 1 + (t > 0 ? t * kOut : -t * kIn);
             const int r = spread <= 1.6 ? 0 : std::min(4, int(std::ceil(0.5 * spread)));
             if (r == 0 && c == last) continue;
             last = c;
@@ -1202,11 +1226,16 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
     // neighbours' seeds; the new voxels' values (beyond the input's band, in [lo, hi] widened by a
     // voxel) into per-leaf lists, written after.
     model.best.resize(nLeaves);
-    std::vector<std::vector<std::pair<uint16_t, float>>> values(nLeaves);
+    model.dist.resize(nLeaves);
     auto seedOf = [&](int32_t n, int x, int y, int z) -> int32_t {
-        const int64_t q = model.reg.at(n, x, y, z);
-        if (q < 0) return -1;
-        const uint64_t v = paint[q >> 9][q & 511].load(std::memory_order_relaxed);
+        uint64_t v;
+        if (((x | y | z) & ~7) == 0) {
+            v = paint[n][(x << 6) | (y << 3) | z].load(std::memory_order_relaxed);
+        } else {
+            const int64_t q = model.reg.at(n, x, y, z);
+            if (q < 0) return -1;
+            v = paint[q >> 9][q & 511].load(std::memory_order_relaxed);
+        }
         return v == kNone ? -1 : int32_t(v & 0xffffffffu);
     };
     // The painted voxels as bits, dilated by one voxel (26 neighbours): the voxels to visit.
@@ -1218,6 +1247,9 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
                     painted[n].w[pos >> 6] |= uint64_t(1) << (pos & 63);
     });
     dilate26(model.reg, painted, visit);
+    // A voxel whose own foot is nearer than this (world units) is out of the range (|D| ≤ that
+    // foot's distance): the range lies on one side of the surface, two voxels of margin.
+    const double nearLimit = lo > 0 ? lo - vs : hi < 0 ? -hi - vs : 0.0;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
         openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
         Interpolant f(grid.tree(), vs);
@@ -1226,14 +1258,35 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
             model.best[n].reset(new int32_t[512]);
             int32_t* bestOf = model.best[n].get();
             std::fill(bestOf, bestOf + 512, -1);
+            model.dist[n].reset(new float[512]);
+            float* distOf = model.dist[n].get();
+            std::fill(distOf, distOf + 512, std::numeric_limits<float>::quiet_NaN());
             if (poll()) continue;
             const Coord origin = model.reg.origin(n);
             const LeafT* inLeaf = acc.probeConstLeaf(origin);
             const glm::dvec3 wo = worldOf(xf, origin); // the map is a uniform scale and a translation
+            const float tileValue = inLeaf ? 0.f : acc.getValue(origin); // the sign where the input has no leaf
             for (int wx = 0; wx < 8; ++wx)
                 for (uint64_t bits = visit[n].w[wx]; bits; bits &= bits - 1) {
                 const int pos = (wx << 6) | __builtin_ctzll(bits);
                 const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
+                // A voxel of the input's band is exact already; its seed only directs the bound
+                // test, needed where its value is in the range asked for.
+                const bool inBand = inLeaf && inLeaf->isValueOn(pos);
+                if (inBand) {
+                    const double v = inLeaf->getValue(pos);
+                    if (v < lo - vs || v > hi + vs) continue;
+                } else if (nearLimit > 0) {
+                    // Painted nearer than the range on either side (the rays' first voxels, which
+                    // only make sure that such voxels are left out): no more to do.
+                    const uint64_t key = paint[n][pos].load(std::memory_order_relaxed);
+                    if (key != kNone) {
+                        const uint32_t bits = uint32_t(key >> 32);
+                        float ubOwn;
+                        std::memcpy(&ubOwn, &bits, 4);
+                        if (ubOwn < nearLimit) continue;
+                    }
+                }
                 // The seeds of the voxel and its face neighbours; where the rays left a gap
                 // (they fan out on convex parts), of all 26 neighbours.
                 int32_t cand[27];
@@ -1252,12 +1305,12 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
                                 if (s >= 0 && std::find(cand, cand + nc, s) == cand + nc) cand[nc++] = s;
                             }
                 if (nc == 0) continue;
-                const bool inBand = inLeaf && inLeaf->isValueOn(pos);
-                if (inBand) { // exact already: the seed only directs the bound test
+                if (inBand) {
                     bestOf[pos] = cand[0];
+                    distOf[pos] = inLeaf->getValue(pos);
                     continue;
                 }
-                // Beyond the input's band the side is the nearest foot's (|D| ≥ 1.4 voxels there).
+                // The side: the input's sign (a level set's inactive values and tiles have it).
                 const glm::dvec3 p = wo + vs * glm::dvec3(x, y, z);
                 double ub = std::numeric_limits<double>::infinity();
                 int kub = 0;
@@ -1268,7 +1321,7 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
                     if (ubk[k] < ub) { ub = ubk[k]; kub = k; }
                 }
                 ub = std::sqrt(ub);
-                const double sgn = glm::dot(p - model.seeds[cand[kub]].foot, model.seeds[cand[kub]].normal) < 0 ? -1.0 : 1.0;
+                const double sgn = (inLeaf ? inLeaf->getValue(pos) : tileValue) < 0 ? -1.0 : 1.0;
                 // Range test on the upper bound first where it decides (the near side's edge).
                 if ((sgn > 0 && ub < lo - 2 * vs) || (sgn < 0 && -ub > hi + 2 * vs)) continue;
                 const bool exactHere = sgn * ub >= exactLo - 1.5 * vs && sgn * ub <= exactHi + 1.5 * vs;
@@ -1284,7 +1337,12 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
                         bestS = cand[k];
                     }
                 }
-                if (bestS < 0) continue;
+                if (bestS < 0) {
+                    // No model holds here: unless the nearest foot puts the voxel out of the range, the
+                    // direct offset gives up (offsetByScatter's caller takes the projecting path).
+                    if (!(sgn > 0 ? ub < lo - vs : -ub > hi + vs)) model.failed = true;
+                    continue;
+                }
                 bestOf[pos] = bestS;
                 double dist = best;
                 const double est = sgn * best;
@@ -1303,15 +1361,62 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
                         if (projectToLevel(f, p, 0.0, fb, xx)) dist = std::min(dist, glm::length(p - xx));
                     }
                 }
-                values[n].emplace_back(uint16_t(pos), float(sgn * dist));
+                distOf[pos] = float(sgn * dist);
             }
         }
     });
     poll.check();
-    paint.clear();
+}
 
-    openvdb::FloatGrid::Ptr out = grid.deepCopy();
-    openvdb::tools::changeLevelSetBackground(out->tree(), bgNew);
+/// The offset by d of an exact grid (no analytic field) straight from the scatter model, with a
+/// band of wBelow voxels inside the new surface and wAbove outside (background: the larger): the
+/// distances D to the input surface in [d − wBelow, d + wAbove] (extendBandScatter(), exact in the
+/// input's band), then on the side facing away from the input surface D − d as it is, on the
+/// other side D − d where the seeds confirm the lower bound (lowerBoundAttainedByModel()); the
+/// signs elsewhere by flood fill. Null where some voxel's bound is not confirmed (near creases of
+/// the new surface): the caller then takes the projecting path (covered(), distanceToLevels()).
+openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d, double wBelow, double wAbove,
+                                        const LevelSetOpSettings& s)
+{
+    const double vs = grid.voxelSize()[0];
+    const float bg = bandBackground(vs, std::max(wBelow, wAbove));
+    const double lo = d - wBelow * vs, hi = d + wAbove * vs;
+    ScatterModel model;
+    extendBandScatter(grid, lo, hi, lo, hi, model, s.interrupted);
+    if (model.failed) return nullptr;
+    const size_t nLeaves = model.reg.size();
+    Poller poll{s.interrupted};
+    std::atomic<bool> failed{false};
+    std::vector<std::vector<std::pair<uint16_t, float>>> values(nLeaves);
+    const openvdb::math::Transform& xf = grid.transform();
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t nn = r.begin(); nn < r.end(); ++nn) {
+            const int32_t n = int32_t(nn);
+            if (failed.load(std::memory_order_relaxed) || poll()) continue;
+            const float* D = model.dist[n].get();
+            const Coord origin = model.reg.origin(n);
+            const glm::dvec3 wo = worldOf(xf, origin);
+            for (int pos = 0; pos < 512; ++pos) {
+                const double v = D[pos];
+                if (!std::isfinite(v)) continue;
+                const double e = v - d;
+                if (!(std::abs(e) < double(bg))) continue;
+                if (!(e * d > 0)) { // the lower-bound side
+                    const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
+                    const glm::dvec3 p = wo + vs * glm::dvec3(x, y, z);
+                    if (!lowerBoundAttainedByModel(model, n, origin, x, y, z, p, v, d, vs)) {
+                        failed = true;
+                        break;
+                    }
+                }
+                values[n].emplace_back(uint16_t(pos), float(e));
+            }
+        }
+    });
+    poll.check();
+    if (failed) return nullptr;
+    openvdb::FloatGrid::Ptr out = grid.copyWithNewTree();
+    out->setTree(std::make_shared<TreeT>(bg));
     std::vector<LeafT*> outLeaf(nLeaves, nullptr);
     for (size_t n = 0; n < nLeaves; ++n)
         if (!values[n].empty()) outLeaf[n] = out->tree().touchLeaf(model.reg.origin(int32_t(n)));
@@ -1319,7 +1424,8 @@ openvdb::FloatGrid::Ptr extendBandScatter(const openvdb::FloatGrid& grid, double
         for (size_t n = r.begin(); n < r.end(); ++n)
             for (const auto& [pos, v] : values[n]) outLeaf[n]->setValueOn(pos, v);
     });
-    openvdb::tools::pruneLevelSet(out->tree());
+    openvdb::tools::signedFloodFill(out->tree());
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
     return out;
 }
 
@@ -1346,11 +1452,20 @@ openvdb::FloatGrid::Ptr offsetBand(const openvdb::FloatGrid& grid, double d, con
     LevelSetOpSettings t = s;
     t.halfWidth = std::max(wBelow, wAbove);
     // An exact grid without an analytic field (`lskit filter`, the second stage of an opening or
-    // closing): the band by scattering feet, and its seeds test the lower bounds.
-    ScatterModel model;
+    // closing): straight from scattered feet (offsetByScatter) where its surface is smooth at the
+    // scale of the offset and the seeds confirm every lower bound; else (creases, sharp or
+    // rounded-sharp features, focal points) the layered extension and the projections below.
     const bool scatter = s.exactInput && !s.inputField;
-    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, t, d < 0, d > 0, wBelow, wAbove, scatter ? &model : nullptr);
-    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, t, nullptr, scatter ? &model : nullptr);
+    openvdb::FloatGrid::Ptr direct = scatter ? offsetByScatter(grid, d, wBelow, wAbove, s) : nullptr;
+    if (direct) {
+        if (direct->activeVoxelCount() == 0 || !hasInside(*direct))
+            throw EmptyResult(d < 0 ? "the erosion by " + show(-d) + " removes the whole shape (nothing is thicker than "
+                                          + show(-2 * d) + ")"
+                                    : "the offset leaves no surface in the grid");
+        return direct;
+    }
+    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, t, d < 0, d > 0, wBelow, wAbove);
+    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, t);
     if (out->activeVoxelCount() == 0 || !hasInside(*out))
         throw EmptyResult(d < 0 ? "the erosion by " + show(-d) + " removes the whole shape (nothing is thicker than "
                                       + show(-2 * d) + ")"
