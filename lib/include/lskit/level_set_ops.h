@@ -14,7 +14,15 @@
 // unit gradient of a C¹ tricubic Catmull-Rom interpolant φ̃, must lie on {φ̃ = d}: two
 // evaluations), and only where the test fails is projected onto {φ̃ = d} by Newton and tangential
 // steps (the 64 taps read straight from at most 8 leaf buffers), then checked against its
-// projected neighbours' feet. Where the band must reach beyond the input's it is extended first:
+// projected neighbours' feet. An offset of a grid (no analytic field; also both stages of open
+// and close) first tries scattering feet: the voxels within 0.55 voxel of the surface are
+// projected onto φ̃'s zero set (foot, normal, principal curvatures from φ̃'s Hessian), each paints
+// the result-band voxels along its normal ray with |x − foot| (an atomic minimum: the same result
+// in any thread order), and each painted voxel takes the smallest osculating-circle distance over
+// its own and its neighbours' seeds, projected onto φ̃ only where nearby seeds disagree; only the
+// result's band is computed. It falls back to the layered extension below wherever its model
+// does not hold (curvature × reach above 0.5, a voxel no seed reaches, a lower bound not confirmed
+// to 5e-3 voxel: creases). Where the band must reach beyond the input's it is extended first:
 // the feet of the voxels near the surface are carried outward from the frontier of the last
 // layer only (26 neighbours), the layers ordered by distance, each new voxel's foot refined on
 // φ̃'s zero set as it is accepted (so the next layer starts from exact feet) where the operation
