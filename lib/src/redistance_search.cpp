@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -47,12 +48,29 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
     // Pass 1: the foot point of every voxel that may be in the band, stored as the offset
     // x − p (float keeps it to ~1e-7 of its length). A voxel whose foot point is not found keeps
     // the first-order estimate f/|∇f| and stores no foot point (its bit in `hasFoot` is off).
-    // The feet are kept in one flat array, 512 voxels of 3 floats per leaf in the leaf manager's
-    // order, not in a Vec3f tree of the grid's topology: the tree's copy (a node allocation per
-    // leaf, zero-filled) took a quarter of the first pass's time on a twisted box.
+    // The feet are kept in one flat array, 3 floats for each active voxel, leaf by leaf in the
+    // leaf manager's order and in a leaf in the order of its voxels, not in a Vec3f tree of the
+    // grid's topology (a node allocation per leaf, zero-filled: a quarter of the first pass's
+    // time on a twisted box) nor 512 slots per leaf (a band fills ~40 % of its leaves: the
+    // writes to fresh memory were two thirds of the first pass's own time). An active voxel's
+    // slot is wordBase[8 · leaf + word] + the active voxels before it in its 64-bit mask word
+    // (the active set does not change in either pass).
     openvdb::tree::LeafManager<TreeT> leaves(grid.tree());
     const std::size_t leafCount = leaves.leafCount();
-    std::unique_ptr<float[]> feet(new float[leafCount * LeafT::SIZE * 3]); // written before read
+    constexpr int kWords = int(LeafT::SIZE / 64);
+    std::vector<std::size_t> wordBase(leafCount * kWords + 1);
+    {
+        std::size_t n = 0;
+        for (std::size_t i = 0; i < leafCount; ++i) {
+            const MaskT& m = leaves.leaf(i).getValueMask();
+            for (int w = 0; w < kWords; ++w) {
+                wordBase[i * kWords + w] = n;
+                n += std::size_t(__builtin_popcountll(m.template getWord<std::uint64_t>(w)));
+            }
+        }
+        wordBase[leafCount * kWords] = n;
+    }
+    std::unique_ptr<float[]> feet(new float[wordBase[leafCount * kWords] * 3 + 1]); // written before read
     std::vector<MaskT> hasFoot(leafCount);
     // A leaf's index from its address (for the neighbours of pass 2).
     std::vector<std::pair<const LeafT*, std::size_t>> leafIndex(leafCount);
@@ -85,11 +103,12 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                 if (++done % step == 0) progress(0.95 * double(done) / double(leafCount));
             }
             float* data = leaf.buffer().data();
-            float* fl = feet.get() + leafIdx * LeafT::SIZE * 3;
+            float* fl = feet.get() + wordBase[leafIdx * kWords] * 3; // the leaf's first active voxel
             MaskT& has = hasFoot[leafIdx];
-            for (auto it = leaf.beginValueOn(); it; ++it) {
+            std::size_t rank = 0; // of the voxel among the leaf's active ones (the iterator's order)
+            for (auto it = leaf.beginValueOn(); it; ++it, ++rank) {
                 const glm::dvec3 p = worldOf(it.getCoord());
-                const double f = field(p);
+                const double f = search.gridIsBound ? double(data[it.pos()]) : field(p);
                 // The field is 1-Lipschitz: |f| ≥ band means the distance is too.
                 if (std::abs(f) >= bandWidth) {
                     data[it.pos()] = std::signbit(f) ? -bg : bg;
@@ -99,15 +118,15 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                 if (search.fromCentre(p, x)) {
                     data[it.pos()] = float(std::copysign(glm::length(p - x), f));
                     const glm::dvec3 off = x - p;
-                    float* o = fl + 3 * it.pos();
+                    float* o = fl + 3 * rank;
                     o[0] = float(off.x);
                     o[1] = float(off.y);
                     o[2] = float(off.z);
                     has.setOn(it.pos());
                 } else {
                     const glm::dvec3 g = gradient(field, p, 1e-4 * vs);
-                    const double gl = glm::length(g);
-                    data[it.pos()] = float(gl > 1e-12 ? f / gl : f);
+                    const double gl = glm::length(g), fp = search.gridIsBound ? field(p) : f;
+                    data[it.pos()] = float(gl > 1e-12 ? fp / gl : fp);
                 }
             }
         });
@@ -133,6 +152,7 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
     // writes it) and its neighbours' feet, never their values.
     if (stop) throw Interrupted();
     {
+        const float invVs = float(1 / vs);
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
             if (poll()) return;
             // The feet of the leaf's voxels and of its one-voxel halo, x_q − q, copied into a
@@ -140,36 +160,57 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
             // fixed strides away, not 26 tree look-ups.
             constexpr int N = 10;
             float block[N * N * N][3];
+            // The same offsets in voxel units, one array per axis, for the prefilter below.
+            alignas(16) float sx[N * N * N], sy[N * N * N], sz[N * N * N];
             const openvdb::Coord origin = leaf.origin();
             {
-                const float* near[27];
-                const MaskT* nearHas[27];
-                for (int i = 0; i < 27; ++i) {
-                    const std::ptrdiff_t n = indexOf(grid.tree().probeConstLeaf(
+                std::ptrdiff_t near[27]; // the leaf index of each of the 27 leaves around (−1: none)
+                for (int i = 0; i < 27; ++i)
+                    near[i] = indexOf(grid.tree().probeConstLeaf(
                         origin.offsetBy(8 * (i / 9 - 1), 8 * (i / 3 % 3 - 1), 8 * (i % 3 - 1))));
-                    near[i] = n < 0 ? nullptr : feet.get() + std::size_t(n) * LeafT::SIZE * 3;
-                    nearHas[i] = n < 0 ? nullptr : &hasFoot[std::size_t(n)];
-                }
                 const float nan = std::numeric_limits<float>::quiet_NaN();
                 for (int i = 0; i < N; ++i)
-                    for (int j = 0; j < N; ++j)
-                        for (int k = 0; k < N; ++k) {
-                            // Local coordinates −1..8 → the leaf (0..2 per axis) and the offset in it.
-                            const int li = i - 1, lj = j - 1, lk = k - 1;
-                            const int ni = li < 0 ? 0 : li > 7 ? 2 : 1, nj = lj < 0 ? 0 : lj > 7 ? 2 : 1,
-                                      nk = lk < 0 ? 0 : lk > 7 ? 2 : 1;
-                            const int at = 9 * ni + 3 * nj + nk;
-                            const openvdb::Index n = ((li & 7) << 6) | ((lj & 7) << 3) | (lk & 7);
-                            float* out = block[(i * N + j) * N + k];
-                            if (near[at] && nearHas[at]->isOn(n)) {
-                                const float* f = near[at] + 3 * n;
-                                out[0] = f[0];
-                                out[1] = f[1];
-                                out[2] = f[2];
-                            } else {
-                                out[0] = out[1] = out[2] = nan;
+                    for (int j = 0; j < N; ++j) {
+                        // Local coordinates −1..8 → the leaf (0..2 per axis) and the offset in it; a
+                        // row of the block is three runs along z, in the leaves nk = 0, 1, 2.
+                        const int li = i - 1, lj = j - 1;
+                        const int ni = li < 0 ? 0 : li > 7 ? 2 : 1, nj = lj < 0 ? 0 : lj > 7 ? 2 : 1;
+                        const int x = li & 7, y = lj & 7;
+                        for (int nk = 0; nk < 3; ++nk) {
+                            const int k0 = nk == 0 ? 0 : nk == 1 ? 1 : 9, k1 = nk == 0 ? 1 : nk == 1 ? 9 : 10;
+                            const int bit0 = (y << 3) | (nk == 0 ? 7 : 0); // in mask word x
+                            const std::ptrdiff_t n = near[9 * ni + 3 * nj + nk];
+                            const int b0 = (i * N + j) * N;
+                            if (n < 0) {
+                                for (int k = k0; k < k1; ++k) {
+                                    block[b0 + k][0] = block[b0 + k][1] = block[b0 + k][2] = nan;
+                                    sx[b0 + k] = sy[b0 + k] = sz[b0 + k] = nan;
+                                }
+                                continue;
+                            }
+                            const std::uint64_t act = leaves.leaf(std::size_t(n)).getValueMask().template getWord<std::uint64_t>(x);
+                            const std::uint64_t has = hasFoot[std::size_t(n)].template getWord<std::uint64_t>(x);
+                            std::size_t slot = wordBase[std::size_t(n) * kWords + x] +
+                                               std::size_t(__builtin_popcountll(act & ((std::uint64_t(1) << bit0) - 1)));
+                            for (int k = k0; k < k1; ++k) {
+                                const int bit = bit0 + (k - k0), b = b0 + k;
+                                float* out = block[b];
+                                if ((has >> bit) & 1) {
+                                    const float* f = feet.get() + 3 * slot;
+                                    out[0] = f[0];
+                                    out[1] = f[1];
+                                    out[2] = f[2];
+                                    sx[b] = f[0] * invVs;
+                                    sy[b] = f[1] * invVs;
+                                    sz[b] = f[2] * invVs;
+                                } else {
+                                    out[0] = out[1] = out[2] = nan;
+                                    sx[b] = sy[b] = sz[b] = nan;
+                                }
+                                slot += (act >> bit) & 1;
                             }
                         }
+                    }
             }
             auto footOf = [&](int index, openvdb::Vec3f& off) {
                 const float* f = block[index];
@@ -184,12 +225,63 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
             const double tiny2 = 1e-6 * vs * vs, offPlane2 = 1e-4 * vs * vs;
             const double stepLen[4] = {0, vs, std::sqrt(2.0) * vs, std::sqrt(3.0) * vs};
             const double inf = std::numeric_limits<double>::infinity();
+            // Which voxels with a foot of their own the neighbour loop can change at all: those
+            // with a neighbour foot nearer than their own, or one that passes the other-sheet
+            // test. The same tests for the 8 voxels of a z row at once, in float and voxel units
+            // (vectorized), each with a margin towards "may change" far above float rounding
+            // (1e-5 of a squared length, 1e-4 of the 30° test's cos², 1-2 % of the thresholds):
+            // a voxel it passes over would keep its pass-1 value in the loop too, so the result
+            // is the same, bit for bit. On a twisted box it passes over ~95 % of the band.
+            alignas(16) int check[LeafT::SIZE]; // read only at active voxels
+            for (int x = 0; x < 8; ++x)
+                for (int y = 0; y < 8; ++y) {
+                    if (!((leaf.getValueMask().template getWord<std::uint64_t>(x) >> (y << 3)) & 0xff)) continue;
+                    const int row = ((x + 1) * N + (y + 1)) * N + 1; // block index of voxel (x, y, 0)
+                    const float* vr = data + ((x << 6) | (y << 3));
+                    alignas(16) float ox[8], oy[8], oz[8], own2[8], near2[8], reach[8];
+                    alignas(16) int flag[8], ownNormal[8];
+                    for (int k = 0; k < 8; ++k) {
+                        ox[k] = sx[row + k];
+                        oy[k] = sy[row + k];
+                        oz[k] = sz[row + k];
+                        own2[k] = ox[k] * ox[k] + oy[k] * oy[k] + oz[k] * oz[k];
+                        const float d = std::abs(vr[k]) * invVs;
+                        near2[k] = d * d * (1 + 1e-5f);
+                        reach[k] = d;
+                        ownNormal[k] = own2[k] > 0.99e-6f;
+                        flag[k] = 0;
+                    }
+                    for (int dx = -1; dx <= 1; ++dx)
+                        for (int dy = -1; dy <= 1; ++dy)
+                            for (int dz = -1; dz <= 1; ++dz) {
+                                if (!(dx | dy | dz)) continue;
+                                const int at = row + (dx * N + dy) * N + dz;
+                                const float fx = float(dx), fy = float(dy), fz = float(dz);
+                                const float twoStep = 2 * float(stepLen[std::abs(dx) + std::abs(dy) + std::abs(dz)] * invVs);
+                                for (int k = 0; k < 8; ++k) {
+                                    // NaN where the neighbour has no foot: every test below is then false.
+                                    const float qx = sx[at + k], qy = sy[at + k], qz = sz[at + k];
+                                    const float rx = fx + qx, ry = fy + qy, rz = fz + qz;
+                                    const float d2 = rx * rx + ry * ry + rz * rz;
+                                    const float q2 = qx * qx + qy * qy + qz * qz;
+                                    const float dq = ox[k] * qx + oy[k] * qy + oz[k] * qz;
+                                    const float pl = ox[k] * rx + oy[k] * ry + oz[k] * rz - own2[k];
+                                    const float re = reach[k] + twoStep;
+                                    const int within30 = int(dq > 0) & int(dq * dq > 0.7501f * own2[k] * q2);
+                                    const int other = ownNormal[k] & int(d2 < re * re * 1.001f) & int(q2 > 0.99e-6f) &
+                                                      (within30 ^ 1) & int(pl * pl > 0.98e-4f * own2[k]);
+                                    flag[k] |= int(d2 < near2[k]) | other;
+                                }
+                            }
+                    for (int k = 0; k < 8; ++k) check[(x << 6) | (y << 3) | k] = flag[k];
+                }
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const float v = data[it.pos()];
                 const openvdb::Coord c = it.getCoord();
                 const int centre = ((c.x() - origin.x() + 1) * N + (c.y() - origin.y() + 1)) * N + (c.z() - origin.z() + 1);
                 openvdb::Vec3f ownF(0.f);
                 const bool hasOwn = footOf(centre, ownF);
+                if (hasOwn && !check[it.pos()]) continue; // (the prefilter above)
                 // Beyond the band: no foot (|f| ≥ band in pass 1), or one at least as far, which
                 // may be a local one (a neighbour's may bring the voxel into the band).
                 if (!(std::abs(v) < bg) && !hasOwn) continue;

@@ -24,6 +24,11 @@ struct FootSearch {
     std::function<bool(const glm::dvec3& p, glm::dvec3& x)> fromCentre;
     /// From `seed`, a neighbour's foot point (on the surface); false when it does not converge.
     std::function<bool(const glm::dvec3& p, const glm::dvec3& seed, glm::dvec3& x)> fromSeed;
+    /// True when the grid's values already are lower bounds on the distance's magnitude with its
+    /// sign (a rasterized bound, |value| < background at every active voxel, like `field`'s):
+    /// the first pass then takes a voxel's value from the grid instead of evaluating `field` at
+    /// its centre (`field` is evaluated only where no foot is found, for f/|∇f|).
+    bool gridIsBound = false;
 };
 
 /// redistanceToField with `search` in place of the field iteration (same contract: `field`
