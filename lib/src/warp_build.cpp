@@ -8,6 +8,8 @@
 #include "redistance_search.h"
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 
 namespace lskit::detail {
@@ -34,17 +36,28 @@ class WarpFoot {
 public:
     WarpFoot(const Shape& s, double voxelSize)
         : mW(s.warp()), mChild(s.children.front()), mLeaf(mChild.isLeaf() ? &mChild.leaf() : nullptr),
-          mBox(sharpBox(mLeaf)), mAxisBox(s.warp().kind == Warp::Kind::Twist && mBox && axisAligned(mLeaf->toWorld)),
-          mA(glm::dmat3(s.warp().toWorld.matrix())), mVs(voxelSize),
+          mBox(sharpBox(mLeaf)), mBoxAligned(mBox && axisAligned(mLeaf->toWorld)),
+          mAxisBox(s.warp().kind == Warp::Kind::Twist && mBoxAligned),
+          mA(glm::dmat3(s.warp().toWorld.matrix())), mAinv(glm::inverse(mA)), mVs(voxelSize),
           mH(1e-4 * voxelSize / s.warp().toWorld.scale()), mTol(1e-9 * voxelSize / s.warp().toWorld.scale())
     {
+        if (mBoxAligned) {
+            mBoxCentre = mLeaf->toWorld.apply(mBox->center);
+            mBoxHalf = mLeaf->toWorld.scale() * mBox->halfSize;
+        }
         if (mAxisBox) {
-            const glm::dvec3 o = mLeaf->toWorld.apply(mBox->center), h = mLeaf->toWorld.scale() * mBox->halfSize;
+            const glm::dvec3 o = mBoxCentre, h = mBoxHalf;
             const double rx = std::abs(o.x) + h.x, ry = std::abs(o.y) + h.y;
             mTwistRate = std::abs(mW.amount) * kPi / 180;
             mRhoMax = std::sqrt(rx * rx + ry * ry);
         }
     }
+
+    /// A twist's angle a'·z at one height (its cosine and sine), the reference for twistCosSin.
+    struct TwistAngle {
+        double z = 0, c = 1, s = 0;
+        bool set = false;
+    };
 
     /// Whether this solver applies (twist, bend, taper: smooth maps with a closed-form Jacobian).
     static bool applies(const Warp& w) { return w.kind != Warp::Kind::Elongate; }
@@ -56,15 +69,38 @@ public:
     /// voxels are then rasterized beyond the exact band, and none of them searched.
     double twistBoxBandValue(const glm::dvec3& world, double band) const
     {
-        const glm::dvec3 x = mW.toWorld.applyInverse(world), c = mW.toChild(x);
-        const double sc = mW.toWorld.scale(), v = g(c);
-        const double L = mW.lipschitzNear(x, band / sc);
-        const double f = std::isfinite(L) ? sc * v / L : 0.0;
-        return std::copysign(std::max(std::abs(f), twistBoxBound(c, band)), v);
+        // (twistBoxBound alone: it is at least the field's bound σ·g/L(B) wherever that was
+        // measured — inside the box provably, as L(B) ≥ √(1 + t²) ≥ √(1 + k²) — and the Lipschitz
+        // bound's two square roots were a sixth of the rasterizer's time per voxel.)
+        const glm::dvec3 c = toChild(mW.toWorld.applyInverse(world));
+        return std::copysign(twistBoxBound(c, band), axisBoxDistance(c));
     }
 
-    /// The child's point of a world point.
-    glm::dvec3 childOf(const glm::dvec3& world) const { return mW.toChild(mW.toWorld.applyInverse(world)); }
+    /// The child's field for a twist of an axis-aligned sharp box (mAxisBox), in closed form: the
+    /// same distance as g(c), without the primitive's dispatch and inverse transform (a fifth of
+    /// the rasterizer's time per voxel).
+    double axisBoxDistance(const glm::dvec3& c) const
+    {
+        const glm::dvec3 a = glm::abs(c - mBoxCentre) - mBoxHalf;
+        return glm::length(glm::max(a, 0.0)) + std::min(std::max(a.x, std::max(a.y, a.z)), 0.0);
+    }
+
+    /// The child's point of a world point; for a twist, `angle` (if not null) gets the twist's
+    /// angle at that height.
+    glm::dvec3 childOf(const glm::dvec3& world, TwistAngle* angle = nullptr) const
+    {
+        return toChild(mW.toWorld.applyInverse(world), angle);
+    }
+    /// Warp::toChild, the same value bit for bit; a twist's cosine and sine come from cosSin.
+    glm::dvec3 toChild(const glm::dvec3& x, TwistAngle* angle = nullptr) const
+    {
+        if (mW.kind != Warp::Kind::Twist) return mW.toChild(x);
+        const double t = -mW.amount * kPi / 180 * x.z; // as Warp::toChild
+        double c, s;
+        cosSin(t, c, s);
+        if (angle) *angle = {x.z, c, -s, true}; // the forward angle a'·z = −t
+        return {c * x.x - s * x.y, s * x.x + c * x.y, x.z};
+    }
     /// The node's field at a world point from the child's point c = childOf(world): the same value,
     /// bit for bit, as Shape::evaluate (warp.h's evaluate(): σ_min · g(c) / L) for twist and bend;
     /// taper's field is continued below k_eps (warp.h), so it is evaluated in full.
@@ -93,9 +129,8 @@ public:
     double twistBoxBound(const glm::dvec3& c, double band) const
     {
         if (!mAxisBox) return 0;
-        const Affine& m = mLeaf->toWorld;
-        const double sc = m.scale(), ws = mW.toWorld.scale();
-        const glm::dvec3 q = glm::abs(c - m.apply(mBox->center)), h = sc * mBox->halfSize; // the box in the child's frame
+        const double ws = mW.toWorld.scale();
+        const glm::dvec3 q = glm::abs(c - mBoxCentre), h = mBoxHalf; // the box in the child's frame
         const glm::dvec3 out = glm::max(q - h, 0.0), d = glm::abs(q - h); // beyond the slabs; from the planes
         const double rho = std::min(mRhoMax, std::sqrt(c.x * c.x + c.y * c.y) + band / ws);
         const double k = mTwistRate * rho;
@@ -117,7 +152,8 @@ public:
     /// The foot point (world) of world point `p` on the warped surface, from child point `c`
     /// (any point near S: it is first projected onto S). False when the iteration does not
     /// converge (crease, vanishing gradient).
-    bool solve(const glm::dvec3& p, glm::dvec3 c, glm::dvec3& foot) const
+    /// `seed`: the twist's angle at c's height when known (childOf's), else null.
+    bool solve(const glm::dvec3& p, glm::dvec3 c, glm::dvec3& foot, const TwistAngle* seed = nullptr) const
     {
         glm::dvec3 n;
         if (!project(c, n)) return false;
@@ -126,24 +162,27 @@ public:
         constexpr int kIterations = 12;
         constexpr double kTangentialTolerance = 1e-3; // voxels
         glm::dvec3 cs[kIterations], ns[kIterations];
+        // The twist's angle: childOf's, or one sine and cosine for the whole iteration (twistCosSin).
+        TwistAngle angle = seed ? *seed : TwistAngle{};
+        const double tol2 = kTangentialTolerance * mVs * kTangentialTolerance * mVs;
         for (int it = 0; it < kIterations; ++it) {
             glm::dvec3 X;
-            glm::dmat3 J;
-            map(c, X, J);
-            const glm::dmat3 Jinv = glm::inverse(J);
-            glm::dvec3 m = glm::transpose(Jinv) * n; // the world normal (unnormalized)
-            const double ml = glm::length(m);
-            if (!(ml > 1e-12)) return false;
-            m /= ml;
+            glm::dmat3 J, Jinv;
+            mapInverse(c, X, J, Jinv, angle);
+            const glm::dvec3 m = glm::transpose(Jinv) * n; // the world normal (unnormalized)
+            const double mm = glm::dot(m, m);
+            if (!(mm > 1e-24)) return false;
             const glm::dvec3 r = p - X;
-            const glm::dvec3 t = r - glm::dot(r, m) * m;
+            // (r's part along m by one division: no square roots in the loop, whose latency was
+            // a quarter of its time.)
+            const glm::dvec3 t = r - (glm::dot(r, m) / mm) * m;
             // Done when the tangential offset is below 1e-3 voxel; the foot is then taken as
             // X + t, p's projection onto the tangent plane, and the distance |p − X − t| = |r·m|
             // is short of the true one by about |t|²/(2(ρ + d)) ≤ κ|t|²/2 (ρ, κ: the radius and
             // the curvature of the surface there, d the distance): below 1e-6 · κh voxel, far
             // below float resolution. (redistance.h's search stops at 1e-5 voxel because it takes
             // X itself, long by |t|²/(2d).)
-            if (glm::length(t) < kTangentialTolerance * mVs) {
+            if (glm::dot(t, t) < tol2) {
                 foot = X + t;
                 return true;
             }
@@ -165,6 +204,28 @@ public:
     }
 
 private:
+    /// std::cos(t) and std::sin(t), remembered per thread in 16 slots keyed by t's bits (a pure
+    /// function of t, so never stale): a leaf's voxels share 8 heights, so the rasterizer's and
+    /// the first pass's child points of a twist take one sine and cosine per height and leaf, not
+    /// one per voxel (they were a tenth of the build).
+    static void cosSin(double t, double& c, double& s)
+    {
+        struct Slot {
+            std::uint64_t bits = ~std::uint64_t(0); // a NaN's pattern: no t of a finite height
+            double c = 1, s = 0;
+        };
+        static thread_local Slot slots[16];
+        std::uint64_t b;
+        std::memcpy(&b, &t, sizeof b);
+        Slot& e = slots[(b * 0x9E3779B97F4A7C15ull) >> 60];
+        if (e.bits != b) {
+            e.bits = b;
+            e.c = std::cos(t);
+            e.s = std::sin(t);
+        }
+        c = e.c;
+        s = e.s;
+    }
     /// True when the affine map is a translation and a uniform scale (no rotation or reflection).
     static bool axisAligned(const Affine& m)
     {
@@ -208,6 +269,24 @@ private:
     /// voxels outside its edges, fell back to redistance.h's footPoint, 40 % of the first pass).
     void boxFoot(glm::dvec3& c, glm::dvec3& n) const
     {
+        if (mBoxAligned) {
+            // Parallel to the child's axes: the same in the child's frame, with no transforms
+            // (three quarters of this function's arithmetic), n of the same direction.
+            const glm::dvec3 q = c - mBoxCentre, h = mBoxHalf;
+            const glm::dvec3 a = glm::abs(q) - h;
+            if (a.x > 0 || a.y > 0 || a.z > 0) {
+                const glm::dvec3 f = glm::clamp(q, -h, h);
+                n = q - f;
+                n /= glm::length(n);
+                c = mBoxCentre + f;
+            } else {
+                const int i = a.x >= a.y && a.x >= a.z ? 0 : a.y >= a.z ? 1 : 2;
+                n = glm::dvec3(0.0);
+                n[i] = q[i] < 0 ? -1.0 : 1.0;
+                c[i] = mBoxCentre[i] + (q[i] < 0 ? -h[i] : h[i]);
+            }
+            return;
+        }
         const Affine& m = mLeaf->toWorld;
         const glm::dvec3 q = m.applyInverse(c) - mBox->center, h = mBox->halfSize;
         const glm::dvec3 a = glm::abs(q) - h;
@@ -433,6 +512,49 @@ private:
         n = grad(c, v);
         return true;
     }
+    /// The cosine and sine of a twist's angle a'·z: from the reference `r` by the angle-addition
+    /// formulas when the angle differs from its by less than 0.05 rad (the iteration's steps are a
+    /// few voxels: a'·δz ≲ 0.02 on task 12), with the difference's cosine and sine by their Taylor
+    /// series (to δ⁸ and δ⁹: the next terms are below 1e-19 of the value), else by std::cos and
+    /// std::sin, which then become the reference. Within a few units in the last place of
+    /// std::cos/sin, and a third of the search's sines and cosines.
+    void twistCosSin(double z, TwistAngle& r, double& cs, double& sn) const
+    {
+        const double a = mW.amount * kPi / 180;
+        if (r.set) {
+            const double d = a * (z - r.z);
+            if (std::abs(d) < 0.05) {
+                const double d2 = d * d;
+                const double cd = 1 + d2 * (-1.0 / 2 + d2 * (1.0 / 24 + d2 * (-1.0 / 720 + d2 * (1.0 / 40320))));
+                const double sd = d * (1 + d2 * (-1.0 / 6 + d2 * (1.0 / 120 + d2 * (-1.0 / 5040 + d2 * (1.0 / 362880)))));
+                cs = r.c * cd - r.s * sd;
+                sn = r.s * cd + r.c * sd;
+                return;
+            }
+        }
+        const double t = a * z;
+        cs = std::cos(t);
+        sn = std::sin(t);
+        r = {z, cs, sn, true};
+    }
+    /// map() and the inverse of J: for a twist in closed form (J = A·Jw with Jw = [Rz(t) | v; 0 1],
+    /// v = a'(−x_y, x_x), so Jw⁻¹ = [Rz(−t) | a'(c_y, −c_x); 0 1] and J⁻¹ = Jw⁻¹A⁻¹), with the
+    /// angle from twistCosSin; otherwise glm::inverse.
+    void mapInverse(const glm::dvec3& c, glm::dvec3& X, glm::dmat3& J, glm::dmat3& Jinv, TwistAngle& angle) const
+    {
+        if (mW.kind != Warp::Kind::Twist) {
+            map(c, X, J);
+            Jinv = glm::inverse(J);
+            return;
+        }
+        const double a = mW.amount * kPi / 180;
+        double cs, sn;
+        twistCosSin(c.z, angle, cs, sn);
+        const glm::dvec3 x(cs * c.x - sn * c.y, sn * c.x + cs * c.y, c.z);
+        X = mW.toWorld.apply(x);
+        J = mA * glm::dmat3(glm::dvec3(cs, sn, 0), glm::dvec3(-sn, cs, 0), glm::dvec3(-a * x.y, a * x.x, 1));
+        Jinv = glm::dmat3(glm::dvec3(cs, -sn, 0), glm::dvec3(sn, cs, 0), glm::dvec3(a * c.y, -a * c.x, 1)) * mAinv;
+    }
     /// F(c) (world) and its Jacobian ∂F/∂c.
     void map(const glm::dvec3& c, glm::dvec3& X, glm::dmat3& J) const
     {
@@ -468,10 +590,15 @@ private:
     const PlacedPrimitive* mLeaf; ///< the child when it is a leaf
     /// The child when it is a sharp box placed by a similarity: its closest point is closed-form.
     const Box* mBox;
-    /// A twist of mBox with its faces parallel to the child's axes (twistBoxBound applies).
+    /// mBox with its faces parallel to the child's axes (placed by a translation and a uniform
+    /// scale): its centre and half sizes in the child's frame.
+    bool mBoxAligned;
+    glm::dvec3 mBoxCentre{0.0}, mBoxHalf{0.0};
+    /// A twist of such a box (twistBoxBound applies).
     bool mAxisBox;
     double mTwistRate = 0, mRhoMax = 0; ///< |a'| (radians per unit height); the box's largest distance from the z axis
     glm::dmat3 mA;   ///< the linear part of toWorld
+    glm::dmat3 mAinv; ///< its inverse
     double mVs;      ///< voxel size, world units
     double mH, mTol; ///< difference step and zero-set tolerance, child units
 };
@@ -500,31 +627,30 @@ void redistanceWarp(openvdb::FloatGrid& grid, const Shape& s, double halfWidth,
     const double vs = grid.voxelSize()[0];
     const WarpFoot solver(s, vs);
     const double band = double(bandBackground(vs, halfWidth)); // the first pass's band
-    // The first pass evaluates the field at a voxel's centre p and then searches its foot from p's
-    // child point: the field's evaluation keeps that point (per thread) so the search does not
-    // compute it again (a sine and cosine, the inverse transform).
-    struct Last {
-        const WarpFoot* solver = nullptr;
-        glm::dvec3 p{0.0}, c{0.0};
-    };
-    static thread_local Last last;
+    // The first pass takes a voxel's value from the grid (gridIsBound): the rasterized
+    // WarpedField::bandDistance, a lower bound on the distance with its sign at least as large as
+    // this field's (it divides by the Lipschitz bound near the voxel, not over the whole node).
+    // Evaluating the field again there was a tenth of the redistancing's time on a twisted box;
+    // it is now evaluated only where no foot is found, for f/|∇f|.
     const Field field = [&s, &solver, band](const glm::dvec3& p) {
-        last.solver = &solver;
-        last.p = p;
-        last.c = solver.childOf(p);
-        const double f = solver.fieldAt(s, p, last.c);
+        const glm::dvec3 c = solver.childOf(p);
+        const double f = solver.fieldAt(s, p, c);
         // Both are lower bounds on the distance with its sign: the larger skips more searches.
-        return std::copysign(std::max(std::abs(f), solver.twistBoxBound(last.c, band)), f);
+        return std::copysign(std::max(std::abs(f), solver.twistBoxBound(c, band)), f);
     };
     const Field plainField = [&s](const glm::dvec3& x) { return s.evaluate(x); };
-    const FootSearch search{
+    FootSearch search{
         [&](const glm::dvec3& p, glm::dvec3& x) {
-            const glm::dvec3 c = last.solver == &solver && p == last.p ? last.c : solver.childOf(p);
-            return solver.solve(p, c, x) || footPoint(plainField, p, vs, x);
+            WarpFoot::TwistAngle angle;
+            const glm::dvec3 c = solver.childOf(p, &angle);
+            return solver.solve(p, c, x, angle.set ? &angle : nullptr) || footPoint(plainField, p, vs, x);
         },
         [&](const glm::dvec3& p, const glm::dvec3& seed, glm::dvec3& x) {
-            return solver.solve(p, solver.childOf(seed), x);
+            WarpFoot::TwistAngle angle;
+            const glm::dvec3 c = solver.childOf(seed, &angle);
+            return solver.solve(p, c, x, angle.set ? &angle : nullptr);
         }};
+    search.gridIsBound = true;
     redistanceWithSearch(grid, field, search, halfWidth, interrupted, progress);
 }
 
