@@ -38,7 +38,8 @@ public:
         : mW(s.warp()), mChild(s.children.front()), mLeaf(mChild.isLeaf() ? &mChild.leaf() : nullptr),
           mBox(sharpBox(mLeaf)), mBoxAligned(mBox && axisAligned(mLeaf->toWorld)),
           mAxisBox(s.warp().kind == Warp::Kind::Twist && mBoxAligned),
-          mA(glm::dmat3(s.warp().toWorld.matrix())), mAinv(glm::inverse(mA)), mVs(voxelSize),
+          mA(glm::dmat3(s.warp().toWorld.matrix())), mAinv(glm::inverse(mA)),
+          mIdentityFrame(s.warp().toWorld.matrix() == glm::dmat4(1.0)), mVs(voxelSize),
           mH(1e-4 * voxelSize / s.warp().toWorld.scale()), mTol(1e-9 * voxelSize / s.warp().toWorld.scale())
     {
         if (mBoxAligned) {
@@ -134,19 +135,20 @@ public:
         const glm::dvec3 out = glm::max(q - h, 0.0), d = glm::abs(q - h); // beyond the slabs; from the planes
         const double rho = std::min(mRhoMax, std::sqrt(c.x * c.x + c.y * c.y) + band / ws);
         const double k = mTwistRate * rho;
-        auto face = [k](double a0, double d0) {
-            const double star = a0 * k / (1 + k * k);
-            if (star >= d0) return a0 / std::sqrt(1 + k * k);
-            const double e = std::max(a0 - k * d0, 0.0);
-            return std::sqrt(e * e + d0 * d0);
+        // Each face's bound squared (one square root for the least, not one or two per face):
+        // A₀²/(1 + k²) where δ* ≥ δ₀, i.e. A₀k ≥ δ₀(1 + k²), else (A₀ − kδ₀)₊² + δ₀².
+        const double K = 1 + k * k, invK = 1 / K;
+        auto face2 = [k, K, invK](double a02, double d0) {
+            if (a02 * k * k >= d0 * d0 * K * K) return a02 * invK;
+            const double e = std::max(std::sqrt(a02) - k * d0, 0.0);
+            return e * e + d0 * d0;
         };
         // The nearer side face of each pair (x = ±h_x: its segment |y| ≤ h_y; y likewise), and the
         // nearer of top and bottom (A₀: c_xy to the square).
-        // (sqrt, not std::hypot: these need no overflow guard, and hypot is several times slower.)
-        const double fx = face(std::sqrt(d.x * d.x + out.y * out.y), out.z);
-        const double fy = face(std::sqrt(d.y * d.y + out.x * out.x), out.z);
-        const double fz = face(std::sqrt(out.x * out.x + out.y * out.y), d.z);
-        return ws * std::min(fz, std::min(fx, fy));
+        const double fx = face2(d.x * d.x + out.y * out.y, out.z);
+        const double fy = face2(d.y * d.y + out.x * out.x, out.z);
+        const double fz = face2(out.x * out.x + out.y * out.y, d.z);
+        return ws * std::sqrt(std::min(fz, std::min(fx, fy)));
     }
 
     /// The foot point (world) of world point `p` on the warped surface, from child point `c`
@@ -167,8 +169,8 @@ public:
         const double tol2 = kTangentialTolerance * mVs * kTangentialTolerance * mVs;
         for (int it = 0; it < kIterations; ++it) {
             glm::dvec3 X;
-            glm::dmat3 J, Jinv;
-            mapInverse(c, X, J, Jinv, angle);
+            glm::dmat3 Jinv;
+            mapInverse(c, X, Jinv, angle);
             const glm::dvec3 m = glm::transpose(Jinv) * n; // the world normal (unnormalized)
             const double mm = glm::dot(m, m);
             if (!(mm > 1e-24)) return false;
@@ -540,9 +542,11 @@ private:
     /// map() and the inverse of J: for a twist in closed form (J = A·Jw with Jw = [Rz(t) | v; 0 1],
     /// v = a'(−x_y, x_x), so Jw⁻¹ = [Rz(−t) | a'(c_y, −c_x); 0 1] and J⁻¹ = Jw⁻¹A⁻¹), with the
     /// angle from twistCosSin; otherwise glm::inverse.
-    void mapInverse(const glm::dvec3& c, glm::dvec3& X, glm::dmat3& J, glm::dmat3& Jinv, TwistAngle& angle) const
+    /// (Not J itself: the iteration needs only J⁻¹. A frame that is the identity is skipped.)
+    void mapInverse(const glm::dvec3& c, glm::dvec3& X, glm::dmat3& Jinv, TwistAngle& angle) const
     {
         if (mW.kind != Warp::Kind::Twist) {
+            glm::dmat3 J;
             map(c, X, J);
             Jinv = glm::inverse(J);
             return;
@@ -551,9 +555,14 @@ private:
         double cs, sn;
         twistCosSin(c.z, angle, cs, sn);
         const glm::dvec3 x(cs * c.x - sn * c.y, sn * c.x + cs * c.y, c.z);
-        X = mW.toWorld.apply(x);
-        J = mA * glm::dmat3(glm::dvec3(cs, sn, 0), glm::dvec3(-sn, cs, 0), glm::dvec3(-a * x.y, a * x.x, 1));
-        Jinv = glm::dmat3(glm::dvec3(cs, -sn, 0), glm::dvec3(sn, cs, 0), glm::dvec3(a * c.y, -a * c.x, 1)) * mAinv;
+        const glm::dmat3 jwInv(glm::dvec3(cs, -sn, 0), glm::dvec3(sn, cs, 0), glm::dvec3(a * c.y, -a * c.x, 1));
+        if (mIdentityFrame) {
+            X = x;
+            Jinv = jwInv;
+        } else {
+            X = mW.toWorld.apply(x);
+            Jinv = jwInv * mAinv;
+        }
     }
     /// F(c) (world) and its Jacobian ∂F/∂c.
     void map(const glm::dvec3& c, glm::dvec3& X, glm::dmat3& J) const
@@ -599,6 +608,7 @@ private:
     double mTwistRate = 0, mRhoMax = 0; ///< |a'| (radians per unit height); the box's largest distance from the z axis
     glm::dmat3 mA;   ///< the linear part of toWorld
     glm::dmat3 mAinv; ///< its inverse
+    bool mIdentityFrame; ///< toWorld is the identity (the node has no transform)
     double mVs;      ///< voxel size, world units
     double mH, mTol; ///< difference step and zero-set tolerance, child units
 };
