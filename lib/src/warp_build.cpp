@@ -65,32 +65,35 @@ public:
 
     /// Whether twistBoxBound applies (a twist of a sharp box parallel to the child's axes).
     bool hasTwistBoxBound() const { return mAxisBox; }
-    /// Warp::bandValue (warp.h: the rasterizer's culling value) raised to twistBoxBound where
-    /// that is larger: both are lower bounds on the distance, with the solid's sign. Fewer
-    /// voxels are then rasterized beyond the exact band, and none of them searched.
+    /// The rasterizer's culling value (rasterize_kernel.h's bandDistance contract) for a twist of
+    /// an axis-aligned sharp box: twistBoxBound with the solid's sign, a lower bound on the
+    /// distance. Warp::bandValue (warp.h: the field over the Lipschitz bound near the point) is
+    /// never larger inside the box (there twistBoxBound is min(d_x/√(1 + k²), d_y/√(1 + k²), d_z)
+    /// and L(B) ≥ √(1 + t²) ≥ √(1 + k²)); outside, where it may be larger at some points, leaving it
+    /// out can only rasterize voxels that the search then finds beyond the band (task 12's output is
+    /// unchanged, byte for byte), and its two square roots were a sixth of the rasterizer's time
+    /// per voxel.
     double twistBoxBandValue(const glm::dvec3& world, double band) const
     {
-        // (twistBoxBound alone: it is at least the field's bound σ·g/L(B) wherever that was
-        // measured — inside the box provably, as L(B) ≥ √(1 + t²) ≥ √(1 + k²) — and the Lipschitz
-        // bound's two square roots were a sixth of the rasterizer's time per voxel.)
-        const glm::dvec3 c = toChild(mW.toWorld.applyInverse(world));
-        return std::copysign(twistBoxBound(c, band), axisBoxDistance(c));
+        const glm::dvec3 c = toChild(local(world));
+        return axisBoxInside(c) ? -twistBoxBound(c, band) : twistBoxBound(c, band);
     }
 
-    /// The child's field for a twist of an axis-aligned sharp box (mAxisBox), in closed form: the
-    /// same distance as g(c), without the primitive's dispatch and inverse transform (a fifth of
-    /// the rasterizer's time per voxel).
-    double axisBoxDistance(const glm::dvec3& c) const
+    /// A world point in the node's frame (the identity frame skipped: the same value).
+    glm::dvec3 local(const glm::dvec3& world) const { return mIdentityFrame ? world : mW.toWorld.applyInverse(world); }
+    /// For an axis-aligned sharp box child (mBoxAligned): whether c is inside it, i.e. the sign of
+    /// its distance (negative where the largest slab excess is; +0 on the surface) without the
+    /// primitive's dispatch, its inverse transform or a square root.
+    bool axisBoxInside(const glm::dvec3& c) const
     {
         const glm::dvec3 a = glm::abs(c - mBoxCentre) - mBoxHalf;
-        return glm::length(glm::max(a, 0.0)) + std::min(std::max(a.x, std::max(a.y, a.z)), 0.0);
+        return std::max(a.x, std::max(a.y, a.z)) < 0;
     }
-
     /// The child's point of a world point; for a twist, `angle` (if not null) gets the twist's
     /// angle at that height.
     glm::dvec3 childOf(const glm::dvec3& world, TwistAngle* angle = nullptr) const
     {
-        return toChild(mW.toWorld.applyInverse(world), angle);
+        return toChild(local(world), angle);
     }
     /// Warp::toChild, the same value bit for bit; a twist's cosine and sine come from cosSin.
     glm::dvec3 toChild(const glm::dvec3& x, TwistAngle* angle = nullptr) const
@@ -638,10 +641,11 @@ void redistanceWarp(openvdb::FloatGrid& grid, const Shape& s, double halfWidth,
     const WarpFoot solver(s, vs);
     const double band = double(bandBackground(vs, halfWidth)); // the first pass's band
     // The first pass takes a voxel's value from the grid (gridIsBound): the rasterized
-    // WarpedField::bandDistance, a lower bound on the distance with its sign at least as large as
-    // this field's (it divides by the Lipschitz bound near the voxel, not over the whole node).
-    // Evaluating the field again there was a tenth of the redistancing's time on a twisted box;
-    // it is now evaluated only where no foot is found, for f/|∇f|.
+    // WarpedField::bandDistance, a lower bound on the distance with its sign, below the band at
+    // every active voxel, so the pass searches every one of them (evaluating the field below
+    // there skipped none for bend and taper, whose rasterized bound is at least the field's).
+    // That evaluation was a tenth of the redistancing's time on a twisted box; the field is now
+    // evaluated only where no foot is found, for f/|∇f|.
     const Field field = [&s, &solver, band](const glm::dvec3& p) {
         const glm::dvec3 c = solver.childOf(p);
         const double f = solver.fieldAt(s, p, c);
