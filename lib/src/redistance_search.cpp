@@ -153,7 +153,7 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
     if (stop) throw Interrupted();
     {
         const float invVs = float(1 / vs);
-        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t) {
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t leafIdx) {
             if (poll()) return;
             // The feet of the leaf's voxels and of its one-voxel halo, x_q − q, copied into a
             // dense 10³ block (NaN where a voxel has none): the 26 neighbours of a voxel are then
@@ -161,7 +161,7 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
             constexpr int N = 10;
             float block[N * N * N][3];
             // The same offsets in voxel units, one array per axis, for the prefilter below.
-            alignas(16) float sx[N * N * N], sy[N * N * N], sz[N * N * N];
+            alignas(16) float sx[N * N * N], sy[N * N * N], sz[N * N * N], sq[N * N * N]; // sq: squared length
             const openvdb::Coord origin = leaf.origin();
             {
                 std::ptrdiff_t near[27]; // the leaf index of each of the 27 leaves around (−1: none)
@@ -184,7 +184,7 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                             if (n < 0) {
                                 for (int k = k0; k < k1; ++k) {
                                     block[b0 + k][0] = block[b0 + k][1] = block[b0 + k][2] = nan;
-                                    sx[b0 + k] = sy[b0 + k] = sz[b0 + k] = nan;
+                                    sx[b0 + k] = sy[b0 + k] = sz[b0 + k] = sq[b0 + k] = nan;
                                 }
                                 continue;
                             }
@@ -203,9 +203,10 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                                     sx[b] = f[0] * invVs;
                                     sy[b] = f[1] * invVs;
                                     sz[b] = f[2] * invVs;
+                                    sq[b] = sx[b] * sx[b] + sy[b] * sy[b] + sz[b] * sz[b];
                                 } else {
                                     out[0] = out[1] = out[2] = nan;
-                                    sx[b] = sy[b] = sz[b] = nan;
+                                    sx[b] = sy[b] = sz[b] = sq[b] = nan;
                                 }
                                 slot += (act >> bit) & 1;
                             }
@@ -231,23 +232,30 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
             // (vectorized), each with a margin towards "may change" far above float rounding
             // (1e-5 of a squared length, 1e-4 of the 30° test's cos², 1-2 % of the thresholds):
             // a voxel it passes over would keep its pass-1 value in the loop too, so the result
-            // is the same, bit for bit. On a twisted box it passes over ~95 % of the band.
-            alignas(16) int check[LeafT::SIZE]; // read only at active voxels
+            // is the same, bit for bit.
+            // (Bit per voxel, a 64-bit word per x as in the value mask: the loop below visits the
+            // active voxels that have no foot of their own or that the prefilter marks.)
+            std::uint64_t check[kWords] = {};
             for (int x = 0; x < 8; ++x)
                 for (int y = 0; y < 8; ++y) {
                     if (!((leaf.getValueMask().template getWord<std::uint64_t>(x) >> (y << 3)) & 0xff)) continue;
                     const int row = ((x + 1) * N + (y + 1)) * N + 1; // block index of voxel (x, y, 0)
                     const float* vr = data + ((x << 6) | (y << 3));
-                    alignas(16) float ox[8], oy[8], oz[8], own2[8], near2[8], reach[8];
+                    alignas(16) float ox[8], oy[8], oz[8], own2[8], near2[8], c30[8], cpl[8], reach2[4][8];
                     alignas(16) int flag[8], ownNormal[8];
                     for (int k = 0; k < 8; ++k) {
                         ox[k] = sx[row + k];
                         oy[k] = sy[row + k];
                         oz[k] = sz[row + k];
-                        own2[k] = ox[k] * ox[k] + oy[k] * oy[k] + oz[k] * oz[k];
+                        own2[k] = sq[row + k];
                         const float d = std::abs(vr[k]) * invVs;
                         near2[k] = d * d * (1 + 1e-5f);
-                        reach[k] = d;
+                        c30[k] = 0.7501f * own2[k];
+                        cpl[k] = 0.98e-4f * own2[k];
+                        for (int l = 1; l < 4; ++l) {
+                            const float re = d + 2 * float(stepLen[l] * invVs);
+                            reach2[l][k] = re * re * 1.001f;
+                        }
                         ownNormal[k] = own2[k] > 0.99e-6f;
                         flag[k] = 0;
                     }
@@ -257,85 +265,89 @@ void detail::redistanceWithSearch(openvdb::FloatGrid& grid, const Field& field, 
                                 if (!(dx | dy | dz)) continue;
                                 const int at = row + (dx * N + dy) * N + dz;
                                 const float fx = float(dx), fy = float(dy), fz = float(dz);
-                                const float twoStep = 2 * float(stepLen[std::abs(dx) + std::abs(dy) + std::abs(dz)] * invVs);
+                                const float* re2 = reach2[std::abs(dx) + std::abs(dy) + std::abs(dz)];
                                 for (int k = 0; k < 8; ++k) {
                                     // NaN where the neighbour has no foot: every test below is then false.
-                                    const float qx = sx[at + k], qy = sy[at + k], qz = sz[at + k];
+                                    const float qx = sx[at + k], qy = sy[at + k], qz = sz[at + k], q2 = sq[at + k];
                                     const float rx = fx + qx, ry = fy + qy, rz = fz + qz;
                                     const float d2 = rx * rx + ry * ry + rz * rz;
-                                    const float q2 = qx * qx + qy * qy + qz * qz;
                                     const float dq = ox[k] * qx + oy[k] * qy + oz[k] * qz;
                                     const float pl = ox[k] * rx + oy[k] * ry + oz[k] * rz - own2[k];
-                                    const float re = reach[k] + twoStep;
-                                    const int within30 = int(dq > 0) & int(dq * dq > 0.7501f * own2[k] * q2);
-                                    const int other = ownNormal[k] & int(d2 < re * re * 1.001f) & int(q2 > 0.99e-6f) &
-                                                      (within30 ^ 1) & int(pl * pl > 0.98e-4f * own2[k]);
+                                    const int within30 = int(dq > 0) & int(dq * dq > c30[k] * q2);
+                                    const int other = ownNormal[k] & int(d2 < re2[k]) & int(q2 > 0.99e-6f) &
+                                                      (within30 ^ 1) & int(pl * pl > cpl[k]);
                                     flag[k] |= int(d2 < near2[k]) | other;
                                 }
                             }
-                    for (int k = 0; k < 8; ++k) check[(x << 6) | (y << 3) | k] = flag[k];
+                    std::uint64_t bits = 0;
+                    for (int k = 0; k < 8; ++k) bits |= std::uint64_t(flag[k] != 0) << k;
+                    check[x] |= bits << (y << 3);
                 }
-            for (auto it = leaf.beginValueOn(); it; ++it) {
-                const float v = data[it.pos()];
-                const openvdb::Coord c = it.getCoord();
-                const int centre = ((c.x() - origin.x() + 1) * N + (c.y() - origin.y() + 1)) * N + (c.z() - origin.z() + 1);
-                openvdb::Vec3f ownF(0.f);
-                const bool hasOwn = footOf(centre, ownF);
-                if (hasOwn && !check[it.pos()]) continue; // (the prefilter above)
-                // Beyond the band: no foot (|f| ≥ band in pass 1), or one at least as far, which
-                // may be a local one (a neighbour's may bring the voxel into the band).
-                if (!(std::abs(v) < bg) && !hasOwn) continue;
-                const double ownD = hasOwn ? std::abs(double(v)) : inf;
-                const glm::dvec3 own(ownF.x(), ownF.y(), ownF.z()); // x_p − p
-                const double own2 = glm::dot(own, own);
-                const bool ownNormal = hasOwn && own2 > tiny2;
-                double best2 = ownD * ownD, jump2 = inf;
-                glm::dvec3 bestOff(0.0), jumpOff(0.0);
-                for (int dx = -1; dx <= 1; ++dx)
-                    for (int dy = -1; dy <= 1; ++dy)
-                        for (int dz = -1; dz <= 1; ++dz) {
-                            if (!(dx | dy | dz)) continue;
-                            openvdb::Vec3f off;
-                            if (!footOf(centre + (dx * N + dy) * N + dz, off)) continue;
-                            const glm::dvec3 oq(off.x(), off.y(), off.z()); // x_q − q
-                            const glm::dvec3 r = glm::dvec3(dx, dy, dz) * vs + oq; // x_q − p
-                            const double d2 = glm::dot(r, r);
-                            if (d2 < best2) {
-                                best2 = d2;
-                                bestOff = r;
+            for (int w = 0; w < kWords; ++w) {
+                std::uint64_t todo = leaf.getValueMask().template getWord<std::uint64_t>(w) &
+                                     (check[w] | ~hasFoot[leafIdx].template getWord<std::uint64_t>(w));
+                for (; todo; todo &= todo - 1) {
+                    const openvdb::Index pos = openvdb::Index(w * 64 + __builtin_ctzll(todo));
+                    const float v = data[pos];
+                    const openvdb::Coord c = origin.offsetBy(int(pos >> 6), int((pos >> 3) & 7), int(pos & 7));
+                    const int centre = ((c.x() - origin.x() + 1) * N + (c.y() - origin.y() + 1)) * N + (c.z() - origin.z() + 1);
+                    openvdb::Vec3f ownF(0.f);
+                    const bool hasOwn = footOf(centre, ownF);
+                    // Beyond the band: no foot (|f| ≥ band in pass 1), or one at least as far, which
+                    // may be a local one (a neighbour's may bring the voxel into the band).
+                    if (!(std::abs(v) < bg) && !hasOwn) continue;
+                    const double ownD = hasOwn ? std::abs(double(v)) : inf;
+                    const glm::dvec3 own(ownF.x(), ownF.y(), ownF.z()); // x_p − p
+                    const double own2 = glm::dot(own, own);
+                    const bool ownNormal = hasOwn && own2 > tiny2;
+                    double best2 = ownD * ownD, jump2 = inf;
+                    glm::dvec3 bestOff(0.0), jumpOff(0.0);
+                    for (int dx = -1; dx <= 1; ++dx)
+                        for (int dy = -1; dy <= 1; ++dy)
+                            for (int dz = -1; dz <= 1; ++dz) {
+                                if (!(dx | dy | dz)) continue;
+                                openvdb::Vec3f off;
+                                if (!footOf(centre + (dx * N + dy) * N + dz, off)) continue;
+                                const glm::dvec3 oq(off.x(), off.y(), off.z()); // x_q − q
+                                const glm::dvec3 r = glm::dvec3(dx, dy, dz) * vs + oq; // x_q − p
+                                const double d2 = glm::dot(r, r);
+                                if (d2 < best2) {
+                                    best2 = d2;
+                                    bestOff = r;
+                                }
+                                if (!ownNormal || !(d2 < jump2)) continue;
+                                const double reach = ownD + 2 * stepLen[std::abs(dx) + std::abs(dy) + std::abs(dz)];
+                                if (!(d2 < reach * reach)) continue;
+                                const double q2 = glm::dot(oq, oq), dq = glm::dot(own, oq);
+                                if (!(q2 > tiny2) || (dq > 0 && dq * dq > 0.75 * own2 * q2)) continue; // within 30°
+                                const double pl = glm::dot(own, r - own);
+                                if (!(pl * pl > offPlane2 * own2)) continue; // in the own tangent plane
+                                jump2 = d2;
+                                jumpOff = r;
                             }
-                            if (!ownNormal || !(d2 < jump2)) continue;
-                            const double reach = ownD + 2 * stepLen[std::abs(dx) + std::abs(dy) + std::abs(dz)];
-                            if (!(d2 < reach * reach)) continue;
-                            const double q2 = glm::dot(oq, oq), dq = glm::dot(own, oq);
-                            if (!(q2 > tiny2) || (dq > 0 && dq * dq > 0.75 * own2 * q2)) continue; // within 30°
-                            const double pl = glm::dot(own, r - own);
-                            if (!(pl * pl > offPlane2 * own2)) continue; // in the own tangent plane
-                            jump2 = d2;
-                            jumpOff = r;
-                        }
-                double best = std::sqrt(best2);
-                if (!std::isfinite(best)) continue; // no foot near: keep the first-order estimate
-                const glm::dvec3 p = worldOf(c);
-                // Re-run from the nearer neighbour's foot when it beats the own one by more
-                // than float noise (1e-4 voxel), or when the voxel has none.
-                bool searched = false;
-                if (!hasOwn || best < ownD - 1e-4 * vs) {
-                    glm::dvec3 x;
-                    searched = true;
-                    if (search.fromSeed(p, p + bestOff, x)) best = std::min(best, glm::length(p - x));
-                    // Without a converged foot of its own or from the neighbour's, the voxel keeps
-                    // its first-order estimate f/|∇f| (exact where the field is a distance, e.g.
-                    // off a box's corner, where three sheets meet); a neighbour's foot alone is
-                    // only an upper bound.
-                    else if (!hasOwn) continue;
+                    double best = std::sqrt(best2);
+                    if (!std::isfinite(best)) continue; // no foot near: keep the first-order estimate
+                    const glm::dvec3 p = worldOf(c);
+                    // Re-run from the nearer neighbour's foot when it beats the own one by more
+                    // than float noise (1e-4 voxel), or when the voxel has none.
+                    bool searched = false;
+                    if (!hasOwn || best < ownD - 1e-4 * vs) {
+                        glm::dvec3 x;
+                        searched = true;
+                        if (search.fromSeed(p, p + bestOff, x)) best = std::min(best, glm::length(p - x));
+                        // Without a converged foot of its own or from the neighbour's, the voxel keeps
+                        // its first-order estimate f/|∇f| (exact where the field is a distance, e.g.
+                        // off a box's corner, where three sheets meet); a neighbour's foot alone is
+                        // only an upper bound.
+                        else if (!hasOwn) continue;
+                    }
+                    // And from the nearest foot on another sheet (above), unless that was the one.
+                    if (std::isfinite(jump2) && !(searched && jumpOff == bestOff)) {
+                        glm::dvec3 x;
+                        if (search.fromSeed(p, p + jumpOff, x)) best = std::min(best, glm::length(p - x));
+                    }
+                    data[pos] = float(std::copysign(best, double(v)));
                 }
-                // And from the nearest foot on another sheet (above), unless that was the one.
-                if (std::isfinite(jump2) && !(searched && jumpOff == bestOff)) {
-                    glm::dvec3 x;
-                    if (search.fromSeed(p, p + jumpOff, x)) best = std::min(best, glm::length(p - x));
-                }
-                data[it.pos()] = float(std::copysign(best, double(v)));
             }
         });
     }
