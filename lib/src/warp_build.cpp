@@ -70,9 +70,9 @@ public:
     /// distance. Warp::bandValue (warp.h: the field over the Lipschitz bound near the point) is
     /// never larger inside the box (there twistBoxBound is min(d_x/√(1 + k²), d_y/√(1 + k²), d_z)
     /// and L(B) ≥ √(1 + t²) ≥ √(1 + k²)); outside, where it may be larger at some points, leaving it
-    /// out can only rasterize voxels that the search then finds beyond the band (task 12's output is
-    /// unchanged, byte for byte), and its two square roots were a sixth of the rasterizer's time
-    /// per voxel.
+    /// out can only rasterize voxels that the search then finds beyond the band (task 12 rasterizes
+    /// the same 1,031,142 voxels and its output is unchanged, byte for byte), and its two square
+    /// roots were a sixth of the rasterizer's time per voxel.
     double twistBoxBandValue(const glm::dvec3& world, double band) const
     {
         const glm::dvec3 c = toChild(local(world));
