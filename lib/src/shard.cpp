@@ -113,7 +113,7 @@ void cutPlan(ShardPlan& plan, int count)
             before += cn;
         }
     }
-    // A piece is built in the box of its nodes (shardBuildDomain()): a cut inside an x layer of
+    // A piece is built in the boxes of its nodes (buildGroups()): a cut inside an x layer of
     // a slot's nodes makes both pieces around it build the whole layer. Move each cut to the
     // slot's or the layer's boundary (or, for a piece inside one layer, a row's) when that keeps
     // the pieces within a tenth of a piece's share of where the cut was.
@@ -345,21 +345,6 @@ int shardMarginVoxels(const Shape& shape)
     return sharp(shape) && !shape.needsRedistance() ? kShardSharpMarginVoxels : kShardMarginVoxels;
 }
 
-Bounds shardBuildDomain(const Scene& scene, const ShardPlan& plan, int index, double vsOverride)
-{
-    const double vs = resolved(vsOverride, scene.voxelSize);
-    const double margin = shardMarginVoxels(scene.shape);
-    Bounds box;
-    int a = 0, b = 0;
-    for (std::size_t i = 0; i < plan.slots.size(); ++i)
-        if (plan.nodesOf(index, i, a, b)) {
-            const openvdb::CoordBBox nb = nodesBox(plan.slots[i], a, b);
-            box = box.united(indexBounds(nb.min(), nb.max(), vs, margin));
-        }
-    if (box.isEmpty()) return box;
-    return scene.domain ? scene.domain->intersected(box) : box;
-}
-
 openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, const std::string& settingsKey,
                                    BuildStats* stats, double vsOverride, double hwOverride,
                                    std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
@@ -498,6 +483,33 @@ void keepPieceNodes(openvdb::FloatGrid& srcGrid, openvdb::FloatTree::RootNodeTyp
     }
 }
 
+/// InputError unless `plan` is a plan of `spec.count` pieces.
+void requirePlanFor(const ShardPlan& plan, const ShardSpec& spec)
+{
+    if (plan.count != spec.count || plan.begin.size() != std::size_t(plan.count) + 1)
+        throw InputError("piece " + spec.str() + ": the plan given is for " + std::to_string(plan.count) + " pieces");
+}
+
+/// The scene built in `group`'s box at voxel size `vs` and band `hw` voxels, as the whole build
+/// builds it (unions in one pass even where a leaf crosses the box's faces: build_piece.h); a
+/// SceneError without a location is given the scene file's.
+openvdb::FloatGrid::Ptr buildGroup(const Scene& scene, const BuildGroup& group, double vs, double hw,
+                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress, BuildStats* stats)
+{
+    RasterSettings s;
+    s.voxelSize = vs;
+    s.halfWidth = hw;
+    s.domain = group.domain;
+    s.interrupted = std::move(interrupted);
+    s.progress = std::move(progress);
+    try {
+        return detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), stats);
+    } catch (const SceneError& e) {
+        if (!e.file().empty() || e.line() != 0) throw;
+        throw SceneError(scene.fileName, e.pointer(), e.detail());
+    }
+}
+
 } // namespace
 
 openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, const ShardSpec& spec, const std::string& settingsKey,
@@ -505,31 +517,16 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, co
                                    std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
 {
     const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
-    if (plan.count != spec.count || plan.begin.size() != std::size_t(plan.count) + 1)
-        throw InputError("piece " + spec.str() + ": the plan given is for " + std::to_string(plan.count) + " pieces");
+    requirePlanFor(plan, spec);
     const std::vector<BuildGroup> groups = buildGroups(scene, plan, spec.index, vs, hw);
     openvdb::FloatGrid::Ptr out;
     BuildStats local;
     if (!groups.empty()) {
         const float bg = float(hw * vs); // (the background every build of the scene has)
         for (const BuildGroup& group : groups) {
-            RasterSettings s;
-            s.voxelSize = vs;
-            s.halfWidth = hw;
-            s.domain = group.domain;
-            s.interrupted = interrupted;
-            s.progress = progress;
-            openvdb::FloatGrid::Ptr g;
             BuildStats part;
-            try {
-                // (Unions are built as the whole build builds them: one pass even where a leaf crosses
-                // the piece's cut; see build_piece.h.)
-                g = detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), &part);
-            } catch (const SceneError& e) {
-                if (!e.file().empty() || e.line() != 0) throw;
-                throw SceneError(scene.fileName, e.pointer(), e.detail());
-            }
-            if (s.interrupted && s.interrupted()) break;
+            const openvdb::FloatGrid::Ptr g = buildGroup(scene, group, vs, hw, interrupted, progress, &part);
+            if (interrupted && interrupted()) break;
             local.leafShapes = part.leafShapes;
             local.csgOperations = part.csgOperations;
             local.redistanced = local.redistanced || part.redistanced;
@@ -584,8 +581,7 @@ openvdb::GridPtrVec deriveShardGrids(const Scene& scene, const ShardPlan& plan, 
                              "make them from the merged file (lskit filter)");
     if (ops.empty()) return {};
     const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
-    if (plan.count != spec.count || plan.begin.size() != std::size_t(plan.count) + 1)
-        throw InputError("piece " + spec.str() + ": the plan given is for " + std::to_string(plan.count) + " pieces");
+    requirePlanFor(plan, spec);
     // As deriveSceneGrids(): the stencils' band when the level set's is narrower (the band is a
     // float background: 3 voxels may read 2.9999999).
     const double band = piece.background() / piece.voxelSize()[0];
@@ -602,18 +598,7 @@ openvdb::GridPtrVec deriveShardGrids(const Scene& scene, const ShardPlan& plan, 
             }
     };
     for (const BuildGroup& group : buildGroups(scene, plan, spec.index, vs, sourceBand)) {
-        RasterSettings s;
-        s.voxelSize = vs;
-        s.halfWidth = sourceBand;
-        s.domain = group.domain;
-        s.interrupted = interrupted;
-        openvdb::FloatGrid::Ptr g;
-        try {
-            g = detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), nullptr);
-        } catch (const SceneError& e) {
-            if (!e.file().empty() || e.line() != 0) throw;
-            throw SceneError(scene.fileName, e.pointer(), e.detail());
-        }
+        const openvdb::FloatGrid::Ptr g = buildGroup(scene, group, vs, sourceBand, interrupted, {}, nullptr);
         if (interrupted && interrupted()) throw Interrupted();
         if (g->activeVoxelCount() == 0) continue; // (computeOperators refuses an empty level set)
         g->setName(piece.getName()); // (the derived grids' lskit_source_grid)

@@ -76,17 +76,11 @@ std::size_t shardSlotCount(const Scene& scene, double voxelSize = 0, double half
 /// the scene's). Deterministic. Throws SceneError when the shape is unbounded and has no domain.
 ShardPlan planShards(const Scene& scene, int count, double voxelSize = 0, double halfWidth = 0);
 
-/// The box around all of piece `index`'s nodes, grown by shardMarginVoxels(), within the scene's
-/// domain (world units; empty for a piece without slots). buildShard() does not build this box at
-/// once: it builds the piece's slots in groups whose boxes cover little more than their parts (a
-/// piece's slots need not be neighbours, and their common box can be most of the grid).
-Bounds shardBuildDomain(const Scene& scene, const ShardPlan& plan, int index, double voxelSize = 0);
-
 /// Builds piece `spec` of `scene`: the level set of buildScene() restricted to the 128³ nodes of
 /// the piece, voxel for voxel the same values, tiles and topology there as the whole build
-/// (the build runs with the domain clipped to the box of the piece's nodes grown by
-/// shardMarginVoxels(), and whatever it made outside the piece's nodes is dropped: a slot the
-/// piece shares keeps a 4096³ node with the piece's nodes and inactive background tiles at the
+/// (the piece is built in boxes, each around a group of its slots' nodes grown by
+/// shardMarginVoxels(), not one box around them all, and whatever a build made outside the
+/// piece's nodes is dropped: a slot the piece shares keeps a 4096³ node with the piece's nodes and inactive background tiles at the
 /// others'). Metadata as buildScene() plus `lskit_shard` = "I/N" and `lskit_shard_nodes` (the
 /// piece's units: "X Y Z OFFSET X Y Z END", the first node's slot origin and offset and the
 /// last slot's origin and end offset, or "" for none; vdb_merge.h reads it). The grid may be empty (a piece with no surface). `settingsKey` is
