@@ -366,8 +366,7 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
                 buildShard(scene, plan, {i, plan.count}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
             if (interruptRequested()) throw Interrupted();
             voxels += grid->activeVoxelCount();
-            openvdb::GridCPtrVec grids{grid};
-            if (o.fog) grids.push_back(makePieceFogVolume(*grid, "density"));
+            openvdb::GridCPtrVec grids = pieceFileGrids(o, scene, plan, {i, plan.count}, grid);
             pieces.push_back(path);
             trackStagingFile(path, true);
             WriteHooks hooks;

@@ -12,6 +12,7 @@
 #include <tbb/global_control.h>
 
 #include <csignal>
+#include <functional>
 #include <cstdio>
 #include <iomanip>
 #include <iostream>
@@ -137,7 +138,10 @@ int main(int argc, char** argv)
     using namespace lskit::cli;
     CLI::App app{"lskit — exact sparse narrow-band level sets from JSON scenes of implicit shapes, on OpenVDB"};
     app.require_subcommand(1);
-    app.set_version_flag("--version", std::string(lskit::versionString()) + "\nallocator: " + allocatorDescription());
+    // (A callback: the allocator is asked only when --version is given, not at every start.)
+    app.set_version_flag("--version", std::function<std::string()>([] {
+        return std::string(lskit::versionString()) + "\nallocator: " + allocatorDescription();
+    }));
     Common common;
     std::map<CLI::App*, Action> actions;
     auto add = [&](Action (*adder)(CLI::App&, Common&)) {
