@@ -452,7 +452,7 @@ public:
                 clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu);
                 rusage ru{};
                 getrusage(RUSAGE_SELF, &ru);
-                set(i, epoch(), double(cpu.tv_sec) + 1e-9 * double(cpu.tv_nsec), double(ru.ru_minflt));
+                set(i, mpi::epochSeconds(), double(cpu.tv_sec) + 1e-9 * double(cpu.tv_nsec), double(ru.ru_minflt));
             }
     }
     /// 3 values per step (wall, cpu, faults): the same count on every rank, for mpi::gather().
@@ -493,10 +493,6 @@ private:
         mValues[3 * i + 1] = cpu;
         mValues[3 * i + 2] = faults;
     }
-    static double epoch()
-    {
-        return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-    }
     /// The process's start (seconds since the epoch; 0 when /proc is not readable): its start
     /// in clock ticks since boot, field 22 of /proc/self/stat, against CLOCK_BOOTTIME.
     static double processStart()
@@ -516,7 +512,7 @@ private:
         timespec boot{};
         clock_gettime(CLOCK_BOOTTIME, &boot);
         const double sinceBoot = double(boot.tv_sec) + 1e-9 * double(boot.tv_nsec);
-        return epoch() - sinceBoot + double(ticks) / double(sysconf(_SC_CLK_TCK));
+        return mpi::epochSeconds() - sinceBoot + double(ticks) / double(sysconf(_SC_CLK_TCK));
     }
     std::vector<double> mValues;
 };

@@ -18,6 +18,11 @@
 
 namespace lskit::cli::mpi {
 
+double epochSeconds()
+{
+    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
 #ifdef LSKIT_HAVE_MPI
 
 namespace {
@@ -31,11 +36,6 @@ constexpr std::int64_t kBlockBytes = 4 << 20;
 double gReceiveWait = 0;
 /// world()'s MPI initialization (initTimes()).
 InitTimes gInit;
-
-double epochSeconds()
-{
-    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
 
 /// Adds the time from its construction to its destruction to `total`.
 struct Timed {

@@ -40,6 +40,10 @@ struct InitTimes {
 };
 InitTimes initTimes();
 
+/// Now, on the clock of initTimes() (seconds since the epoch, std::chrono::system_clock), for
+/// the timeline's other steps.
+double epochSeconds();
+
 /// This process's world. MPI is initialized (once; finalized at exit) only when a launcher's
 /// environment is present (OMPI_COMM_WORLD_SIZE, PMIX_RANK, PMI_RANK or PMI_SIZE: mpirun,
 /// mpiexec, srun) — a plain `lskit build` does not pay OpenMPI's singleton start-up (≈ 1.7 s
