@@ -1456,16 +1456,11 @@ openvdb::FloatGrid::Ptr offsetBand(const openvdb::FloatGrid& grid, double d, con
     // scale of the offset and the seeds confirm every lower bound; else (creases, sharp or
     // rounded-sharp features, focal points) the layered extension and the projections below.
     const bool scatter = s.exactInput && !s.inputField;
-    openvdb::FloatGrid::Ptr direct = scatter ? offsetByScatter(grid, d, wBelow, wAbove, s) : nullptr;
-    if (direct) {
-        if (direct->activeVoxelCount() == 0 || !hasInside(*direct))
-            throw EmptyResult(d < 0 ? "the erosion by " + show(-d) + " removes the whole shape (nothing is thicker than "
-                                          + show(-2 * d) + ")"
-                                    : "the offset leaves no surface in the grid");
-        return direct;
+    openvdb::FloatGrid::Ptr out = scatter ? offsetByScatter(grid, d, wBelow, wAbove, s) : nullptr;
+    if (!out) {
+        openvdb::FloatGrid::Ptr wide = covered(grid, d, d, t, d < 0, d > 0, wBelow, wAbove);
+        out = distanceToLevels(*wide, d, false, t);
     }
-    openvdb::FloatGrid::Ptr wide = covered(grid, d, d, t, d < 0, d > 0, wBelow, wAbove);
-    openvdb::FloatGrid::Ptr out = distanceToLevels(*wide, d, false, t);
     if (out->activeVoxelCount() == 0 || !hasInside(*out))
         throw EmptyResult(d < 0 ? "the erosion by " + show(-d) + " removes the whole shape (nothing is thicker than "
                                       + show(-2 * d) + ")"
