@@ -71,7 +71,8 @@ set(LSKIT_IO_SOURCES
   src/vdb_bytes.cpp
   src/vdb_io.cpp
   src/vdb_merge.cpp
-  src/vdb_validate.cpp)
+  src/vdb_validate.cpp
+  src/writeback_file_buf.cpp)
 
 # lskit::render — pictures (libpng), text (FreeType, font found with fontconfig), previews,
 # plots, vector glyphs.
@@ -157,7 +158,7 @@ target_link_libraries(lskit_core
   PUBLIC OpenVDB::openvdb TBB::tbb glm::glm
   PRIVATE nlohmann_json::nlohmann_json)
 
-lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h src/vdb_archive.h)
+lskit_add_layer(io SOURCES ${LSKIT_IO_SOURCES} src/mesh_format.h src/vdb_archive.h src/writeback_file_buf.h)
 target_link_libraries(lskit_io PUBLIC lskit_core)
 # NanoVDB (Debian libnanovdb-dev) is header-only; only nanovdb_io.cpp includes it.
 find_path(LSKIT_NANOVDB_INCLUDE_DIR nanovdb/NanoVDB.h REQUIRED)

@@ -45,7 +45,8 @@ set(LSKIT_TEST_SOURCES
   vdb_io_test.cc
   vdb_validate_test.cc
   vdb_write_test.cc
-  warp_test.cc)
+  warp_test.cc
+  writeback_file_buf_test.cc)
 add_executable(lskit_tests ${LSKIT_TEST_SOURCES} test_main.cc central4_derivation.h grid_compare.h shard_scenes.h test_random.h test_util.h)
 # The suite covers all three layers and the CLI.
 target_link_libraries(lskit_tests PRIVATE lskit::core lskit::io lskit::render GTest::gtest
@@ -74,7 +75,7 @@ set(LSKIT_TEST_UNITY_GROUPS
   "e: build_outputs function_operators mesh_cli mesh_solid quadric_batch transform vdb_validate vdb_write"
   "f: accuracy_report content_uuid nanovdb_io sample warp"
   "g: level_set_ops output_set pattern point_file shard union_raster"
-  "h: atomic_file central4_stencils cli_options filter_cli mpi_build profile")
+  "h: atomic_file central4_stencils cli_options filter_cli mpi_build profile writeback_file_buf")
 lskit_unity_groups(lskit_tests SUFFIX _test.cc GROUPS ${LSKIT_TEST_UNITY_GROUPS})
 if(LSKIT_UNITY_BUILD)
   # GCC warns when a class derives from a type of an anonymous namespace declared in an included

@@ -10,11 +10,13 @@
 #include "lskit/error.h"
 #include "lskit/mesh.h"
 #include "lskit/mesh_io.h"
+#include "writeback_file_buf.h"
 
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdint>
 #include <charconv>
 #include <cstring>
 #include <fcntl.h>
@@ -28,7 +30,8 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "the binary mesh writer
 
 namespace lskit::mesh_detail {
 
-/// An output file descriptor with error checks (ENOSPC, EIO, ...) on every write.
+/// An output file descriptor with error checks (ENOSPC, EIO, ...) on every write, handing each
+/// complete 8 MiB to the disk as it goes (writeback_file_buf.h: the final fsync waits for less).
 class Sink {
 public:
     Sink(const std::string& tmp, const std::string& target) : mTarget(target)
@@ -52,7 +55,9 @@ public:
             }
             p += w;
             n -= std::size_t(w);
+            mWritten += std::uint64_t(w);
         }
+        mWriteback.written(mFd, mWritten); // the disk starts while the rest is formatted
     }
     void write(const std::string& s) { write(s.data(), s.size()); }
     void close()
@@ -65,6 +70,8 @@ public:
 private:
     std::string mTarget;
     int mFd = -1;
+    std::uint64_t mWritten = 0;
+    detail::WritebackTrigger mWriteback;
 };
 
 /// Formats items [0, count) in parallel blocks and writes them in order. `format(i, p)` writes

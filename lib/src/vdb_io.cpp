@@ -6,6 +6,7 @@
 #include "lskit/vdb_bytes.h"
 #include "lskit/vdb_validate.h"
 #include "vdb_archive.h"
+#include "writeback_file_buf.h"
 
 #include <openvdb/io/Archive.h>
 #include <openvdb/io/Compression.h>
@@ -176,7 +177,7 @@ namespace {
 /// Interruption is thrown from inside the stream: with badbit exceptions enabled, libstdc++
 /// rethrows the buffer's own exception out of the ostream call, so OpenVDB's writer stops at once
 /// (instead of compressing the remaining leaves into a failed stream).
-class HookedFileBuf : public std::filebuf {
+class HookedFileBuf : public detail::WritebackFileBuf {
 public:
     HookedFileBuf(const WriteHooks& hooks, double expectedBytes) : mHooks(hooks), mExpected(expectedBytes) {}
     std::uint64_t written() const { return mWritten; }
@@ -185,12 +186,12 @@ protected:
     std::streamsize xsputn(const char* s, std::streamsize n) override
     {
         check(n);
-        return std::filebuf::xsputn(s, n);
+        return WritebackFileBuf::xsputn(s, n);
     }
     int_type overflow(int_type c) override
     {
         if (!traits_type::eq_int_type(c, traits_type::eof())) check(1);
-        return std::filebuf::overflow(c);
+        return WritebackFileBuf::overflow(c);
     }
 
 private:
@@ -575,7 +576,7 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
         // would go unnoticed.
         if (hooks.tempFile) hooks.tempFile(tmp);
         HookedFileBuf buf(hooks, expectedFileBytes(grids, options.codec, options.half));
-        if (!buf.open(tmp, std::ios::out | std::ios::binary | std::ios::trunc))
+        if (!buf.open(tmp))
             throw IoError(path, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));
         std::ostream os(&buf);
         os.exceptions(std::ios::badbit);
@@ -589,12 +590,13 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
         } catch (const Interrupted&) {
             throw;
         } catch (const std::ios_base::failure&) {
-            err = errno;
+            err = buf.error() ? buf.error() : errno;
             os.clear();
         } catch (const openvdb::Exception& e) {
             throw IoError(path, std::string("cannot write: ") + e.what());
         }
-        if (!buf.close() || err != 0 || os.fail())
+        if (!buf.close() && err == 0) err = buf.error();
+        if (err != 0 || os.fail())
             throw IoError(path, std::string("cannot write (disk full?)") + (err ? std::string(": ") + std::strerror(err) : ""));
         if (options.seekable) detail::setContentUuid(tmp, detail::ArchiveGlue().header(true).size());
         if (hooks.progress) hooks.progress(1.0);

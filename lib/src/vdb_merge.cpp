@@ -6,6 +6,7 @@
 #include "lskit/shard.h"
 #include "lskit/vdb_validate.h"
 #include "vdb_archive.h"
+#include "writeback_file_buf.h"
 
 #include <openvdb/io/GridDescriptor.h>
 #include <openvdb/io/Compression.h>
@@ -558,8 +559,8 @@ MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& sources, const s
     for (const Piece& p : pieces) stats.activeVoxels += p.grids.front().voxels;
     writeAtomically(output, [&](const std::string& tmp) {
         if (hooks.tempFile) hooks.tempFile(tmp);
-        std::filebuf fb;
-        if (!fb.open(tmp, std::ios::out | std::ios::binary | std::ios::trunc))
+        detail::WritebackFileBuf fb; // the disk writes while the pieces stream in (writeback_file_buf.h)
+        if (!fb.open(tmp))
             throw IoError(output, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));
         std::ostream os(&fb);
         std::vector<char> buffer(1 << 20);
@@ -641,7 +642,9 @@ MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& sources, const s
         for (auto& r : readers) r->finish();
         os.flush();
         stats.bytes = std::uint64_t(os.tellp());
-        if (!os || !fb.close()) throw IoError(output, std::string("cannot write (disk full?): ") + std::strerror(errno));
+        const bool closed = fb.close();
+        if (!os || !closed)
+            throw IoError(output, std::string("cannot write (disk full?): ") + std::strerror(fb.error() ? fb.error() : errno));
     });
     return stats;
 }

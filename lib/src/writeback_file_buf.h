@@ -1,0 +1,80 @@
+// SPDX-License-Identifier: Apache-2.0
+// writeback_file_buf.h (private to lskit::io) — a file stream buffer that hands the written bytes
+// to the disk while the writer is still producing the rest.
+//
+// Every lskit output is made durable with an fsync before it is renamed into place
+// (atomic_file.h). Through a plain std::filebuf that fsync starts the disk's work only when the
+// whole file is in the page cache, and then waits for all of it: 0.07–0.18 s for the 85 MiB of
+// the r = 1 sphere at voxel 1/512, a quarter of its whole `lskit build`. This buffer asks the
+// kernel to start writing back each 8 MiB as soon as it is complete (Linux sync_file_range with
+// SYNC_FILE_RANGE_WRITE: it queues the pages for I/O and returns at once), so the disk works while
+// the writer compresses the next leaves, and the final fsync waits for the last few MiB only. The
+// bytes written and the durability guarantee are unchanged: the fsync is still made, and the
+// start of writeback is advice whose failure (another system, another filesystem) is ignored.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <streambuf>
+#include <string>
+#include <vector>
+
+namespace lskit::detail {
+
+/// Starts the kernel's writeback of a file written front to back, one whole step (8 MiB) at a
+/// time, as the steps are completed: tell it the file's highest written offset after each write.
+/// Advice only: nothing is waited for and a failure is ignored (fsync still makes it durable).
+class WritebackTrigger {
+public:
+    static constexpr std::uint64_t kStep = std::uint64_t(8) << 20;
+    void written(int fd, std::uint64_t highestOffset);
+    void reset() { mQueued = 0; }
+
+private:
+    std::uint64_t mQueued = 0; ///< Bytes [0, mQueued) have been handed to writeback.
+};
+
+/// A write-only, seekable stream buffer over a file it opens (created or truncated). Writes go
+/// through a 1 MiB buffer; writes at least that large go straight to the file. Seeking (for a
+/// header patched after the body, as the content UUID is) flushes the buffer first. A failed
+/// write(2) makes the stream's operations fail (overflow returns eof, so an ostream with badbit
+/// exceptions throws); error() then gives its errno.
+class WritebackFileBuf : public std::streambuf {
+public:
+    WritebackFileBuf();
+    ~WritebackFileBuf() override;
+    WritebackFileBuf(const WritebackFileBuf&) = delete;
+    WritebackFileBuf& operator=(const WritebackFileBuf&) = delete;
+
+    /// Opens `path` for writing (O_CREAT | O_TRUNC, mode 0666 before the umask). False with
+    /// errno set when it cannot.
+    bool open(const std::string& path);
+    /// Flushes and closes; false (errno in error()) when a write or close failed, now or before.
+    bool close();
+    bool isOpen() const { return mFd >= 0; }
+    /// The errno of the first failed write or close, 0 when none failed.
+    int error() const { return mError; }
+
+    /// Bytes between two starts of writeback.
+    static constexpr std::uint64_t kWritebackStep = WritebackTrigger::kStep;
+
+protected:
+    int_type overflow(int_type c) override;
+    std::streamsize xsputn(const char* s, std::streamsize n) override;
+    int sync() override;
+    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode which) override;
+    pos_type seekpos(pos_type pos, std::ios_base::openmode which) override;
+
+private:
+    bool flushBuffer();
+    bool writeAt(const char* s, std::size_t n);
+
+    int mFd = -1;
+    int mError = 0;
+    std::vector<char> mBuffer;
+    std::uint64_t mPos = 0;      ///< File offset of the buffer's first byte.
+    std::uint64_t mHigh = 0;     ///< Highest offset written to the file.
+    WritebackTrigger mWriteback;
+};
+
+} // namespace lskit::detail
