@@ -15,6 +15,7 @@
 #include <openvdb/io/Stream.h>
 #include <openvdb/tools/LevelSetUtil.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_group.h>
 
 #include <algorithm>
 #include <cstdint>
@@ -465,7 +466,11 @@ private:
 
     /// FloatGrid::writeBuffers(os), in parallel: chunks of leaves are serialised into strings by
     /// TBB tasks carrying the stream state the leaves read (compression flags, background,
-    /// stream metadata), a wave of chunks at a time so that memory stays bounded.
+    /// stream metadata), a wave of chunks at a time so that memory stays bounded. The waves are
+    /// pipelined: while this thread appends one wave's bytes to `os` (a copy into the page cache
+    /// and the content digest, serial by nature), the next wave is compressed by the other
+    /// threads, instead of every thread waiting for the append. With one thread the waves simply
+    /// alternate. The bytes are the same either way.
     static void writeLeafBuffers(const openvdb::FloatGrid& grid, std::ostream& os,
                                  const openvdb::io::StreamMetadata::Ptr& meta)
     {
@@ -478,15 +483,15 @@ private:
         const void* bg = io::getGridBackgroundValuePtr(os);
         const bool half = grid.saveFloatAsHalf();
         constexpr std::size_t kChunk = 256, kWave = 64; // leaves per task, tasks per wave
-        // One buffer per task slot, reused from wave to wave: after the first wave no chunk grows
-        // a buffer by reallocation (a growing ostringstream per chunk copied every byte about
-        // twice more, and its str() once again).
-        std::vector<ChunkBuf> out(kWave);
-        for (std::size_t w0 = 0; w0 < leaves.size(); w0 += kChunk * kWave) {
-            const std::size_t nChunks = std::min(kWave, (leaves.size() - w0 + kChunk - 1) / kChunk);
-            tbb::parallel_for(std::size_t(0), nChunks, [&](std::size_t c) {
-                out[c].bytes.clear();
-                std::ostream ss(&out[c]);
+        constexpr std::size_t kWaveLeaves = kChunk * kWave;
+        // Two sets of buffers (the wave being appended, the wave being compressed), each reused
+        // from wave to wave: after the first waves no chunk grows a buffer by reallocation.
+        std::vector<ChunkBuf> out[2] = {std::vector<ChunkBuf>(kWave), std::vector<ChunkBuf>(kWave)};
+        const auto chunksOf = [&](std::size_t w0) { return std::min(kWave, (leaves.size() - w0 + kChunk - 1) / kChunk); };
+        const auto compress = [&](std::vector<ChunkBuf>& bufs, std::size_t w0) {
+            tbb::parallel_for(std::size_t(0), chunksOf(w0), [&](std::size_t c) {
+                bufs[c].bytes.clear();
+                std::ostream ss(&bufs[c]);
                 io::setDataCompression(ss, flags);
                 io::setGridBackgroundValuePtr(ss, bg);
                 io::StreamMetadata::Ptr m = meta;
@@ -494,7 +499,29 @@ private:
                 const std::size_t b = w0 + c * kChunk, e = std::min(leaves.size(), b + kChunk);
                 for (std::size_t i = b; i < e; ++i) leaves[i]->writeBuffers(ss, half);
             });
-            for (std::size_t c = 0; c < nChunks; ++c) os.write(out[c].bytes.data(), std::streamsize(out[c].bytes.size()));
+        };
+        const auto append = [&](const std::vector<ChunkBuf>& bufs, std::size_t w0) {
+            for (std::size_t c = 0, n = chunksOf(w0); c < n; ++c)
+                os.write(bufs[c].bytes.data(), std::streamsize(bufs[c].bytes.size()));
+        };
+        if (leaves.empty()) return;
+        compress(out[0], 0);
+        for (std::size_t w0 = 0, k = 0; w0 < leaves.size(); w0 += kWaveLeaves, k ^= 1) {
+            const std::size_t next = w0 + kWaveLeaves;
+            if (next >= leaves.size()) {
+                append(out[k], w0);
+                break;
+            }
+            tbb::task_group compressing;
+            compressing.run([&, next, k] { compress(out[k ^ 1], next); });
+            try {
+                append(out[k], w0);
+            } catch (...) {
+                compressing.cancel();
+                compressing.wait();
+                throw;
+            }
+            compressing.wait();
         }
     }
 };
