@@ -7,6 +7,8 @@
 #include "lskit/scene.h"
 #include "lskit/vdb_io.h"
 
+#include "../lib/src/vdb_archive.h"
+
 #include <gtest/gtest.h>
 #include <openvdb/openvdb.h>
 
@@ -220,6 +222,47 @@ TEST(VdbIo, ReadTruncatedFileIsBadFile)
         } catch (const lskit::BadFileError& e) {
             EXPECT_EQ(e.path(), cut.string());
             EXPECT_TRUE(contains(e.what(), cut.string())) << e.what();
+            EXPECT_TRUE(contains(e.what(), "truncated or corrupt") || contains(e.what(), "not a VDB")) << e.what();
+        }
+    }
+}
+
+// Files over 256 MiB are decoded through io::File rather than from memory: the same grids and the
+// same errors, checked here on small files by lowering the size limit to 0.
+TEST(VdbIo, FileAndMemoryReadsGiveTheSameGridsAndErrors)
+{
+    const openvdb::FloatGrid::Ptr grid = buildFrom(kSphereScene);
+    TempDir dir;
+    const auto full = dir / "full.vdb";
+    lskit::writeVdb(full.string(), {grid});
+    const lskit::VdbContents fromMemory = lskit::readVdb(full.string());
+    const lskit::VdbContents fromFile = lskit::detail::readVdb(full.string(), 0);
+    ASSERT_EQ(fromFile.grids.size(), 1u);
+    ASSERT_EQ(fromMemory.grids.size(), 1u);
+    const auto a = openvdb::gridPtrCast<openvdb::FloatGrid>(fromMemory.grids[0]);
+    const auto b = openvdb::gridPtrCast<openvdb::FloatGrid>(fromFile.grids[0]);
+    ASSERT_TRUE(a && b);
+    EXPECT_EQ(b->getName(), "surface");
+    EXPECT_EQ(b->activeVoxelCount(), grid->activeVoxelCount());
+    EXPECT_EQ(b->tree().leafCount(), a->tree().leafCount());
+    std::size_t compared = 0;
+    for (auto it = grid->cbeginValueOn(); it; ++it, ++compared) {
+        ASSERT_EQ(b->tree().getValue(it.getCoord()), *it) << it.getCoord();
+        ASSERT_EQ(a->tree().getValue(it.getCoord()), *it) << it.getCoord();
+    }
+    EXPECT_EQ(compared, std::size_t(grid->activeVoxelCount()));
+    EXPECT_EQ(fromFile.metadata->metaCount(), fromMemory.metadata->metaCount());
+
+    const std::string bytes = lskit_test::readFile(full);
+    const auto cut = dir / "cut.vdb";
+    lskit_test::writeFile(cut, bytes.substr(0, bytes.size() / 2));
+    for (const std::uint64_t limit : {std::uint64_t(0), std::uint64_t(1) << 28}) {
+        SCOPED_TRACE("in memory up to " + std::to_string(limit) + " bytes");
+        try {
+            lskit::detail::readVdb(cut.string(), limit);
+            ADD_FAILURE() << "read a truncated file without error";
+        } catch (const lskit::BadFileError& e) {
+            EXPECT_EQ(e.path(), cut.string());
             EXPECT_TRUE(contains(e.what(), "truncated or corrupt") || contains(e.what(), "not a VDB")) << e.what();
         }
     }

@@ -3,9 +3,12 @@
 // the per-grid compression word), and writing a file with a content UUID (content_uuid.h).
 #pragma once
 
+#include "lskit/vdb_io.h"
+
 #include <openvdb/io/Archive.h>
 
 #include <cstddef>
+#include <cstdint>
 #include <functional>
 #include <iosfwd>
 #include <string>
@@ -38,5 +41,10 @@ void writeWithContentUuid(std::ostream& os, const std::string& header, const std
 /// content UUID over the UUID in its header: for files written with seeks (the seekable layout),
 /// which cannot be digested while they are written. Throws IoError.
 void setContentUuid(const std::string& path, std::size_t headerBytes);
+
+/// readVdb(path), with the size up to which a file is read into memory in one read() and decoded
+/// from there; a larger one is decoded through io::File (readVdb(path) uses 256 MiB). Both ways
+/// give the same grids and the same errors; tests read small files both ways through this.
+VdbContents readVdb(const std::string& path, std::uint64_t inMemoryMaxBytes);
 
 } // namespace lskit::detail

@@ -109,6 +109,11 @@ void decodeVdb(const std::string& path, Reader&& read)
 
 VdbContents readVdb(const std::string& path)
 {
+    return detail::readVdb(path, kReadInMemoryMaxBytes);
+}
+
+VdbContents detail::readVdb(const std::string& path, std::uint64_t inMemoryMaxBytes)
+{
     initializeOpenVdb();
     struct stat st {};
     if (::stat(path.c_str(), &st) != 0)
@@ -118,7 +123,7 @@ VdbContents readVdb(const std::string& path)
         throw InputFileError(path, std::string("cannot read: ") + std::strerror(errno));
     VdbContents out;
     const std::uint64_t size = std::uint64_t(st.st_size);
-    if (S_ISREG(st.st_mode) && size <= kReadInMemoryMaxBytes) {
+    if (S_ISREG(st.st_mode) && size <= inMemoryMaxBytes) {
         const std::unique_ptr<char[]> bytes = readAll(path, size);
         MemoryReadBuf buf(bytes.get(), std::size_t(size));
         std::istream in(&buf);
