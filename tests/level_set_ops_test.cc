@@ -211,6 +211,58 @@ TEST(LevelSetOps, OpeningAndClosingLeaveASphereUnchanged)
     }
 }
 
+// An exact grid along whose surface the ball rolls freely is its own opening or closing, and the
+// check that decides it must see the other parts of the surface, not only the curvature: a
+// hollow sphere's wall (concentric spheres: no creases, curvature × reach below 0.5) of 8 voxels
+// opened by 3 is the wall itself, within 0.01 voxel of its exact distance; one of 5 voxels opened by 3
+// is removed (nothing is thicker than 6 voxels). Two spheres 10 voxels apart closed by 3 voxels
+// are left as they are; 3 voxels apart the ball does not pass between them and the closing is
+// not the input. (It should fill the gap: the midpoint, 1.5 voxels outside both, is 4.2 voxels
+// inside the closing. The two stages do not get that yet: the dilation keeps the lower bound
+// where the interpolant's gradient vanishes, on the spheres' plane of symmetry; a known defect
+// of the layered path, not of the check.)
+TEST(LevelSetOps, OpeningAndClosingSeeTheOtherPartsOfTheSurface)
+{
+    auto wall = [](double inner) {
+        return lskit::buildScene(scene(R"({"type": "difference", "children": [{"type": "sphere", "radius": 0.5},
+            {"type": "sphere", "radius": )" + std::to_string(inner) + "}]}"));
+    };
+    {
+        const auto g = wall(0.34);
+        const auto open = lskit::openLevelSet(*g, 0.06);
+        const Compare c = compare(*open, [](const glm::dvec3& p) { return std::max(glm::length(p) - 0.5, 0.34 - glm::length(p)); },
+                                  cube(30));
+        EXPECT_GT(c.checked, 50000u);
+        EXPECT_EQ(c.wrongSet, 0u);
+        EXPECT_LT(c.maxErr, 0.01) << "open of the 8-voxel wall, voxels";
+    }
+    EXPECT_THROW(lskit::openLevelSet(*wall(0.4), 0.06), lskit::EmptyResult) << "the 5-voxel wall";
+    auto pair = [](double gap) {
+        const std::string x = std::to_string(0.3 + 0.5 * gap);
+        return lskit::buildScene(scene(R"({"type": "union", "children": [{"type": "sphere", "radius": 0.3, "center": [-)" + x +
+                                       R"(, 0, 0]}, {"type": "sphere", "radius": 0.3, "center": [)" + x + R"(, 0, 0]}]})"));
+    };
+    {
+        const auto g = pair(0.06);
+        const auto closed = lskit::closeLevelSet(*g, 0.06);
+        std::size_t changed = 0;
+        auto acc = g->getConstAccessor();
+        for (auto it = closed->cbeginValueOn(); it; ++it)
+            if (!acc.isValueOn(it.getCoord()) || std::abs(*it - acc.getValue(it.getCoord())) > 1e-3 * 0.02) ++changed;
+        EXPECT_GT(changed, 0u) << "the spheres 3 voxels apart were taken as their own closing";
+    }
+    {
+        const auto g = pair(0.2);
+        const auto closed = lskit::closeLevelSet(*g, 0.06);
+        const Compare c = compare(*closed, [](const glm::dvec3& p) {
+            return std::min(glm::length(p - glm::dvec3(-0.4, 0, 0)), glm::length(p - glm::dvec3(0.4, 0, 0))) - 0.3;
+        }, openvdb::CoordBBox(openvdb::Coord(-40, -20, -20), openvdb::Coord(40, 20, 20)));
+        EXPECT_GT(c.checked, 20000u);
+        EXPECT_EQ(c.wrongSet, 0u);
+        EXPECT_LT(c.maxErr, 0.01) << "close of the spheres 10 voxels apart, voxels";
+    }
+}
+
 // Opening removes what is thinner than 2r: a thin plate (a box 0.06 thick) opened by 0.05 is gone.
 TEST(LevelSetOps, OpeningRemovesThinParts)
 {

@@ -433,12 +433,22 @@ inline double modelDistance(const SurfaceSeed& s, const glm::dvec3& x, glm::dvec
     const double h = glm::dot(r, s.normal);
     const glm::dvec3 tau = r - h * s.normal;
     const double s2 = glm::dot(tau, tau);
-    const double k = s2 > 0 ? quadForm(s.hess, tau) / s2 : 0.0;
+    const double q = s2 > 0 ? quadForm(s.hess, tau) : 0.0; // s2·k
+    const double k = s2 > 0 ? q / s2 : 0.0;
     const double a = 1 + k * h;
     if (!(a > 0.05)) return std::numeric_limits<double>::quiet_NaN();
     if (dir) *dir = glm::normalize(a * s.normal + k * tau);
-    // |x − c| − ρ for the circle of radius ρ = 1/k, written so that k → 0 is the plane's h.
-    return h + s2 * k / (a * (1 + std::sqrt(1 + s2 * k * k / (a * a))));
+    // |x − c| − ρ for the circle of radius ρ = 1/k, written so that k → 0 is the plane's h:
+    // h + s2·k / (a + √(a² + s2·k²)) (one division and one root; s2·k² = q·k).
+    return h + q / (a + std::sqrt(a * a + q * k));
+}
+
+/// Whether v is among the first n entries of a (the few candidate seeds of a voxel).
+inline bool containsSeed(const int32_t* a, int n, int32_t v)
+{
+    for (int i = 0; i < n; ++i)
+        if (a[i] == v) return true;
+    return false;
 }
 
 /// The input's surface as seeds (feet of the voxels next to it) and, for every voxel of the
@@ -455,6 +465,18 @@ struct ScatterModel {
     /// voxel in the range has no seed whose model holds there.
     std::atomic<bool> failed{false};
     const openvdb::math::Transform* xf = nullptr;
+    /// Where the grid's map is an axis-aligned uniform scale and a translation (as the level sets
+    /// lskit writes and reads), world to index as index = (world − t)·inverseScale, the map's own
+    /// arithmetic without its virtual call; else through xf.
+    bool scaleTranslate = false;
+    glm::dvec3 translation{0.0};
+    double inverseScale = 1;
+    glm::dvec3 worldToIndex(const glm::dvec3& w) const
+    {
+        if (scaleTranslate) return (w - translation) * inverseScale;
+        const openvdb::Vec3d i = xf->worldToIndex(openvdb::Vec3d(w.x, w.y, w.z));
+        return glm::dvec3(i.x(), i.y(), i.z());
+    }
     /// The seed of the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n, or −1.
     int32_t seedAt(int32_t n, int x, int y, int z) const
     {
@@ -478,9 +500,9 @@ bool lowerBoundAttainedByModel(const ScatterModel& m, int32_t n, const Coord& or
     glm::dvec3 dir;
     if (!std::isfinite(modelDistance(m.seeds[sp], p, &dir))) return false;
     const glm::dvec3 y = p + (c - v) * dir;
-    const openvdb::Vec3d yi = m.xf->worldToIndex(openvdb::Vec3d(y.x, y.y, y.z));
-    const int cx = int(std::floor(yi.x() + 0.5)) - origin.x(), cy = int(std::floor(yi.y() + 0.5)) - origin.y(),
-              cz = int(std::floor(yi.z() + 0.5)) - origin.z();
+    const glm::dvec3 yi = m.worldToIndex(y);
+    const int cx = int(std::floor(yi.x + 0.5)) - origin.x(), cy = int(std::floor(yi.y + 0.5)) - origin.y(),
+              cz = int(std::floor(yi.z + 0.5)) - origin.z();
     if (std::min({cx, cy, cz}) < -7 || std::max({cx, cy, cz}) > 14) return false;
     static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
     const double sgn = c < 0 ? -1.0 : 1.0;
@@ -489,7 +511,7 @@ bool lowerBoundAttainedByModel(const ScatterModel& m, int32_t n, const Coord& or
     int nSeen = 0;
     for (const auto& o : kOff) {
         const int32_t s = m.seedAt(n, cx + o[0], cy + o[1], cz + o[2]);
-        if (s < 0 || std::find(seen, seen + nSeen, s) != seen + nSeen) continue;
+        if (s < 0 || containsSeed(seen, nSeen, s)) continue;
         seen[nSeen++] = s;
         const double d = sgn * modelDistance(m.seeds[s], y);
         if (d < best) best = d; // NaN compares false: skipped
@@ -1045,6 +1067,20 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
     const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
     const openvdb::math::Transform& xf = grid.transform();
     model.xf = &xf;
+    {
+        // The maps whose world-to-index is (w − t)·(1/scale) (ScaleMap's and ScaleTranslateMap's
+        // applyInverseMap), the scale uniform (checkLevelSetGrid).
+        using namespace openvdb::math;
+        const MapBase& map = *xf.baseMap();
+        model.scaleTranslate = map.isType<UniformScaleTranslateMap>() || map.isType<UniformScaleMap>() ||
+                               map.isType<ScaleTranslateMap>() || map.isType<ScaleMap>();
+        if (model.scaleTranslate) {
+            const openvdb::Mat4d m = map.getAffineMap()->getMat4();
+            const openvdb::Vec3d t = m.getTranslation();
+            model.translation = glm::dvec3(t.x(), t.y(), t.z());
+            model.inverseScale = 1.0 / m[0][0];
+        }
+    }
     model.failed = false;
     Poller poll{interrupted};
 
@@ -1294,7 +1330,7 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                 static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
                 for (const auto& o : kOff) {
                     const int32_t s = seedOf(n, x + o[0], y + o[1], z + o[2]);
-                    if (s >= 0 && std::find(cand, cand + nc, s) == cand + nc) cand[nc++] = s;
+                    if (s >= 0 && !containsSeed(cand, nc, s)) cand[nc++] = s;
                 }
                 if (nc == 0)
                     for (int a = -1; a <= 1; ++a)
@@ -1302,7 +1338,7 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                             for (int e = -1; e <= 1; ++e) {
                                 if (std::abs(a) + std::abs(b) + std::abs(e) < 2) continue; // done above
                                 const int32_t s = seedOf(n, x + a, y + b, z + e);
-                                if (s >= 0 && std::find(cand, cand + nc, s) == cand + nc) cand[nc++] = s;
+                                if (s >= 0 && !containsSeed(cand, nc, s)) cand[nc++] = s;
                             }
                 if (nc == 0) continue;
                 if (inBand) {
@@ -1488,6 +1524,86 @@ openvdb::FloatGrid::Ptr shellLevelSet(const openvdb::FloatGrid& grid, double t, 
 }
 
 namespace {
+/// Whether a ball of radius r rolls freely along the whole surface of an exact grid on one side
+/// (side = −1: inside, as the opening needs; +1: outside, the closing): every seed's ray from its
+/// foot into that side is clear for r. The seeds and the model are extendBandScatter()'s over the
+/// levels r − 2.5 to r + 1.5 voxels on that side; for each seed the point y = foot + side·r·n
+/// must have distance r from the surface by the models of the seeds of y's voxel and of its six
+/// face neighbours (within 1.7 voxels of y: all in that range; the seed's own model puts y there
+/// exactly), to 5e-3 voxel as lowerBoundAttainedByModel(): no other part of the surface is nearer
+/// to y (the seeds of the same sheet near the foot are left out, see below). Each of the seven
+/// voxels must have a seed: the model leaves none to a voxel nearer to
+/// the surface than the range (its rays paint every voxel with the nearest foot, so a voxel next
+/// to y that is nearer to another part of the surface takes that part's seed, or none). (The
+/// points y are as dense on the level set {D = side·r} as those of the offsets' per-voxel test,
+/// about one per voxel.) Then
+/// every point of the surface lies on a ball of radius r on that side that meets the surface
+/// nowhere else, so the opening (erosion, then dilation) or the closing (the reverse) is the solid
+/// itself, and its distance the input's own. False where the model does not hold (focal points
+/// within r + 3 voxels, creases, a seed's y in no voxel of the model): the two stages decide.
+bool ballRollsFreely(const openvdb::FloatGrid& grid, double r, int side, const std::function<bool()>& interrupted)
+{
+    const double vs = grid.voxelSize()[0];
+    const double lo = side < 0 ? -r - 1.5 * vs : r - 2.5 * vs, hi = side < 0 ? -r + 2.5 * vs : r + 1.5 * vs;
+    ScatterModel model;
+    extendBandScatter(grid, lo, hi, lo, hi, model, interrupted);
+    if (model.failed) return false;
+    const size_t nSeeds = model.seeds.size();
+    std::atomic<bool> clear{true};
+    Poller poll{interrupted};
+    static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+    const double near2 = (r + 2 * vs) * (r + 2 * vs);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 256), [&](const tbb::blocked_range<size_t>& range) {
+        if (poll()) return;
+        Coord lastO(std::numeric_limits<int>::min());
+        int32_t n = -1;
+        for (size_t i = range.begin(); i < range.end() && clear.load(std::memory_order_relaxed); ++i) {
+            const SurfaceSeed& sd = model.seeds[i];
+            const glm::dvec3 y = sd.foot + (side * r) * sd.normal;
+            const glm::dvec3 yi = model.worldToIndex(y);
+            const Coord c(int(std::floor(yi.x + 0.5)), int(std::floor(yi.y + 0.5)), int(std::floor(yi.z + 0.5)));
+            const Coord o(c.x() & ~7, c.y() & ~7, c.z() & ~7);
+            if (o != lastO) {
+                lastO = o;
+                n = model.reg.find(o);
+            }
+            if (n < 0) {
+                clear = false;
+                break;
+            }
+            int32_t seen[8] = {int32_t(i)};
+            int nSeen = 1;
+            const int lx = c.x() - o.x(), ly = c.y() - o.y(), lz = c.z() - o.z();
+            for (const auto& off : kOff) {
+                const int32_t sj = model.seedAt(n, lx + off[0], ly + off[1], lz + off[2]);
+                if (sj < 0) { // nearer to the surface than the range, or not reached
+                    clear = false;
+                    break;
+                }
+                if (containsSeed(seen, nSeen, sj)) continue;
+                seen[nSeen++] = sj;
+                // A seed of the same sheet near the foot (within r + 2 voxels, normals within 25°)
+                // is no other part: by the focal-point check (curvature × (r + 2 voxels) ≤ 0.5
+                // everywhere) the sheet curves less than half as much as the ball within several
+                // times that distance of the foot, so it comes no nearer to y than the foot; its
+                // model would only bring its own error (6e-3 voxel seen 3 voxels inside a sphere of
+                // 25, from a seed 3.1 voxels away). Another part near y faces y, against the foot's
+                // normal by more than 25° (the walls of a gap or a thin part face each other).
+                const SurfaceSeed& other = model.seeds[sj];
+                const glm::dvec3 df = other.foot - sd.foot;
+                if (glm::dot(df, df) < near2 && glm::dot(other.normal, sd.normal) > 0.9) continue;
+                // Nearer than r − 5e-3 voxel by another seed's model: the ball meets the surface there.
+                if (side * modelDistance(other, y) < r - 5e-3 * vs) { // NaN: not y's nearest
+                    clear = false;
+                    break;
+                }
+            }
+        }
+    });
+    poll.check();
+    return clear;
+}
+
 openvdb::FloatGrid::Ptr twoStage(const openvdb::FloatGrid& grid, double first, const LevelSetOpSettings& s)
 {
     // The second stage (the offset by −first, its input exact) reads the first's band over
@@ -1496,6 +1612,17 @@ openvdb::FloatGrid::Ptr twoStage(const openvdb::FloatGrid& grid, double first, c
     // that and half a voxel more on each side, not |first| + h on both (for an opening by 3 voxels
     // with h = 3: [−4, 7.5] instead of ±7.5, so the erosion extends the input 8 voxels inward, not 11.5).
     checkHalfWidth(s.halfWidth);
+    // An exact grid whose surface the ball of radius |first| rolls along freely on the side the
+    // first stage grows into is its own opening or closing: the input, in the result's band (when
+    // the input's band is that wide; else the two stages extend it).
+    const float bg = bandBackground(grid.voxelSize()[0], s.halfWidth);
+    if (s.exactInput && !s.inputField && bg <= grid.background() &&
+        ballRollsFreely(grid, std::abs(first), first > 0 ? 1 : -1, s.interrupted)) {
+        openvdb::FloatGrid::Ptr out = grid.deepCopy();
+        trimToBand(*out, bg);
+        out->setGridClass(openvdb::GRID_LEVEL_SET);
+        return out;
+    }
     const double vs = grid.voxelSize()[0], h = s.halfWidth, d2 = -first / vs;
     const double lo2 = d2 - h - (d2 < 0 ? 1.0 : 3.5), hi2 = d2 + h + (d2 > 0 ? 1.0 : 3.5);
     openvdb::FloatGrid::Ptr a = offsetBand(grid, first, s, std::max(1.0, -lo2 + 0.5), std::max(1.0, hi2 + 0.5));
