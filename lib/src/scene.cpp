@@ -1034,6 +1034,9 @@ public:
         if (kids.size() < 2)
             fail(cp, type + " needs at least 2 children, got " + std::to_string(kids.size()));
         // A bad child is recorded and its siblings are still checked (every error in one run).
+        // (Reserved: a Shape is large, and a union of 10,000 children moved every element about
+        // once more as the vector grew.)
+        out.children.reserve(kids.size());
         for (std::size_t i = 0; i < kids.size(); ++i)
             attempt([&] { out.children.push_back(node(kids[i], child(cp, i), toWorld, depth + 1)); });
         return out;

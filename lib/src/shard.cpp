@@ -9,9 +9,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <limits>
 #include <map>
 
 #include <openvdb/tools/LevelSetSphere.h>
@@ -202,19 +204,126 @@ openvdb::CoordBBox nodesBox(const openvdb::Coord& origin, int first, int end)
                               origin + openvdb::Coord(hi[0] * k + k - 1, hi[1] * k + k - 1, hi[2] * k + k - 1));
 }
 
-/// The surface area (world units²) the estimate gives `shape` inside `clip` (estimatedArea() of
-/// its primitives, summed): a cheap measure of the work in one node for the plan (no grid
-/// estimate, no settings copied per node).
-double areaIn(const Shape& shape, const Bounds& clip)
-{
-    if (shape.isLeaf()) {
-        const double a = estimatedArea(shape.leaf(), clip);
+/// What the plan asks of the scene's shape for every node near its surface, made cheap for a
+/// union of many leaves (10,000 spheres cost ~0.15 s of CPU per plan, on every MPI rank): the
+/// world bounds of every leaf are computed once instead of once per node and leaf, and for a
+/// sharp union the children a box test shows to be out of reach are neither evaluated nor
+/// measured, the list of those in reach of a box being handed down to the boxes inside it. The
+/// answers are exactly those of the direct computation (Shape::evaluate() at the box's centre,
+/// estimatedArea() summed in tree order), so the plan is unchanged.
+class PlanField {
+public:
+    /// Indices of the union's children still in reach (ascending).
+    using Candidates = std::vector<std::uint32_t>;
+
+    explicit PlanField(const Shape& shape) : mShape(shape) { collect(shape); }
+
+    /// Every child of the union (empty when the shape is not a sharp union).
+    Candidates all() const
+    {
+        Candidates c(mChildBox.size());
+        for (std::size_t i = 0; i < c.size(); ++i) c[i] = std::uint32_t(i);
+        return c;
+    }
+
+    /// True when the shape's field at `p` is finite and farther from 0 than `t` (world units):
+    /// std::isfinite(f) && |f| > t for f = Shape::evaluate(p). For a sharp union only the
+    /// children in `in` are looked at (the caller's guarantee: the others' fields exceed t at
+    /// `p`), and `out` receives those of them within t + 2·eps of `p` by their boxes — outside its
+    /// box an exact distance is at least the distance to the box, so the others neither hold
+    /// the minimum when the minimum is ≤ t nor bring it to ≤ t. `eps` (world units) covers the
+    /// rounding of the distances (≥ 1e-9 of the coordinates' magnitude). A box inside the box of
+    /// centre `p` and half diagonal h, of half diagonal h', has its children in `out` for any
+    /// t' = t − (h − h').
+    bool beyond(const glm::dvec3& p, double t, double eps, const Candidates& in, Candidates& out) const
+    {
+        out.clear();
+        if (!mUnion) {
+            const double f = mShape.evaluate(p);
+            return std::isfinite(f) && std::fabs(f) > t;
+        }
+        const double skip = t + 2 * eps, skip2 = skip * skip;
+        double m = std::numeric_limits<double>::infinity();
+        const std::vector<Shape>& children = mShape.children;
+        for (const std::uint32_t i : in) {
+            if (mSkippable[i] && boxDistance2(mChildBox[i], p) > skip2) continue;
+            const double d = children[i].evaluate(p);
+            m = out.empty() ? d : std::min(m, d); // (combine()'s sharp union, in child order)
+            out.push_back(i);
+        }
+        if (out.empty()) return true; // every child is farther than t: so is their minimum
+        if (!std::isfinite(m)) {
+            const double f = mShape.evaluate(p); // (an infinite or NaN field: decided as before)
+            return std::isfinite(f) && std::fabs(f) > t;
+        }
+        return std::fabs(m) > t; // m ≤ t: m is the minimum; m > t: the minimum is > t too
+    }
+
+    /// The surface area (world units²) the estimate gives the shape inside `clip` (estimatedArea()
+    /// of its leaves, summed in tree order): a cheap measure of the work in one node for the plan
+    /// (no grid estimate, no settings copied per node). For a sharp union of leaves only the
+    /// children in `near` are measured: `near` must hold every child whose box meets `clip`.
+    double areaIn(const Bounds& clip, const Candidates& near) const
+    {
+        if (mUnion && mAllLeaves) {
+            double a = 0;
+            for (const std::uint32_t i : near) a += leafArea(i, clip);
+            return a;
+        }
+        std::size_t next = 0;
+        return areaIn(mShape, clip, next);
+    }
+
+private:
+    /// The squared distance from `p` to the box `b` (0 inside).
+    static double boxDistance2(const Bounds& b, const glm::dvec3& p)
+    {
+        const glm::dvec3 d = glm::max(glm::max(b.min - p, p - b.max), glm::dvec3(0.0));
+        return glm::dot(d, d);
+    }
+    void collect(const Shape& shape)
+    {
+        if (shape.isLeaf()) {
+            mLeaves.push_back(&shape.leaf());
+            mLeafBox.push_back(shape.leaf().bounds());
+            return;
+        }
+        const bool top = &shape == &mShape && shape.isCsg() && shape.op() == CsgOp::Union && shape.blend <= 0;
+        mAllLeaves = top;
+        for (const Shape& c : shape.children) {
+            collect(c);
+            if (!top) continue;
+            mAllLeaves = mAllLeaves && c.isLeaf();
+            const bool leaf = c.isLeaf() && c.leaf().exact();
+            mChildBox.push_back(leaf ? mLeafBox.back() : Bounds::infinite());
+            mSkippable.push_back(leaf && mChildBox.back().isFinite());
+        }
+        mUnion = mUnion || top;
+    }
+    /// Leaf `i`'s (tree order) estimated area in `clip`; estimatedArea() is 0 where the leaf's
+    /// bounds miss the clip box: tested here on the bounds computed once.
+    double leafArea(std::size_t i, const Bounds& clip) const
+    {
+        if (mLeafBox[i].intersected(clip).isEmpty()) return 0;
+        const double a = estimatedArea(*mLeaves[i], clip);
         return std::isfinite(a) && a > 0 ? a : 0;
     }
-    double a = 0;
-    for (const Shape& c : shape.children) a += areaIn(c, clip);
-    return a;
-}
+    /// `next`: the index of the shape's first leaf (tree order), advanced past its leaves.
+    double areaIn(const Shape& shape, const Bounds& clip, std::size_t& next) const
+    {
+        if (shape.isLeaf()) return leafArea(next++, clip);
+        double a = 0;
+        for (const Shape& c : shape.children) a += areaIn(c, clip, next);
+        return a;
+    }
+    const Shape& mShape;
+    std::vector<const PlacedPrimitive*> mLeaves; ///< every leaf, in tree order
+    std::vector<Bounds> mLeafBox;                ///< their world bounds
+    bool mUnion = false;                         ///< the shape is a sharp union
+    bool mAllLeaves = false;                     ///< ... of leaves only
+    std::vector<Bounds> mChildBox;               ///< its children's bounds (exact leaves; else infinite)
+    std::vector<char> mSkippable;                ///< the child is an exact leaf with finite bounds
+};
 
 /// Each node's share of the cost of the slot at `origin` (32768 values summing to 1, or empty
 /// when no node is found to hold any): nodes the band cannot reach (the scene's field, a
@@ -222,32 +331,37 @@ double areaIn(const Shape& shape, const Bounds& clip)
 /// none; the others the estimate's surface area in the node (its band's voxels, areaIn()), plus
 /// a leaf's worth for the node itself. Boxes of 2ᵏ nodes are tested first, so that a slot the
 /// surface crosses in a few places costs a few hundred field evaluations, not 32768.
-std::vector<float> nodeShares(const Scene& scene, const openvdb::Coord& origin, double vs, double hw)
+std::vector<float> nodeShares(const Scene& scene, const PlanField& field, const openvdb::Coord& origin, double vs, double hw)
 {
     std::vector<float> share(kShardNodesPerSlot, 0.f);
     double sum = 0;
     const double reach = (hw + 8) * vs;
-    // (x, y, z, size) in nodes within the slot.
-    const std::function<void(int, int, int, int)> visit = [&](int x, int y, int z, int size) {
+    // The rounding margin of PlanField::beyond(): 1e-9 of the largest coordinate in the slot.
+    const Bounds slot = slotBounds(origin, vs, 0);
+    const double eps = 1e-9 * (1 + glm::length(glm::max(glm::abs(slot.min), glm::abs(slot.max))));
+    // (x, y, z, size) in nodes within the slot; `near`: the union's children in reach of the box.
+    const std::function<void(int, int, int, int, const PlanField::Candidates&)> visit =
+        [&](int x, int y, int z, int size, const PlanField::Candidates& near) {
         const openvdb::Coord lo = origin + openvdb::Coord(x * kShardNodeVoxels, y * kShardNodeVoxels, z * kShardNodeVoxels);
         const Bounds box = indexBounds(lo, lo.offsetBy(size * kShardNodeVoxels - 1), vs, 0);
         const Bounds clipped = scene.domain ? scene.domain->intersected(box) : box;
         if (clipped.isEmpty()) return;
         const glm::dvec3 c = 0.5 * (box.min + box.max);
         const double half = 0.5 * glm::length(box.max - box.min);
-        const double f = scene.shape.evaluate(c);
-        if (std::isfinite(f) && std::fabs(f) > half + reach) return;
+        PlanField::Candidates inReach;
+        if (field.beyond(c, half + reach, eps, near, inReach)) return;
         if (size > 1) {
             const int h = size / 2;
-            for (int i = 0; i < 8; ++i) visit(x + (i & 4 ? h : 0), y + (i & 2 ? h : 0), z + (i & 1 ? h : 0), h);
+            for (int i = 0; i < 8; ++i) visit(x + (i & 4 ? h : 0), y + (i & 2 ? h : 0), z + (i & 1 ? h : 0), h, inReach);
             return;
         }
-        double e = areaIn(scene.shape, clipped.expanded(hw * vs)) * 2 * hw / (vs * vs);
+        // (The children whose boxes meet the clip box are within half + hw·vs of c: in inReach.)
+        double e = field.areaIn(clipped.expanded(hw * vs), inReach) * 2 * hw / (vs * vs);
         e = std::min(e, double(kShardNodeVoxels) * kShardNodeVoxels * kShardNodeVoxels) + 512;
         share[std::size_t((x << 10) | (y << 5) | z)] = float(e);
         sum += e;
     };
-    visit(0, 0, 0, kShardSlotVoxels / kShardNodeVoxels);
+    visit(0, 0, 0, kShardSlotVoxels / kShardNodeVoxels, field.all());
     if (!(sum > 0)) return {};
     for (float& v : share) v = float(v / sum);
     return share;
@@ -326,9 +440,11 @@ ShardPlan planShards(const Scene& scene, int count, double vsOverride, double hw
                 plan.cost.push_back(c);
             }
     plan.nodeShare.resize(plan.slots.size());
-    if (plan.count > 1)
+    if (plan.count > 1) {
+        const PlanField field(scene.shape);
         for (std::size_t i = 0; i < plan.slots.size(); ++i)
-            if (plan.cost[i] > 0) plan.nodeShare[i] = nodeShares(scene, plan.slots[i], vs, hw);
+            if (plan.cost[i] > 0) plan.nodeShare[i] = nodeShares(scene, field, plan.slots[i], vs, hw);
+    }
     cutPlan(plan, plan.count);
     return plan;
 }
