@@ -229,20 +229,21 @@ public:
     /// True when the shape's field at `p` is finite and farther from 0 than `t` (world units):
     /// std::isfinite(f) && |f| > t for f = Shape::evaluate(p). For a sharp union only the
     /// children in `in` are looked at (the caller's guarantee: the others' fields exceed t at
-    /// `p`), and `out` receives those of them within t + 2·eps of `p` by their boxes — outside its
-    /// box an exact distance is at least the distance to the box, so the others neither hold
-    /// the minimum when the minimum is ≤ t nor bring it to ≤ t. `eps` (world units) covers the
-    /// rounding of the distances (≥ 1e-9 of the coordinates' magnitude). A box inside the box of
+    /// `p`), and `out` receives those of them within t + slack of `p` by their boxes — outside
+    /// its box an exact distance is at least the distance to the box, so the others neither hold
+    /// the minimum when the minimum is ≤ t nor bring it to ≤ t. `slack` (world units, ≥ 2·1e-9 of
+    /// the coordinates' magnitude: the rounding of the distances) may be larger, to keep in `out`
+    /// the children a caller needs for more than the field (areaIn()). A box inside the box of
     /// centre `p` and half diagonal h, of half diagonal h', has its children in `out` for any
-    /// t' = t − (h − h').
-    bool beyond(const glm::dvec3& p, double t, double eps, const Candidates& in, Candidates& out) const
+    /// t' = t − (h − h') and the same slack.
+    bool beyond(const glm::dvec3& p, double t, double slack, const Candidates& in, Candidates& out) const
     {
         out.clear();
         if (!mUnion) {
             const double f = mShape.evaluate(p);
             return std::isfinite(f) && std::fabs(f) > t;
         }
-        const double skip = t + 2 * eps, skip2 = skip * skip;
+        const double skip = t + slack, skip2 = skip * skip;
         double m = std::numeric_limits<double>::infinity();
         const std::vector<Shape>& children = mShape.children;
         for (const std::uint32_t i : in) {
@@ -336,9 +337,12 @@ std::vector<float> nodeShares(const Scene& scene, const PlanField& field, const 
     std::vector<float> share(kShardNodesPerSlot, 0.f);
     double sum = 0;
     const double reach = (hw + 8) * vs;
-    // The rounding margin of PlanField::beyond(): 1e-9 of the largest coordinate in the slot.
+    // PlanField::beyond()'s slack: the rounding margin (1e-9 of the largest coordinate in the
+    // slot), and enough to keep the children areaIn() measures: a node's clip box (grown by
+    // hw·vs on each side) reaches √3·hw·vs past its half diagonal, the field test only reach.
     const Bounds slot = slotBounds(origin, vs, 0);
     const double eps = 1e-9 * (1 + glm::length(glm::max(glm::abs(slot.min), glm::abs(slot.max))));
+    const double slack = 2 * eps + std::max(0.0, std::sqrt(3.0) * hw * vs - reach) * (1 + 1e-9);
     // (x, y, z, size) in nodes within the slot; `near`: the union's children in reach of the box.
     const std::function<void(int, int, int, int, const PlanField::Candidates&)> visit =
         [&](int x, int y, int z, int size, const PlanField::Candidates& near) {
@@ -349,13 +353,13 @@ std::vector<float> nodeShares(const Scene& scene, const PlanField& field, const 
         const glm::dvec3 c = 0.5 * (box.min + box.max);
         const double half = 0.5 * glm::length(box.max - box.min);
         PlanField::Candidates inReach;
-        if (field.beyond(c, half + reach, eps, near, inReach)) return;
+        if (field.beyond(c, half + reach, slack, near, inReach)) return;
         if (size > 1) {
             const int h = size / 2;
             for (int i = 0; i < 8; ++i) visit(x + (i & 4 ? h : 0), y + (i & 2 ? h : 0), z + (i & 1 ? h : 0), h, inReach);
             return;
         }
-        // (The children whose boxes meet the clip box are within half + hw·vs of c: in inReach.)
+        // (The children whose boxes meet the clip box are within half + √3·hw·vs of c: in inReach.)
         double e = field.areaIn(clipped.expanded(hw * vs), inReach) * 2 * hw / (vs * vs);
         e = std::min(e, double(kShardNodeVoxels) * kShardNodeVoxels * kShardNodeVoxels) + 512;
         share[std::size_t((x << 10) | (y << 5) | z)] = float(e);
