@@ -106,6 +106,12 @@ foreach(isa avx2 base)
            COMMAND lskit_tests --gtest_filter=QuadricBatch.*:*RasterizeQuadric.*)
   set_tests_properties(QuadricBatch.Simd_${isa} PROPERTIES ENVIRONMENT LSKIT_SIMD=${isa} TIMEOUT 600 SKIP_RETURN_CODE 77)
 endforeach()
+# So are the sphere kernels of the one-pass union (union_raster.cpp); the same grids on each.
+foreach(isa avx2 base)
+  add_test(NAME UnionRaster.Simd_${isa}
+           COMMAND lskit_tests --gtest_filter=*UnionRandom.*:UnionRaster.MatchesMinOfSphereDistancesWhereBandIsFloat:UnionRaster.ParticleSetMatchesMinOfSphereDistances)
+  set_tests_properties(UnionRaster.Simd_${isa} PROPERTIES ENVIRONMENT LSKIT_SIMD=${isa} TIMEOUT 600)
+endforeach()
 
 # The example scenes against the published JSON Schema (Debian's python3-jsonschema).
 find_program(LSKIT_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)

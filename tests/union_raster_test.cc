@@ -154,7 +154,11 @@ TEST_P(UnionRandom, BitIdenticalToComposite)
 INSTANTIATE_TEST_SUITE_P(Scenes, UnionRandom,
     ::testing::Values(RandomCase{Mix::Spheres, 60, 0.01, 3, 1}, RandomCase{Mix::Spheres, 200, 0.015, 2, 2},
                       RandomCase{Mix::Boxes, 40, 0.01, 3, 3}, RandomCase{Mix::Quadrics, 25, 0.015, 3, 4},
-                      RandomCase{Mix::Mixed, 80, 0.01, 3, 5}, RandomCase{Mix::Mixed, 30, 0.007, 1.5, 6}));
+                      RandomCase{Mix::Mixed, 80, 0.01, 3, 5}, RandomCase{Mix::Mixed, 30, 0.007, 1.5, 6},
+                      // Voxel sizes that are powers of two: the background is the band, and the
+                      // spheres (6–51 voxels in radius, not particles) take sphereLeafBlocks().
+                      RandomCase{Mix::Spheres, 60, 1.0 / 128, 3, 7}, RandomCase{Mix::Spheres, 120, 1.0 / 64, 1.5, 8},
+                      RandomCase{Mix::Mixed, 60, 1.0 / 128, 2, 9}));
 
 TEST(UnionRaster, MixedWithSubtreesStillComposes)
 {
@@ -219,16 +223,14 @@ TEST(UnionRaster, ClippedByIntersectionOrDomain)
     }
 }
 
-TEST(UnionRaster, MatchesMinOfSphereDistances)
+/// A sphere set at voxel `vs` against the analytic answer: the active values are the exact min
+/// of the sphere distances rounded once to float, the active set is {|φ| < background},
+/// inactive values ±background with the sign of the min; a fifth of the voxels of the box of
+/// ±70 voxels around the origin, which holds all of the spheres' bands.
+static void expectMinOfSphereDistances(const std::vector<lskit::Sphere>& spheres, double vs)
 {
-    // Against the analytic answer: the active values are the exact min of the sphere distances
-    // rounded once to float, the active set is {|φ| < background}, inactive values ±background
-    // with the sign of the min.
-    Rng r(21);
-    std::vector<lskit::Sphere> spheres;
-    for (int i = 0; i < 300; ++i) spheres.emplace_back(r.uni(0.02, 0.1), r.box(0.5));
     const lskit::SphereSet set(spheres);
-    const RasterSettings s = settings(0.01, 3);
+    const RasterSettings s = settings(vs, 3);
     const PlacedPrimitive p{set, Affine()};
     const auto g = lskit::rasterizeUnion({&p}, s);
     const float bg = g->background();
@@ -237,7 +239,7 @@ TEST(UnionRaster, MatchesMinOfSphereDistances)
     for (auto it = box.begin(); it; ++it) {
         const openvdb::Coord ijk = *it;
         if ((ijk.x() + 3 * ijk.y() + 7 * ijk.z()) % 5 != 0) continue; // a fifth of the voxels
-        const glm::dvec3 w(ijk.x() * 0.01, ijk.y() * 0.01, ijk.z() * 0.01);
+        const glm::dvec3 w(ijk.x() * vs, ijk.y() * vs, ijk.z() * vs);
         double d = 1e300;
         for (const auto& sp : spheres) d = std::min(d, glm::length(w - sp.center) - sp.radius);
         const float v = g->tree().getValue(ijk);
@@ -252,6 +254,27 @@ TEST(UnionRaster, MatchesMinOfSphereDistances)
         ++checked;
     }
     EXPECT_GT(checked, 500000u);
+}
+
+TEST(UnionRaster, MatchesMinOfSphereDistances)
+{
+    Rng r(21);
+    std::vector<lskit::Sphere> spheres;
+    for (int i = 0; i < 300; ++i) spheres.emplace_back(r.uni(0.02, 0.1), r.box(0.5));
+    expectMinOfSphereDistances(spheres, 0.01);
+}
+
+TEST(UnionRaster, MatchesMinOfSphereDistancesWhereBandIsFloat)
+{
+    // At a voxel size that is a power of two the background is the band and the spheres, of
+    // 2.5–22 voxels (not all particles), take sphereLeafBlocks(): deep blocks filled without a
+    // square root, no octant culling. The same exact answer.
+    Rng r(22);
+    const double vs = 1.0 / 128;
+    std::vector<lskit::Sphere> spheres;
+    for (int i = 0; i < 150; ++i) spheres.emplace_back(r.uni(0.02, 0.17), r.box(0.3));
+    ASSERT_EQ(double(lskit::bandBackground(vs, 3)), 3 * vs);
+    expectMinOfSphereDistances(spheres, vs);
 }
 
 /// Particles: `n` spheres of radius 1.5–3 voxels, half of them packed in a ball of 12 voxels

@@ -36,10 +36,14 @@ using detail::Int2T;
 using detail::LeafT;
 using detail::RootT;
 
+struct SphereKernels;
+
 /// The band geometry every evaluation shares.
 struct Geometry {
     double vs = 0, band = 0;
     float bg = 0;
+    bool floatBand = false;                 ///< bg == band (see sphereLeafBlocks())
+    const SphereKernels* kernels = nullptr; ///< the sphere kernels for this processor
 };
 
 /// The centre value of the node of `dim` voxels at `o` for one distance function, and whether
@@ -141,17 +145,70 @@ inline double sphereCentre(const Sphere& s, const Coord& o, int dim, const Geome
     return centreValue(detail::LocalDistance<Sphere>{s}, o, dim, g, near);
 }
 
+/// The 4 voxels of a block along z: row[k] = min(row[k], float(sqrt(s2 + dz[k]) − r)), as
+/// Sphere::distance() computes it, sqrt((dx·dx + dy·dy) + dz·dz) − r.
+struct BlockBase {
+    static void apply(float* row, double s2, const double* dz, double r)
+    {
+        for (int k = 0; k < 4; ++k) row[k] = std::min(row[k], float(std::sqrt(s2 + dz[k]) - r));
+    }
+    /// apply() on the 8 voxels of a leaf's row (dz: their 8 dz²).
+    static void apply8(float* row, double s2, const double* dz, double r)
+    {
+        apply(row, s2, dz, r);
+        apply(row + 4, s2, dz + 4, r);
+    }
+    /// v[k] = min(v[k], f) for k < n (n a multiple of 4).
+    static void fillMin(float* v, int n, float f)
+    {
+        for (int k = 0; k < n; ++k) v[k] = std::min(v[k], f);
+    }
+};
+#if defined(__GNUC__) && defined(__x86_64__)
+#define LSKIT_UNION_SIMD 1
+/// BlockBase with the 4 lanes in one AVX2 register: the same IEEE operations lane by lane (add,
+/// correctly rounded square root, subtract, round to float; min(f, row) is f < row ? f : row,
+/// as std::min(row, f)), so the same bits.
+struct BlockAvx2 {
+    __attribute__((target("avx2"))) static void apply(float* row, double s2, const double* dz, double r)
+    {
+        const __m256d d = _mm256_sub_pd(_mm256_sqrt_pd(_mm256_add_pd(_mm256_set1_pd(s2), _mm256_loadu_pd(dz))),
+                                        _mm256_set1_pd(r));
+        _mm_storeu_ps(row, _mm_min_ps(_mm256_cvtpd_ps(d), _mm_loadu_ps(row)));
+    }
+    __attribute__((target("avx2"))) static void apply8(float* row, double s2, const double* dz, double r)
+    {
+        apply(row, s2, dz, r);
+        apply(row + 4, s2, dz + 4, r);
+    }
+    __attribute__((target("avx2"))) static void fillMin(float* v, int n, float f)
+    {
+        const __m128 fv = _mm_set1_ps(f);
+        for (int k = 0; k < n; k += 4) _mm_storeu_ps(v + k, _mm_min_ps(fv, _mm_loadu_ps(v + k)));
+    }
+};
+/// BlockAvx2 with a whole row of 8 voxels in one AVX-512 register (the same operations).
+struct BlockAvx512 : BlockAvx2 {
+    __attribute__((target("avx512f,avx512dq,avx512vl"))) static void apply8(float* row, double s2, const double* dz,
+                                                                            double r)
+    {
+        // (The maskz forms with every lane selected: GCC 12 warns about the undefined source
+        // operand of the plain _mm512_sqrt_pd and _mm512_cvtpd_ps.)
+        const __m512d d = _mm512_sub_pd(
+            _mm512_maskz_sqrt_pd(0xff, _mm512_add_pd(_mm512_set1_pd(s2), _mm512_loadu_pd(dz))), _mm512_set1_pd(r));
+        _mm256_storeu_ps(row, _mm256_min_ps(_mm512_maskz_cvtpd_ps(0xff, d), _mm256_loadu_ps(row)));
+    }
+};
+#endif
+
 /// The rows of one near octant (origin o + (sx, sy, sz)) for a sphere: v = min(v, float(d)) on
 /// every row within the reach (rows beyond it would hold values ≥ background, which change
-/// nothing), d computed as Sphere::distance() does. Cloned for AVX2 where GCC can: the 4 lanes
-/// of a row in one register; IEEE arithmetic without contraction gives the same bits.
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-__attribute__((target_clones("avx2", "default")))
-#endif
+/// nothing), d computed as Sphere::distance() does, 4 voxels along z at a time (Block::apply).
+template<class Block>
 void sphereOctantRows(float* v, const Coord& o, int sx, int sy, int sz, const glm::dvec3& c, double r, double lim2,
                       double vs)
 {
-    double dz[4];
+    alignas(32) double dz[4];
     for (int z = 0; z < 4; ++z) {
         const double t = double(o.z() + sz + z) * vs - c.z;
         dz[z] = t * t;
@@ -163,8 +220,7 @@ void sphereOctantRows(float* v, const Coord& o, int sx, int sy, int sz, const gl
             const double dy = double(o.y() + y) * vs - c.y;
             const double s2 = dxx + dy * dy;
             if (s2 > lim2) continue; // the whole row is beyond the reach
-            float* row = v + ((x << 6) | (y << 3) | sz);
-            for (int z = 0; z < 4; ++z) row[z] = std::min(row[z], float(std::sqrt(s2 + dz[z]) - r));
+            Block::apply(v + ((x << 6) | (y << 3) | sz), s2, dz, r);
         }
     }
 }
@@ -175,7 +231,8 @@ void sphereOctantRows(float* v, const Coord& o, int sx, int sy, int sz, const gl
 /// centre holds a value ≥ background, which min() with the initial +background leaves as it is.
 /// The distance is computed as Sphere::distance() does, glm::length(p − c) − r =
 /// sqrt((dx·dx + dy·dy) + dz·dz) − r, operation for operation, so the bits are the same.
-void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
+template<class Block>
+void sphereLeafOctants(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
 {
     bool near = false;
     const double dl = sphereCentre(s, o, 8, g, near);
@@ -207,7 +264,7 @@ void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, 
             }
             continue;
         }
-        sphereOctantRows(v, o, sx, sy, sz, c, r, lim2, g.vs);
+        sphereOctantRows<Block>(v, o, sx, sy, sz, c, r, lim2, g.vs);
         // Only a sphere larger than the band and an octant can hold a whole octant inside.
         if (!(r > double(g.bg) + 3 * g.vs)) continue;
         bool allInside = true;
@@ -218,31 +275,155 @@ void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, 
     }
 }
 
+/// sphereLeafOctants() where the background is the band (g.bg == g.band: a float, e.g. a voxel
+/// size that is a power of two), without the per-octant culling tests: the leaf's 4-voxel blocks
+/// along z are visited row by row, and a block
+///   - beyond the reach (every voxel at |p − c|² > (r + bg)²·(1 + 1e-9)) is left as it is: its
+///     values would be ≥ background;
+///   - deep inside (every voxel at |p − c|² < (r − bg)²·(1 − 1e-9), r − bg > r/1000) gets
+///     min(v, −background) without a square root: its values would be < −background;
+///   - else gets v = min(v, float(d)), d as Sphere::distance() computes it (Block::apply).
+/// The grid is the same as sphereLeafOctants()'s: with background == band, what a voxel becomes
+/// depends only on which of the classes (−∞, −bg], (−bg, bg), [bg, ∞) the value min_i v_i falls
+/// in and, in the middle one, on its value; an octant the culling skips holds values of the
+/// outer classes (its voxels are farther than the band from the surface, with the centre's
+/// sign), which are what this function leaves or writes there, and the middle class gets the
+/// same float(d) from both. (With background > band a voxel between band and background from the
+/// surface would be active where its octant is evaluated and not where it is culled: then
+/// sphereLeafOctants() is used.)
+template<class Block>
+void sphereLeafBlocks(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
+{
+    bool near = false;
+    const double dl = sphereCentre(s, o, 8, g, near);
+    if (!near) {
+        if (dl < 0) {
+            Block::fillMin(v, LeafT::SIZE, -g.bg);
+            done = 0xff;
+        }
+        return;
+    }
+    const double r = s.radius, bg = double(g.bg);
+    const double reach = r + bg, lim2 = reach * reach * (1 + 1e-9);
+    const double inner = r - bg;
+    const double in2 = inner > 1e-3 * r ? inner * inner * (1 - 1e-9) : -1.0;
+    const glm::dvec3 c = s.center;
+    alignas(32) double dz2[8];
+    for (int z = 0; z < 8; ++z) {
+        const double t = double(o.z() + z) * g.vs - c.z;
+        dz2[z] = t * t;
+    }
+    // The smallest and largest dz² of each block: the block is beyond the reach when even its
+    // smallest exceeds the room left by the row, deep inside when even its largest fits.
+    const double lo[2] = {std::min(std::min(dz2[0], dz2[1]), std::min(dz2[2], dz2[3])),
+                          std::min(std::min(dz2[4], dz2[5]), std::min(dz2[6], dz2[7]))};
+    const double hi[2] = {std::max(std::max(dz2[0], dz2[1]), std::max(dz2[2], dz2[3])),
+                          std::max(std::max(dz2[4], dz2[5]), std::max(dz2[6], dz2[7]))};
+    const float inside = -g.bg;
+    for (int x = 0; x < 8; ++x) {
+        const double dx = double(o.x() + x) * g.vs - c.x;
+        const double dxx = dx * dx;
+        if (dxx > lim2) continue;
+        for (int y = 0; y < 8; ++y) {
+            const double dy = double(o.y() + y) * g.vs - c.y;
+            const double s2 = dxx + dy * dy;
+            const double room = lim2 - s2; // a voxel is within the reach when dz² ≤ room
+            if (room < 0) continue;        // the whole row is beyond the reach
+            float* row = v + ((x << 6) | (y << 3));
+            // Per block: 0 beyond the reach, 1 deep inside, 2 evaluated.
+            int kind[2];
+            for (int b = 0; b < 2; ++b) kind[b] = lo[b] > room ? 0 : s2 + hi[b] < in2 ? 1 : 2;
+            if (kind[0] == 2 && kind[1] == 2) {
+                Block::apply8(row, s2, dz2, r);
+                continue;
+            }
+            for (int b = 0; b < 2; ++b) {
+                if (kind[b] == 1) Block::fillMin(row + 4 * b, 4, inside);
+                else if (kind[b] == 2) Block::apply(row + 4 * b, s2, dz2 + 4 * b, r);
+            }
+        }
+    }
+}
+
+/// The per-(leaf, sphere) kernels for one instruction set.
+struct SphereKernels {
+    void (*octants)(const Sphere&, const Coord&, const Geometry&, float*, std::uint8_t&);
+    void (*blocks)(const Sphere&, const Coord&, const Geometry&, float*, std::uint8_t&);
+};
+
+void sphereLeafOctantsBase(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
+{
+    sphereLeafOctants<BlockBase>(s, o, g, v, done);
+}
+void sphereLeafBlocksBase(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
+{
+    sphereLeafBlocks<BlockBase>(s, o, g, v, done);
+}
+#if LSKIT_UNION_SIMD
+// flatten: the blocks inlined, in AVX2 code (see particleScatterAvx2).
+__attribute__((target("avx2"), flatten)) void sphereLeafOctantsAvx2(const Sphere& s, const Coord& o,
+                                                                    const Geometry& g, float* v, std::uint8_t& done)
+{
+    sphereLeafOctants<BlockAvx2>(s, o, g, v, done);
+}
+__attribute__((target("avx2"), flatten)) void sphereLeafBlocksAvx2(const Sphere& s, const Coord& o,
+                                                                   const Geometry& g, float* v, std::uint8_t& done)
+{
+    sphereLeafBlocks<BlockAvx2>(s, o, g, v, done);
+}
+__attribute__((target("avx512f,avx512dq,avx512vl"), flatten)) void
+sphereLeafBlocksAvx512(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
+{
+    sphereLeafBlocks<BlockAvx512>(s, o, g, v, done);
+}
+#endif
+
+/// The widest instruction set the sphere kernels may use: 2 = AVX-512, 1 = AVX2, 0 = baseline.
+/// LSKIT_SIMD (avx512, avx2 or base: the quadric kernels' switch, for testing every variant on
+/// one machine) lowers it, never above what the processor has.
+int sphereIsa()
+{
+    static const int isa = [] {
+        int best = 0;
+#if LSKIT_UNION_SIMD
+        __builtin_cpu_init();
+        if (__builtin_cpu_supports("avx2")) best = 1;
+        if (best && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+            __builtin_cpu_supports("avx512vl"))
+            best = 2;
+#endif
+        if (const char* env = std::getenv("LSKIT_SIMD")) {
+            const std::string asked(env);
+            best = std::min(best, asked == "avx512" ? 2 : asked == "avx2" ? 1 : 0);
+        }
+        return best;
+    }();
+    return isa;
+}
+
+bool useAvx2() { return sphereIsa() >= 1; }
+
+const SphereKernels& sphereKernels()
+{
+    static const SphereKernels base{&sphereLeafOctantsBase, &sphereLeafBlocksBase};
+#if LSKIT_UNION_SIMD
+    static const SphereKernels avx2{&sphereLeafOctantsAvx2, &sphereLeafBlocksAvx2};
+    static const SphereKernels avx512{&sphereLeafOctantsAvx2, &sphereLeafBlocksAvx512};
+    if (sphereIsa() == 2) return avx512;
+    if (sphereIsa() == 1) return avx2;
+#endif
+    return base;
+}
+
+/// A sphere at the identity placement into the leaf at `o`: sphereLeafBlocks() where the
+/// background is the band, else sphereLeafOctants() (the same grid; see there).
+void sphereLeafContribution(const Sphere& s, const Coord& o, const Geometry& g, float* v, std::uint8_t& done)
+{
+    (g.floatBand ? g.kernels->blocks : g.kernels->octants)(s, o, g, v, done);
+}
+
 /// The most voxels a particle's reach box may span along an axis (particleScatterWith()'s arrays).
 constexpr int kParticleSpan = 80;
-
-/// The 4 voxels of a block along z: row[k] = min(row[k], float(sqrt(s2 + dz[k]) − r)), as
-/// Sphere::distance() computes it, sqrt((dx·dx + dy·dy) + dz·dz) − r.
-struct BlockBase {
-    static void apply(float* row, double s2, const double* dz, double r)
-    {
-        for (int k = 0; k < 4; ++k) row[k] = std::min(row[k], float(std::sqrt(s2 + dz[k]) - r));
-    }
-};
-#if defined(__GNUC__) && defined(__x86_64__)
-#define LSKIT_PARTICLE_AVX2 1
-/// BlockBase with the 4 lanes in one AVX2 register: the same IEEE operations lane by lane (add,
-/// correctly rounded square root, subtract, round to float; min(f, row) is f < row ? f : row,
-/// as std::min(row, f)), so the same bits.
-struct BlockAvx2 {
-    __attribute__((target("avx2"))) static void apply(float* row, double s2, const double* dz, double r)
-    {
-        const __m256d d = _mm256_sub_pd(_mm256_sqrt_pd(_mm256_add_pd(_mm256_set1_pd(s2), _mm256_loadu_pd(dz))),
-                                        _mm256_set1_pd(r));
-        _mm_storeu_ps(row, _mm_min_ps(_mm256_cvtpd_ps(d), _mm_loadu_ps(row)));
-    }
-};
-#endif
 
 /// Scatters one sphere at the identity placement into the leaves of the internal node of 128³
 /// voxels at `node` (leaves[n] for the node's child n, allocated on first touch and filled with
@@ -310,7 +491,7 @@ void particleScatterBase(const Sphere& s, const Coord& node, double vs, float bg
 {
     particleScatterWith<BlockBase>(s, node, vs, bg, leaves, data);
 }
-#if LSKIT_PARTICLE_AVX2
+#if LSKIT_UNION_SIMD
 // flatten: everything inlined here, in AVX2 code (BlockAvx2::apply cannot be inlined into a
 // function compiled for the baseline).
 __attribute__((target("avx2"), flatten)) void particleScatterAvx2(const Sphere& s, const Coord& node, double vs,
@@ -322,18 +503,35 @@ __attribute__((target("avx2"), flatten)) void particleScatterAvx2(const Sphere& 
 
 using ParticleScatterFn = void (*)(const Sphere&, const Coord&, double, float, LeafT**, float**);
 
-/// particleScatterAvx2 where the processor has AVX2 and LSKIT_SIMD is not "base" (the
-/// quadric kernels' switch, for testing the baseline), else particleScatterBase.
+/// particleScatterAvx2 where sphereIsa() allows AVX2, else particleScatterBase.
 ParticleScatterFn particleScatterFn()
 {
-    static const ParticleScatterFn fn = [] {
-#if LSKIT_PARTICLE_AVX2
-        const char* env = std::getenv("LSKIT_SIMD");
-        if (__builtin_cpu_supports("avx2") && !(env && std::string(env) == "base")) return &particleScatterAvx2;
+#if LSKIT_UNION_SIMD
+    if (useAvx2()) return &particleScatterAvx2;
 #endif
-        return &particleScatterBase;
-    }();
-    return fn;
+    return &particleScatterBase;
+}
+
+/// The values of a leaf as stored: out[n] = v[n] where bit n of `words` is set (an active voxel),
+/// else ±bg with the sign of v[n] (copysign(bg, v[n]), bg > 0); 4 values at a time. `out` may
+/// be `v`.
+inline void clampToBand(const float* v, const std::uint64_t* words, float bg, float* out)
+{
+#if defined(__SSE2__)
+    const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32(std::int32_t(0x80000000u)));
+    const __m128 bgv = _mm_set1_ps(bg);
+    const __m128i lane = _mm_setr_epi32(1, 2, 4, 8);
+    for (int n = 0; n < int(LeafT::SIZE); n += 4) {
+        const __m128 x = _mm_loadu_ps(v + n);
+        const auto bits = std::int32_t((words[n >> 6] >> (n & 63)) & 15);
+        const __m128 on = _mm_castsi128_ps(_mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(bits), lane), lane));
+        const __m128 off = _mm_or_ps(_mm_and_ps(x, sign), bgv);
+        _mm_storeu_ps(out + n, _mm_or_ps(_mm_and_ps(on, x), _mm_andnot_ps(on, off)));
+    }
+#else
+    for (int n = 0; n < int(LeafT::SIZE); ++n)
+        out[n] = (words[n >> 6] >> (n & 63)) & 1 ? v[n] : std::copysign(bg, v[n]);
+#endif
 }
 
 /// The items of one leaf shape of the union: one (a primitive or a quadric) or many (a SphereSet).
@@ -449,6 +647,8 @@ public:
         mG.vs = s.voxelSize;
         mG.band = s.halfWidth * s.voxelSize;
         mG.bg = bandBackground(s.voxelSize, s.halfWidth);
+        mG.floatBand = double(mG.bg) == mG.band;
+        mG.kernels = &sphereKernels();
         for (const PlacedPrimitive* p : leaves) {
             mGroups.push_back(makeGroup(*p));
             mAll = mAll.united(p->bounds());
@@ -610,7 +810,7 @@ private:
     /// centres are in (ties in the order of the groups and items).
     bool particlePath(std::vector<const Sphere*>& visit) const
     {
-        if (!(double(mG.bg) == mG.band) || !unclippedBox() || mBox.empty()) return false;
+        if (!mG.floatBand || !unclippedBox() || mBox.empty()) return false;
         std::size_t n = 0;
         for (const auto& g : mGroups) n += g->size();
         if (n >= std::size_t(1) << 32) return false;
@@ -903,9 +1103,7 @@ private:
         if (!bandMask(data, leaf.origin(), words)) return false;
         auto& mask = leaf.getValueMask();
         for (int w = 0; w < int(LeafT::SIZE / 64); ++w) mask.template getWord<std::uint64_t>(w) = words[w];
-        const float bg = mG.bg;
-        for (int n = 0; n < int(LeafT::SIZE); ++n)
-            if (!((words[n >> 6] >> (n & 63)) & 1)) data[n] = std::copysign(bg, data[n]);
+        clampToBand(data, words, mG.bg, data);
         return true;
     }
 
@@ -931,8 +1129,7 @@ private:
         float* data = leaf->buffer().data();
         auto& mask = leaf->getValueMask();
         for (int w = 0; w < int(LeafT::SIZE / 64); ++w) mask.template getWord<std::uint64_t>(w) = words[w];
-        for (int n = 0; n < int(LeafT::SIZE); ++n)
-            data[n] = (words[n >> 6] >> (n & 63)) & 1 ? v[n] : std::copysign(bg, v[n]);
+        clampToBand(v, words, bg, data);
         return leaf;
     }
 
