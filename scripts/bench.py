@@ -594,7 +594,7 @@ def main(argv=None):
         runs_note = ("" if CFG["mode"] != "full" else
                      f"{CFG['many_repeats']} run per side, no warm-up: one run takes minutes (--thorough: {R} after a warm-up)")
         add_row("6", f"union of {count:,} random spheres (r 0.02–0.05 in the unit cube, seed {SEED}), voxel 1/{n6}", la,
-                "vdb_tool -config (sphere, union rebuild=0 per sphere)", vb, 0.2, voxels=(li.get("active_voxels"), vi.get("active_voxels")),
+                "vdb_tool -config (sphere, union rebuild=0 per sphere)", vb, 0.01 if count >= 10000 else 0.2, voxels=(li.get("active_voxels"), vi.get("active_voxels")),
                 note=runs_note, short=f"{count:,} spheres")
         if CFG["many_sub"]:
             sub = CFG["many_sub"]
@@ -605,7 +605,9 @@ def main(argv=None):
             la2, vb2, meta2 = measure_pair(f"6b. union of the first {sub:,} of those spheres", A2, B2, repeats=CFG["many_sub_repeats"])
             li2, vi2 = vdb_info(lo2), vdb_info(vo2)
             raw["6b_many_subset"] = {"lskit": la2, "vdb_tool": vb2, "meta": meta2, "lskit_file": li2, "vdb_tool_file": vi2, "count": sub}
-            add_row("6b", f"the same, first {sub:,} spheres only", la2, "vdb_tool -config", vb2, 0.2,
+            # Issue 15's targets: 10,000 spheres ≤ 0.01×, their first 1,000 ≤ 0.05× (the quick
+            # mode's 500 spheres at 1/256 keep the round-one ≤ 0.2×).
+            add_row("6b", f"the same, first {sub:,} spheres only", la2, "vdb_tool -config", vb2, 0.05 if sub >= 1000 else 0.2,
                     voxels=(li2.get("active_voxels"), vi2.get("active_voxels")), short=f"{sub:,} spheres")
 
         # Where lskit's time goes: split (bench_scene --split) and, on a miss, perf.
