@@ -52,6 +52,7 @@ set(LSKIT_CORE_PRIVATE_HEADERS
   src/central4_stencils.h
   src/distance_functors.h
   src/level_set_ops_build.h
+  src/median27.h
   src/quadric_batch.inc
   src/rasterize_kernel.h
   src/redistance_search.h

@@ -20,6 +20,7 @@ set(LSKIT_TEST_SOURCES
   image_test.cc
   interop_test.cc
   level_set_ops_test.cc
+  median27_test.cc
   mesh_cli_test.cc
   mesh_io_test.cc
   mesh_solid_test.cc

@@ -11,6 +11,7 @@
 #include "lskit/scene.h"
 
 #include <openvdb/tools/Diagnostics.h>
+#include <openvdb/tools/Filter.h>
 
 #include <gtest/gtest.h>
 
@@ -246,6 +247,48 @@ TEST(LevelSetOps, SmoothingIsRenormalized)
         EXPECT_GT(n, 10000u) << lskit::smoothFilterName(f);
         EXPECT_LT(worst, 0.02) << lskit::smoothFilterName(f);
         EXPECT_LT(surf, 0.5) << lskit::smoothFilterName(f) << ": the sphere moved by more than half a voxel";
+    }
+}
+
+// The median filter is OpenVDB's (tools::Filter::median, what LevelSetFilter::median runs before
+// its renormalization) on the same band: the same value, bit for bit, at every voxel farther than
+// three voxels from where OpenVDB's median has |∇φ| off 1 by more than the 1 % at which lskit
+// projects voxels (and their neighbours, in rounds) onto the filtered surface; on spheres of 25 and 15
+// voxels, where the median moves the values (on a plane it leaves a distance as it is).
+TEST(LevelSetOps, MedianIsOpenVdbsMedian)
+{
+    for (const auto& g : {sphereGrid(0.5, 0.02), sphereGrid(0.3, 0.02)}) {
+        const auto out = lskit::smoothLevelSet(*g, lskit::SmoothFilter::Median, 1, 1);
+        openvdb::FloatGrid::Ptr ref = g->deepCopy();
+        openvdb::tools::Filter<openvdb::FloatGrid>(*ref).median(1);
+        const double vs = 0.02, bg = out->background();
+        auto in = g->getConstAccessor();
+        auto r = ref->getConstAccessor();
+        auto offOne = [&](const openvdb::Coord& c) {
+            if (!(std::abs(r.getValue(c)) < bg - vs)) return false; // where lskit checks the median
+            const double gx = r.getValue(c.offsetBy(1, 0, 0)) - r.getValue(c.offsetBy(-1, 0, 0));
+            const double gy = r.getValue(c.offsetBy(0, 1, 0)) - r.getValue(c.offsetBy(0, -1, 0));
+            const double gz = r.getValue(c.offsetBy(0, 0, 1)) - r.getValue(c.offsetBy(0, 0, -1));
+            return std::abs(std::sqrt(gx * gx + gy * gy + gz * gz) / (2 * vs) - 1) > 0.01;
+        };
+        const int R = 3; // a second round of projection reaches one voxel beyond the first's two
+        std::size_t n = 0, compared = 0, differ = 0, moved = 0;
+        for (auto it = out->cbeginValueOn(); it; ++it) {
+            if (std::abs(*it) > bg - vs) continue;
+            ++n;
+            const openvdb::Coord c = it.getCoord();
+            bool nearOff = false;
+            for (int a = -R; a <= R && !nearOff; ++a)
+                for (int b = -R; b <= R && !nearOff; ++b)
+                    for (int d = -R; d <= R && !nearOff; ++d) nearOff = offOne(c.offsetBy(a, b, d));
+            if (nearOff) continue;
+            ++compared;
+            differ += *it != r.getValue(c);
+            moved += r.getValue(c) != in.getValue(c);
+        }
+        EXPECT_GT(compared, n / 10) << compared << " of " << n;
+        EXPECT_GT(moved, 500u) << "the median moved too few values to tell"; // 744 on the smaller sphere
+        EXPECT_EQ(differ, 0u) << "of " << compared << " voxels compared with OpenVDB's median";
     }
 }
 

@@ -4,6 +4,7 @@
 
 #include "lskit/rasterize.h"
 #include "lskit/redistance.h"
+#include "median27.h"
 
 #include <openvdb/tools/ChangeBackground.h>
 #include <openvdb/tools/LevelSetFilter.h>
@@ -1823,6 +1824,29 @@ void medianPass(openvdb::tree::LeafManager<TreeT>& leaves, int w, Poller& poll)
         const float* src = leaf.buffer().data();
         float* dst = leaves.getBuffer(n, 1).data();
         for (openvdb::Index p = 0; p < LeafT::SIZE; ++p) dst[p] = src[p];
+        if (w == 1) {
+            // The 3×3×3 median by the selection network (median27.h), a row of eight voxels
+            // along z at once: the same values as nth_element below, bit for bit.
+            const auto& vm = leaf.getValueMask();
+            for (int x = 0; x < 8; ++x) {
+                const uint64_t word = vm.template getWord<uint64_t>(x);
+                for (int y = 0; y < 8; ++y) {
+                    const unsigned on = unsigned(word >> (8 * y)) & 0xffu;
+                    if (!on) continue;
+                    const float* in[27];
+                    for (int i = 0; i < 3; ++i)
+                        for (int j = 0; j < 3; ++j)
+                            for (int l = 0; l < 3; ++l) in[(i * 3 + j) * 3 + l] = &pad[((x + i) * P + (y + j)) * P + l];
+                    float med[8];
+                    median27::select8(in, med);
+                    for (unsigned b = on; b; b &= b - 1) {
+                        const int z = __builtin_ctz(b);
+                        dst[(x << 6) | (y << 3) | z] = med[z];
+                    }
+                }
+            }
+            return;
+        }
         for (auto it = leaf.cbeginValueOn(); it; ++it) {
             const int x = int(it.pos() >> 6), y = int((it.pos() >> 3) & 7), z = int(it.pos() & 7);
             std::size_t m = 0;
@@ -2011,11 +2035,15 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     // gradient check's stencil), grown by upwind distances, so that the result's band only ever
     // reads distances.
     // Not for the median: it commutes with the clamping to ±B (a monotone map), so wherever its
-    // result is within ±B it is the same as on an unbounded band; B = the result's band plus
-    // the gradient check's stencil (one voxel) and half a voxel suffices for any iterations.
+    // result is within ±B it is the same as on an unbounded band, for any iterations. B = the
+    // result's band suffices: the gradient check below then stops one voxel short of it (its
+    // stencil reads the neighbours, within one voxel, so unclamped), and the outermost voxel is
+    // the median of distances as it is (no band to grow: 0.03 s of 0.05 s on the r = 0.5 sphere
+    // at 1/100 went to growing it by 1.5 voxels).
     const int boxes = filter == SmoothFilter::Gaussian ? 4 : 1; // OpenVDB's Gaussian: 4 box filters
     const double reach = double(iterations) * boxes * width;
-    const double hwWork = filter == SmoothFilter::Median ? s.halfWidth + 1.5 : s.halfWidth + reach + 1;
+    const bool median = filter == SmoothFilter::Median;
+    const double hwWork = median ? s.halfWidth : s.halfWidth + reach + 1;
     const double hwIn = double(grid.background()) / vs;
     const float bgWork = bandBackground(vs, hwWork);
     openvdb::FloatGrid::Ptr g = grid.deepCopy();
@@ -2055,7 +2083,7 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     // In place (few voxels): the projection reads the grid as it was and writes after; the
     // check is repeated only around the projected voxels, the rest is unchanged.
     const LeafTable table(g->tree());
-    std::vector<LeafBits> bad = badGradientBits(g->tree(), table, nullptr, bgOut, 0.01, vs, poll);
+    std::vector<LeafBits> bad = badGradientBits(g->tree(), table, nullptr, median ? bgOut - vs : bgOut, 0.01, vs, poll);
     for (int round = 0; round < 4 && anyBits(bad); ++round) {
         std::vector<LeafBits> wide;
         dilate26(table.reg, bad, wide);
