@@ -1552,10 +1552,10 @@ LeafBits dilateFaces(const LeafBits& m, const LeafBits* const face[6])
 /// whose value would reach `bg` stay inactive. Layer k is the unreached face neighbours of layer
 /// k − 1, found on 512-bit masks per leaf (shifts, and the neighbour leaves' facing rows), so the
 /// work is proportional to the voxels reached; a leaf is added only where a layer reaches its
-/// face. Each layer is filled on the leaf buffers in three passes (the first from the layers
-/// before only, the next two also from the layer's own values of the pass before: an upwind
-/// neighbour can be in the same layer; a value only ever decreases), each computing into a
-/// per-leaf list that is committed after it.
+/// face. Each layer is filled on the leaf buffers in two passes (the first from the layers
+/// before only, the second also from the layer's own values of the first: an upwind neighbour
+/// can be in the same layer; a value only ever decreases), each computing into a per-leaf list
+/// that is committed after it.
 void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
 {
     const double h = g.voxelSize()[0];
@@ -1680,8 +1680,11 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
             });
         };
         commit();
-        // Passes 1 and 2: also from the layer's own values of the pass before.
-        for (int pass = 1; pass < 3; ++pass) {
+        // Pass 1: also from the layer's own values of pass 0 (an upwind neighbour can be in the
+        // same layer). A second such pass changed 84 % of the voxels again but the smoothing's
+        // result hardly (the r = 0.5 sphere at 1/100: mean ||∇φ| − 1| 0.000599 → 0.000612 for
+        // mean:2, 0.000659 → 0.000643 for gaussian:2) at a third of the cost.
+        for (int pass = 1; pass < 2; ++pass) {
             forLeaves([&](int32_t n) {
                 if (members[n].empty() || poll()) return;
                 const float* d = dataOf[n];
@@ -2084,10 +2087,20 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     // check is repeated only around the projected voxels, the rest is unchanged.
     const LeafTable table(g->tree());
     std::vector<LeafBits> bad = badGradientBits(g->tree(), table, nullptr, median ? bgOut - vs : bgOut, 0.01, vs, poll);
+    // After the mean filter only the failing voxels themselves are projected (688 on the r = 0.5
+    // sphere at 1/100, against 13 k with their neighbours: 1 ms instead of 9; mean ||∇φ| − 1|
+    // 0.00061 → 0.00065, vdb_tool's 0.00092); after the Gaussian the neighbours too (projecting
+    // only the failing ones left 0.0010 there, no better than vdb_tool's).
+    const bool widen = filter != SmoothFilter::Mean;
     for (int round = 0; round < 4 && anyBits(bad); ++round) {
         std::vector<LeafBits> wide;
-        dilate26(table.reg, bad, wide);
-        projectBits(*g, table, wide, poll);
+        if (widen) {
+            dilate26(table.reg, bad, wide);
+            projectBits(*g, table, wide, poll);
+        } else {
+            projectBits(*g, table, bad, poll);
+            wide = std::move(bad);
+        }
         dilate26(table.reg, wide, bad);
         bad = badGradientBits(g->tree(), table, &bad, bgOut - 1.5 * vs, 0.01, vs, poll);
     }
