@@ -4,6 +4,7 @@
 
 #include "lskit/rasterize.h"
 #include "lskit/redistance.h"
+#include "median27.h"
 
 #include <openvdb/tools/ChangeBackground.h>
 #include <openvdb/tools/LevelSetFilter.h>
@@ -1678,10 +1679,10 @@ LeafBits dilateFaces(const LeafBits& m, const LeafBits* const face[6])
 /// whose value would reach `bg` stay inactive. Layer k is the unreached face neighbours of layer
 /// k − 1, found on 512-bit masks per leaf (shifts, and the neighbour leaves' facing rows), so the
 /// work is proportional to the voxels reached; a leaf is added only where a layer reaches its
-/// face. Each layer is filled on the leaf buffers in three passes (the first from the layers
-/// before only, the next two also from the layer's own values of the pass before: an upwind
-/// neighbour can be in the same layer; a value only ever decreases), each computing into a
-/// per-leaf list that is committed after it.
+/// face. Each layer is filled on the leaf buffers in two passes (the first from the layers
+/// before only, the second also from the layer's own values of the first: an upwind neighbour
+/// can be in the same layer; a value only ever decreases), each computing into a per-leaf list
+/// that is committed after it.
 void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
 {
     const double h = g.voxelSize()[0];
@@ -1806,8 +1807,11 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
             });
         };
         commit();
-        // Passes 1 and 2: also from the layer's own values of the pass before.
-        for (int pass = 1; pass < 3; ++pass) {
+        // Pass 1: also from the layer's own values of pass 0 (an upwind neighbour can be in the
+        // same layer). A second such pass changed 84 % of the voxels again but the smoothing's
+        // result hardly (the r = 0.5 sphere at 1/100: mean ||∇φ| − 1| 0.000599 → 0.000612 for
+        // mean:2, 0.000659 → 0.000643 for gaussian:2) at a third of the cost.
+        for (int pass = 1; pass < 2; ++pass) {
             forLeaves([&](int32_t n) {
                 if (members[n].empty() || poll()) return;
                 const float* d = dataOf[n];
@@ -1950,6 +1954,29 @@ void medianPass(openvdb::tree::LeafManager<TreeT>& leaves, int w, Poller& poll)
         const float* src = leaf.buffer().data();
         float* dst = leaves.getBuffer(n, 1).data();
         for (openvdb::Index p = 0; p < LeafT::SIZE; ++p) dst[p] = src[p];
+        if (w == 1) {
+            // The 3×3×3 median by the selection network (median27.h), a row of eight voxels
+            // along z at once: the same values as nth_element below, bit for bit.
+            const auto& vm = leaf.getValueMask();
+            for (int x = 0; x < 8; ++x) {
+                const uint64_t word = vm.template getWord<uint64_t>(x);
+                for (int y = 0; y < 8; ++y) {
+                    const unsigned on = unsigned(word >> (8 * y)) & 0xffu;
+                    if (!on) continue;
+                    const float* in[27];
+                    for (int i = 0; i < 3; ++i)
+                        for (int j = 0; j < 3; ++j)
+                            for (int l = 0; l < 3; ++l) in[(i * 3 + j) * 3 + l] = &pad[((x + i) * P + (y + j)) * P + l];
+                    float med[8];
+                    median27::select8(in, med);
+                    for (unsigned b = on; b; b &= b - 1) {
+                        const int z = __builtin_ctz(b);
+                        dst[(x << 6) | (y << 3) | z] = med[z];
+                    }
+                }
+            }
+            return;
+        }
         for (auto it = leaf.cbeginValueOn(); it; ++it) {
             const int x = int(it.pos() >> 6), y = int((it.pos() >> 3) & 7), z = int(it.pos() & 7);
             std::size_t m = 0;
@@ -2138,11 +2165,15 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     // gradient check's stencil), grown by upwind distances, so that the result's band only ever
     // reads distances.
     // Not for the median: it commutes with the clamping to ±B (a monotone map), so wherever its
-    // result is within ±B it is the same as on an unbounded band; B = the result's band plus
-    // the gradient check's stencil (one voxel) and half a voxel suffices for any iterations.
+    // result is within ±B it is the same as on an unbounded band, for any iterations. B = the
+    // result's band suffices: the gradient check below then stops one voxel short of it (its
+    // stencil reads the neighbours, within one voxel, so unclamped), and the outermost voxel is
+    // the median of distances as it is (no band to grow: 0.03 s of 0.05 s on the r = 0.5 sphere
+    // at 1/100 went to growing it by 1.5 voxels).
     const int boxes = filter == SmoothFilter::Gaussian ? 4 : 1; // OpenVDB's Gaussian: 4 box filters
     const double reach = double(iterations) * boxes * width;
-    const double hwWork = filter == SmoothFilter::Median ? s.halfWidth + 1.5 : s.halfWidth + reach + 1;
+    const bool median = filter == SmoothFilter::Median;
+    const double hwWork = median ? s.halfWidth : s.halfWidth + reach + 1;
     const double hwIn = double(grid.background()) / vs;
     const float bgWork = bandBackground(vs, hwWork);
     openvdb::FloatGrid::Ptr g = grid.deepCopy();
@@ -2182,11 +2213,21 @@ openvdb::FloatGrid::Ptr smoothLevelSet(const openvdb::FloatGrid& grid, SmoothFil
     // In place (few voxels): the projection reads the grid as it was and writes after; the
     // check is repeated only around the projected voxels, the rest is unchanged.
     const LeafTable table(g->tree());
-    std::vector<LeafBits> bad = badGradientBits(g->tree(), table, nullptr, bgOut, 0.01, vs, poll);
+    std::vector<LeafBits> bad = badGradientBits(g->tree(), table, nullptr, median ? bgOut - vs : bgOut, 0.01, vs, poll);
+    // After the mean filter only the failing voxels themselves are projected (688 on the r = 0.5
+    // sphere at 1/100, against 13 k with their neighbours: 1 ms instead of 9; mean ||∇φ| − 1|
+    // 0.00061 → 0.00065, vdb_tool's 0.00092); after the Gaussian the neighbours too (projecting
+    // only the failing ones left 0.0010 there, no better than vdb_tool's).
+    const bool widen = filter != SmoothFilter::Mean;
     for (int round = 0; round < 4 && anyBits(bad); ++round) {
         std::vector<LeafBits> wide;
-        dilate26(table.reg, bad, wide);
-        projectBits(*g, table, wide, poll);
+        if (widen) {
+            dilate26(table.reg, bad, wide);
+            projectBits(*g, table, wide, poll);
+        } else {
+            projectBits(*g, table, bad, poll);
+            wide = std::move(bad);
+        }
         dilate26(table.reg, wide, bad);
         bad = badGradientBits(g->tree(), table, &bad, bgOut - 1.5 * vs, 0.01, vs, poll);
     }
