@@ -130,7 +130,7 @@ double unionOfBalls(const glm::dvec3& p, double h, double R)
     double best = 1e9;
     for (int i = 0; i < 2; ++i) {
         const glm::dvec3 foot = c[i] + R * glm::normalize(p - c[i]);
-        best = std::min(best, glm::length(foot - c[1 - i]) >= R ? R - glm::length(p - c[i]) : circle);
+        best = std::min(best, glm::length(foot - c[1 - i]) >= R ? std::abs(R - glm::length(p - c[i])) : circle);
     }
     return -best;
 }
@@ -156,6 +156,42 @@ TEST(LevelSetOps, DilationOfGridUnionIsExactAwayFromTheRoundedCrease)
     const Compare cc = compare(*out, exact, box, [](const glm::dvec3& p) { return std::abs(p.x) < 0.05; });
     EXPECT_GT(cc.checked, 1000u);
     EXPECT_LT(cc.maxErr, 0.1) << "voxels near the crease";
+}
+
+// Two spheres (r 0.3) 3 voxels apart dilated by 3 voxels: the union of the balls of radius 0.36,
+// whose crease circle (radius √(0.36² − 0.33²) = 7.19 voxels in the plane x = 0) is the nearest
+// surface of the voxels near the midpoint. There the interpolant's gradient vanishes (the plane
+// of symmetry) and its projection fails; the dilation kept the lower bound D − d there (−1.5
+// voxels at the midpoint, exact −7.19: 4.7–5.7 voxels off within a voxel of the plane, 191
+// voxels wrongly in or out of the band) and the closing by 3 voxels left the gap open. Within
+// 0.01 voxel of the exact distance beyond 3.5 voxels of the crease plane; within 0.15 voxel
+// nearer (0.135 measured at 1–3 voxels off the plane, on the plane 3e-4: the interpolant rounds
+// the ridge of the distance at x = 0, whose sides meet at a sharper angle than in the test above,
+// so the projected voxels near the crease are nearer to its rounded level; 0.123 at 3 voxels
+// before the fix too). The closing has the midpoint 4.19 voxels inside.
+TEST(LevelSetOps, DilationBetweenTwoSpheresIsExactOnTheirPlaneOfSymmetry)
+{
+    const auto g = lskit::buildScene(scene(R"({"type": "union", "children": [
+        {"type": "sphere", "radius": 0.3, "center": [-0.33, 0, 0]}, {"type": "sphere", "radius": 0.3, "center": [0.33, 0, 0]}]})"));
+    const auto out = lskit::offsetLevelSet(*g, 0.06);
+    const auto exact = [](const glm::dvec3& p) { return unionOfBalls(p, 0.33, 0.36); };
+    const openvdb::CoordBBox box(openvdb::Coord(-38, -21, -21), openvdb::Coord(38, 21, 21));
+    const Compare c = compare(*out, exact, box, [](const glm::dvec3& p) { return std::abs(p.x) > 0.07; });
+    EXPECT_GT(c.checked, 10000u);
+    EXPECT_EQ(c.wrongSet, 0u);
+    EXPECT_LT(c.maxErr, 0.01) << "voxels";
+    const Compare cc = compare(*out, exact, box, [](const glm::dvec3& p) { return std::abs(p.x) < 0.07; });
+    EXPECT_GT(cc.checked, 1000u);
+    EXPECT_LT(cc.maxErr, 0.15) << "voxels near the plane of symmetry";
+    EXPECT_FLOAT_EQ(out->tree().getValue(openvdb::Coord(0)), -out->background()) << "the midpoint, 7.19 voxels inside";
+    // The closing: on the plane x = 0 within 4.19 voxels of the axis, 3 voxels less deep than in
+    // the dilation (the erosion's exact side); the midpoint 4.19 voxels inside, beyond the band.
+    const auto closed = lskit::closeLevelSet(*g, 0.06);
+    const double circle = std::sqrt(0.36 * 0.36 - 0.33 * 0.33);
+    auto acc = closed->getConstAccessor();
+    EXPECT_LT(acc.getValue(openvdb::Coord(0)), 0.f) << "the gap is not filled";
+    for (int j = 2; j <= 4; ++j)
+        EXPECT_NEAR(acc.getValue(openvdb::Coord(0, j, 0)) / 0.02, (j * 0.02 - circle + 0.06) / 0.02, 0.1) << "(0, " << j << ", 0), voxels";
 }
 
 // The same defect in the operations that erode: a 20-voxel shell (10 voxels inward) and an
@@ -217,10 +253,7 @@ TEST(LevelSetOps, OpeningAndClosingLeaveASphereUnchanged)
 // opened by 3 is the wall itself, within 0.01 voxel of its exact distance; one of 5 voxels opened by 3
 // is removed (nothing is thicker than 6 voxels). Two spheres 10 voxels apart closed by 3 voxels
 // are left as they are; 3 voxels apart the ball does not pass between them and the closing is
-// not the input. (It should fill the gap: the midpoint, 1.5 voxels outside both, is 4.2 voxels
-// inside the closing. The two stages do not get that yet: the dilation keeps the lower bound
-// where the interpolant's gradient vanishes, on the spheres' plane of symmetry; a known defect
-// of the layered path, not of the check.)
+// not the input (it fills the gap: DilationBetweenTwoSpheresIsExactOnTheirPlaneOfSymmetry).
 TEST(LevelSetOps, OpeningAndClosingSeeTheOtherPartsOfTheSurface)
 {
     auto wall = [](double inner) {

@@ -537,6 +537,10 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
     // gathered into a tree afterwards, costs far less than a foot tree over the whole band).
     openvdb::tree::LeafManager<TreeT> leaves(out->tree());
     std::vector<std::vector<std::pair<openvdb::Index, openvdb::Vec3f>>> leafFeet(leaves.leafCount());
+    // The voxels whose projection failed (the interpolant's gradient vanishes there, as on a plane
+    // of symmetry between two parts of the surface), per leaf: given a distance from their
+    // neighbours' feet below (φ − c is only a lower bound there).
+    std::vector<std::vector<openvdb::Index>> leafFailed(leaves.leafCount());
     {
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t n) {
             if (poll()) return;
@@ -576,6 +580,7 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                     leafFeet[n].emplace_back(it.pos(), openvdb::Vec3f(float(off.x), float(off.y), float(off.z)));
                 } else {
                     data[it.pos()] = float(e);
+                    leafFailed[n].push_back(it.pos());
                 }
             }
         });
@@ -615,6 +620,41 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                             best = std::min(best, glm::length(r));
                         }
                 data[it.pos()] = float(std::copysign(best, double(v)));
+            }
+        });
+    }
+    // The voxels not projected from themselves: projected from the feet of the nearest ring of
+    // neighbours (1 to 3 voxels away) that has any, the nearest point reached kept (each foot is
+    // on the level, so each is an upper bound; projecting from it finds the locally nearest
+    // point). Reads the feet and the input, writes only these voxels' own values (disjoint from
+    // the pass above): the same result in any order. Where no foot is within 3 voxels, φ − c is
+    // kept (no such case is known: the gradient vanishes at isolated points).
+    if (!feet.empty()) {
+        leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t n) {
+            if (leafFailed[n].empty() || poll()) return;
+            Interpolant f(grid.tree(), vs);
+            openvdb::tree::ValueAccessor<const VecTreeT> facc(feet);
+            openvdb::tree::ValueAccessor<const TreeT> inAcc(grid.tree());
+            float* data = leaf.buffer().data();
+            for (const openvdb::Index pos : leafFailed[n]) {
+                const Coord ijk = leaf.offsetToGlobalCoord(pos);
+                const double v = inAcc.getValue(ijk);
+                const double c = shell ? std::copysign(level, v) : level;
+                const glm::dvec3 p = worldOf(xf, ijk);
+                double best = std::numeric_limits<double>::infinity();
+                for (int ring = 1; ring <= 3 && !std::isfinite(best); ++ring)
+                    for (int dx = -ring; dx <= ring; ++dx)
+                        for (int dy = -ring; dy <= ring; ++dy)
+                            for (int dz = -ring; dz <= ring; ++dz) {
+                                if (std::max({std::abs(dx), std::abs(dy), std::abs(dz)}) != ring) continue;
+                                openvdb::Vec3f off;
+                                if (!facc.probeValue(ijk.offsetBy(dx, dy, dz), off)) continue;
+                                const glm::dvec3 foot = p + glm::dvec3(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z());
+                                best = std::min(best, glm::length(foot - p));
+                                glm::dvec3 x;
+                                if (projectToLevel(f, p, c, foot, x)) best = std::min(best, glm::length(p - x));
+                            }
+                if (std::isfinite(best)) data[pos] = float(std::copysign(best, double(data[pos])));
             }
         });
     }
