@@ -623,10 +623,9 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
             }
         });
     }
-    // The voxels not projected from themselves: projected from the feet of the nearest ring of
-    // neighbours (1 to 3 voxels away) that has any, the nearest point reached kept (each foot is
-    // on the level, so each is an upper bound; projecting from it finds the locally nearest
-    // point). Reads the feet and the input, writes only these voxels' own values (disjoint from
+    // The voxels not projected from themselves: projected from the nearest of the feet of the
+    // nearest ring of neighbours (1 to 3 voxels away) that has any (each foot is on the level, so
+    // its distance is an upper bound; projecting from it finds the locally nearest point). Reads the feet and the input, writes only these voxels' own values (disjoint from
     // the pass above): the same result in any order. Where no foot is within 3 voxels, φ − c is
     // kept (no such case is known: the gradient vanishes at isolated points).
     if (!feet.empty()) {
@@ -642,6 +641,7 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                 const double c = shell ? std::copysign(level, v) : level;
                 const glm::dvec3 p = worldOf(xf, ijk);
                 double best = std::numeric_limits<double>::infinity();
+                glm::dvec3 nearest(0.0);
                 for (int ring = 1; ring <= 3 && !std::isfinite(best); ++ring)
                     for (int dx = -ring; dx <= ring; ++dx)
                         for (int dy = -ring; dy <= ring; ++dy)
@@ -650,11 +650,16 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
                                 openvdb::Vec3f off;
                                 if (!facc.probeValue(ijk.offsetBy(dx, dy, dz), off)) continue;
                                 const glm::dvec3 foot = p + glm::dvec3(dx * vs + off.x(), dy * vs + off.y(), dz * vs + off.z());
-                                best = std::min(best, glm::length(foot - p));
-                                glm::dvec3 x;
-                                if (projectToLevel(f, p, c, foot, x)) best = std::min(best, glm::length(p - x));
+                                const double d = glm::length(foot - p);
+                                if (d < best) {
+                                    best = d;
+                                    nearest = foot;
+                                }
                             }
-                if (std::isfinite(best)) data[pos] = float(std::copysign(best, double(data[pos])));
+                if (!std::isfinite(best)) continue;
+                glm::dvec3 x;
+                if (projectToLevel(f, p, c, nearest, x)) best = std::min(best, glm::length(p - x));
+                data[pos] = float(std::copysign(best, double(data[pos])));
             }
         });
     }
