@@ -537,9 +537,9 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
     // gathered into a tree afterwards, costs far less than a foot tree over the whole band).
     openvdb::tree::LeafManager<TreeT> leaves(out->tree());
     std::vector<std::vector<std::pair<openvdb::Index, openvdb::Vec3f>>> leafFeet(leaves.leafCount());
-    // The voxels whose projection failed (the interpolant's gradient vanishes there, as on a plane
-    // of symmetry between two parts of the surface), per leaf: given a distance from their
-    // neighbours' feet below (φ − c is only a lower bound there).
+    // The voxels whose projection failed (the interpolant's gradient vanishes there or nearly, as
+    // near the axis on the plane of symmetry between two spheres), per leaf: given a distance
+    // from their neighbours' feet below (φ − c is only a lower bound there).
     std::vector<std::vector<openvdb::Index>> leafFailed(leaves.leafCount());
     {
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t n) {
@@ -625,9 +625,11 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
     }
     // The voxels not projected from themselves: projected from the nearest of the feet of the
     // nearest ring of neighbours (1 to 3 voxels away) that has any (each foot is on the level, so
-    // its distance is an upper bound; projecting from it finds the locally nearest point). Reads the feet and the input, writes only these voxels' own values (disjoint from
-    // the pass above): the same result in any order. Where no foot is within 3 voxels, φ − c is
-    // kept (no such case is known: the gradient vanishes at isolated points).
+    // its distance is an upper bound; projecting from it finds the locally nearest point). Reads
+    // the feet and the input, writes only these voxels' own values (disjoint from the pass
+    // above): the same result in any order. Where no foot is within 3 voxels φ − c is kept (none
+    // known: the projection fails where the gradient is small, Newton's first step overshooting,
+    // a few voxels around the points where it vanishes).
     if (!feet.empty()) {
         leaves.foreach([&](TreeT::LeafNodeType& leaf, size_t n) {
             if (leafFailed[n].empty() || poll()) return;
