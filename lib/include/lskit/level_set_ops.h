@@ -22,18 +22,26 @@
 // its own and its neighbours' seeds, projected onto φ̃ only where nearby seeds disagree; only the
 // result's band is computed. It falls back to the layered extension below wherever its model
 // does not hold (curvature × reach above 0.5, a voxel no seed reaches, a lower bound not confirmed
-// to 5e-3 voxel: creases). Where the band must reach beyond the input's it is extended first:
+// to 5e-3 voxel: creases); a voxel whose projection fails (φ̃'s gradient vanishing between two
+// surfaces) takes the nearest foot of its neighbours within 3 voxels and projects from there.
+// Opening and closing of a grid first ask whether a ball of radius r rolls freely along the whole
+// surface on the side the first stage grows into (each seed's point r along its normal checked
+// against the models of the seeds around it); if it does, the shape is its own opening (closing)
+// and the input's distances are the result, else the two stages run. Where the band must reach
+// beyond the input's it is extended first:
 // the feet of the voxels near the surface are carried outward from the frontier of the last
 // layer only (26 neighbours), the layers ordered by distance, each new voxel's foot refined on
 // φ̃'s zero set as it is accepted (so the next layer starts from exact feet) where the operation
 // reads exact distances: the result's values and the interpolant's reach of the new level.
-// Smoothing (mean, gaussian, median) filters leaf-parallel on the leaf buffers a band widened by
-// the filter's reach with upwind distances (each face-neighbour layer found on 512-bit leaf masks
-// and filled on the leaf buffers; for the median 1.5 voxels whatever its reach: it commutes with
-// clamping to the band), divides φ by its central-difference |∇φ| near the surface where that is within
-// 5 % of 1 (mean, gaussian: box filters lower |∇φ| by about their variance times the curvature
-// squared; the zero set and the signs are kept), then projects only the voxels whose |∇φ| is still
-// off 1 by more than 1 %; mean curvature and Laplacian flow use OpenVDB's LevelSetFilter
+// Smoothing (mean, gaussian) filters leaf-parallel on the leaf buffers a band widened by the
+// filter's reach with upwind distances (each face-neighbour layer found on 512-bit leaf masks and
+// filled on the leaf buffers, two passes a layer); the median runs on the band itself (it commutes
+// with clamping to the band) by a selection network of the 27 values, eight voxels at a time. The
+// mean and gaussian then divide φ by its central-difference |∇φ| near the surface where that is
+// within 5 % of 1 (box filters lower |∇φ| by about their variance times the curvature squared; the
+// zero set and the signs are kept); every filter then projects the voxels whose |∇φ| is still off
+// 1 by more than 1 % (gaussian and median with their neighbours); mean curvature and Laplacian
+// flow use OpenVDB's LevelSetFilter
 // (smoothLevelSet).
 //
 // The scene nodes of the same names (scene.h, docs/scene-format.md) run these functions on their
