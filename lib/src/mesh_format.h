@@ -16,7 +16,6 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <cstdint>
 #include <charconv>
 #include <cstring>
 #include <fcntl.h>
@@ -30,48 +29,36 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "the binary mesh writer
 
 namespace lskit::mesh_detail {
 
-/// An output file descriptor with error checks (ENOSPC, EIO, ...) on every write, handing each
-/// complete 8 MiB to the disk as it goes (writeback_file_buf.h: the final fsync waits for less).
+/// An output file with error checks (ENOSPC, EIO, ...): the writes go through the .vdb writer's
+/// file buffer (writeback_file_buf.h), which hands each complete 8 MiB to the disk as it goes, so
+/// that the final fsync waits for less.
 class Sink {
 public:
     Sink(const std::string& tmp, const std::string& target) : mTarget(target)
     {
-        mFd = ::open(tmp.c_str(), O_WRONLY | O_TRUNC | O_CLOEXEC);
-        if (mFd < 0) throw IoError(target, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));
-    }
-    ~Sink()
-    {
-        if (mFd >= 0) ::close(mFd);
+        if (!mFile.open(tmp))
+            throw IoError(target, std::string("cannot open a temporary file for writing: ") + std::strerror(errno));
     }
     void write(const char* p, std::size_t n)
     {
-        while (n > 0) {
-            const ssize_t w = ::write(mFd, p, n);
-            if (w < 0) {
-                if (errno == EINTR) continue;
-                const int err = errno;
-                throw IoError(mTarget, std::string("cannot write") + (err == ENOSPC || err == EDQUOT ? " (disk full)" : "")
-                                           + ": " + std::strerror(err));
-            }
-            p += w;
-            n -= std::size_t(w);
-            mWritten += std::uint64_t(w);
-        }
-        mWriteback.written(mFd, mWritten); // the disk starts while the rest is formatted
+        if (n > 0 && mFile.sputn(p, std::streamsize(n)) != std::streamsize(n)) fail();
     }
     void write(const std::string& s) { write(s.data(), s.size()); }
+    /// Writes what is buffered and closes: throws IoError when that fails.
     void close()
     {
-        const int fd = mFd;
-        mFd = -1;
-        if (::close(fd) != 0) throw IoError(mTarget, std::string("cannot write: ") + std::strerror(errno));
+        if (!mFile.close()) fail();
     }
 
 private:
+    [[noreturn]] void fail() const
+    {
+        const int err = mFile.error();
+        throw IoError(mTarget, std::string("cannot write") + (err == ENOSPC || err == EDQUOT ? " (disk full)" : "") + ": "
+                                   + std::strerror(err));
+    }
     std::string mTarget;
-    int mFd = -1;
-    std::uint64_t mWritten = 0;
-    detail::WritebackTrigger mWriteback;
+    detail::WritebackFileBuf mFile;
 };
 
 /// Formats items [0, count) in parallel blocks and writes them in order. `format(i, p)` writes

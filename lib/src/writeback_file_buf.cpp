@@ -28,8 +28,7 @@ bool WritebackFileBuf::open(const std::string& path)
     mFd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
     if (mFd < 0) return false;
     mError = 0;
-    mPos = mHigh = 0;
-    mWriteback.reset();
+    mPos = mHigh = mQueued = 0;
     setp(mBuffer.data(), mBuffer.data() + mBuffer.size());
     return true;
 }
@@ -58,21 +57,19 @@ bool WritebackFileBuf::writeAt(const char* s, std::size_t n)
         mPos += std::uint64_t(k);
     }
     if (mPos > mHigh) mHigh = mPos;
-    mWriteback.written(mFd, mHigh);
+    startWriteback();
     return true;
 }
 
-void WritebackTrigger::written(int fd, std::uint64_t highestOffset)
+void WritebackFileBuf::startWriteback()
 {
 #ifdef SYNC_FILE_RANGE_WRITE
+    // Advice only: nothing is waited for and a failure is ignored (fsync still makes it durable).
     // Whole steps only: the partly written last one would be queued again with its next bytes.
-    const std::uint64_t upTo = highestOffset / kStep * kStep;
+    const std::uint64_t upTo = mHigh / kWritebackStep * kWritebackStep;
     if (upTo <= mQueued) return;
-    (void)::sync_file_range(fd, off_t(mQueued), off_t(upTo - mQueued), SYNC_FILE_RANGE_WRITE);
+    (void)::sync_file_range(mFd, off_t(mQueued), off_t(upTo - mQueued), SYNC_FILE_RANGE_WRITE);
     mQueued = upTo;
-#else
-    (void)fd;
-    (void)highestOffset;
 #endif
 }
 

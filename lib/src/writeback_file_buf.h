@@ -21,19 +21,6 @@
 
 namespace lskit::detail {
 
-/// Starts the kernel's writeback of a file written front to back, one whole step (8 MiB) at a
-/// time, as the steps are completed: tell it the file's highest written offset after each write.
-/// Advice only: nothing is waited for and a failure is ignored (fsync still makes it durable).
-class WritebackTrigger {
-public:
-    static constexpr std::uint64_t kStep = std::uint64_t(8) << 20;
-    void written(int fd, std::uint64_t highestOffset);
-    void reset() { mQueued = 0; }
-
-private:
-    std::uint64_t mQueued = 0; ///< Bytes [0, mQueued) have been handed to writeback.
-};
-
 /// A write-only, seekable stream buffer over a file it opens (created or truncated). Writes go
 /// through a 1 MiB buffer; writes at least that large go straight to the file. Seeking (for a
 /// header patched after the body, as the content UUID is) flushes the buffer first. A failed
@@ -55,8 +42,8 @@ public:
     /// The errno of the first failed write or close, 0 when none failed.
     int error() const { return mError; }
 
-    /// Bytes between two starts of writeback.
-    static constexpr std::uint64_t kWritebackStep = WritebackTrigger::kStep;
+    /// Bytes between two starts of writeback (whole steps only, as they are completed).
+    static constexpr std::uint64_t kWritebackStep = std::uint64_t(8) << 20;
 
 protected:
     int_type overflow(int_type c) override;
@@ -68,13 +55,14 @@ protected:
 private:
     bool flushBuffer();
     bool writeAt(const char* s, std::size_t n);
+    void startWriteback();
 
     int mFd = -1;
     int mError = 0;
     std::vector<char> mBuffer;
     std::uint64_t mPos = 0;      ///< File offset of the buffer's first byte.
     std::uint64_t mHigh = 0;     ///< Highest offset written to the file.
-    WritebackTrigger mWriteback;
+    std::uint64_t mQueued = 0;   ///< Bytes [0, mQueued) have been handed to writeback.
 };
 
 } // namespace lskit::detail
