@@ -56,6 +56,7 @@ set(LSKIT_CORE_PRIVATE_HEADERS
   src/quadric_batch.inc
   src/rasterize_kernel.h
   src/redistance_search.h
+  src/simd_level.h
   src/warp_build.h)
 
 # lskit::io — reading, validating and writing .vdb files; mesh file formats; atomic writes.

@@ -44,6 +44,7 @@
 #include "lskit/quadric.h"
 
 #include "lskit/error.h"
+#include "simd_level.h"
 
 #include <algorithm>
 #include <charconv>
@@ -922,27 +923,15 @@ constexpr int W = 2; // one SSE2 register
 #include "quadric_batch.inc"
 } // namespace batch_base
 
-/// The instruction set the batched kernels use: 2 = AVX-512, 1 = AVX2, 0 = baseline. The
-/// environment variable LSKIT_SIMD (avx512, avx2 or base) lowers it, for testing every variant
-/// on one machine; it never raises it above what the processor has.
+/// The instruction set the batched kernels use: 2 = AVX-512, 1 = AVX2, 0 = baseline
+/// (detail::simdLevel(), LSKIT_SIMD lowering it; baseline where the dispatch is not compiled).
 int batchIsa()
 {
-    static const int isa = [] {
-        int best = 0;
 #ifdef LSKIT_BATCH_DISPATCH
-        __builtin_cpu_init();
-        if (__builtin_cpu_supports("avx2")) best = 1;
-        if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
-            __builtin_cpu_supports("avx512vl"))
-            best = 2;
+    return detail::simdLevel();
+#else
+    return 0;
 #endif
-        if (const char* env = std::getenv("LSKIT_SIMD")) {
-            const int asked = !std::strcmp(env, "avx512") ? 2 : !std::strcmp(env, "avx2") ? 1 : 0;
-            best = std::min(best, asked);
-        }
-        return best;
-    }();
-    return isa;
 }
 
 /// The kernels' view of a quadric: its canonical frame and form.

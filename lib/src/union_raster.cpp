@@ -4,6 +4,7 @@
 #include "build_piece.h"
 #include "distance_functors.h"
 #include "rasterize_kernel.h"
+#include "simd_level.h"
 
 #include "lskit/error.h"
 
@@ -378,27 +379,15 @@ sphereLeafBlocksAvx512(const Sphere& s, const Coord& o, const Geometry& g, float
 }
 #endif
 
-/// The widest instruction set the sphere kernels may use: 2 = AVX-512, 1 = AVX2, 0 = baseline.
-/// LSKIT_SIMD (avx512, avx2 or base: the quadric kernels' switch, for testing every variant on
-/// one machine) lowers it, never above what the processor has.
+/// The widest instruction set the sphere kernels may use: 2 = AVX-512, 1 = AVX2, 0 = baseline
+/// (detail::simdLevel(), as the quadric kernels: LSKIT_SIMD lowers it).
 int sphereIsa()
 {
-    static const int isa = [] {
-        int best = 0;
 #if LSKIT_UNION_SIMD
-        __builtin_cpu_init();
-        if (__builtin_cpu_supports("avx2")) best = 1;
-        if (best && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
-            __builtin_cpu_supports("avx512vl"))
-            best = 2;
+    return detail::simdLevel();
+#else
+    return 0;
 #endif
-        if (const char* env = std::getenv("LSKIT_SIMD")) {
-            const std::string asked(env);
-            best = std::min(best, asked == "avx512" ? 2 : asked == "avx2" ? 1 : 0);
-        }
-        return best;
-    }();
-    return isa;
 }
 
 bool useAvx2() { return sphereIsa() >= 1; }
