@@ -15,6 +15,7 @@
 #include <openvdb/io/Stream.h>
 #include <openvdb/tools/LevelSetUtil.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 #include <tbb/task_group.h>
 
 #include <algorithm>
@@ -487,21 +488,36 @@ private:
         const std::uint32_t flags = io::getDataCompression(os);
         const void* bg = io::getGridBackgroundValuePtr(os);
         const bool half = grid.saveFloatAsHalf();
-        constexpr std::size_t kChunk = 256, kWave = 64; // leaves per task, tasks per wave
-        constexpr std::size_t kWaveLeaves = kChunk * kWave;
+        // Leaves per task, tasks per wave: a wave is a few MiB (about 0.9 KiB a leaf of a level
+        // set with blosc), enough tasks to keep every thread busy. The buffers are memory the
+        // process touches for the first time, which costs more than the copy into them (a page
+        // fault and the kernel's clearing of the page), so they are kept small and reused.
+        constexpr std::size_t kChunk = 256;
+        const std::size_t kWave = std::max<std::size_t>(16, 4 * std::size_t(tbb::this_task_arena::max_concurrency()));
+        const std::size_t kWaveLeaves = kChunk * kWave;
         // Two sets of buffers (the wave being appended, the wave being compressed), each reused
-        // from wave to wave: after the first waves no chunk grows a buffer by reallocation.
+        // from wave to wave.
         std::vector<ChunkBuf> out[2] = {std::vector<ChunkBuf>(kWave), std::vector<ChunkBuf>(kWave)};
         const auto chunksOf = [&](std::size_t w0) { return std::min(kWave, (leaves.size() - w0 + kChunk - 1) / kChunk); };
+        const std::size_t valueBytes = half ? 2 : 4;
+        const bool activeMask = (flags & io::COMPRESS_ACTIVE_MASK) != 0;
         const auto compress = [&](std::vector<ChunkBuf>& bufs, std::size_t w0) {
             tbb::parallel_for(std::size_t(0), chunksOf(w0), [&](std::size_t c) {
+                const std::size_t b = w0 + c * kChunk, e = std::min(leaves.size(), b + kChunk);
+                // Room for the chunk's records at once, so that the buffer is not grown by copying:
+                // with the active-mask codec a leaf whose inactive values are ±background (a level
+                // set's) writes its active values, two masks and a few headers; else its 512
+                // values. (Only a reservation: a leaf that writes more grows the buffer.)
+                std::size_t bound = 0;
+                for (std::size_t i = b; i < e; ++i)
+                    bound += (activeMask ? leaves[i]->onVoxelCount() : LeafT::SIZE) * valueBytes + 192;
                 bufs[c].bytes.clear();
+                bufs[c].bytes.reserve(bound);
                 std::ostream ss(&bufs[c]);
                 io::setDataCompression(ss, flags);
                 io::setGridBackgroundValuePtr(ss, bg);
                 io::StreamMetadata::Ptr m = meta;
                 io::setStreamMetadataPtr(ss, m, /*transfer=*/false);
-                const std::size_t b = w0 + c * kChunk, e = std::min(leaves.size(), b + kChunk);
                 for (std::size_t i = b; i < e; ++i) leaves[i]->writeBuffers(ss, half);
             });
         };
