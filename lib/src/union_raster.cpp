@@ -64,6 +64,24 @@ double centreValue(const Fn& fn, const Coord& o, int dim, const Geometry& g, boo
 /// Octant n (0..7) of a leaf covers voxels x ∈ [sx, sx+4) etc. with sx = (n >> 2 & 1) · 4.
 inline int octantOf(int x, int y, int z) { return ((x >> 2) << 2) | ((y >> 2) << 1) | (z >> 2); }
 
+/// v = min(v, −background) on the 4³ octant of the leaf values v at (sx, sy, sz): an item that
+/// holds the whole octant deeper inside than the band.
+inline void markOctantInside(float* v, int sx, int sy, int sz, float bg)
+{
+    for (int x = sx; x < sx + 4; ++x)
+        for (int y = sy; y < sy + 4; ++y)
+            for (int z = sz; z < sz + 4; ++z) {
+                float& t = v[(x << 6) | (y << 3) | z];
+                t = std::min(t, -bg);
+            }
+}
+
+/// v = min(v, −background) on the whole leaf: an item that holds it deeper inside than the band.
+inline void markLeafInside(float* v, float bg)
+{
+    for (int n = 0; n < int(LeafT::SIZE); ++n) v[n] = std::min(v[n], -bg);
+}
+
 /// One item's contribution to the values `v` (leaf order, float, initialised to +background) of
 /// the leaf at `o`: v[n] = min(v[n], item value), where the item value is what the item's own
 /// rasterization stores there before clamping (its exact float distance in its band, ±background
@@ -76,7 +94,7 @@ void leafContribution(const Fn& fn, const Coord& o, const Geometry& g, float* v,
     const double dl = centreValue(fn, o, 8, g, near);
     if (!near) {
         if (dl < 0) {
-            for (int n = 0; n < int(LeafT::SIZE); ++n) v[n] = std::min(v[n], -g.bg);
+            markLeafInside(v, g.bg);
             done = 0xff;
         }
         return;
@@ -93,12 +111,7 @@ void leafContribution(const Fn& fn, const Coord& o, const Geometry& g, float* v,
             const double dc = centreValue(fn, o.offsetBy(sx, sy, sz), 4, g, nearOct);
             if (!nearOct) {
                 if (std::signbit(dc)) {
-                    for (int x = sx; x < sx + 4; ++x)
-                        for (int y = sy; y < sy + 4; ++y)
-                            for (int z = sz; z < sz + 4; ++z) {
-                                float& t = v[(x << 6) | (y << 3) | z];
-                                t = std::min(t, -g.bg);
-                            }
+                    markOctantInside(v, sx, sy, sz, g.bg);
                     done |= std::uint8_t(1u << k);
                 }
                 continue;
@@ -239,7 +252,7 @@ void sphereLeafOctants(const Sphere& s, const Coord& o, const Geometry& g, float
     const double dl = sphereCentre(s, o, 8, g, near);
     if (!near) {
         if (dl < 0) {
-            for (int n = 0; n < int(LeafT::SIZE); ++n) v[n] = std::min(v[n], -g.bg);
+            markLeafInside(v, g.bg);
             done = 0xff;
         }
         return;
@@ -255,12 +268,7 @@ void sphereLeafOctants(const Sphere& s, const Coord& o, const Geometry& g, float
         const double dc = sphereCentre(s, o.offsetBy(sx, sy, sz), 4, g, nearOct);
         if (!nearOct) {
             if (std::signbit(dc)) {
-                for (int x = sx; x < sx + 4; ++x)
-                    for (int y = sy; y < sy + 4; ++y)
-                        for (int z = sz; z < sz + 4; ++z) {
-                            float& t = v[(x << 6) | (y << 3) | z];
-                            t = std::min(t, -g.bg);
-                        }
+                markOctantInside(v, sx, sy, sz, g.bg);
                 done |= std::uint8_t(1u << k);
             }
             continue;
