@@ -809,6 +809,8 @@ int runBuild(const BuildOptions& o, const Common& c)
                       << " active voxels\n";
         for (const std::string& n : notes) std::cout << "  " << n << "\n";
     }
+    for (const auto& g : grids) keepUntilExit(g);
+    for (const auto& g : out) keepUntilExit(g);
     return 0;
 }
 

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <exception>
 #include <functional>
+#include <memory>
 #include <string>
 
 #include <openvdb/openvdb.h>
@@ -53,6 +54,12 @@ void setPendingTempFile(const std::string& path);
 /// A staging file of an lskit::OutputSet (exists: created; false: gone), removed like the pending
 /// temporary file when a signal's grace period runs out.
 void trackStagingFile(const std::string& path, bool exists);
+
+/// Keeps `p` alive until the process exits: a verb's finished grids, whose memory goes back to
+/// the kernel with the rest of the process's at exit. Destroying them first costs a free per node
+/// and the allocator handing the pages back (about 45 ms for a 200 MiB grid) for nothing. Only
+/// for what a verb holds when it has succeeded or failed; the kept objects are never destroyed.
+void keepUntilExit(std::shared_ptr<const void> p);
 
 /// The grid `name` of a file as a FloatGrid (BadFileError listing the grids when there is none, or
 /// naming its type when it is not float). An empty name picks the first float level set (or, when

@@ -138,6 +138,8 @@ int runFilter(FilterOptions& o, const Common& c)
         for (const auto& [what, sec] : timings) std::cout << "  " << what << ": " << sec << " s\n";
         std::cout << "  " << contents.grids.size() << " grid(s) in the file; " << total << " s with I/O\n";
     }
+    for (const auto& x : contents.grids) keepUntilExit(x);
+    keepUntilExit(in);
     return 0;
 }
 

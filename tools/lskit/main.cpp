@@ -23,6 +23,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 #include <chrono>
 #include <cstdlib>
 
@@ -50,6 +51,14 @@ void trackStagingFile(const std::string& path, bool exists)
     std::lock_guard<std::mutex> lock(gTempMutex);
     if (exists) gStagingFiles.insert(path);
     else gStagingFiles.erase(path);
+}
+
+void keepUntilExit(std::shared_ptr<const void> p)
+{
+    // Never destroyed (nor reported as a leak: reachable from this pointer until the end).
+    static auto* kept = new std::vector<std::shared_ptr<const void>>;
+    std::lock_guard<std::mutex> lock(gTempMutex);
+    kept->push_back(std::move(p));
 }
 
 int failureExitCode(const std::exception_ptr& failure, std::string& message)
