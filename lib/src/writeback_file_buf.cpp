@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <system_error>
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -29,6 +30,9 @@ bool WritebackFileBuf::open(const std::string& path)
     if (mFd < 0) return false;
     mError = 0;
     mPos = mHigh = mQueued = 0;
+    mWanted = 0;
+    mStop = false;
+    mSyncError = 0;
     setp(mBuffer.data(), mBuffer.data() + mBuffer.size());
     return true;
 }
@@ -37,6 +41,7 @@ bool WritebackFileBuf::close()
 {
     if (mFd < 0) return false;
     flushBuffer();
+    stopFlusher();
     if (::close(mFd) != 0 && mError == 0) mError = errno;
     mFd = -1;
     return mError == 0;
@@ -70,7 +75,53 @@ void WritebackFileBuf::startWriteback()
     if (upTo <= mQueued) return;
     (void)::sync_file_range(mFd, off_t(mQueued), off_t(upTo - mQueued), SYNC_FILE_RANGE_WRITE);
     mQueued = upTo;
+#else
+    const std::uint64_t upTo = mHigh / kWritebackStep * kWritebackStep;
+    if (upTo <= mQueued) return;
+    mQueued = upTo;
 #endif
+    {
+        std::lock_guard<std::mutex> lock(mMutex);
+        mWanted = mQueued;
+    }
+    if (!mFlusher.joinable()) {
+        try {
+            mFlusher = std::thread([this] { flushLoop(); });
+        } catch (const std::system_error&) {
+            return; // no thread: the final fsync does all of it
+        }
+    }
+    mWake.notify_one();
+}
+
+void WritebackFileBuf::flushLoop()
+{
+    std::uint64_t done = 0;
+    std::unique_lock<std::mutex> lock(mMutex);
+    for (;;) {
+        mWake.wait(lock, [&] { return mStop || mWanted > done; });
+        if (mStop || mSyncError) return;
+        const std::uint64_t target = mWanted;
+        lock.unlock();
+        const int rc = ::fdatasync(mFd);
+        const int err = rc == 0 ? 0 : errno;
+        lock.lock();
+        // EINVAL / EROFS: a file that cannot be synced this way (the final fsync decides).
+        if (err && err != EINVAL && err != EROFS && err != EINTR) mSyncError = err;
+        done = target;
+    }
+}
+
+void WritebackFileBuf::stopFlusher()
+{
+    if (!mFlusher.joinable()) return;
+    {
+        std::lock_guard<std::mutex> lock(mMutex);
+        mStop = true;
+    }
+    mWake.notify_one();
+    mFlusher.join();
+    if (mSyncError && mError == 0) mError = mSyncError;
 }
 
 bool WritebackFileBuf::flushBuffer()

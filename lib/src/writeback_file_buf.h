@@ -8,15 +8,24 @@
 // the r = 1 sphere at voxel 1/512, a quarter of its whole `lskit build`. This buffer asks the
 // kernel to start writing back each 8 MiB as soon as it is complete (Linux sync_file_range with
 // SYNC_FILE_RANGE_WRITE: it queues the pages for I/O and returns at once), so the disk works while
-// the writer compresses the next leaves, and the final fsync waits for the last few MiB only. The
-// bytes written and the durability guarantee are unchanged: the fsync is still made, and the
-// start of writeback is advice whose failure (another system, another filesystem) is ignored.
+// the writer compresses the next leaves. Writing back is not all of an fsync's cost, though: on a
+// virtual disk the flush that makes the data durable costs about 0.7 ms a MiB of what was written
+// since the last one (the host persisting it), 60 ms for 85 MiB even when every page was written
+// back before. So a thread of the buffer's own also makes the completed steps durable
+// (fdatasync) while the writer goes on, one call after another, and the final fsync is left with
+// the last steps only. The bytes written and the durability guarantee are unchanged: the fsync is
+// still made; the start of writeback is advice whose failure (another system, another filesystem)
+// is ignored, and a failed early fdatasync is the stream's error (close() returns it), since the
+// kernel reports a writeback error once.
 #pragma once
 
+#include <condition_variable>
 #include <cstddef>
 #include <cstdint>
+#include <mutex>
 #include <streambuf>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace lskit::detail {
@@ -36,13 +45,15 @@ public:
     /// Opens `path` for writing (O_CREAT | O_TRUNC, mode 0666 before the umask). False with
     /// errno set when it cannot.
     bool open(const std::string& path);
-    /// Flushes and closes; false (errno in error()) when a write or close failed, now or before.
+    /// Flushes and closes (after the early fdatasync in flight, if any, has returned); false
+    /// (errno in error()) when a write, an early fdatasync or the close failed, now or before.
     bool close();
     bool isOpen() const { return mFd >= 0; }
     /// The errno of the first failed write or close, 0 when none failed.
     int error() const { return mError; }
 
-    /// Bytes between two starts of writeback (whole steps only, as they are completed).
+    /// Bytes between two starts of writeback (whole steps only, as they are completed); the early
+    /// fdatasyncs start from the first completed step.
     static constexpr std::uint64_t kWritebackStep = std::uint64_t(8) << 20;
 
 protected:
@@ -56,6 +67,8 @@ private:
     bool flushBuffer();
     bool writeAt(const char* s, std::size_t n);
     void startWriteback();
+    void flushLoop();
+    void stopFlusher();
 
     int mFd = -1;
     int mError = 0;
@@ -63,6 +76,15 @@ private:
     std::uint64_t mPos = 0;      ///< File offset of the buffer's first byte.
     std::uint64_t mHigh = 0;     ///< Highest offset written to the file.
     std::uint64_t mQueued = 0;   ///< Bytes [0, mQueued) have been handed to writeback.
+
+    // The early fdatasyncs: the flusher thread syncs whenever mQueued has grown past what its
+    // last call covered, until mStop. mSyncError: the errno of a failed one (read by close()).
+    std::thread mFlusher;
+    std::mutex mMutex;
+    std::condition_variable mWake;
+    std::uint64_t mWanted = 0;   ///< Guarded by mMutex: mQueued as the writer last published it.
+    bool mStop = false;          ///< Guarded by mMutex.
+    int mSyncError = 0;          ///< Guarded by mMutex.
 };
 
 } // namespace lskit::detail
