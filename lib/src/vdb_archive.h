@@ -3,6 +3,7 @@
 // the per-grid compression word), and writing a file with a content UUID (content_uuid.h).
 #pragma once
 
+#include "lskit/vdb_bytes.h"
 #include "lskit/vdb_io.h"
 
 #include <openvdb/io/Archive.h>
@@ -41,6 +42,26 @@ void writeWithContentUuid(std::ostream& os, const std::string& header, const std
 /// content UUID over the UUID in its header: for files written with seeks (the seekable layout),
 /// which cannot be digested while they are written. Throws IoError.
 void setContentUuid(const std::string& path, std::size_t headerBytes);
+
+/// What writeVdbBytesWith() calls for each float grid in place of writing its leaf buffers:
+/// `grid` (a shallow copy carrying the write options: --half), `os` positioned where the buffers
+/// belong and in the state they are written in (OpenVDB's compression flags and background value
+/// pointer, set by the archive), and the grid's stream metadata. Whatever it writes to `os` stands
+/// in their place (the seekable layout's offsets count it).
+using LeafBuffersHook = std::function<void(const openvdb::FloatGrid& grid, std::ostream& os,
+                                           const openvdb::io::StreamMetadata::Ptr& gridMeta)>;
+
+/// writeVdbBytes() with `hook` (when set) standing in for each float grid's leaf buffers: for a
+/// writer that puts them somewhere else than after the grid's topology (the MPI build writes or
+/// sends them after the pieces' topologies have been exchanged: vdb_merge.h writeSplitPiece).
+/// The header UUID is the content UUID of the bytes written. Defined in vdb_io.cpp.
+VdbBytes writeVdbBytesWith(const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& fileMetadata,
+                           const VdbWriteOptions& options, const LeafBuffersHook& hook);
+
+/// The bytes writeVdb() writes for `grid`'s leaf buffers, written to `os`, whose OpenVDB state
+/// (compression flags, background value pointer) must be the one a LeafBuffersHook found;
+/// `gridMeta` is the one it was given. Defined in vdb_io.cpp (the archive's parallel leaf writer).
+void writeFloatLeafBuffers(const openvdb::FloatGrid& grid, std::ostream& os, const openvdb::io::StreamMetadata::Ptr& gridMeta);
 
 /// readVdb(path), with the size up to which a file is read into memory in one read() and decoded
 /// from there; a larger one is decoded through io::File (readVdb(path) uses 256 MiB). Both ways

@@ -331,8 +331,12 @@ public:
     }
 
     bool mSeekable = false;
+    /// When set, called for each float grid in place of writing its leaf buffers (writeVdbBytesWith).
+    detail::LeafBuffersHook mLeafHook;
 
 private:
+    friend void detail::writeFloatLeafBuffers(const openvdb::FloatGrid&, std::ostream&, const openvdb::io::StreamMetadata::Ptr&);
+
     /// Everything after the header.
     void writeBody(std::ostream& os, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta) const
     {
@@ -424,8 +428,12 @@ private:
         grid.writeTransform(os);
         grid.writeTopology(os);
         if (mSeekable) gd.setBlockPos(os.tellp());
-        if (const auto* fg = dynamic_cast<const FloatGrid*>(&grid)) writeLeafBuffers(*fg, os, gridMeta);
-        else grid.writeBuffers(os);
+        if (const auto* fg = dynamic_cast<const FloatGrid*>(&grid)) {
+            if (mLeafHook) mLeafHook(*fg, os, gridMeta); // (vdb_archive.h: writeVdbBytesWith)
+            else writeLeafBuffers(*fg, os, gridMeta);
+        } else {
+            grid.writeBuffers(os);
+        }
         if (mSeekable) {
             gd.setEndPos(os.tellp());
             os.seekp(offsetPos);
@@ -570,9 +578,21 @@ void writeVdbStream(std::ostream& os, const openvdb::GridCPtrVec& grids, const o
 
 VdbBytes writeVdbBytes(const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta, const VdbWriteOptions& options)
 {
+    return detail::writeVdbBytesWith(grids, meta, options, {});
+}
+
+void detail::writeFloatLeafBuffers(const openvdb::FloatGrid& grid, std::ostream& os, const openvdb::io::StreamMetadata::Ptr& gridMeta)
+{
+    ParallelArchive::writeLeafBuffers(grid, os, gridMeta);
+}
+
+VdbBytes detail::writeVdbBytesWith(const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta, const VdbWriteOptions& options,
+                                   const LeafBuffersHook& hook)
+{
     initializeOpenVdb();
     try {
         ParallelArchive archive(codecFlags(options.codec));
+        archive.mLeafHook = hook;
         // Both layouts write into memory that can seek back: the seekable one patches its
         // descriptors' offsets, the other writes the UUID after digesting the bytes (writeAll).
         archive.mSeekable = options.seekable;

@@ -532,6 +532,61 @@ openvdb::FloatGrid::Ptr makePieceFogVolume(const openvdb::FloatGrid& piece, cons
     return fog;
 }
 
+SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOptions& options)
+{
+    // What a grid's leaf writer needs of the archive's stream state: the compression flags and
+    // the background (RootNode::writeTopology's pointer), and the grid's stream metadata.
+    struct LeafState {
+        openvdb::FloatGrid::ConstPtr grid; // (a shallow copy: the tree, and the --half flag)
+        std::uint32_t compression = 0;
+        const void* background = nullptr;
+        io::StreamMetadata::Ptr meta;
+    };
+    std::vector<std::shared_ptr<LeafState>> states;
+    SplitPiece piece;
+    piece.head = detail::writeVdbBytesWith(grids, openvdb::MetaMap(), options,
+                                           [&](const openvdb::FloatGrid& grid, std::ostream& os, const io::StreamMetadata::Ptr& meta) {
+                                               auto st = std::make_shared<LeafState>();
+                                               st->grid = openvdb::gridConstPtrCast<openvdb::FloatGrid>(grid.copyGrid());
+                                               st->compression = io::getDataCompression(os);
+                                               st->background = io::getGridBackgroundValuePtr(os);
+                                               st->meta = meta;
+                                               states.push_back(std::move(st));
+                                           });
+    // The hook ran for the float grids, in file order.
+    std::size_t next = 0;
+    for (const auto& g : grids) {
+        if (!g) continue;
+        if (!g->isType<openvdb::FloatGrid>()) {
+            piece.leaves.emplace_back();
+            continue;
+        }
+        if (next >= states.size()) throw IoError("<memory>", "cannot write: a float grid's leaf buffers were not handed over");
+        std::shared_ptr<LeafState> st = states[next++];
+        piece.leaves.emplace_back([st](std::ostream& os) {
+            // The stream's compression and background back afterwards, and its stream metadata
+            // unset (OpenVDB keeps the address of a pointer: it must not be left at this state's).
+            struct Restore {
+                std::ostream& os;
+                std::uint32_t compression;
+                const void* background;
+                ~Restore()
+                {
+                    static io::StreamMetadata::Ptr none;
+                    io::setDataCompression(os, compression);
+                    io::setGridBackgroundValuePtr(os, background);
+                    io::setStreamMetadataPtr(os, none, /*transfer=*/false);
+                }
+            } restore{os, io::getDataCompression(os), io::getGridBackgroundValuePtr(os)};
+            io::setDataCompression(os, st->compression);
+            io::setGridBackgroundValuePtr(os, st->background);
+            io::setStreamMetadataPtr(os, st->meta, /*transfer=*/false);
+            detail::writeFloatLeafBuffers(*st->grid, os, st->meta);
+        });
+    }
+    return piece;
+}
+
 MergeStats mergeVdbPieces(const std::vector<std::string>& paths, const std::string& output, const WriteHooks& hooks)
 {
     initializeOpenVdb();
@@ -542,7 +597,8 @@ MergeStats mergeVdbPieces(const std::vector<std::string>& paths, const std::stri
                                auto is = std::make_unique<std::ifstream>(path, std::ios::binary);
                                if (!*is) throw InputFileError(path, std::string("cannot open: ") + std::strerror(errno));
                                return std::unique_ptr<std::istream>(std::move(is));
-                           }});
+                           },
+                           {}});
     }
     return mergeVdbPieceStreams(sources, output, hooks);
 }
@@ -636,7 +692,10 @@ MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& sources, const s
                     if (tail) sharedPart(*tail);
                     readers[i]->pass(part.gd.getBlockPos(), &out);
                 }
-                for (std::size_t i = 0; i < pieces.size(); ++i) readers[i]->pass(pieces[i].grids[g].gd.getEndPos(), &out);
+                for (std::size_t i = 0; i < pieces.size(); ++i) {
+                    readers[i]->pass(pieces[i].grids[g].gd.getEndPos(), &out);
+                    if (pieces[i].source->leaves) pieces[i].source->leaves(g, out);
+                }
             }
         });
         for (auto& r : readers) r->finish();

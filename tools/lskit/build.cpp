@@ -432,8 +432,8 @@ class RankTimeline {
 public:
     /// The steps, in order; "start" is the process's start (from /proc/self/stat), "init" the
     /// start and end of MPI_Init (mpi::initTimes()).
-    static constexpr const char* kSteps[] = {"start", "MPI_Init begin", "MPI_Init", "load", "plan", "build", "serialize",
-                                             "agree", "send or write"};
+    static constexpr const char* kSteps[] = {"start", "MPI_Init begin", "MPI_Init", "load", "plan", "build", "topology",
+                                             "agree", "heads", "leaves", "send or write"};
     static constexpr std::size_t kCount = sizeof kSteps / sizeof kSteps[0];
     RankTimeline()
     {
@@ -517,16 +517,22 @@ private:
     std::vector<double> mValues;
 };
 
-/// mpirun -np N lskit build (issue 18): rank r builds piece r of N (shard.h) and serializes it
-/// in memory; when every rank has succeeded, rank 0 reads the pieces over MPI and streams the
-/// one file through the merge (vdb_merge.h): the bytes of the one-process build. A failure on
-/// any rank makes every rank return its exit code, rank 0 printing what failed where; nothing is
-/// written (rank 0 writes atomically, and only after every rank succeeded).
+/// mpirun -np N lskit build (issue 18): rank r builds piece r of N (shard.h) and writes it in two
+/// parts (vdb_merge.h SplitPiece): its head (the topology, a few percent of the bytes), which
+/// every rank sends to rank 0 once all have succeeded, then its leaves. Rank 0 writes the one
+/// file through the merge (vdb_merge.h) — the file's head and every piece's topology, then its
+/// own leaves compressed straight into the file while the other ranks compress theirs and send
+/// them block by block as they are made, then theirs — the bytes of the one-process build. A
+/// failure on any rank makes every rank return its exit code, rank 0 printing what failed where;
+/// nothing is written (rank 0 writes atomically, and drains the other ranks' sends first).
 int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
 {
     const auto t0 = std::chrono::steady_clock::now();
+    const auto since = [](std::chrono::steady_clock::time_point t) {
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+    };
     RankTimeline timeline;
-    VdbBytes bytes; // this rank's piece, a .vdb in the seekable layout, in memory
+    SplitPiece piece; // this rank's piece: its head in memory, its leaves still to write
     double voxels = 0, buildSeconds = 0, serializeSeconds = 0;
     int code = 0;
     std::string message;
@@ -574,14 +580,12 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         wo.codec = parseVdbCodec(o.codec);
         wo.half = o.half;
         wo.seekable = true;
-        bytes = writeVdbBytes(grids, openvdb::MetaMap(), wo); // written once, sent from where it is
-        grids.clear();
-        grid.reset(); // the grid's memory back before the bytes travel
-        serializeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-        timeline.mark("serialize");
+        piece = writeSplitPiece(grids, wo); // (its leaf writers hold the trees)
+        serializeSeconds = since(t1);
+        timeline.mark("topology");
     } catch (...) {
         code = failureExitCode(std::current_exception(), message);
-        bytes.clear();
+        piece = SplitPiece();
     }
     const mpi::Outcome agreed = mpi::agree(code, message);
     timeline.mark("agree");
@@ -596,73 +600,126 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         }
         return agreed.code;
     }
-    const std::vector<double> all = mpi::gather({double(bytes.size()), voxels, buildSeconds, serializeSeconds});
+    // The heads to rank 0 (every piece's topology comes before rank 0's leaves in the file).
+    const std::vector<std::string> heads = mpi::gatherBytes(piece.head.data(), piece.head.size());
+    timeline.mark("heads");
+    const std::size_t gridCount = piece.leaves.size();
+    // Per rank, after its timeline: bytes sent to rank 0, active voxels, build, serialize and send seconds.
+    constexpr std::size_t kExtras = 5;
     if (world.rank != 0) {
-        double sendSeconds = 0;
-        const int released = mpi::serve(bytes.data(), bytes.size(), &sendSeconds);
+        const auto tl = std::chrono::steady_clock::now();
+        mpi::LeafSender sender;
+        int failed = 0;
+        try {
+            std::ostream os(&sender);
+            for (const auto& leaves : piece.leaves) {
+                if (interruptRequested()) throw Interrupted();
+                if (leaves) leaves(os);
+                if (!os) throw IoError("<MPI>", "cannot send the leaves to rank 0");
+                sender.endGrid();
+            }
+        } catch (...) {
+            std::string why;
+            failed = failureExitCode(std::current_exception(), why);
+            sender.fail(failed, why);
+        }
+        serializeSeconds += since(tl);
+        timeline.mark("leaves");
+        const double sendSeconds = sender.finish();
+        piece = SplitPiece(); // (the grid's memory back)
+        const int released = mpi::serve(nullptr, 0);
         timeline.mark("send or write");
         std::vector<double> mine = timeline.values();
-        mine.push_back(sendSeconds);
+        mine.insert(mine.end(), {double(sender.sent()), voxels, buildSeconds,
+                                 serializeSeconds, sendSeconds});
         mpi::gather(mine); // (for rank 0's summary)
-        return released;
+        return failed != 0 ? failed : released;
     }
-    // Rank 0: the one file, streamed from the pieces.
+    // Rank 0: the one file, streamed: the glue and the heads, its own leaves, the others'.
     const auto tw = std::chrono::steady_clock::now();
+    std::vector<std::unique_ptr<mpi::LeafReceiver>> receivers;
+    for (int r = 1; r < world.size; ++r) receivers.push_back(std::make_unique<mpi::LeafReceiver>(r, gridCount));
+    double ownLeafSeconds = 0;
     MergeStats merged;
+    const auto othersDone = [&](int releaseCode) {
+        for (auto& r : receivers) r->drain(); // (their sends complete before they are released)
+        mpi::release(releaseCode);
+        std::vector<double> mine = timeline.values();
+        mine.insert(mine.end(), kExtras, 0.0);
+        return mpi::gather(mine);
+    };
     try {
         std::vector<PieceStream> streams;
-        streams.push_back({"rank 0's piece", [&bytes] {
-                               return std::unique_ptr<std::istream>(std::make_unique<MemoryStream>(bytes.data(), bytes.size()));
+        streams.push_back({"rank 0's piece",
+                           [&piece] {
+                               return std::unique_ptr<std::istream>(std::make_unique<MemoryStream>(piece.head.data(), piece.head.size()));
+                           },
+                           [&](std::size_t g, std::ostream& out) {
+                               const auto tl = std::chrono::steady_clock::now();
+                               if (piece.leaves.at(g)) piece.leaves[g](out); // compressed straight into the file
+                               ownLeafSeconds += since(tl);
+                               if (g + 1 == gridCount) timeline.mark("leaves");
                            }});
         for (int r = 1; r < world.size; ++r) {
-            const std::uint64_t size = std::uint64_t(all[std::size_t(4 * r)]);
-            streams.push_back({"rank " + std::to_string(r) + "'s piece", [r, size] { return mpi::remoteStream(r, size); }});
+            const std::string& head = heads[std::size_t(r)];
+            mpi::LeafReceiver& receiver = *receivers[std::size_t(r - 1)];
+            streams.push_back({"rank " + std::to_string(r) + "'s piece",
+                               [&head] { return std::unique_ptr<std::istream>(std::make_unique<MemoryStream>(head.data(), head.size())); },
+                               [&receiver](std::size_t, std::ostream& out) { receiver.copyGrid(out); }});
         }
         WriteHooks hooks;
         hooks.interrupted = interruptRequested;
         hooks.tempFile = [](const std::string& tmp) { setPendingTempFile(tmp); };
         merged = mergeVdbPieceStreams(streams, o.output, hooks);
         setPendingTempFile("");
+    } catch (const mpi::RankFailed& e) {
+        setPendingTempFile("");
+        othersDone(e.code);
+        const std::string ranks = "rank " + std::to_string(e.rank) + " of " + std::to_string(world.size);
+        std::istringstream lines(e.what());
+        for (std::string line; std::getline(lines, line);) std::cerr << "lskit: error: " << ranks << ": " << line << "\n";
+        std::cerr << "lskit: nothing written: " << ranks << " failed\n";
+        return e.code;
     } catch (...) {
         setPendingTempFile("");
         std::string m;
-        mpi::release(failureExitCode(std::current_exception(), m));
-        std::vector<double> mine = timeline.values();
-        mine.push_back(0.0);
-        mpi::gather(mine); // (the ranks' timelines and send times: every rank takes part)
+        othersDone(failureExitCode(std::current_exception(), m));
         throw;
     }
+    serializeSeconds += ownLeafSeconds;
+    piece = SplitPiece();
     mpi::release(0);
     timeline.mark("send or write");
-    const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
+    const double writeSeconds = since(tw);
     const double waitSeconds = mpi::receiveWaitSeconds();
     std::vector<double> mine = timeline.values();
-    mine.push_back(0.0);
+    mine.insert(mine.end(), {0.0, voxels, buildSeconds, serializeSeconds, 0.0});
     const std::vector<double> gathered = mpi::gather(mine);
     const std::size_t per = mine.size();
-    std::vector<double> sends, timelines;
+    std::vector<double> timelines;
+    double slowest = 0, serialize = 0, sent = 0, sendSeconds = 0, headBytes = 0;
     for (int r = 0; r < world.size; ++r) {
-        timelines.insert(timelines.end(), gathered.begin() + std::ptrdiff_t(per * std::size_t(r)),
-                         gathered.begin() + std::ptrdiff_t(per * std::size_t(r) + per - 1));
-        sends.push_back(gathered[per * std::size_t(r) + per - 1]);
+        const auto at = gathered.begin() + std::ptrdiff_t(per * std::size_t(r));
+        timelines.insert(timelines.end(), at, at + std::ptrdiff_t(per - kExtras));
+        const double* x = gathered.data() + per * std::size_t(r) + per - kExtras;
+        sent += x[0];
+        slowest = std::max(slowest, x[2]);
+        serialize = std::max(serialize, x[3]);
+        sendSeconds = std::max(sendSeconds, x[4]);
+        headBytes += double(heads[std::size_t(r)].size());
     }
     if (!c.quiet) {
-        double slowest = 0, serialize = 0, pieceBytes = 0;
-        for (int r = 0; r < world.size; ++r) {
-            slowest = std::max(slowest, all[std::size_t(4 * r + 2)]);
-            serialize = std::max(serialize, all[std::size_t(4 * r + 3)]);
-            pieceBytes += all[std::size_t(4 * r)];
-        }
-        double sendSeconds = 0;
-        for (double v : sends) sendSeconds = std::max(sendSeconds, v);
         std::cout << "lskit build: wrote " << o.output << " from " << world.size << " MPI ranks (one piece each)\n"
-                  << "  level set: " << merged.activeVoxels << " active voxels, " << formatBytes(double(merged.bytes))
-                  << " (" << formatBytes(pieceBytes) << " of pieces sent to rank 0)\n"
+                  << "  level set: " << merged.activeVoxels << " active voxels, " << formatBytes(double(merged.bytes)) << " ("
+                  << formatBytes(headBytes + sent) << " sent to rank 0: " << formatBytes(headBytes) << " of topology, then "
+                  << formatBytes(sent) << " of leaves)\n"
                   << "  time: build " << formatSeconds(slowest) << " (slowest rank), serialize " << formatSeconds(serialize)
                   << " (slowest rank), gather and write " << formatSeconds(writeSeconds) << " (rank 0); "
-                  << formatSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()) << " in all\n"
+                  << formatSeconds(since(t0)) << " in all\n"
                   << "  gather and write: rank 0 waited " << formatSeconds(waitSeconds) << " for the other ranks' bytes (their sends: "
-                  << formatSeconds(sendSeconds) << " on the slowest), and read, checked and wrote for the rest\n"
+                  << formatSeconds(sendSeconds) << " on the slowest), wrote its own leaves in " << formatSeconds(ownLeafSeconds)
+                  << " (serialize and write overlap: the other ranks compressed theirs meanwhile), and wrote the heads and the "
+                     "others' leaves for the rest\n"
                   << RankTimeline::describe(timelines, world.size);
     }
     return 0;

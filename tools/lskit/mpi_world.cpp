@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
+#include <deque>
 #include <map>
 #include <stdexcept>
 #include <streambuf>
@@ -28,7 +30,13 @@ double epochSeconds()
 namespace {
 
 constexpr int kTagRequest = 18001; ///< rank 0 → rank r: {offset, length} (length < 0: release, offset = code)
-constexpr int kTagData = 18002;    ///< rank r → rank 0: the bytes asked for
+constexpr int kTagData = 18002;    ///< rank r → rank 0: the bytes asked for; a block of leaves (LeafSender)
+constexpr int kTagHead = 18003;    ///< rank r → rank 0: its piece's head (gatherBytes)
+constexpr int kTagEnd = 18004;     ///< rank r → rank 0: the end of one grid's leaves (no bytes)
+constexpr int kTagFail = 18005;    ///< rank r → rank 0: it failed (exit code, 4 bytes, then its message)
+/// Bytes of a LeafSender's blocks: a few round trips per 10 MiB, and a block taken by rank 0
+/// is back for reuse long before the sender needs many.
+constexpr std::size_t kLeafBlockBytes = 4 << 20;
 /// Bytes rank 0 asks for at once: large enough that the round trip is small beside the copy.
 constexpr std::int64_t kBlockBytes = 4 << 20;
 
@@ -271,6 +279,224 @@ int serve(const char* data, std::size_t bytes, double* sendSeconds)
     }
 }
 
+std::vector<std::string> gatherBytes(const char* data, std::size_t size)
+{
+    const World w = world();
+    const std::vector<double> sizes = gather({double(size)});
+    constexpr std::size_t kPart = std::size_t(1) << 30; // (MPI counts are ints)
+    std::vector<std::string> all;
+    std::vector<MPI_Request> requests;
+    if (w.rank == 0) {
+        all.resize(std::size_t(w.size));
+        for (int r = 1; r < w.size; ++r) {
+            std::string& b = all[std::size_t(r)];
+            b.resize(std::size_t(sizes[std::size_t(r)]));
+            for (std::size_t at = 0; at < b.size(); at += kPart) {
+                requests.emplace_back();
+                MPI_Irecv(b.data() + at, int(std::min(kPart, b.size() - at)), MPI_BYTE, r, kTagHead, MPI_COMM_WORLD, &requests.back());
+            }
+        }
+    } else {
+        for (std::size_t at = 0; at < size; at += kPart) {
+            requests.emplace_back();
+            MPI_Isend(data + at, int(std::min(kPart, size - at)), MPI_BYTE, 0, kTagHead, MPI_COMM_WORLD, &requests.back());
+        }
+    }
+    for (MPI_Request& q : requests) waitPolitely(q, MPI_STATUS_IGNORE);
+    return all;
+}
+
+struct LeafSender::Impl {
+    struct Block {
+        std::unique_ptr<char[]> bytes; // (none for an end or a failure without message)
+        MPI_Request request = MPI_REQUEST_NULL;
+    };
+    std::vector<std::unique_ptr<char[]>> spare; ///< blocks rank 0 has taken
+    std::deque<Block> pending;                  ///< sent, not yet taken (in order)
+    std::unique_ptr<char[]> current;
+    bool failed = false;
+    /// Takes back the blocks whose sends have completed.
+    void reap()
+    {
+        while (!pending.empty()) {
+            int done = 0;
+            MPI_Test(&pending.front().request, &done, MPI_STATUS_IGNORE);
+            if (!done) return;
+            if (pending.front().bytes) spare.push_back(std::move(pending.front().bytes));
+            pending.pop_front();
+        }
+    }
+    std::unique_ptr<char[]> fresh()
+    {
+        reap();
+        if (spare.empty()) return std::unique_ptr<char[]>(new char[kLeafBlockBytes]); // (not zero-filled)
+        std::unique_ptr<char[]> b = std::move(spare.back());
+        spare.pop_back();
+        return b;
+    }
+    void send(std::unique_ptr<char[]> bytes, std::size_t n, int tag)
+    {
+        pending.emplace_back();
+        Block& b = pending.back();
+        b.bytes = std::move(bytes);
+        MPI_Isend(b.bytes ? b.bytes.get() : nullptr, int(n), MPI_BYTE, 0, tag, MPI_COMM_WORLD, &b.request);
+    }
+};
+
+LeafSender::LeafSender() : mImpl(std::make_unique<Impl>())
+{
+    mImpl->current = mImpl->fresh();
+    setp(mImpl->current.get(), mImpl->current.get() + kLeafBlockBytes);
+}
+
+LeafSender::~LeafSender()
+{
+    if (!mImpl->pending.empty()) finish(); // (their bytes must stay until rank 0 has them)
+}
+
+void LeafSender::flushBlock(int tag)
+{
+    const std::size_t n = std::size_t(pptr() - pbase());
+    if (n > 0) {
+        mImpl->send(std::move(mImpl->current), n, kTagData);
+        mSent += n;
+        mImpl->current = mImpl->fresh();
+        setp(mImpl->current.get(), mImpl->current.get() + kLeafBlockBytes);
+    }
+    if (tag != kTagData) mImpl->send(nullptr, 0, tag);
+}
+
+std::streamsize LeafSender::xsputn(const char* s, std::streamsize n)
+{
+    if (mImpl->failed) return 0;
+    std::streamsize done = 0;
+    while (done < n) {
+        if (pptr() == epptr()) flushBlock(kTagData);
+        const std::streamsize k = std::min<std::streamsize>(n - done, epptr() - pptr());
+        std::memcpy(pptr(), s + done, std::size_t(k));
+        pbump(int(k));
+        done += k;
+    }
+    return n;
+}
+
+LeafSender::int_type LeafSender::overflow(int_type c)
+{
+    if (mImpl->failed) return traits_type::eof();
+    if (pptr() == epptr()) flushBlock(kTagData);
+    if (!traits_type::eq_int_type(c, traits_type::eof())) {
+        *pptr() = traits_type::to_char_type(c);
+        pbump(1);
+    }
+    return traits_type::not_eof(c);
+}
+
+void LeafSender::endGrid()
+{
+    if (!mImpl->failed) flushBlock(kTagEnd);
+}
+
+void LeafSender::fail(int code, const std::string& message)
+{
+    if (mImpl->failed) return;
+    mImpl->failed = true;
+    setp(nullptr, nullptr); // (the block being filled is dropped)
+    std::unique_ptr<char[]> b(new char[4 + message.size()]);
+    const std::int32_t c = code;
+    std::memcpy(b.get(), &c, 4);
+    std::memcpy(b.get() + 4, message.data(), message.size());
+    mImpl->send(std::move(b), 4 + message.size(), kTagFail);
+}
+
+double LeafSender::finish()
+{
+    const auto t0 = std::chrono::steady_clock::now();
+    for (Impl::Block& b : mImpl->pending) waitPolitely(b.request, MPI_STATUS_IGNORE);
+    mImpl->pending.clear();
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+struct LeafReceiver::Impl {
+    int rank;
+    std::size_t grids, ended = 0;
+    bool finished = false; ///< every grid ended, or the rank failed: nothing more comes
+    std::vector<char> buf[2];
+    int slot = 0;
+    bool posted = false;
+    MPI_Request request = MPI_REQUEST_NULL;
+    void post()
+    {
+        MPI_Irecv(buf[slot].data(), int(kLeafBlockBytes), MPI_BYTE, rank, MPI_ANY_TAG, MPI_COMM_WORLD, &request);
+        posted = true;
+    }
+    /// Waits for the posted block; its tag and byte count; the block is in buf[got].
+    int wait(int& count, int& got)
+    {
+        if (!posted) post();
+        MPI_Status status;
+        {
+            Timed timed{gReceiveWait};
+            waitPolitely(request, &status);
+        }
+        posted = false;
+        MPI_Get_count(&status, MPI_BYTE, &count);
+        got = slot;
+        return status.MPI_TAG;
+    }
+    /// After block `tag`: the next one is asked for (into the other buffer) when more come.
+    void next(int tag)
+    {
+        if (tag == kTagEnd && ++ended == grids) finished = true;
+        if (tag == kTagFail) finished = true;
+        if (finished) return;
+        slot ^= 1;
+        post();
+    }
+};
+
+LeafReceiver::LeafReceiver(int rank, std::size_t grids) : mImpl(std::make_unique<Impl>())
+{
+    mImpl->rank = rank;
+    mImpl->grids = grids;
+    mImpl->finished = grids == 0;
+    for (auto& b : mImpl->buf) b.resize(kLeafBlockBytes);
+}
+
+LeafReceiver::~LeafReceiver()
+{
+    if (mImpl->posted) {
+        MPI_Cancel(&mImpl->request);
+        MPI_Wait(&mImpl->request, MPI_STATUS_IGNORE);
+    }
+}
+
+void LeafReceiver::copyGrid(std::ostream& out)
+{
+    if (mImpl->finished) throw std::logic_error("LeafReceiver::copyGrid past the rank's last grid");
+    for (;;) {
+        int count = 0, got = 0;
+        const int tag = mImpl->wait(count, got);
+        mImpl->next(tag);
+        if (tag == kTagData) {
+            out.write(mImpl->buf[got].data(), count); // (while the next block arrives)
+            continue;
+        }
+        if (tag == kTagEnd) return;
+        std::int32_t code = 1;
+        if (count >= 4) std::memcpy(&code, mImpl->buf[got].data(), 4);
+        const std::string message(mImpl->buf[got].data() + std::min(count, 4), std::size_t(std::max(count - 4, 0)));
+        throw RankFailed(mImpl->rank, code, message);
+    }
+}
+
+void LeafReceiver::drain()
+{
+    while (!mImpl->finished) {
+        int count = 0, got = 0;
+        mImpl->next(mImpl->wait(count, got));
+    }
+}
+
 std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size)
 {
     return std::make_unique<RemoteStream>(rank, std::int64_t(size));
@@ -300,6 +526,21 @@ std::vector<double> gather(const std::vector<double>& values) { return values; }
 int serve(const char*, std::size_t, double*) { throw std::logic_error("mpi::serve without MPI"); }
 double receiveWaitSeconds() { return 0; }
 std::unique_ptr<std::istream> remoteStream(int, std::uint64_t) { throw std::logic_error("mpi::remoteStream without MPI"); }
+std::vector<std::string> gatherBytes(const char*, std::size_t) { return {std::string()}; }
+struct LeafSender::Impl {};
+LeafSender::LeafSender() { throw std::logic_error("mpi::LeafSender without MPI"); }
+LeafSender::~LeafSender() = default;
+void LeafSender::endGrid() {}
+void LeafSender::fail(int, const std::string&) {}
+double LeafSender::finish() { return 0; }
+void LeafSender::flushBlock(int) {}
+std::streamsize LeafSender::xsputn(const char*, std::streamsize) { return 0; }
+LeafSender::int_type LeafSender::overflow(int_type) { return traits_type::eof(); }
+struct LeafReceiver::Impl {};
+LeafReceiver::LeafReceiver(int, std::size_t) { throw std::logic_error("mpi::LeafReceiver without MPI"); }
+LeafReceiver::~LeafReceiver() = default;
+void LeafReceiver::copyGrid(std::ostream&) {}
+void LeafReceiver::drain() {}
 void release(int) {}
 
 #endif

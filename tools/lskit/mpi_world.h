@@ -19,6 +19,8 @@
 #include <cstdint>
 #include <istream>
 #include <memory>
+#include <stdexcept>
+#include <streambuf>
 #include <string>
 #include <vector>
 
@@ -65,6 +67,64 @@ Outcome agree(int code, const std::string& message);
 /// Collective: every rank's `values` (the same count on each), concatenated in rank order on
 /// rank 0 (empty elsewhere).
 std::vector<double> gather(const std::vector<double>& values);
+
+/// Collective: every rank's `size` bytes at `data`, on rank 0 in rank order (rank 0's own
+/// entry empty: it has them); empty elsewhere. For the pieces' heads (their topologies: a few
+/// percent of the pieces), which rank 0 needs before it writes anything.
+std::vector<std::string> gatherBytes(const char* data, std::size_t size);
+
+/// A rank's failure that rank 0 learnt of while it read that rank's leaves (LeafReceiver).
+struct RankFailed : std::runtime_error {
+    RankFailed(int rank, int code, const std::string& message) : std::runtime_error(message), rank(rank), code(code) {}
+    int rank, code;
+};
+
+/// On a rank > 0: a stream buffer whose bytes go to rank 0 in blocks of a few MiB, each sent as
+/// soon as it is full (a non-blocking send: rank 0 takes it when it gets to this rank's leaves,
+/// reading this rank's memory itself), so that this rank goes on compressing meanwhile. The
+/// blocks stay in memory until rank 0 has taken them; blocks it has taken are reused. The bytes
+/// of each grid end with endGrid(); fail() tells rank 0 that this rank failed (its exit code
+/// and message) instead; finish() waits for every send to complete, without holding a core.
+class LeafSender : public std::streambuf {
+public:
+    LeafSender();
+    ~LeafSender() override;
+    /// Ends one grid's bytes.
+    void endGrid();
+    /// Instead of the remaining grids: this rank failed.
+    void fail(int code, const std::string& message);
+    /// Waits until rank 0 has taken every block; returns the seconds waited.
+    double finish();
+    /// Bytes sent so far.
+    std::uint64_t sent() const { return mSent; }
+
+protected:
+    std::streamsize xsputn(const char* s, std::streamsize n) override;
+    int_type overflow(int_type c) override;
+
+private:
+    struct Impl;
+    void flushBlock(int tag);
+    std::unique_ptr<Impl> mImpl;
+    std::uint64_t mSent = 0;
+};
+
+/// On rank 0: rank `rank`'s leaves, as its LeafSender sends them (`grids` grids).
+class LeafReceiver {
+public:
+    LeafReceiver(int rank, std::size_t grids);
+    ~LeafReceiver();
+    /// Receives the next grid's bytes and writes them to `out` (two blocks in flight: the next
+    /// one arrives while this one is written). Throws RankFailed when the rank failed.
+    void copyGrid(std::ostream& out);
+    /// Receives and drops whatever the rank has still to send (after a failure elsewhere: its
+    /// sends must complete before it can be released).
+    void drain();
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
 
 /// On a rank > 0: answers rank 0's reads of the `size` bytes at `data` (sent from there, not
 /// copied) until rank 0 calls release(); returns the code it released with (0: the file is written).

@@ -13,6 +13,7 @@
 // grow with the pieces.
 #pragma once
 
+#include "lskit/vdb_bytes.h"
 #include "lskit/vdb_io.h"
 
 #include <cstdint>
@@ -58,7 +59,29 @@ struct PieceStream {
     /// also to the end) and read; the merge opens it twice: once to find the piece's parts, once
     /// to read it front to back. A stream that cannot read its bytes sets failbit or throws.
     std::function<std::unique_ptr<std::istream>()> open;
+    /// When set, the stream holds the piece's head (SplitPiece::head: no leaf buffers in its
+    /// float grids) and this writes grid `grid`'s leaf buffers (the bytes the whole piece holds
+    /// there) to `os` where the merge needs them; it writes nothing for a grid whose buffers are
+    /// in the head. It may throw (the merge stops, nothing is written).
+    std::function<void(std::size_t grid, std::ostream& os)> leaves;
 };
+
+/// A piece written in two parts, for a merge that gets the leaves after the topologies (the MPI
+/// build: the ranks' heads are small and travel first, so that rank 0 can write the file's
+/// head and topology, then its own leaves straight into the file, while the other ranks still
+/// compress theirs). `head` is the piece as writeVdb(grids, options with seekable) writes it,
+/// except that each float grid's leaf buffers are left out (its block ends where it starts), with
+/// the content UUID of those bytes; `leaves[g]` writes grid g's leaf buffers — the bytes the head
+/// leaves out — to any stream (empty for a grid whose buffers are in the head). The writers refer
+/// to `grids`' trees, which must outlive them.
+struct SplitPiece {
+    VdbBytes head;
+    std::vector<std::function<void(std::ostream& os)>> leaves;
+};
+
+/// Splits `grids` (a piece's, as lskit build --shard writes them) as SplitPiece says; throws
+/// IoError("<memory>") when OpenVDB fails, std::bad_alloc when memory runs out.
+SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOptions& options);
 
 /// mergeVdbPieces() over streams: the same checks (except validateVdbLayout's, which needs a
 /// file: a truncated or damaged stream fails the content-UUID check), the same bytes, the same
