@@ -532,7 +532,47 @@ openvdb::FloatGrid::Ptr makePieceFogVolume(const openvdb::FloatGrid& piece, cons
     return fog;
 }
 
-SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOptions& options)
+namespace {
+
+/// writeFloatLeafBuffers(grid) a few thousand leaves at a time, each batch's 128³ nodes taken out
+/// of the grid's tree (stealNode) into a tree of their own, written, and freed: the same bytes
+/// (the leaves in the same order), and the tree's memory is back in the allocator as the bytes
+/// are made, for the buffers they go to. The tree is left without its 128³ nodes.
+void writeLeafBuffersConsuming(const openvdb::FloatGrid& grid, std::ostream& os, const openvdb::io::StreamMetadata::Ptr& meta)
+{
+    using Tree = openvdb::FloatTree;
+    using Int2 = Tree::RootNodeType::ChildNodeType;
+    using Int1 = Int2::ChildNodeType;
+    constexpr std::size_t kBatchLeaves = 16384; // (a wave of the leaf writer)
+    auto& tree = const_cast<Tree&>(grid.tree());
+    const float bg = tree.background();
+    std::vector<openvdb::Coord> slots;
+    for (auto it = tree.root().cbeginChildOn(); it; ++it) slots.push_back(it->origin());
+    for (const openvdb::Coord& slot : slots) {
+        std::vector<openvdb::Coord> nodes;
+        for (auto it = tree.root().cbeginChildOn(); it; ++it)
+            if (it->origin() == slot)
+                for (auto c = it->cbeginChildOn(); c; ++c) nodes.push_back(c->origin());
+        std::size_t at = 0;
+        while (at < nodes.size()) {
+            openvdb::FloatGrid::Ptr batch = openvdb::FloatGrid::create(bg);
+            batch->setSaveFloatAsHalf(grid.saveFloatAsHalf());
+            auto* parent = new Int2(slot, bg, false);
+            batch->tree().root().addChild(parent);
+            for (std::size_t leaves = 0; at < nodes.size() && leaves < kBatchLeaves; ++at) {
+                Int1* n = tree.root().stealNode<Int1>(nodes[at], bg, false);
+                if (!n) continue;
+                leaves += n->leafCount();
+                parent->addChild(n);
+            }
+            detail::writeFloatLeafBuffers(*batch, os, meta);
+        }
+    }
+}
+
+} // namespace
+
+SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOptions& options, bool consumeTrees)
 {
     // What a grid's leaf writer needs of the archive's stream state: the compression flags and
     // the background (RootNode::writeTopology's pointer), and the grid's stream metadata.
@@ -563,7 +603,7 @@ SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOpti
         }
         if (next >= states.size()) throw IoError("<memory>", "cannot write: a float grid's leaf buffers were not handed over");
         std::shared_ptr<LeafState> st = states[next++];
-        piece.leaves.emplace_back([st](std::ostream& os) {
+        piece.leaves.emplace_back([st, consumeTrees](std::ostream& os) {
             // The stream's compression and background back afterwards, and its stream metadata
             // unset (OpenVDB keeps the address of a pointer: it must not be left at this state's).
             struct Restore {
@@ -581,7 +621,8 @@ SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOpti
             io::setDataCompression(os, st->compression);
             io::setGridBackgroundValuePtr(os, st->background);
             io::setStreamMetadataPtr(os, st->meta, /*transfer=*/false);
-            detail::writeFloatLeafBuffers(*st->grid, os, st->meta);
+            if (consumeTrees) writeLeafBuffersConsuming(*st->grid, os, st->meta);
+            else detail::writeFloatLeafBuffers(*st->grid, os, st->meta);
         });
     }
     return piece;

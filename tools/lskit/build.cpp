@@ -580,7 +580,9 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         wo.codec = parseVdbCodec(o.codec);
         wo.half = o.half;
         wo.seekable = true;
-        piece = writeSplitPiece(grids, wo); // (its leaf writers hold the trees)
+        // (Its leaf writers hold the trees; on a rank > 0 they free them as they go: the blocks
+        // its leaves are sent from then reuse the trees' memory rather than fresh pages.)
+        piece = writeSplitPiece(grids, wo, world.rank != 0);
         serializeSeconds = since(t1);
         timeline.mark("topology");
     } catch (...) {

@@ -80,8 +80,12 @@ struct SplitPiece {
 };
 
 /// Splits `grids` (a piece's, as lskit build --shard writes them) as SplitPiece says; throws
-/// IoError("<memory>") when OpenVDB fails, std::bad_alloc when memory runs out.
-SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOptions& options);
+/// IoError("<memory>") when OpenVDB fails, std::bad_alloc when memory runs out. With
+/// `consumeTrees` each float grid's leaf writer frees the grid's tree as it goes (its 128³ nodes
+/// taken out a few thousand leaves at a time, written, freed: the same bytes), so that the
+/// buffers the bytes go to reuse that memory instead of fresh pages; the trees are then left
+/// without those nodes (for a caller that holds the grids only to write them: an MPI rank).
+SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOptions& options, bool consumeTrees = false);
 
 /// mergeVdbPieces() over streams: the same checks (except validateVdbLayout's, which needs a
 /// file: a truncated or damaged stream fails the content-UUID check), the same bytes, the same
