@@ -487,7 +487,8 @@ TEST(ShardMerge, StreamsMergeAsFilesDoAndAreCheckedTheSame)
             streams.push_back({"held piece " + std::to_string(i), [&bytes, i] {
                                    return std::unique_ptr<std::istream>(
                                        std::make_unique<std::istringstream>(bytes[i], std::ios::in | std::ios::binary));
-                               }});
+                               },
+                               {}});
         return streams;
     };
     const std::string out = (b.dir.path() / "streamed.vdb").string();
@@ -509,6 +510,56 @@ TEST(ShardMerge, StreamsMergeAsFilesDoAndAreCheckedTheSame)
     cut[1].resize(cut[1].size() / 2);
     EXPECT_THROW(lskit::mergeVdbPieceStreams(streamsOf(cut), out2), lskit::BadFileError);
     EXPECT_FALSE(std::ifstream(out2).good()) << "nothing written";
+}
+
+TEST(ShardMerge, SplitPiecesMergeAsWholePiecesDo)
+{
+    // writeSplitPiece (what each MPI rank writes: the head first, the leaves when the merge gets
+    // to them): the pieces' heads merged with their leaves written where the merge needs them
+    // give the one-process bytes, whether the leaf writers keep the trees or free them as they
+    // go; a leaf writer that throws stops the merge and nothing is written.
+    Built b;
+    buildBoth(b, "classic_csg.json", 3, {"--fog"});
+    for (const bool consume : {false, true}) {
+        std::vector<lskit::SplitPiece> split;
+        std::vector<std::string> heads;
+        for (const std::string& p : b.pieces) {
+            const lskit::VdbContents c = lskit::readVdb(p);
+            const openvdb::GridCPtrVec grids(c.grids.begin(), c.grids.end());
+            lskit::VdbWriteOptions wo;
+            wo.seekable = true;
+            // (The grids read back write the piece's own bytes: the split below starts from the same grids.)
+            const lskit::VdbBytes whole = lskit::writeVdbBytes(grids, openvdb::MetaMap(), wo);
+            ASSERT_TRUE(std::string(whole.data(), whole.size()) == lskit_test::readFile(p)) << p;
+            split.push_back(lskit::writeSplitPiece(grids, wo, consume));
+            ASSERT_EQ(split.back().leaves.size(), 2u);
+            EXPECT_LT(split.back().head.size(), whole.size() / 2) << "the head holds no leaf buffers";
+            heads.emplace_back(split.back().head.data(), split.back().head.size());
+        }
+        const auto streamsOf = [&](int failing) {
+            std::vector<lskit::PieceStream> streams;
+            for (std::size_t i = 0; i < heads.size(); ++i)
+                streams.push_back({"split piece " + std::to_string(i),
+                                   [&heads, i] {
+                                       return std::unique_ptr<std::istream>(
+                                           std::make_unique<std::istringstream>(heads[i], std::ios::in | std::ios::binary));
+                                   },
+                                   [&split, i, failing](std::size_t g, std::ostream& os) {
+                                       if (int(i) == failing) throw lskit::IoError("<test>", "leaves lost");
+                                       if (split[i].leaves.at(g)) split[i].leaves[g](os);
+                                   }});
+            return streams;
+        };
+        const std::string out = (b.dir.path() / (consume ? "split_consumed.vdb" : "split.vdb")).string();
+        if (consume) {
+            // (Freed trees cannot be written twice: the failing merge first, on pieces whose writers never run.)
+            EXPECT_THROW(lskit::mergeVdbPieceStreams(streamsOf(0), out), lskit::IoError);
+            EXPECT_FALSE(std::ifstream(out).good()) << "nothing written";
+        }
+        const lskit::MergeStats s = lskit::mergeVdbPieceStreams(streamsOf(-1), out);
+        EXPECT_EQ(s.grids, 2u);
+        EXPECT_TRUE(lskit_test::readFile(out) == lskit_test::readFile(b.whole)) << "the split pieces' merge differs (consume " << consume << ")";
+    }
 }
 
 std::string writeSceneFile(const lskit_test::TempDir& dir, const std::string& text)
