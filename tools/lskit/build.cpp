@@ -629,7 +629,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         timeline.mark("leaves");
         const double sendSeconds = sender.finish();
         piece = SplitPiece(); // (the grid's memory back)
-        const int released = mpi::serve(nullptr, 0);
+        const int released = mpi::awaitRelease();
         timeline.mark("send or write");
         std::vector<double> mine = timeline.values();
         mine.insert(mine.end(), {double(sender.sent()), voxels, buildSeconds,

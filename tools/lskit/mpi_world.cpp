@@ -29,17 +29,14 @@ double epochSeconds()
 
 namespace {
 
-constexpr int kTagRequest = 18001; ///< rank 0 → rank r: {offset, length} (length < 0: release, offset = code)
-constexpr int kTagData = 18002;    ///< rank r → rank 0: the bytes asked for; a block of leaves (LeafSender)
+constexpr int kTagRelease = 18001; ///< rank 0 → rank r: {exit code, -1}: the end of the build (release())
+constexpr int kTagData = 18002;    ///< rank r → rank 0: a block of leaves (LeafSender)
 constexpr int kTagHead = 18003;    ///< rank r → rank 0: its piece's head (gatherBytes)
 constexpr int kTagEnd = 18004;     ///< rank r → rank 0: the end of one grid's leaves (no bytes)
 constexpr int kTagFail = 18005;    ///< rank r → rank 0: it failed (exit code, 4 bytes, then its message)
 /// Bytes of a LeafSender's blocks: a few round trips per 10 MiB, and a block taken by rank 0
 /// is back for reuse long before the sender needs many.
 constexpr std::size_t kLeafBlockBytes = 4 << 20;
-/// Bytes rank 0 asks for at once: large enough that the round trip is small beside the copy.
-constexpr std::int64_t kBlockBytes = 4 << 20;
-
 /// Rank 0's time waiting for remote bytes (receiveWaitSeconds()).
 double gReceiveWait = 0;
 /// world()'s MPI initialization (initTimes()).
@@ -53,9 +50,9 @@ struct Timed {
 };
 
 /// MPI_Wait(request) without holding a core: OpenMPI's blocking calls poll without rest, so a
-/// rank that waits — for the slowest rank to finish its piece (agree()), for rank 0's next
-/// request (serve()) — would take CPU from the ranks still working whenever the machine has
-/// fewer free cores than ranks (a loaded or oversubscribed machine). This polls at full speed for
+/// rank that waits — for the slowest rank to finish its piece (agree()), for another rank's next
+/// block (LeafReceiver), for its sends (LeafSender) or for release (awaitRelease()) — would take
+/// CPU from the ranks still working whenever the machine has fewer free cores than ranks (a loaded or oversubscribed machine). This polls at full speed for
 /// the first 2 ms (the gaps between the blocks of a transfer stay that fast), then sleeps 0.2 ms
 /// between polls, 1 ms after 20 ms.
 void waitPolitely(MPI_Request& request, MPI_Status* status)
@@ -84,101 +81,6 @@ void finalize()
     MPI_Finalized(&done);
     if (!done) MPI_Finalize();
 }
-
-/// Reads a rank's bytes block by block; seeks move within the block or start a new one. Reading
-/// front to back (the merge's copy), the next block is asked for (a non-blocking receive into a
-/// second buffer) as soon as a block arrives, so that the rank's send overlaps rank 0's use of
-/// the block; a seek elsewhere waits for that block and drops it.
-class RemoteBuf : public std::streambuf {
-public:
-    RemoteBuf(int rank, std::int64_t size)
-        : mRank(rank), mSize(size), mBuf(std::size_t(kBlockBytes)), mNext(std::size_t(kBlockBytes))
-    {
-        setg(mBuf.data(), mBuf.data(), mBuf.data());
-    }
-    ~RemoteBuf() override { waitNext(); }
-
-protected:
-    int_type underflow() override
-    {
-        if (gptr() < egptr()) return traits_type::to_int_type(*gptr());
-        const std::int64_t pos = position();
-        if (pos >= mSize) return traits_type::eof();
-        int got = 0;
-        Timed timed{gReceiveWait};
-        if (mPending && mNextStart == pos) {
-            got = waitNext();
-            mBuf.swap(mNext);
-        } else {
-            waitNext();
-            std::int64_t request[2] = {pos, std::min(kBlockBytes, mSize - pos)};
-            MPI_Send(request, 2, MPI_INT64_T, mRank, kTagRequest, MPI_COMM_WORLD);
-            MPI_Status status;
-            MPI_Recv(mBuf.data(), int(request[1]), MPI_BYTE, mRank, kTagData, MPI_COMM_WORLD, &status);
-            MPI_Get_count(&status, MPI_BYTE, &got);
-        }
-        mStart = pos;
-        setg(mBuf.data(), mBuf.data(), mBuf.data() + got);
-        if (got > 0 && pos + got < mSize) askNext(pos + got);
-        return got > 0 ? traits_type::to_int_type(*gptr()) : traits_type::eof();
-    }
-    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override
-    {
-        const std::int64_t base = dir == std::ios_base::beg ? 0 : dir == std::ios_base::cur ? position() : mSize;
-        return seekTo(base + std::int64_t(off));
-    }
-    pos_type seekpos(pos_type pos, std::ios_base::openmode) override { return seekTo(std::int64_t(pos)); }
-
-private:
-    /// Asks for the block at `pos` into mNext (non-blocking).
-    void askNext(std::int64_t pos)
-    {
-        mNextRequest[0] = pos;
-        mNextRequest[1] = std::min(kBlockBytes, mSize - pos);
-        MPI_Irecv(mNext.data(), int(mNextRequest[1]), MPI_BYTE, mRank, kTagData, MPI_COMM_WORLD, &mRecv);
-        MPI_Send(mNextRequest, 2, MPI_INT64_T, mRank, kTagRequest, MPI_COMM_WORLD);
-        mNextStart = pos;
-        mPending = true;
-    }
-    /// Waits for the block asked for, if any; its byte count.
-    int waitNext()
-    {
-        if (!mPending) return 0;
-        MPI_Status status;
-        MPI_Wait(&mRecv, &status);
-        mPending = false;
-        int got = 0;
-        MPI_Get_count(&status, MPI_BYTE, &got);
-        return got;
-    }
-    std::int64_t position() const { return mStart + (gptr() - eback()); }
-    pos_type seekTo(std::int64_t pos)
-    {
-        if (pos < 0 || pos > mSize) return pos_type(off_type(-1));
-        if (pos >= mStart && pos <= mStart + (egptr() - eback())) {
-            setg(eback(), eback() + (pos - mStart), egptr());
-        } else {
-            mStart = pos;
-            setg(mBuf.data(), mBuf.data(), mBuf.data());
-        }
-        return pos_type(off_type(pos));
-    }
-    int mRank;
-    std::int64_t mSize, mStart = 0;
-    std::vector<char> mBuf, mNext;
-    bool mPending = false;
-    std::int64_t mNextStart = -1;
-    std::int64_t mNextRequest[2] = {0, 0};
-    MPI_Request mRecv = MPI_REQUEST_NULL;
-};
-
-class RemoteStream : public std::istream {
-public:
-    RemoteStream(int rank, std::int64_t size) : std::istream(nullptr), mBuf(rank, size) { rdbuf(&mBuf); }
-
-private:
-    RemoteBuf mBuf;
-};
 
 std::string rankList(const std::vector<int>& ranks, int size)
 {
@@ -254,29 +156,13 @@ std::vector<double> gather(const std::vector<double>& values)
 
 double receiveWaitSeconds() { return gReceiveWait; }
 
-int serve(const char* data, std::size_t bytes, double* sendSeconds)
+int awaitRelease()
 {
-    double sending = 0;
-    for (;;) {
-        std::int64_t request[2] = {0, 0};
-        MPI_Request pending = MPI_REQUEST_NULL;
-        MPI_Irecv(request, 2, MPI_INT64_T, 0, kTagRequest, MPI_COMM_WORLD, &pending);
-        waitPolitely(pending, MPI_STATUS_IGNORE);
-        if (request[1] < 0) {
-            if (sendSeconds) *sendSeconds = sending;
-            return int(request[0]);
-        }
-        const std::int64_t size = std::int64_t(bytes);
-        const std::int64_t from = std::clamp<std::int64_t>(request[0], 0, size);
-        const std::int64_t n = std::clamp<std::int64_t>(request[1], 0, size - from);
-        Timed timed{sending};
-        // (A block of 4 MiB goes by rendezvous: the send ends when rank 0, back in MPI after
-        // writing the block before, has copied it — shared memory: rank 0 reads this rank's
-        // memory itself. A blocking send would spin all that while.)
-        MPI_Request sent = MPI_REQUEST_NULL;
-        MPI_Isend(data + from, int(n), MPI_BYTE, 0, kTagData, MPI_COMM_WORLD, &sent);
-        waitPolitely(sent, MPI_STATUS_IGNORE);
-    }
+    std::int64_t request[2] = {0, 0};
+    MPI_Request pending = MPI_REQUEST_NULL;
+    MPI_Irecv(request, 2, MPI_INT64_T, 0, kTagRelease, MPI_COMM_WORLD, &pending);
+    waitPolitely(pending, MPI_STATUS_IGNORE);
+    return int(request[0]);
 }
 
 std::vector<std::string> gatherBytes(const char* data, std::size_t size)
@@ -497,17 +383,12 @@ void LeafReceiver::drain()
     }
 }
 
-std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size)
-{
-    return std::make_unique<RemoteStream>(rank, std::int64_t(size));
-}
-
 void release(int code)
 {
     const World w = world();
     for (int r = 1; r < w.size; ++r) {
         std::int64_t request[2] = {code, -1};
-        MPI_Send(request, 2, MPI_INT64_T, r, kTagRequest, MPI_COMM_WORLD);
+        MPI_Send(request, 2, MPI_INT64_T, r, kTagRelease, MPI_COMM_WORLD);
     }
 }
 
@@ -523,9 +404,8 @@ Outcome agree(int code, const std::string& message)
     return out;
 }
 std::vector<double> gather(const std::vector<double>& values) { return values; }
-int serve(const char*, std::size_t, double*) { throw std::logic_error("mpi::serve without MPI"); }
+int awaitRelease() { throw std::logic_error("mpi::awaitRelease without MPI"); }
 double receiveWaitSeconds() { return 0; }
-std::unique_ptr<std::istream> remoteStream(int, std::uint64_t) { throw std::logic_error("mpi::remoteStream without MPI"); }
 std::vector<std::string> gatherBytes(const char*, std::size_t) { return {std::string()}; }
 struct LeafSender::Impl {};
 LeafSender::LeafSender() { throw std::logic_error("mpi::LeafSender without MPI"); }

@@ -4,20 +4,21 @@
 // includes <mpi.h> (its own target, lskit_cli_mpi, is the only one that links MPI); built
 // without MPI (LSKIT_MPI off) it is a world of one process and the other calls are never made.
 //
-// The exchange: every rank builds its piece and serializes it in memory; agree() tells every
-// rank whether all of them succeeded (and rank 0 what failed where); then rank 0 reads the other
-// ranks' pieces through remoteStream() — blocks of a few MiB it asks for, which the rank
-// answers from its bytes in serve(); the stream asks for the next block before it hands out the
-// current one, so that the rank sends while rank 0 writes — and writes the one file; release()
-// ends the serving.
+// The exchange: every rank builds its piece and writes its head (its topology, a few percent of
+// its bytes: vdb_merge.h SplitPiece); agree() tells every rank whether all of them succeeded (and
+// rank 0 what failed where); gatherBytes() brings the heads to rank 0, which then writes the
+// file's head and every piece's topology, then its own leaves, then the others' as their
+// LeafReceivers get them: each other rank compresses its leaves into a LeafSender, whose blocks go
+// to rank 0 as they fill (non-blocking sends that rank 0 takes when it gets to that rank's
+// leaves); release() ends the build.
 // Nothing needs a shared file system. All calls are made from the main thread. A rank waiting —
-// for the slowest rank in agree(), for rank 0's next request or for the end of a send in
-// serve() — polls for 2 ms, then sleeps between polls: it does not hold a core that a working
+// for the slowest rank in agree(), for a block or the end of its sends, for release() — polls
+// for 2 ms, then sleeps between polls: it does not hold a core that a working
 // rank (or anyone else on the machine) could use, as OpenMPI's blocking calls would.
 #pragma once
 
 #include <cstdint>
-#include <istream>
+#include <ostream>
 #include <memory>
 #include <stdexcept>
 #include <streambuf>
@@ -126,18 +127,14 @@ private:
     std::unique_ptr<Impl> mImpl;
 };
 
-/// On a rank > 0: answers rank 0's reads of the `size` bytes at `data` (sent from there, not
-/// copied) until rank 0 calls release(); returns the code it released with (0: the file is written).
-/// `sendSeconds`, when given, receives the time spent in the sends (not in waiting for requests).
-int serve(const char* data, std::size_t size, double* sendSeconds = nullptr);
+/// On a rank > 0: waits (without holding a core) until rank 0 calls release(); returns the code
+/// it released with (0: the file is written).
+int awaitRelease();
 
-/// On rank 0: the time its remote streams have spent waiting for bytes so far (seconds).
+/// On rank 0: the time its LeafReceivers have spent waiting for bytes so far (seconds).
 double receiveWaitSeconds();
 
-/// On rank 0: a seekable stream over the `size` bytes rank `rank` serves.
-std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size);
-
-/// On rank 0: ends every other rank's serve() with `code`.
+/// On rank 0: ends every other rank's awaitRelease() with `code`.
 void release(int code);
 
 } // namespace lskit::cli::mpi
