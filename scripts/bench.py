@@ -892,7 +892,8 @@ print(json.dumps({"voxels": int(e.size), "mean_abs": float(np.abs(e).mean()), "m
             raw[f"{no}_mpi"] = {"mpi": la, "one_thread": b1, "mpi_again": la2, "two_threads": b2, "meta": [meta1, meta2],
                                 "split": split, "identical": same, "file": li}
             sp = (f"split (one more run): build {split['build_s']:.2f} s on the slowest rank, serialize {split['serialize_s']:.2f} s, "
-                  f"gather and write on rank 0 {split['write_s']:.2f} s" if "build_s" in split else "split: not parsed")
+                  f"gather and write on rank 0 {split['write_s']:.2f} s (overlapping the serialization: rank 0 writes its own leaves while "
+                  f"the other rank compresses its)" if "build_s" in split else "split: not parsed")
             if "wait_s" in split:
                 sp += f" (of which waiting for the other rank's bytes {split['wait_s']:.2f} s; its sends {split['send_s']:.2f} s)"
             add_row(f"{no}", f"{label}: `mpirun -np 2` × `--threads 1` vs 1 process `--threads 1`, end to end", la,
