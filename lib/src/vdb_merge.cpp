@@ -532,6 +532,102 @@ openvdb::FloatGrid::Ptr makePieceFogVolume(const openvdb::FloatGrid& piece, cons
     return fog;
 }
 
+namespace {
+
+/// writeFloatLeafBuffers(grid) a few thousand leaves at a time, each batch's 128³ nodes taken out
+/// of the grid's tree (stealNode) into a tree of their own, written, and freed: the same bytes
+/// (the leaves in the same order), and the tree's memory is back in the allocator as the bytes
+/// are made, for the buffers they go to. The tree is left without its 128³ nodes.
+void writeLeafBuffersConsuming(const openvdb::FloatGrid& grid, std::ostream& os, const openvdb::io::StreamMetadata::Ptr& meta)
+{
+    using Tree = openvdb::FloatTree;
+    using Int2 = Tree::RootNodeType::ChildNodeType;
+    using Int1 = Int2::ChildNodeType;
+    constexpr std::size_t kBatchLeaves = 16384; // (a wave of the leaf writer)
+    auto& tree = const_cast<Tree&>(grid.tree());
+    const float bg = tree.background();
+    std::vector<openvdb::Coord> slots;
+    for (auto it = tree.root().cbeginChildOn(); it; ++it) slots.push_back(it->origin());
+    for (const openvdb::Coord& slot : slots) {
+        std::vector<openvdb::Coord> nodes;
+        for (auto it = tree.root().cbeginChildOn(); it; ++it)
+            if (it->origin() == slot)
+                for (auto c = it->cbeginChildOn(); c; ++c) nodes.push_back(c->origin());
+        std::size_t at = 0;
+        while (at < nodes.size()) {
+            openvdb::FloatGrid::Ptr batch = openvdb::FloatGrid::create(bg);
+            batch->setSaveFloatAsHalf(grid.saveFloatAsHalf());
+            auto* parent = new Int2(slot, bg, false);
+            batch->tree().root().addChild(parent);
+            for (std::size_t leaves = 0; at < nodes.size() && leaves < kBatchLeaves; ++at) {
+                Int1* n = tree.root().stealNode<Int1>(nodes[at], bg, false);
+                if (!n) continue;
+                leaves += n->leafCount();
+                parent->addChild(n);
+            }
+            detail::writeFloatLeafBuffers(*batch, os, meta);
+        }
+    }
+}
+
+} // namespace
+
+SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOptions& options, bool consumeTrees)
+{
+    // What a grid's leaf writer needs of the archive's stream state: the compression flags and
+    // the background (RootNode::writeTopology's pointer), and the grid's stream metadata.
+    struct LeafState {
+        openvdb::FloatGrid::ConstPtr grid; // (a shallow copy: the tree, and the --half flag)
+        std::uint32_t compression = 0;
+        const void* background = nullptr;
+        io::StreamMetadata::Ptr meta;
+    };
+    std::vector<std::shared_ptr<LeafState>> states;
+    SplitPiece piece;
+    piece.head = detail::writeVdbBytesWith(grids, openvdb::MetaMap(), options,
+                                           [&](const openvdb::FloatGrid& grid, std::ostream& os, const io::StreamMetadata::Ptr& meta) {
+                                               auto st = std::make_shared<LeafState>();
+                                               st->grid = openvdb::gridConstPtrCast<openvdb::FloatGrid>(grid.copyGrid());
+                                               st->compression = io::getDataCompression(os);
+                                               st->background = io::getGridBackgroundValuePtr(os);
+                                               st->meta = meta;
+                                               states.push_back(std::move(st));
+                                           });
+    // The hook ran for the float grids, in file order.
+    std::size_t next = 0;
+    for (const auto& g : grids) {
+        if (!g) continue;
+        if (!g->isType<openvdb::FloatGrid>()) {
+            piece.leaves.emplace_back();
+            continue;
+        }
+        if (next >= states.size()) throw IoError("<memory>", "cannot write: a float grid's leaf buffers were not handed over");
+        std::shared_ptr<LeafState> st = states[next++];
+        piece.leaves.emplace_back([st, consumeTrees](std::ostream& os) {
+            // The stream's compression and background back afterwards, and its stream metadata
+            // unset (OpenVDB keeps the address of a pointer: it must not be left at this state's).
+            struct Restore {
+                std::ostream& os;
+                std::uint32_t compression;
+                const void* background;
+                ~Restore()
+                {
+                    static io::StreamMetadata::Ptr none;
+                    io::setDataCompression(os, compression);
+                    io::setGridBackgroundValuePtr(os, background);
+                    io::setStreamMetadataPtr(os, none, /*transfer=*/false);
+                }
+            } restore{os, io::getDataCompression(os), io::getGridBackgroundValuePtr(os)};
+            io::setDataCompression(os, st->compression);
+            io::setGridBackgroundValuePtr(os, st->background);
+            io::setStreamMetadataPtr(os, st->meta, /*transfer=*/false);
+            if (consumeTrees) writeLeafBuffersConsuming(*st->grid, os, st->meta);
+            else detail::writeFloatLeafBuffers(*st->grid, os, st->meta);
+        });
+    }
+    return piece;
+}
+
 MergeStats mergeVdbPieces(const std::vector<std::string>& paths, const std::string& output, const WriteHooks& hooks)
 {
     initializeOpenVdb();
@@ -542,7 +638,8 @@ MergeStats mergeVdbPieces(const std::vector<std::string>& paths, const std::stri
                                auto is = std::make_unique<std::ifstream>(path, std::ios::binary);
                                if (!*is) throw InputFileError(path, std::string("cannot open: ") + std::strerror(errno));
                                return std::unique_ptr<std::istream>(std::move(is));
-                           }});
+                           },
+                           {}});
     }
     return mergeVdbPieceStreams(sources, output, hooks);
 }
@@ -636,7 +733,10 @@ MergeStats mergeVdbPieceStreams(const std::vector<PieceStream>& sources, const s
                     if (tail) sharedPart(*tail);
                     readers[i]->pass(part.gd.getBlockPos(), &out);
                 }
-                for (std::size_t i = 0; i < pieces.size(); ++i) readers[i]->pass(pieces[i].grids[g].gd.getEndPos(), &out);
+                for (std::size_t i = 0; i < pieces.size(); ++i) {
+                    readers[i]->pass(pieces[i].grids[g].gd.getEndPos(), &out);
+                    if (pieces[i].source->leaves) pieces[i].source->leaves(g, out);
+                }
             }
         });
         for (auto& r : readers) r->finish();

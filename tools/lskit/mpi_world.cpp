@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
+#include <deque>
 #include <map>
 #include <stdexcept>
 #include <streambuf>
@@ -27,11 +29,14 @@ double epochSeconds()
 
 namespace {
 
-constexpr int kTagRequest = 18001; ///< rank 0 → rank r: {offset, length} (length < 0: release, offset = code)
-constexpr int kTagData = 18002;    ///< rank r → rank 0: the bytes asked for
-/// Bytes rank 0 asks for at once: large enough that the round trip is small beside the copy.
-constexpr std::int64_t kBlockBytes = 4 << 20;
-
+constexpr int kTagRelease = 18001; ///< rank 0 → rank r: {exit code, -1}: the end of the build (release())
+constexpr int kTagData = 18002;    ///< rank r → rank 0: a block of leaves (LeafSender)
+constexpr int kTagHead = 18003;    ///< rank r → rank 0: its piece's head (gatherBytes)
+constexpr int kTagEnd = 18004;     ///< rank r → rank 0: the end of one grid's leaves (no bytes)
+constexpr int kTagFail = 18005;    ///< rank r → rank 0: it failed (exit code, 4 bytes, then its message)
+/// Bytes of a LeafSender's blocks: a few round trips per 10 MiB, and a block taken by rank 0
+/// is back for reuse long before the sender needs many.
+constexpr std::size_t kLeafBlockBytes = 4 << 20;
 /// Rank 0's time waiting for remote bytes (receiveWaitSeconds()).
 double gReceiveWait = 0;
 /// world()'s MPI initialization (initTimes()).
@@ -45,9 +50,9 @@ struct Timed {
 };
 
 /// MPI_Wait(request) without holding a core: OpenMPI's blocking calls poll without rest, so a
-/// rank that waits — for the slowest rank to finish its piece (agree()), for rank 0's next
-/// request (serve()) — would take CPU from the ranks still working whenever the machine has
-/// fewer free cores than ranks (a loaded or oversubscribed machine). This polls at full speed for
+/// rank that waits — for the slowest rank to finish its piece (agree()), for another rank's next
+/// block (LeafReceiver), for its sends (LeafSender) or for release (awaitRelease()) — would take
+/// CPU from the ranks still working whenever the machine has fewer free cores than ranks (a loaded or oversubscribed machine). This polls at full speed for
 /// the first 2 ms (the gaps between the blocks of a transfer stay that fast), then sleeps 0.2 ms
 /// between polls, 1 ms after 20 ms.
 void waitPolitely(MPI_Request& request, MPI_Status* status)
@@ -76,101 +81,6 @@ void finalize()
     MPI_Finalized(&done);
     if (!done) MPI_Finalize();
 }
-
-/// Reads a rank's bytes block by block; seeks move within the block or start a new one. Reading
-/// front to back (the merge's copy), the next block is asked for (a non-blocking receive into a
-/// second buffer) as soon as a block arrives, so that the rank's send overlaps rank 0's use of
-/// the block; a seek elsewhere waits for that block and drops it.
-class RemoteBuf : public std::streambuf {
-public:
-    RemoteBuf(int rank, std::int64_t size)
-        : mRank(rank), mSize(size), mBuf(std::size_t(kBlockBytes)), mNext(std::size_t(kBlockBytes))
-    {
-        setg(mBuf.data(), mBuf.data(), mBuf.data());
-    }
-    ~RemoteBuf() override { waitNext(); }
-
-protected:
-    int_type underflow() override
-    {
-        if (gptr() < egptr()) return traits_type::to_int_type(*gptr());
-        const std::int64_t pos = position();
-        if (pos >= mSize) return traits_type::eof();
-        int got = 0;
-        Timed timed{gReceiveWait};
-        if (mPending && mNextStart == pos) {
-            got = waitNext();
-            mBuf.swap(mNext);
-        } else {
-            waitNext();
-            std::int64_t request[2] = {pos, std::min(kBlockBytes, mSize - pos)};
-            MPI_Send(request, 2, MPI_INT64_T, mRank, kTagRequest, MPI_COMM_WORLD);
-            MPI_Status status;
-            MPI_Recv(mBuf.data(), int(request[1]), MPI_BYTE, mRank, kTagData, MPI_COMM_WORLD, &status);
-            MPI_Get_count(&status, MPI_BYTE, &got);
-        }
-        mStart = pos;
-        setg(mBuf.data(), mBuf.data(), mBuf.data() + got);
-        if (got > 0 && pos + got < mSize) askNext(pos + got);
-        return got > 0 ? traits_type::to_int_type(*gptr()) : traits_type::eof();
-    }
-    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override
-    {
-        const std::int64_t base = dir == std::ios_base::beg ? 0 : dir == std::ios_base::cur ? position() : mSize;
-        return seekTo(base + std::int64_t(off));
-    }
-    pos_type seekpos(pos_type pos, std::ios_base::openmode) override { return seekTo(std::int64_t(pos)); }
-
-private:
-    /// Asks for the block at `pos` into mNext (non-blocking).
-    void askNext(std::int64_t pos)
-    {
-        mNextRequest[0] = pos;
-        mNextRequest[1] = std::min(kBlockBytes, mSize - pos);
-        MPI_Irecv(mNext.data(), int(mNextRequest[1]), MPI_BYTE, mRank, kTagData, MPI_COMM_WORLD, &mRecv);
-        MPI_Send(mNextRequest, 2, MPI_INT64_T, mRank, kTagRequest, MPI_COMM_WORLD);
-        mNextStart = pos;
-        mPending = true;
-    }
-    /// Waits for the block asked for, if any; its byte count.
-    int waitNext()
-    {
-        if (!mPending) return 0;
-        MPI_Status status;
-        MPI_Wait(&mRecv, &status);
-        mPending = false;
-        int got = 0;
-        MPI_Get_count(&status, MPI_BYTE, &got);
-        return got;
-    }
-    std::int64_t position() const { return mStart + (gptr() - eback()); }
-    pos_type seekTo(std::int64_t pos)
-    {
-        if (pos < 0 || pos > mSize) return pos_type(off_type(-1));
-        if (pos >= mStart && pos <= mStart + (egptr() - eback())) {
-            setg(eback(), eback() + (pos - mStart), egptr());
-        } else {
-            mStart = pos;
-            setg(mBuf.data(), mBuf.data(), mBuf.data());
-        }
-        return pos_type(off_type(pos));
-    }
-    int mRank;
-    std::int64_t mSize, mStart = 0;
-    std::vector<char> mBuf, mNext;
-    bool mPending = false;
-    std::int64_t mNextStart = -1;
-    std::int64_t mNextRequest[2] = {0, 0};
-    MPI_Request mRecv = MPI_REQUEST_NULL;
-};
-
-class RemoteStream : public std::istream {
-public:
-    RemoteStream(int rank, std::int64_t size) : std::istream(nullptr), mBuf(rank, size) { rdbuf(&mBuf); }
-
-private:
-    RemoteBuf mBuf;
-};
 
 std::string rankList(const std::vector<int>& ranks, int size)
 {
@@ -246,34 +156,231 @@ std::vector<double> gather(const std::vector<double>& values)
 
 double receiveWaitSeconds() { return gReceiveWait; }
 
-int serve(const char* data, std::size_t bytes, double* sendSeconds)
+int awaitRelease()
 {
-    double sending = 0;
-    for (;;) {
-        std::int64_t request[2] = {0, 0};
-        MPI_Request pending = MPI_REQUEST_NULL;
-        MPI_Irecv(request, 2, MPI_INT64_T, 0, kTagRequest, MPI_COMM_WORLD, &pending);
-        waitPolitely(pending, MPI_STATUS_IGNORE);
-        if (request[1] < 0) {
-            if (sendSeconds) *sendSeconds = sending;
-            return int(request[0]);
+    std::int64_t request[2] = {0, 0};
+    MPI_Request pending = MPI_REQUEST_NULL;
+    MPI_Irecv(request, 2, MPI_INT64_T, 0, kTagRelease, MPI_COMM_WORLD, &pending);
+    waitPolitely(pending, MPI_STATUS_IGNORE);
+    return int(request[0]);
+}
+
+std::vector<std::string> gatherBytes(const char* data, std::size_t size)
+{
+    const World w = world();
+    const std::vector<double> sizes = gather({double(size)});
+    constexpr std::size_t kPart = std::size_t(1) << 30; // (MPI counts are ints)
+    std::vector<std::string> all;
+    std::vector<MPI_Request> requests;
+    if (w.rank == 0) {
+        all.resize(std::size_t(w.size));
+        for (int r = 1; r < w.size; ++r) {
+            std::string& b = all[std::size_t(r)];
+            b.resize(std::size_t(sizes[std::size_t(r)]));
+            for (std::size_t at = 0; at < b.size(); at += kPart) {
+                requests.emplace_back();
+                MPI_Irecv(b.data() + at, int(std::min(kPart, b.size() - at)), MPI_BYTE, r, kTagHead, MPI_COMM_WORLD, &requests.back());
+            }
         }
-        const std::int64_t size = std::int64_t(bytes);
-        const std::int64_t from = std::clamp<std::int64_t>(request[0], 0, size);
-        const std::int64_t n = std::clamp<std::int64_t>(request[1], 0, size - from);
-        Timed timed{sending};
-        // (A block of 4 MiB goes by rendezvous: the send ends when rank 0, back in MPI after
-        // writing the block before, has copied it — shared memory: rank 0 reads this rank's
-        // memory itself. A blocking send would spin all that while.)
-        MPI_Request sent = MPI_REQUEST_NULL;
-        MPI_Isend(data + from, int(n), MPI_BYTE, 0, kTagData, MPI_COMM_WORLD, &sent);
-        waitPolitely(sent, MPI_STATUS_IGNORE);
+    } else {
+        for (std::size_t at = 0; at < size; at += kPart) {
+            requests.emplace_back();
+            MPI_Isend(data + at, int(std::min(kPart, size - at)), MPI_BYTE, 0, kTagHead, MPI_COMM_WORLD, &requests.back());
+        }
+    }
+    for (MPI_Request& q : requests) waitPolitely(q, MPI_STATUS_IGNORE);
+    return all;
+}
+
+struct LeafSender::Impl {
+    struct Block {
+        std::unique_ptr<char[]> bytes; // (none for an end or a failure without message)
+        MPI_Request request = MPI_REQUEST_NULL;
+    };
+    std::vector<std::unique_ptr<char[]>> spare; ///< blocks rank 0 has taken
+    std::deque<Block> pending;                  ///< sent, not yet taken (in order)
+    std::unique_ptr<char[]> current;
+    bool failed = false;
+    /// Takes back the blocks whose sends have completed.
+    void reap()
+    {
+        while (!pending.empty()) {
+            int done = 0;
+            MPI_Test(&pending.front().request, &done, MPI_STATUS_IGNORE);
+            if (!done) return;
+            if (pending.front().bytes) spare.push_back(std::move(pending.front().bytes));
+            pending.pop_front();
+        }
+    }
+    std::unique_ptr<char[]> fresh()
+    {
+        reap();
+        if (spare.empty()) return std::unique_ptr<char[]>(new char[kLeafBlockBytes]); // (not zero-filled)
+        std::unique_ptr<char[]> b = std::move(spare.back());
+        spare.pop_back();
+        return b;
+    }
+    void send(std::unique_ptr<char[]> bytes, std::size_t n, int tag)
+    {
+        pending.emplace_back();
+        Block& b = pending.back();
+        b.bytes = std::move(bytes);
+        MPI_Isend(b.bytes ? b.bytes.get() : nullptr, int(n), MPI_BYTE, 0, tag, MPI_COMM_WORLD, &b.request);
+    }
+};
+
+LeafSender::LeafSender() : mImpl(std::make_unique<Impl>())
+{
+    mImpl->current = mImpl->fresh();
+    setp(mImpl->current.get(), mImpl->current.get() + kLeafBlockBytes);
+}
+
+LeafSender::~LeafSender()
+{
+    if (!mImpl->pending.empty()) finish(); // (their bytes must stay until rank 0 has them)
+}
+
+void LeafSender::flushBlock(int tag)
+{
+    const std::size_t n = std::size_t(pptr() - pbase());
+    if (n > 0) {
+        mImpl->send(std::move(mImpl->current), n, kTagData);
+        mSent += n;
+        mImpl->current = mImpl->fresh();
+        setp(mImpl->current.get(), mImpl->current.get() + kLeafBlockBytes);
+    }
+    if (tag != kTagData) mImpl->send(nullptr, 0, tag);
+}
+
+std::streamsize LeafSender::xsputn(const char* s, std::streamsize n)
+{
+    if (mImpl->failed) return 0;
+    std::streamsize done = 0;
+    while (done < n) {
+        if (pptr() == epptr()) flushBlock(kTagData);
+        const std::streamsize k = std::min<std::streamsize>(n - done, epptr() - pptr());
+        std::memcpy(pptr(), s + done, std::size_t(k));
+        pbump(int(k));
+        done += k;
+    }
+    return n;
+}
+
+LeafSender::int_type LeafSender::overflow(int_type c)
+{
+    if (mImpl->failed) return traits_type::eof();
+    if (pptr() == epptr()) flushBlock(kTagData);
+    if (!traits_type::eq_int_type(c, traits_type::eof())) {
+        *pptr() = traits_type::to_char_type(c);
+        pbump(1);
+    }
+    return traits_type::not_eof(c);
+}
+
+void LeafSender::endGrid()
+{
+    if (!mImpl->failed) flushBlock(kTagEnd);
+}
+
+void LeafSender::fail(int code, const std::string& message)
+{
+    if (mImpl->failed) return;
+    mImpl->failed = true;
+    setp(nullptr, nullptr); // (the block being filled is dropped)
+    std::unique_ptr<char[]> b(new char[4 + message.size()]);
+    const std::int32_t c = code;
+    std::memcpy(b.get(), &c, 4);
+    std::memcpy(b.get() + 4, message.data(), message.size());
+    mImpl->send(std::move(b), 4 + message.size(), kTagFail);
+}
+
+double LeafSender::finish()
+{
+    const auto t0 = std::chrono::steady_clock::now();
+    for (Impl::Block& b : mImpl->pending) waitPolitely(b.request, MPI_STATUS_IGNORE);
+    mImpl->pending.clear();
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+struct LeafReceiver::Impl {
+    int rank;
+    std::size_t grids, ended = 0;
+    bool finished = false; ///< every grid ended, or the rank failed: nothing more comes
+    std::vector<char> buf[2];
+    int slot = 0;
+    bool posted = false;
+    MPI_Request request = MPI_REQUEST_NULL;
+    void post()
+    {
+        MPI_Irecv(buf[slot].data(), int(kLeafBlockBytes), MPI_BYTE, rank, MPI_ANY_TAG, MPI_COMM_WORLD, &request);
+        posted = true;
+    }
+    /// Waits for the posted block; its tag and byte count; the block is in buf[got].
+    int wait(int& count, int& got)
+    {
+        if (!posted) post();
+        MPI_Status status;
+        {
+            Timed timed{gReceiveWait};
+            waitPolitely(request, &status);
+        }
+        posted = false;
+        MPI_Get_count(&status, MPI_BYTE, &count);
+        got = slot;
+        return status.MPI_TAG;
+    }
+    /// After block `tag`: the next one is asked for (into the other buffer) when more come.
+    void next(int tag)
+    {
+        if (tag == kTagEnd && ++ended == grids) finished = true;
+        if (tag == kTagFail) finished = true;
+        if (finished) return;
+        slot ^= 1;
+        post();
+    }
+};
+
+LeafReceiver::LeafReceiver(int rank, std::size_t grids) : mImpl(std::make_unique<Impl>())
+{
+    mImpl->rank = rank;
+    mImpl->grids = grids;
+    mImpl->finished = grids == 0;
+    for (auto& b : mImpl->buf) b.resize(kLeafBlockBytes);
+}
+
+LeafReceiver::~LeafReceiver()
+{
+    if (mImpl->posted) {
+        MPI_Cancel(&mImpl->request);
+        MPI_Wait(&mImpl->request, MPI_STATUS_IGNORE);
     }
 }
 
-std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size)
+void LeafReceiver::copyGrid(std::ostream& out)
 {
-    return std::make_unique<RemoteStream>(rank, std::int64_t(size));
+    if (mImpl->finished) throw std::logic_error("LeafReceiver::copyGrid past the rank's last grid");
+    for (;;) {
+        int count = 0, got = 0;
+        const int tag = mImpl->wait(count, got);
+        mImpl->next(tag);
+        if (tag == kTagData) {
+            out.write(mImpl->buf[got].data(), count); // (while the next block arrives)
+            continue;
+        }
+        if (tag == kTagEnd) return;
+        std::int32_t code = 1;
+        if (count >= 4) std::memcpy(&code, mImpl->buf[got].data(), 4);
+        const std::string message(mImpl->buf[got].data() + std::min(count, 4), std::size_t(std::max(count - 4, 0)));
+        throw RankFailed(mImpl->rank, code, message);
+    }
+}
+
+void LeafReceiver::drain()
+{
+    while (!mImpl->finished) {
+        int count = 0, got = 0;
+        mImpl->next(mImpl->wait(count, got));
+    }
 }
 
 void release(int code)
@@ -281,7 +388,7 @@ void release(int code)
     const World w = world();
     for (int r = 1; r < w.size; ++r) {
         std::int64_t request[2] = {code, -1};
-        MPI_Send(request, 2, MPI_INT64_T, r, kTagRequest, MPI_COMM_WORLD);
+        MPI_Send(request, 2, MPI_INT64_T, r, kTagRelease, MPI_COMM_WORLD);
     }
 }
 
@@ -297,9 +404,23 @@ Outcome agree(int code, const std::string& message)
     return out;
 }
 std::vector<double> gather(const std::vector<double>& values) { return values; }
-int serve(const char*, std::size_t, double*) { throw std::logic_error("mpi::serve without MPI"); }
+int awaitRelease() { throw std::logic_error("mpi::awaitRelease without MPI"); }
 double receiveWaitSeconds() { return 0; }
-std::unique_ptr<std::istream> remoteStream(int, std::uint64_t) { throw std::logic_error("mpi::remoteStream without MPI"); }
+std::vector<std::string> gatherBytes(const char*, std::size_t) { return {std::string()}; }
+struct LeafSender::Impl {};
+LeafSender::LeafSender() { throw std::logic_error("mpi::LeafSender without MPI"); }
+LeafSender::~LeafSender() = default;
+void LeafSender::endGrid() {}
+void LeafSender::fail(int, const std::string&) {}
+double LeafSender::finish() { return 0; }
+void LeafSender::flushBlock(int) {}
+std::streamsize LeafSender::xsputn(const char*, std::streamsize) { return 0; }
+LeafSender::int_type LeafSender::overflow(int_type) { return traits_type::eof(); }
+struct LeafReceiver::Impl {};
+LeafReceiver::LeafReceiver(int, std::size_t) { throw std::logic_error("mpi::LeafReceiver without MPI"); }
+LeafReceiver::~LeafReceiver() = default;
+void LeafReceiver::copyGrid(std::ostream&) {}
+void LeafReceiver::drain() {}
 void release(int) {}
 
 #endif

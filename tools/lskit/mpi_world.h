@@ -4,21 +4,24 @@
 // includes <mpi.h> (its own target, lskit_cli_mpi, is the only one that links MPI); built
 // without MPI (LSKIT_MPI off) it is a world of one process and the other calls are never made.
 //
-// The exchange: every rank builds its piece and serializes it in memory; agree() tells every
-// rank whether all of them succeeded (and rank 0 what failed where); then rank 0 reads the other
-// ranks' pieces through remoteStream() — blocks of a few MiB it asks for, which the rank
-// answers from its bytes in serve(); the stream asks for the next block before it hands out the
-// current one, so that the rank sends while rank 0 writes — and writes the one file; release()
-// ends the serving.
+// The exchange: every rank builds its piece and writes its head (its topology, a few percent of
+// its bytes: vdb_merge.h SplitPiece); agree() tells every rank whether all of them succeeded (and
+// rank 0 what failed where); gatherBytes() brings the heads to rank 0, which then writes the
+// file's head and every piece's topology, then its own leaves, then the others' as their
+// LeafReceivers get them: each other rank compresses its leaves into a LeafSender, whose blocks go
+// to rank 0 as they fill (non-blocking sends that rank 0 takes when it gets to that rank's
+// leaves); release() ends the build.
 // Nothing needs a shared file system. All calls are made from the main thread. A rank waiting —
-// for the slowest rank in agree(), for rank 0's next request or for the end of a send in
-// serve() — polls for 2 ms, then sleeps between polls: it does not hold a core that a working
+// for the slowest rank in agree(), for a block or the end of its sends, for release() — polls
+// for 2 ms, then sleeps between polls: it does not hold a core that a working
 // rank (or anyone else on the machine) could use, as OpenMPI's blocking calls would.
 #pragma once
 
 #include <cstdint>
-#include <istream>
+#include <ostream>
 #include <memory>
+#include <stdexcept>
+#include <streambuf>
 #include <string>
 #include <vector>
 
@@ -66,18 +69,72 @@ Outcome agree(int code, const std::string& message);
 /// rank 0 (empty elsewhere).
 std::vector<double> gather(const std::vector<double>& values);
 
-/// On a rank > 0: answers rank 0's reads of the `size` bytes at `data` (sent from there, not
-/// copied) until rank 0 calls release(); returns the code it released with (0: the file is written).
-/// `sendSeconds`, when given, receives the time spent in the sends (not in waiting for requests).
-int serve(const char* data, std::size_t size, double* sendSeconds = nullptr);
+/// Collective: every rank's `size` bytes at `data`, on rank 0 in rank order (rank 0's own
+/// entry empty: it has them); empty elsewhere. For the pieces' heads (their topologies: a few
+/// percent of the pieces), which rank 0 needs before it writes anything.
+std::vector<std::string> gatherBytes(const char* data, std::size_t size);
 
-/// On rank 0: the time its remote streams have spent waiting for bytes so far (seconds).
+/// A rank's failure that rank 0 learnt of while it read that rank's leaves (LeafReceiver).
+struct RankFailed : std::runtime_error {
+    RankFailed(int rank, int code, const std::string& message) : std::runtime_error(message), rank(rank), code(code) {}
+    int rank, code;
+};
+
+/// On a rank > 0: a stream buffer whose bytes go to rank 0 in blocks of a few MiB, each sent as
+/// soon as it is full (a non-blocking send: rank 0 takes it when it gets to this rank's leaves,
+/// reading this rank's memory itself), so that this rank goes on compressing meanwhile. The
+/// blocks stay in memory until rank 0 has taken them; blocks it has taken are reused. The bytes
+/// of each grid end with endGrid(); fail() tells rank 0 that this rank failed (its exit code
+/// and message) instead; finish() waits for every send to complete, without holding a core.
+class LeafSender : public std::streambuf {
+public:
+    LeafSender();
+    ~LeafSender() override;
+    /// Ends one grid's bytes.
+    void endGrid();
+    /// Instead of the remaining grids: this rank failed.
+    void fail(int code, const std::string& message);
+    /// Waits until rank 0 has taken every block; returns the seconds waited.
+    double finish();
+    /// Bytes sent so far.
+    std::uint64_t sent() const { return mSent; }
+
+protected:
+    std::streamsize xsputn(const char* s, std::streamsize n) override;
+    int_type overflow(int_type c) override;
+
+private:
+    struct Impl;
+    void flushBlock(int tag);
+    std::unique_ptr<Impl> mImpl;
+    std::uint64_t mSent = 0;
+};
+
+/// On rank 0: rank `rank`'s leaves, as its LeafSender sends them (`grids` grids).
+class LeafReceiver {
+public:
+    LeafReceiver(int rank, std::size_t grids);
+    ~LeafReceiver();
+    /// Receives the next grid's bytes and writes them to `out` (two blocks in flight: the next
+    /// one arrives while this one is written). Throws RankFailed when the rank failed.
+    void copyGrid(std::ostream& out);
+    /// Receives and drops whatever the rank has still to send (after a failure elsewhere: its
+    /// sends must complete before it can be released).
+    void drain();
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
+
+/// On a rank > 0: waits (without holding a core) until rank 0 calls release(); returns the code
+/// it released with (0: the file is written).
+int awaitRelease();
+
+/// On rank 0: the time its LeafReceivers have spent waiting for bytes so far (seconds).
 double receiveWaitSeconds();
 
-/// On rank 0: a seekable stream over the `size` bytes rank `rank` serves.
-std::unique_ptr<std::istream> remoteStream(int rank, std::uint64_t size);
-
-/// On rank 0: ends every other rank's serve() with `code`.
+/// On rank 0: ends every other rank's awaitRelease() with `code`.
 void release(int code);
 
 } // namespace lskit::cli::mpi
