@@ -1,13 +1,13 @@
 // SPDX-License-Identifier: Apache-2.0
 // lskit/vdb_bytes.h — a .vdb file written to memory, in one block, without copies.
 //
-// The MPI build (docs/scale-out.md) serializes each rank's piece in memory and sends it to rank
-// 0. Through a std::stringstream that costs several copies of the whole file (the stream's
-// buffer grows by reallocation, str() copies it, a second stream copies it again): on the 1/1024
-// sphere a quarter of the serialization was memmove. VdbBytes holds the file in one anonymous
-// memory mapping that grows with mremap (the kernel moves page tables, not bytes), written once
-// by the archive writer, its content UUID set in place: the bytes are then read or sent from
-// where they were written.
+// In memory, lskit writes .vdb files whole (writeVdbBytes: the bytes writeVdb would put in a
+// file) and the heads of the MPI build's pieces (their metadata and topology, which each rank
+// sends to rank 0 before its leaves: vdb_merge.h SplitPiece, docs/scale-out.md). Through a
+// std::stringstream that costs several copies of the bytes (the stream's buffer grows by
+// reallocation, str() copies it, a second stream copies it again). VdbBytes holds the file in one anonymous memory mapping that grows with mremap (the
+// kernel moves page tables, not bytes), written once by the archive writer, its content UUID
+// set in place: the bytes are then read or sent from where they were written.
 #pragma once
 
 #include "lskit/vdb_io.h"
