@@ -195,6 +195,29 @@ TEST(LevelSetOps, DilationBetweenTwoSpheresIsExactOnTheirPlaneOfSymmetry)
         EXPECT_NEAR(acc.getValue(openvdb::Coord(0, j, 0)) / 0.02, (j * 0.02 - circle + 0.06) / 0.02, 0.1) << "(0, " << j << ", 0), voxels";
 }
 
+// The check that lets an offset take D − d as it is on the side facing the input surface (the ball
+// of radius d at every foot meets the surface nowhere else, ballClear) must see the other parts of
+// the surface: two spheres (r 0.7, 35 voxels: smooth enough for the scattered feet) 6 voxels
+// apart dilated by 10 voxels, so that the balls at the feet facing the gap reach 4 voxels into
+// the other sphere. The result is the union of the balls of radius 0.9, with a crease circle of
+// radius 20 voxels in x = 0: within 0.01 voxel of it away from the crease plane.
+TEST(LevelSetOps, DilationFarAcrossAGapSeesTheOtherPart)
+{
+    const auto g = lskit::buildScene(scene(R"({"type": "union", "children": [
+        {"type": "sphere", "radius": 0.7, "center": [-0.76, 0, 0]}, {"type": "sphere", "radius": 0.7, "center": [0.76, 0, 0]}]})"));
+    const auto out = lskit::offsetLevelSet(*g, 0.2);
+    const auto exact = [](const glm::dvec3& p) { return unionOfBalls(p, 0.76, 0.9); };
+    // The right sphere's half (the problem is symmetric) beyond 4 voxels of the crease plane.
+    const Compare c = compare(*out, exact, openvdb::CoordBBox(openvdb::Coord(4, -49, -49), openvdb::Coord(87, 49, 49)));
+    EXPECT_GT(c.checked, 50000u);
+    EXPECT_EQ(c.wrongSet, 0u);
+    EXPECT_LT(c.maxErr, 0.01) << "voxels";
+    const openvdb::CoordBBox box(openvdb::Coord(-87, -49, -49), openvdb::Coord(87, 49, 49));
+    const Compare cc = compare(*out, exact, box, [](const glm::dvec3& p) { return std::abs(p.x) < 0.07; });
+    EXPECT_GT(cc.checked, 1000u);
+    EXPECT_LT(cc.maxErr, 0.15) << "voxels near the crease plane";
+}
+
 // The same defect in the operations that erode: a 20-voxel shell (10 voxels inward) and an
 // opening by 10 voxels at voxel 0.02 had holes in their bands (120 and 72 voxels missing).
 TEST(LevelSetOps, ThickShellAndDeepOpeningOfGridSphereHaveNoHoles)

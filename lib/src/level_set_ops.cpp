@@ -30,6 +30,7 @@
 #include <unordered_map>
 #include <vector>
 
+
 namespace lskit {
 
 namespace {
@@ -452,12 +453,16 @@ inline bool containsSeed(const int32_t* a, int n, int32_t v)
     return false;
 }
 
-/// The input's surface as seeds (feet of the voxels next to it) and, for every voxel of the
-/// extended band, the seed nearest to it (by the seeds' modelDistance): see extendBandScatter().
+/// The input's surface as seeds (feet of the voxels next to it), the nearest of them along the
+/// rays for every voxel the rays reach (paint) and, where asked, the distances over a range of
+/// levels (dist): see scatterPaint() and scatterDistances().
 struct ScatterModel {
     std::vector<SurfaceSeed> seeds;
     LeafRegistry reg;
-    std::vector<std::unique_ptr<int32_t[]>> best; // per leaf of reg, per voxel: the seed, −1: none
+    /// Per leaf of reg, per voxel: (|x − foot| as float bits) << 32 | seed number, the smallest
+    /// over the rays that reach the voxel (kNone: none).
+    static constexpr uint64_t kNone = ~uint64_t(0);
+    std::vector<std::unique_ptr<std::atomic<uint64_t>[]>> paint;
     /// Per leaf of reg, per voxel: the signed distance in the range asked for (the input's own in
     /// its band; NaN: none).
     std::vector<std::unique_ptr<float[]>> dist;
@@ -465,6 +470,9 @@ struct ScatterModel {
     /// rays' reach is above 0.5 (near a focal point, or a crease the interpolant rounds), or a
     /// voxel in the range has no seed whose model holds there.
     std::atomic<bool> failed{false};
+    /// The distance from the surface (world units) where the rays start when the range lies on
+    /// one side (its band's values are exact nearer than that), 0 when they cross the surface.
+    double rayStart = 0;
     const openvdb::math::Transform* xf = nullptr;
     /// Where the grid's map is an axis-aligned uniform scale and a translation (as the level sets
     /// lskit writes and reads), world to index as index = (world − t)·inverseScale, the map's own
@@ -478,47 +486,20 @@ struct ScatterModel {
         const openvdb::Vec3d i = xf->worldToIndex(openvdb::Vec3d(w.x, w.y, w.z));
         return glm::dvec3(i.x(), i.y(), i.z());
     }
-    /// The seed of the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n, or −1.
-    int32_t seedAt(int32_t n, int x, int y, int z) const
+    /// The paint of the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n (kNone: none, or no leaf).
+    uint64_t paintAt(int32_t n, int x, int y, int z) const
     {
+        if (((x | y | z) & ~7) == 0) return paint[n][(x << 6) | (y << 3) | z].load(std::memory_order_relaxed);
         const int64_t q = reg.at(n, x, y, z);
-        return q < 0 ? -1 : best[q >> 9][q & 511];
+        return q < 0 ? kNone : paint[q >> 9][q & 511].load(std::memory_order_relaxed);
+    }
+    /// The seed the rays leave at the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n, or −1.
+    int32_t paintSeedAt(int32_t n, int x, int y, int z) const
+    {
+        const uint64_t v = paintAt(n, x, y, z);
+        return v == kNone ? -1 : int32_t(v & 0xffffffffu);
     }
 };
-
-/// lowerBoundAttainedOnGrid() by the model instead of the interpolant: the point y = p + (c − v)·n
-/// (n the direction of the model's gradient at p, v p's exact distance) lies on {D = c} when the
-/// seeds of y's voxel and of its six face neighbours put it there to 5e-3 voxel (near a crease
-/// another part of the surface is nearer to y: the bound is not attained; where D(y) = c − δ the
-/// bound accepted is off by at most about δ, so a tolerance of half the 0.01 voxel the offsets
-/// keep; the models themselves are off by up to 4e-3 voxel at y on a sphere of 25 voxels). p is
-/// the voxel at local (lx, ly, lz) of the model's leaf n (origin `origin`). False without seeds.
-bool lowerBoundAttainedByModel(const ScatterModel& m, int32_t n, const Coord& origin, int lx, int ly, int lz,
-                               const glm::dvec3& p, double v, double c, double vs)
-{
-    const int32_t sp = m.seedAt(n, lx, ly, lz);
-    if (sp < 0) return false;
-    glm::dvec3 dir;
-    if (!std::isfinite(modelDistance(m.seeds[sp], p, &dir))) return false;
-    const glm::dvec3 y = p + (c - v) * dir;
-    const glm::dvec3 yi = m.worldToIndex(y);
-    const int cx = int(std::floor(yi.x + 0.5)) - origin.x(), cy = int(std::floor(yi.y + 0.5)) - origin.y(),
-              cz = int(std::floor(yi.z + 0.5)) - origin.z();
-    if (std::min({cx, cy, cz}) < -7 || std::max({cx, cy, cz}) > 14) return false;
-    static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
-    const double sgn = c < 0 ? -1.0 : 1.0;
-    double best = std::numeric_limits<double>::infinity();
-    int32_t seen[7];
-    int nSeen = 0;
-    for (const auto& o : kOff) {
-        const int32_t s = m.seedAt(n, cx + o[0], cy + o[1], cz + o[2]);
-        if (s < 0 || containsSeed(seen, nSeen, s)) continue;
-        seen[nSeen++] = s;
-        const double d = sgn * modelDistance(m.seeds[s], y);
-        if (d < best) best = d; // NaN compares false: skipped
-    }
-    return std::isfinite(best) && std::abs(best - sgn * c) < 5e-3 * vs;
-}
 
 /// The distance of every active voxel of `grid` (band covering the levels) to the boundary of
 /// {φ̃ ≤ c} (shell = false, c = level) or of the wall {|φ̃| ≤ c} (shell = true, c = t/2 > 0).
@@ -679,8 +660,12 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
 
 openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
                                         double exactHi, const std::function<bool()>& interrupted);
-void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
-                       ScatterModel& model, const std::function<bool()>& interrupted);
+void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterModel& model,
+                  const std::function<bool()>& interrupted);
+void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
+                      ScatterModel& model, const std::function<bool()>& interrupted);
+bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side,
+               const std::function<bool()>& interrupted);
 openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d, double wBelow, double wAbove,
                                         const LevelSetOpSettings& s);
 
@@ -1106,13 +1091,12 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
 /// surface part is nearer than the range asked for is painted by that part and left out. The
 /// distances stay in the model (model.dist, read by offsetByScatter()), which gives up
 /// (model.failed) where it is not to be trusted; the side of a voxel is the input's sign.
-void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
-                       ScatterModel& model, const std::function<bool()>& interrupted)
+void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterModel& model,
+                  const std::function<bool()>& interrupted)
 {
     checkLevelSetGrid(grid);
     const double vs = grid.voxelSize()[0], inv = 1.0 / vs;
     const float bgIn = grid.background();
-    const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
     const openvdb::math::Transform& xf = grid.transform();
     model.xf = &xf;
     {
@@ -1206,6 +1190,7 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
     double tlo = lo * inv - 0.5, thi = hi * inv + 0.5;
     if (lo > 0) tlo = std::min(lo, edge) * inv;
     if (hi < 0) thi = std::max(hi, -edge) * inv;
+    model.rayStart = tlo > 0 ? tlo * vs : thi < 0 ? -thi * vs : 0.0;
     // Samples 0.6 voxel apart: the nearest voxel of each leaves few gaps along a ray (the face
     // neighbours fill them below).
     const int nSteps = std::max(1, int(std::ceil((thi - tlo) / 0.6)));
@@ -1269,8 +1254,9 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
     }
     const size_t nLeaves = model.reg.size();
     // Paint: per voxel the smallest (|x − foot| as float bits, seed number).
-    constexpr uint64_t kNone = ~uint64_t(0);
-    std::vector<std::unique_ptr<std::atomic<uint64_t>[]>> paint(nLeaves);
+    constexpr uint64_t kNone = ScatterModel::kNone;
+    auto& paint = model.paint;
+    paint.resize(nLeaves);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
         for (size_t n = r.begin(); n < r.end(); ++n) {
             paint[n].reset(new std::atomic<uint64_t>[512]);
@@ -1305,23 +1291,25 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
             });
     });
     poll.check();
+}
+
+void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
+                      ScatterModel& model, const std::function<bool()>& interrupted)
+{
+    const double vs = grid.voxelSize()[0];
+    const float bgIn = grid.background();
+    const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
+    const openvdb::math::Transform& xf = grid.transform();
+    constexpr uint64_t kNone = ScatterModel::kNone;
+    const auto& paint = model.paint;
+    const size_t nLeaves = model.reg.size();
+    Poller poll{interrupted};
 
     // Per voxel painted or next to one: the nearest seed by the models of its own and its face
     // neighbours' seeds; the new voxels' values (beyond the input's band, in [lo, hi] widened by a
     // voxel) into per-leaf lists, written after.
-    model.best.resize(nLeaves);
     model.dist.resize(nLeaves);
-    auto seedOf = [&](int32_t n, int x, int y, int z) -> int32_t {
-        uint64_t v;
-        if (((x | y | z) & ~7) == 0) {
-            v = paint[n][(x << 6) | (y << 3) | z].load(std::memory_order_relaxed);
-        } else {
-            const int64_t q = model.reg.at(n, x, y, z);
-            if (q < 0) return -1;
-            v = paint[q >> 9][q & 511].load(std::memory_order_relaxed);
-        }
-        return v == kNone ? -1 : int32_t(v & 0xffffffffu);
-    };
+    auto seedOf = [&](int32_t n, int x, int y, int z) { return model.paintSeedAt(n, x, y, z); };
     // The painted voxels as bits, dilated by one voxel (26 neighbours): the voxels to visit.
     std::vector<LeafBits> painted(nLeaves), visit;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
@@ -1339,9 +1327,6 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
         Interpolant f(grid.tree(), vs);
         for (size_t nn = r.begin(); nn < r.end(); ++nn) {
             const int32_t n = int32_t(nn);
-            model.best[n].reset(new int32_t[512]);
-            int32_t* bestOf = model.best[n].get();
-            std::fill(bestOf, bestOf + 512, -1);
             model.dist[n].reset(new float[512]);
             float* distOf = model.dist[n].get();
             std::fill(distOf, distOf + 512, std::numeric_limits<float>::quiet_NaN());
@@ -1390,7 +1375,6 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                             }
                 if (nc == 0) continue;
                 if (inBand) {
-                    bestOf[pos] = cand[0];
                     distOf[pos] = inLeaf->getValue(pos);
                     continue;
                 }
@@ -1407,7 +1391,7 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                 ub = std::sqrt(ub);
                 const double sgn = (inLeaf ? inLeaf->getValue(pos) : tileValue) < 0 ? -1.0 : 1.0;
                 // Range test on the upper bound first where it decides (the near side's edge).
-                if ((sgn > 0 && ub < lo - 2 * vs) || (sgn < 0 && -ub > hi + 2 * vs)) continue;
+                if ((sgn > 0 && ub < lo - vs) || (sgn < 0 && -ub > hi + vs)) continue;
                 const bool exactHere = sgn * ub >= exactLo - 1.5 * vs && sgn * ub <= exactHi + 1.5 * vs;
                 double best = std::numeric_limits<double>::infinity();
                 int32_t bestS = -1;
@@ -1427,7 +1411,6 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                     if (!(sgn > 0 ? ub < lo - vs : -ub > hi + vs)) model.failed = true;
                     continue;
                 }
-                bestOf[pos] = bestS;
                 double dist = best;
                 const double est = sgn * best;
                 if (est < lo - vs || est > hi + vs || !(best < double(bgNew))) continue;
@@ -1452,6 +1435,118 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
     poll.check();
 }
 
+/// Whether the ball of radius r ≥ 0 (world units) on one side of the surface (side = +1: outside,
+/// −1: inside) at every seed's foot meets the surface nowhere else, by the rays' paint
+/// (scatterPaint(), over a range of levels that covers side·r ± 2 voxels): for each seed the ball's
+/// centre y = foot + side·r·n must have distance r from the surface by every seed the rays leave
+/// around y (at the 25 voxels within two face steps of y's voxel: each of y's voxel and its six
+/// face neighbours with the seeds of its own face neighbours, or of its 26 where the rays left a
+/// gap, as a voxel's distance is modelled in scatterDistances()), to 5e-3 voxel: no such seed's
+/// foot is nearer to y than r (a point of the surface), nor its modelDistance(). Each of the
+/// seven voxels must have a seed (the rays paint every voxel they reach with the nearest foot, so
+/// a voxel next to y that is nearer to another part of the surface takes that part's seed). A
+/// seed of the same sheet near the foot (within r + 2 voxels, normals within 25°) is no other
+/// part: by the focal-point check of scatterPaint() (curvature × the rays' reach ≤ 0.5, the reach
+/// beyond r + 2 voxels) the sheet curves less than half as much as the ball within several times
+/// that distance of the foot, so it comes no nearer to y than the foot; its model would only
+/// bring its own error (6e-3 voxel seen 3 voxels inside a sphere of 25, from a seed 3.1 voxels
+/// away). Another part near y faces y, against the foot's normal by more than 25° (the walls of a
+/// gap or a thin part face each other). The points y are about one per voxel of the level set
+/// {D = side·r}, as dense as the voxels of the result.
+/// Then every point of the surface lies on a ball of radius r on that side that meets the
+/// surface nowhere else: its distance along the normal is the distance up to r (the lower bound
+/// |c − D| of the distance to the level c = side·r is attained on the side facing the surface),
+/// and the opening (side −1) or the closing (+1) by r is the solid itself.
+bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side,
+               const std::function<bool()>& interrupted)
+{
+    const double vs = grid.voxelSize()[0], tol = 5e-3 * vs;
+    // A part of the surface nearer to y than where the rays start is not in the paint: the input's
+    // exact value at y's voxel c (within the band: |c − y| ≤ 0.87 voxel) shows it, D(y) ≤ |φ(c)| +
+    // |c − y| < r, when r exceeds that start by two such steps (else this cannot tell).
+    if (model.rayStart > 0 && !(model.rayStart + 1.75 * vs + tol < r)) return false;
+    const size_t nSeeds = model.seeds.size();
+    std::atomic<bool> clear{true};
+    Poller poll{interrupted};
+    static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+    const double near2 = (r + 2 * vs) * (r + 2 * vs), far2 = (r - tol) * (r - tol);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 256), [&](const tbb::blocked_range<size_t>& range) {
+        if (poll()) return;
+        openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+        Coord lastO(std::numeric_limits<int>::min());
+        int32_t n = -1;
+        for (size_t i = range.begin(); i < range.end() && clear.load(std::memory_order_relaxed); ++i) {
+            const SurfaceSeed& sd = model.seeds[i];
+            const glm::dvec3 y = sd.foot + (side * r) * sd.normal;
+            const glm::dvec3 yi = model.worldToIndex(y);
+            const Coord c(int(std::floor(yi.x + 0.5)), int(std::floor(yi.y + 0.5)), int(std::floor(yi.z + 0.5)));
+            const Coord o(c.x() & ~7, c.y() & ~7, c.z() & ~7);
+            if (o != lastO) {
+                lastO = o;
+                n = model.reg.find(o);
+            }
+            if (n < 0) {
+                clear = false;
+                break;
+            }
+            // y's voxel on the other side of the surface (inside another part: the rays of a
+            // side do not paint the other side's depths), or nearer to it than the rays start.
+            float v;
+            const bool active = acc.probeValue(c, v);
+            if (side * v < 0 || (active && model.rayStart > 0 &&
+                                 std::abs(double(v)) + glm::length((yi - glm::dvec3(c.x(), c.y(), c.z())) * vs) < r - tol)) {
+                clear = false;
+                break;
+            }
+            const int lx = c.x() - o.x(), ly = c.y() - o.y(), lz = c.z() - o.z();
+            // The seeds around y, each tested where it is met (a seed met again is tested again:
+            // cheaper than looking it up; most are of the same sheet, rejected at once). The seed's
+            // own model puts y at r exactly.
+            bool ok = true;
+            auto test = [&](int32_t sj) {
+                if (sj == int32_t(i)) return;
+                const SurfaceSeed& other = model.seeds[sj];
+                const glm::dvec3 df = other.foot - sd.foot;
+                if (glm::dot(df, df) < near2 && glm::dot(other.normal, sd.normal) > 0.9) return; // the same sheet
+                const glm::dvec3 dy = y - other.foot;
+                // Nearer than r − 5e-3 voxel by another seed's foot or model: the ball meets the
+                // surface there (a NaN model: y is beyond its circle's centre, not y's nearest).
+                if (glm::dot(dy, dy) < far2 || side * modelDistance(other, y) < r - tol) ok = false;
+            };
+            for (const auto& a : kOff) {
+                const int x = lx + a[0], yy = ly + a[1], z = lz + a[2];
+                bool reached = false;
+                for (const auto& b : kOff) {
+                    const int32_t sj = model.paintSeedAt(n, x + b[0], yy + b[1], z + b[2]);
+                    if (sj < 0) continue;
+                    reached = true;
+                    test(sj);
+                }
+                if (!reached)
+                    for (int p = -1; p <= 1; ++p)
+                        for (int q = -1; q <= 1; ++q)
+                            for (int e = -1; e <= 1; ++e) {
+                                if (std::abs(p) + std::abs(q) + std::abs(e) < 2) continue; // done above
+                                const int32_t sj = model.paintSeedAt(n, x + p, yy + q, z + e);
+                                if (sj < 0) continue;
+                                reached = true;
+                                test(sj);
+                            }
+                if (!reached || !ok) { // not reached by the rays, or the ball meets the surface
+                    ok = false;
+                    break;
+                }
+            }
+            if (!ok) {
+                clear = false;
+                break;
+            }
+        }
+    });
+    poll.check();
+    return clear;
+}
+
 /// The offset by d of an exact grid (no analytic field) straight from the scatter model, with a
 /// band of wBelow voxels inside the new surface and wAbove outside (background: the larger): the
 /// distances D to the input surface in [d − wBelow, d + wAbove] (extendBandScatter(), exact in the
@@ -1466,39 +1561,30 @@ openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d
     const float bg = bandBackground(vs, std::max(wBelow, wAbove));
     const double lo = d - wBelow * vs, hi = d + wAbove * vs;
     ScatterModel model;
-    extendBandScatter(grid, lo, hi, lo, hi, model, s.interrupted);
+    scatterPaint(grid, lo, hi, model, s.interrupted);
+    if (model.failed) return nullptr;
+    // The lower bound |d − D| on the side facing the input surface is attained where the ball of
+    // radius |d| on the grown side touches the surface at the foot only (see ballClear()).
+    if (d != 0 && !ballClear(grid, model, std::abs(d), d > 0 ? 1 : -1, s.interrupted)) return nullptr;
+    scatterDistances(grid, lo, hi, lo, hi, model, s.interrupted);
     if (model.failed) return nullptr;
     const size_t nLeaves = model.reg.size();
     Poller poll{s.interrupted};
-    std::atomic<bool> failed{false};
     std::vector<std::vector<std::pair<uint16_t, float>>> values(nLeaves);
-    const openvdb::math::Transform& xf = grid.transform();
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t nn = r.begin(); nn < r.end(); ++nn) {
-            const int32_t n = int32_t(nn);
-            if (failed.load(std::memory_order_relaxed) || poll()) continue;
+        for (size_t n = r.begin(); n < r.end(); ++n) {
+            if (poll()) continue;
             const float* D = model.dist[n].get();
-            const Coord origin = model.reg.origin(n);
-            const glm::dvec3 wo = worldOf(xf, origin);
             for (int pos = 0; pos < 512; ++pos) {
                 const double v = D[pos];
                 if (!std::isfinite(v)) continue;
                 const double e = v - d;
                 if (!(std::abs(e) < double(bg))) continue;
-                if (!(e * d > 0)) { // the lower-bound side
-                    const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
-                    const glm::dvec3 p = wo + vs * glm::dvec3(x, y, z);
-                    if (!lowerBoundAttainedByModel(model, n, origin, x, y, z, p, v, d, vs)) {
-                        failed = true;
-                        break;
-                    }
-                }
                 values[n].emplace_back(uint16_t(pos), float(e));
             }
         }
     });
     poll.check();
-    if (failed) return nullptr;
     openvdb::FloatGrid::Ptr out = grid.copyWithNewTree();
     out->setTree(std::make_shared<TreeT>(bg));
     std::vector<LeafT*> outLeaf(nLeaves, nullptr);
@@ -1594,61 +1680,9 @@ bool ballRollsFreely(const openvdb::FloatGrid& grid, double r, int side, const s
     const double vs = grid.voxelSize()[0];
     const double lo = side < 0 ? -r - 1.5 * vs : r - 2.5 * vs, hi = side < 0 ? -r + 2.5 * vs : r + 1.5 * vs;
     ScatterModel model;
-    extendBandScatter(grid, lo, hi, lo, hi, model, interrupted);
+    scatterPaint(grid, lo, hi, model, interrupted);
     if (model.failed) return false;
-    const size_t nSeeds = model.seeds.size();
-    std::atomic<bool> clear{true};
-    Poller poll{interrupted};
-    static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
-    const double near2 = (r + 2 * vs) * (r + 2 * vs);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 256), [&](const tbb::blocked_range<size_t>& range) {
-        if (poll()) return;
-        Coord lastO(std::numeric_limits<int>::min());
-        int32_t n = -1;
-        for (size_t i = range.begin(); i < range.end() && clear.load(std::memory_order_relaxed); ++i) {
-            const SurfaceSeed& sd = model.seeds[i];
-            const glm::dvec3 y = sd.foot + (side * r) * sd.normal;
-            const glm::dvec3 yi = model.worldToIndex(y);
-            const Coord c(int(std::floor(yi.x + 0.5)), int(std::floor(yi.y + 0.5)), int(std::floor(yi.z + 0.5)));
-            const Coord o(c.x() & ~7, c.y() & ~7, c.z() & ~7);
-            if (o != lastO) {
-                lastO = o;
-                n = model.reg.find(o);
-            }
-            if (n < 0) {
-                clear = false;
-                break;
-            }
-            int32_t seen[8] = {int32_t(i)};
-            int nSeen = 1;
-            const int lx = c.x() - o.x(), ly = c.y() - o.y(), lz = c.z() - o.z();
-            for (const auto& off : kOff) {
-                const int32_t sj = model.seedAt(n, lx + off[0], ly + off[1], lz + off[2]);
-                if (sj < 0) { // nearer to the surface than the range, or not reached
-                    clear = false;
-                    break;
-                }
-                if (containsSeed(seen, nSeen, sj)) continue;
-                seen[nSeen++] = sj;
-                // A seed of the same sheet near the foot (within r + 2 voxels, normals within 25°)
-                // is no other part: by the focal-point check (curvature × (r + 2 voxels) ≤ 0.5
-                // everywhere) the sheet curves less than half as much as the ball within several
-                // times that distance of the foot, so it comes no nearer to y than the foot; its
-                // model would only bring its own error (6e-3 voxel seen 3 voxels inside a sphere of
-                // 25, from a seed 3.1 voxels away). Another part near y faces y, against the foot's
-                // normal by more than 25° (the walls of a gap or a thin part face each other).
-                const SurfaceSeed& other = model.seeds[sj];
-                const glm::dvec3 df = other.foot - sd.foot;
-                if (glm::dot(df, df) < near2 && glm::dot(other.normal, sd.normal) > 0.9) continue;
-                // Nearer than r − 5e-3 voxel by another seed's model: the ball meets the surface there.
-                if (side * modelDistance(other, y) < r - 5e-3 * vs) { // NaN: not y's nearest
-                    clear = false;
-                    break;
-                }
-            }
-        }
-    });
-    poll.check();
+    const bool clear = ballClear(grid, model, r, side, interrupted);
     return clear;
 }
 
