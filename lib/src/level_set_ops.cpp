@@ -285,15 +285,32 @@ public:
     /// The number of the leaf at `origin` (a multiple of 8), or −1.
     int32_t find(const Coord& origin) const
     {
+        const int64_t c = cell(origin);
+        if (c >= 0) return mDense[size_t(c)];
         const auto it = mId.find(key(origin));
         return it == mId.end() ? -1 : it->second;
+    }
+    /// Leaves with origins in [lo, hi] (multiples of 8) are then numbered in a dense array (a
+    /// lookup without hashing); only while the registry is empty.
+    void setDenseBox(const Coord& lo, const Coord& hi)
+    {
+        mLo = Coord(lo.x() >> 3, lo.y() >> 3, lo.z() >> 3);
+        for (int a = 0; a < 3; ++a) mDim[a] = std::max(0, (hi[a] >> 3) - mLo[a] + 1);
+        mDense.assign(size_t(mDim[0]) * mDim[1] * mDim[2], -1);
     }
     /// The number of the leaf at `origin`, added (with its neighbour links) when new.
     int32_t add(const Coord& origin)
     {
-        const auto [it, fresh] = mId.emplace(key(origin), int32_t(mOrigin.size()));
-        if (!fresh) return it->second;
-        const int32_t n = it->second;
+        const int64_t c = cell(origin);
+        if (c >= 0 && mDense[size_t(c)] >= 0) return mDense[size_t(c)];
+        int32_t n;
+        if (c >= 0) {
+            n = mDense[size_t(c)] = int32_t(mOrigin.size());
+        } else {
+            const auto [it, fresh] = mId.emplace(key(origin), int32_t(mOrigin.size()));
+            if (!fresh) return it->second;
+            n = it->second;
+        }
         mOrigin.push_back(origin);
         mNb.emplace_back();
         for (int a = -1; a <= 1; ++a)
@@ -318,6 +335,16 @@ public:
     }
 
 private:
+    /// The index of a leaf origin in the dense box, or −1 outside it.
+    int64_t cell(const Coord& o) const
+    {
+        const int x = (o.x() >> 3) - mLo.x(), y = (o.y() >> 3) - mLo.y(), z = (o.z() >> 3) - mLo.z();
+        if (unsigned(x) >= unsigned(mDim[0]) || unsigned(y) >= unsigned(mDim[1]) || unsigned(z) >= unsigned(mDim[2])) return -1;
+        return (int64_t(x) * mDim[1] + y) * mDim[2] + z;
+    }
+    Coord mLo;
+    int mDim[3] = {0, 0, 0};
+    std::vector<int32_t> mDense;
     static uint64_t key(const Coord& o)
     {
         return (uint64_t(uint32_t(o.x() >> 3) & 0x1fffff) << 42) | (uint64_t(uint32_t(o.y() >> 3) & 0x1fffff) << 21) |
@@ -1220,76 +1247,155 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
             fn(c, r, fi);
         }
     };
-    // The leaves the rays reach (in chunks of seeds, merged in order), registered serially.
+    // Paint: per voxel the smallest (|x − foot| as float bits, seed number), by an atomic
+    // minimum (the same in any order).
+    constexpr uint64_t kNone = ScatterModel::kNone;
+    auto paintVoxel = [&](std::atomic<uint64_t>* leafPaint, const Coord& q, const openvdb::Vec3d& fi, size_t i) {
+        const double dx = q.x() - fi.x(), dy = q.y() - fi.y(), dz = q.z() - fi.z();
+        const float ub = float(std::sqrt(dx * dx + dy * dy + dz * dz) * vs);
+        uint32_t bits;
+        std::memcpy(&bits, &ub, 4);
+        const uint64_t key = (uint64_t(bits) << 32) | uint64_t(i);
+        std::atomic<uint64_t>& slot = leafPaint[((q.x() & 7) << 6) | ((q.y() & 7) << 3) | (q.z() & 7)];
+        uint64_t cur = slot.load(std::memory_order_relaxed);
+        while (key < cur && !slot.compare_exchange_weak(cur, key, std::memory_order_relaxed)) {}
+    };
+    auto newPaint = [] {
+        std::unique_ptr<std::atomic<uint64_t>[]> p(new std::atomic<uint64_t>[512]);
+        for (int k = 0; k < 512; ++k) p[k].store(kNone, std::memory_order_relaxed);
+        return p;
+    };
+    auto& paint = model.paint;
+    bool paintedAlready = false;
+    // The leaves the rays reach, registered serially in the order of their origins (x, y, z):
+    // where the box of the feet widened by the rays' reach has few leaf cells (16 per input leaf:
+    // a pointer each, 128 bytes per input leaf of 2 KiB or more), painted in one pass with a leaf's paint
+    // allocated when a ray first reaches it (the box's array then numbers the leaves: see
+    // LeafRegistry::setDenseBox()); else collected in chunks of seeds, sorted and merged, and
+    // painted after.
     {
-        const size_t nChunks = std::min<size_t>(256, nSeeds);
-        std::vector<std::vector<Coord>> origins(nChunks);
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, nChunks), [&](const tbb::blocked_range<size_t>& r) {
-            for (size_t ch = r.begin(); ch < r.end(); ++ch) {
-                std::vector<Coord>& o = origins[ch];
+        std::vector<Coord> all;
+        Coord fLo(std::numeric_limits<int>::max()), fHi(std::numeric_limits<int>::min());
+        for (const SurfaceSeed& sd : model.seeds) {
+            const openvdb::Vec3d fi = xf.worldToIndex(openvdb::Vec3d(sd.foot.x, sd.foot.y, sd.foot.z));
+            for (int a = 0; a < 3; ++a) {
+                fLo[a] = std::min(fLo[a], int(std::floor(fi[a])));
+                fHi[a] = std::max(fHi[a], int(std::ceil(fi[a])));
+            }
+        }
+        const int pad = int(std::ceil(std::max(std::abs(tlo), std::abs(thi)))) + 6; // the reach, a cube's 4, rounding
+        const Coord bLo(fLo.x() - pad, fLo.y() - pad, fLo.z() - pad), bHi(fHi.x() + pad, fHi.y() + pad, fHi.z() + pad);
+        const int64_t cells = int64_t((bHi.x() >> 3) - (bLo.x() >> 3) + 1) * ((bHi.y() >> 3) - (bLo.y() >> 3) + 1) *
+                              ((bHi.z() >> 3) - (bLo.z() >> 3) + 1);
+        if (cells <= 16 * int64_t(grid.tree().leafCount()) + 4096) {
+            const int nx = (bHi.x() >> 3) - (bLo.x() >> 3) + 1, ny = (bHi.y() >> 3) - (bLo.y() >> 3) + 1,
+                      nz = (bHi.z() >> 3) - (bLo.z() >> 3) + 1;
+            const int ox = bLo.x() >> 3, oy = bLo.y() >> 3, oz = bLo.z() >> 3;
+            std::vector<std::atomic<std::atomic<uint64_t>*>> cellPaint(static_cast<size_t>(cells));
+            for (auto& c : cellPaint) c.store(nullptr, std::memory_order_relaxed);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
+                if (poll()) return;
                 Coord lastO(std::numeric_limits<int>::min());
-                for (size_t i = nSeeds * ch / nChunks; i < nSeeds * (ch + 1) / nChunks; ++i)
-                    forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d&) {
-                        for (int a = -1; a <= 1; a += 2)
-                            for (int b = -1; b <= 1; b += 2)
-                                for (int e = -1; e <= 1; e += 2) {
-                                    const Coord q(c.x() + a * rr, c.y() + b * rr, c.z() + e * rr);
+                std::atomic<uint64_t>* lastP = nullptr;
+                for (size_t i = r.begin(); i < r.end(); ++i)
+                    forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
+                        for (int a = -rr; a <= rr; ++a)
+                            for (int b = -rr; b <= rr; ++b)
+                                for (int e = -rr; e <= rr; ++e) {
+                                    const Coord q(c.x() + a, c.y() + b, c.z() + e);
                                     const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
-                                    if (oq != lastO) o.push_back(oq);
-                                    lastO = oq;
-                                    if (rr == 0) return;
+                                    if (oq != lastO) {
+                                        lastO = oq;
+                                        const int64_t k = (int64_t((oq.x() >> 3) - ox) * ny + ((oq.y() >> 3) - oy)) * nz + ((oq.z() >> 3) - oz);
+                                        std::atomic<std::atomic<uint64_t>*>& cp = cellPaint[size_t(k)];
+                                        lastP = cp.load(std::memory_order_acquire);
+                                        if (!lastP) {
+                                            std::atomic<uint64_t>* fresh = newPaint().release();
+                                            if (cp.compare_exchange_strong(lastP, fresh, std::memory_order_acq_rel)) lastP = fresh;
+                                            else delete[] fresh; // another thread's came first: lastP is it
+                                        }
+                                    }
+                                    paintVoxel(lastP, q, fi, i);
                                 }
                     });
-                std::sort(o.begin(), o.end());
-                o.erase(std::unique(o.begin(), o.end()), o.end());
+            });
+            for (size_t k = 0; k < size_t(cells); ++k)
+                if (cellPaint[k].load(std::memory_order_relaxed)) {
+                    const int z = int(k % nz), y = int((k / nz) % ny), x = int(k / (size_t(nz) * ny));
+                    all.emplace_back((x + ox) * 8, (y + oy) * 8, (z + oz) * 8);
+                }
+            // Every input leaf first (its voxels take seeds for the bound test), then the rays'.
+            model.reg.setDenseBox(Coord(ox * 8, oy * 8, oz * 8), Coord((ox + nx - 1) * 8, (oy + ny - 1) * 8, (oz + nz - 1) * 8));
+            for (auto it = grid.tree().cbeginLeaf(); it; ++it) model.reg.add(it->origin());
+            for (const Coord& o : all) model.reg.add(o);
+            paint.resize(model.reg.size());
+            for (size_t n = 0; n < paint.size(); ++n) {
+                const Coord& o = model.reg.origin(int32_t(n));
+                const int x = (o.x() >> 3) - ox, y = (o.y() >> 3) - oy, z = (o.z() >> 3) - oz;
+                std::atomic<uint64_t>* p = nullptr;
+                if (unsigned(x) < unsigned(nx) && unsigned(y) < unsigned(ny) && unsigned(z) < unsigned(nz))
+                    p = cellPaint[(size_t(x) * ny + y) * nz + z].load(std::memory_order_relaxed);
+                if (p) paint[n].reset(p);
+                else paint[n] = newPaint(); // an input leaf the rays do not reach
             }
-        });
-        std::vector<Coord> all;
-        for (auto& o : origins) all.insert(all.end(), o.begin(), o.end());
-        std::sort(all.begin(), all.end());
-        all.erase(std::unique(all.begin(), all.end()), all.end());
-        // Every input leaf too (its voxels take seeds for the bound test), then the rays'.
-        for (auto it = grid.tree().cbeginLeaf(); it; ++it) model.reg.add(it->origin());
-        for (const Coord& o : all) model.reg.add(o);
+            paintedAlready = true;
+        } else {
+            const size_t nChunks = std::min<size_t>(256, nSeeds);
+            std::vector<std::vector<Coord>> origins(nChunks);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, nChunks), [&](const tbb::blocked_range<size_t>& r) {
+                for (size_t ch = r.begin(); ch < r.end(); ++ch) {
+                    std::vector<Coord>& o = origins[ch];
+                    Coord lastO(std::numeric_limits<int>::min());
+                    for (size_t i = nSeeds * ch / nChunks; i < nSeeds * (ch + 1) / nChunks; ++i)
+                        forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d&) {
+                            for (int a = -1; a <= 1; a += 2)
+                                for (int b = -1; b <= 1; b += 2)
+                                    for (int e = -1; e <= 1; e += 2) {
+                                        const Coord q(c.x() + a * rr, c.y() + b * rr, c.z() + e * rr);
+                                        const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
+                                        if (oq != lastO) o.push_back(oq);
+                                        lastO = oq;
+                                        if (rr == 0) return;
+                                    }
+                        });
+                    std::sort(o.begin(), o.end());
+                    o.erase(std::unique(o.begin(), o.end()), o.end());
+                }
+            });
+            for (auto& o : origins) all.insert(all.end(), o.begin(), o.end());
+            std::sort(all.begin(), all.end());
+            all.erase(std::unique(all.begin(), all.end()), all.end());
+            // Every input leaf too (its voxels take seeds for the bound test), then the rays'.
+            for (auto it = grid.tree().cbeginLeaf(); it; ++it) model.reg.add(it->origin());
+            for (const Coord& o : all) model.reg.add(o);
+        }
     }
     const size_t nLeaves = model.reg.size();
-    // Paint: per voxel the smallest (|x − foot| as float bits, seed number).
-    constexpr uint64_t kNone = ScatterModel::kNone;
-    auto& paint = model.paint;
-    paint.resize(nLeaves);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t n = r.begin(); n < r.end(); ++n) {
-            paint[n].reset(new std::atomic<uint64_t>[512]);
-            for (int p = 0; p < 512; ++p) paint[n][p].store(kNone, std::memory_order_relaxed);
-        }
-    });
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
-        if (poll()) return;
-        Coord lastO(std::numeric_limits<int>::min());
-        int32_t lastN = -1;
-        for (size_t i = r.begin(); i < r.end(); ++i)
-            forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
-                for (int a = -rr; a <= rr; ++a)
-                    for (int b = -rr; b <= rr; ++b)
-                        for (int e = -rr; e <= rr; ++e) {
-                            const Coord q(c.x() + a, c.y() + b, c.z() + e);
-                            const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
-                            if (oq != lastO) {
-                                lastO = oq;
-                                lastN = model.reg.find(oq);
+    if (!paintedAlready) {
+        paint.resize(nLeaves);
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t n = r.begin(); n < r.end(); ++n) paint[n] = newPaint();
+        });
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
+            if (poll()) return;
+            Coord lastO(std::numeric_limits<int>::min());
+            int32_t lastN = -1;
+            for (size_t i = r.begin(); i < r.end(); ++i)
+                forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
+                    for (int a = -rr; a <= rr; ++a)
+                        for (int b = -rr; b <= rr; ++b)
+                            for (int e = -rr; e <= rr; ++e) {
+                                const Coord q(c.x() + a, c.y() + b, c.z() + e);
+                                const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
+                                if (oq != lastO) {
+                                    lastO = oq;
+                                    lastN = model.reg.find(oq);
+                                }
+                                if (lastN >= 0) paintVoxel(paint[lastN].get(), q, fi, i);
                             }
-                            if (lastN < 0) continue;
-                            const double dx = q.x() - fi.x(), dy = q.y() - fi.y(), dz = q.z() - fi.z();
-                            const float ub = float(std::sqrt(dx * dx + dy * dy + dz * dz) * vs);
-                            uint32_t bits;
-                            std::memcpy(&bits, &ub, 4);
-                            const uint64_t key = (uint64_t(bits) << 32) | uint64_t(i);
-                            std::atomic<uint64_t>& slot = paint[lastN][((q.x() & 7) << 6) | ((q.y() & 7) << 3) | (q.z() & 7)];
-                            uint64_t cur = slot.load(std::memory_order_relaxed);
-                            while (key < cur && !slot.compare_exchange_weak(cur, key, std::memory_order_relaxed)) {}
-                        }
-            });
-    });
+                });
+        });
+    }
     poll.check();
 }
 
@@ -1470,6 +1576,25 @@ bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double
     Poller poll{interrupted};
     static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
     const double near2 = (r + 2 * vs) * (r + 2 * vs), far2 = (r - tol) * (r - tol);
+    // The voxels within two face steps of the origin, and for each of the seven of kOff the bits of
+    // those within one face step of it.
+    int kBall[25][3];
+    uint32_t kReach[7] = {};
+    {
+        int k = 0;
+        for (int a = -2; a <= 2; ++a)
+            for (int b = -2; b <= 2; ++b)
+                for (int c = -2; c <= 2; ++c)
+                    if (std::abs(a) + std::abs(b) + std::abs(c) <= 2) {
+                        kBall[k][0] = a;
+                        kBall[k][1] = b;
+                        kBall[k][2] = c;
+                        for (int o = 0; o < 7; ++o)
+                            if (std::abs(a - kOff[o][0]) + std::abs(b - kOff[o][1]) + std::abs(c - kOff[o][2]) <= 1)
+                                kReach[o] |= 1u << k;
+                        ++k;
+                    }
+    }
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 256), [&](const tbb::blocked_range<size_t>& range) {
         if (poll()) return;
         openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
@@ -1513,29 +1638,30 @@ bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double
                 // surface there (a NaN model: y is beyond its circle's centre, not y's nearest).
                 if (glm::dot(dy, dy) < far2 || side * modelDistance(other, y) < r - tol) ok = false;
             };
-            for (const auto& a : kOff) {
-                const int x = lx + a[0], yy = ly + a[1], z = lz + a[2];
+            // The 25 voxels within two face steps of y's voxel, each tested once; bit k of
+            // `painted` for the k-th of kBall. Each of the seven voxels is reached when a voxel of
+            // its own face stencil is painted (kReach: the bits of those), else by its 26.
+            uint32_t painted = 0;
+            for (int k = 0; k < 25; ++k) {
+                const int32_t sj = model.paintSeedAt(n, lx + kBall[k][0], ly + kBall[k][1], lz + kBall[k][2]);
+                if (sj < 0) continue;
+                painted |= 1u << k;
+                test(sj);
+            }
+            for (int a = 0; a < 7 && ok; ++a) {
+                if (painted & kReach[a]) continue;
+                const int x = lx + kOff[a][0], yy = ly + kOff[a][1], z = lz + kOff[a][2];
                 bool reached = false;
-                for (const auto& b : kOff) {
-                    const int32_t sj = model.paintSeedAt(n, x + b[0], yy + b[1], z + b[2]);
-                    if (sj < 0) continue;
-                    reached = true;
-                    test(sj);
-                }
-                if (!reached)
-                    for (int p = -1; p <= 1; ++p)
-                        for (int q = -1; q <= 1; ++q)
-                            for (int e = -1; e <= 1; ++e) {
-                                if (std::abs(p) + std::abs(q) + std::abs(e) < 2) continue; // done above
-                                const int32_t sj = model.paintSeedAt(n, x + p, yy + q, z + e);
-                                if (sj < 0) continue;
-                                reached = true;
-                                test(sj);
-                            }
-                if (!reached || !ok) { // not reached by the rays, or the ball meets the surface
-                    ok = false;
-                    break;
-                }
+                for (int p = -1; p <= 1; ++p)
+                    for (int q = -1; q <= 1; ++q)
+                        for (int e = -1; e <= 1; ++e) {
+                            if (std::abs(p) + std::abs(q) + std::abs(e) < 2) continue; // the face stencil: none
+                            const int32_t sj = model.paintSeedAt(n, x + p, yy + q, z + e);
+                            if (sj < 0) continue;
+                            reached = true;
+                            test(sj);
+                        }
+                if (!reached) ok = false; // not reached by the rays
             }
             if (!ok) {
                 clear = false;
