@@ -88,21 +88,17 @@ private:
         // background, read through the accessor.
         int s[3];
         for (int a = 0; a < 3; ++a) s[a] = 8 - (i0[a] & 7);
-        // Successive evaluations (a projection's steps) mostly have the same taps: the leaves are
-        // looked up again only when the first tap moves.
-        if (!(i0[0] == mI0[0] && i0[1] == mI0[1] && i0[2] == mI0[2])) {
-            mI0[0] = i0[0];
-            mI0[1] = i0[1];
-            mI0[2] = i0[2];
+        // Successive evaluations (a projection's steps, the feet of neighbouring voxels) mostly
+        // have their first tap in the same leaf: the 2×2×2 leaves from that one are looked up
+        // again only when it changes.
+        const Coord o0(i0[0] & ~7, i0[1] & ~7, i0[2] & ~7);
+        if (o0 != mO0) {
+            mO0 = o0;
             for (int a = 0; a < 2; ++a)
                 for (int b = 0; b < 2; ++b)
-                    for (int c = 0; c < 2; ++c) mLeafData[a][b][c] = nullptr;
-            for (int a = 0; a < (s[0] < 4 ? 2 : 1); ++a)
-                for (int b = 0; b < (s[1] < 4 ? 2 : 1); ++b)
-                    for (int c = 0; c < (s[2] < 4 ? 2 : 1); ++c) {
-                        const Coord o(i0[0] + a * s[0], i0[1] + b * s[1], i0[2] + c * s[2]);
-                        if (const TreeT::LeafNodeType* leaf = mAcc.probeConstLeaf(o))
-                            mLeafData[a][b][c] = leaf->buffer().data();
+                    for (int c = 0; c < 2; ++c) {
+                        const TreeT::LeafNodeType* leaf = mAcc.probeConstLeaf(o0.offsetBy(8 * a, 8 * b, 8 * c));
+                        mLeafData[a][b][c] = leaf ? leaf->buffer().data() : nullptr;
                     }
         }
         const float* const(&leafData)[2][2][2] = mLeafData;
@@ -161,8 +157,8 @@ private:
 
     openvdb::tree::ValueAccessor<const TreeT> mAcc;
     double mVs, mInv;
-    int mI0[3] = {std::numeric_limits<int>::min(), 0, 0}; // the first tap of the last evaluation
-    const float* mLeafData[2][2][2] = {};                  // and its leaves' buffers (null: none)
+    Coord mO0{std::numeric_limits<int>::min()}; // the leaf of the first tap of the last evaluation
+    const float* mLeafData[2][2][2] = {};        // and its 2×2×2 leaves' buffers (null: none)
 };
 
 /// The closest point to `p` of the level set {φ̃ = c}, starting from `seed`: Newton steps onto the
@@ -690,8 +686,8 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
 void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterModel& model,
                   const std::function<bool()>& interrupted);
 void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
-                      ScatterModel& model, const std::function<bool()>& interrupted);
-bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side,
+                      double keepLo, double keepHi, ScatterModel& model, const std::function<bool()>& interrupted);
+bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side, bool modelsAgree,
                const std::function<bool()>& interrupted);
 openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d, double wBelow, double wAbove,
                                         const LevelSetOpSettings& s);
@@ -1400,7 +1396,7 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
 }
 
 void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
-                      ScatterModel& model, const std::function<bool()>& interrupted)
+                      double keepLo, double keepHi, ScatterModel& model, const std::function<bool()>& interrupted)
 {
     const double vs = grid.voxelSize()[0];
     const float bgIn = grid.background();
@@ -1427,7 +1423,7 @@ void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, doub
     dilate26(model.reg, painted, visit);
     // A voxel whose own foot is nearer than this (world units) is out of the range (|D| ≤ that
     // foot's distance): the range lies on one side of the surface, two voxels of margin.
-    const double nearLimit = lo > 0 ? lo - vs : hi < 0 ? -hi - vs : 0.0;
+    const double nearLimit = lo > 0 ? keepLo : hi < 0 ? -keepHi : 0.0;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
         openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
         Interpolant f(grid.tree(), vs);
@@ -1450,7 +1446,7 @@ void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, doub
                 const bool inBand = inLeaf && inLeaf->isValueOn(pos);
                 if (inBand) {
                     const double v = inLeaf->getValue(pos);
-                    if (v < lo - vs || v > hi + vs) continue;
+                    if (v < keepLo || v > keepHi) continue;
                 } else if (nearLimit > 0) {
                     // Painted nearer than the range on either side (the rays' first voxels, which
                     // only make sure that such voxels are left out): no more to do.
@@ -1497,7 +1493,7 @@ void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, doub
                 ub = std::sqrt(ub);
                 const double sgn = (inLeaf ? inLeaf->getValue(pos) : tileValue) < 0 ? -1.0 : 1.0;
                 // Range test on the upper bound first where it decides (the near side's edge).
-                if ((sgn > 0 && ub < lo - vs) || (sgn < 0 && -ub > hi + vs)) continue;
+                if ((sgn > 0 && ub < keepLo) || (sgn < 0 && -ub > keepHi)) continue;
                 const bool exactHere = sgn * ub >= exactLo - 1.5 * vs && sgn * ub <= exactHi + 1.5 * vs;
                 double best = std::numeric_limits<double>::infinity();
                 int32_t bestS = -1;
@@ -1514,12 +1510,12 @@ void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, doub
                 if (bestS < 0) {
                     // No model holds here: unless the nearest foot puts the voxel out of the range, the
                     // direct offset gives up (offsetByScatter's caller takes the projecting path).
-                    if (!(sgn > 0 ? ub < lo - vs : -ub > hi + vs)) model.failed = true;
+                    if (!(sgn > 0 ? ub < keepLo : -ub > keepHi)) model.failed = true;
                     continue;
                 }
                 double dist = best;
                 const double est = sgn * best;
-                if (est < lo - vs || est > hi + vs || !(best < double(bgNew))) continue;
+                if (est < keepLo || est > keepHi || !(best < double(bgNew))) continue;
                 if (est >= exactLo - 0.5 * vs && est <= exactHi + 0.5 * vs) {
                     bool refine = best > ub + 1e-4 * vs;
                     const glm::dvec3& fb = model.seeds[bestS].foot;
@@ -1563,7 +1559,7 @@ void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, doub
 /// surface nowhere else: its distance along the normal is the distance up to r (the lower bound
 /// |c − D| of the distance to the level c = side·r is attained on the side facing the surface),
 /// and the opening (side −1) or the closing (+1) by r is the solid itself.
-bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side,
+bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side, bool modelsAgree,
                const std::function<bool()>& interrupted)
 {
     const double vs = grid.voxelSize()[0], tol = 5e-3 * vs;
@@ -1579,6 +1575,7 @@ bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double
     // The voxels within two face steps of the origin, and for each of the seven of kOff the bits of
     // those within one face step of it.
     int kBall[25][3];
+    bool kNear[25];
     uint32_t kReach[7] = {};
     {
         int k = 0;
@@ -1589,6 +1586,7 @@ bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double
                         kBall[k][0] = a;
                         kBall[k][1] = b;
                         kBall[k][2] = c;
+                        kNear[k] = std::abs(a) + std::abs(b) + std::abs(c) <= 1;
                         for (int o = 0; o < 7; ++o)
                             if (std::abs(a - kOff[o][0]) + std::abs(b - kOff[o][1]) + std::abs(c - kOff[o][2]) <= 1)
                                 kReach[o] |= 1u << k;
@@ -1628,11 +1626,12 @@ bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double
             // cheaper than looking it up; most are of the same sheet, rejected at once). The seed's
             // own model puts y at r exactly.
             bool ok = true;
-            auto test = [&](int32_t sj) {
+            auto test = [&](int32_t sj, bool near) {
                 if (sj == int32_t(i)) return;
                 const SurfaceSeed& other = model.seeds[sj];
                 const glm::dvec3 df = other.foot - sd.foot;
-                if (glm::dot(df, df) < near2 && glm::dot(other.normal, sd.normal) > 0.9) return; // the same sheet
+                if (!(modelsAgree && near) && glm::dot(df, df) < near2 && glm::dot(other.normal, sd.normal) > 0.9)
+                    return; // the same sheet
                 const glm::dvec3 dy = y - other.foot;
                 // Nearer than r − 5e-3 voxel by another seed's foot or model: the ball meets the
                 // surface there (a NaN model: y is beyond its circle's centre, not y's nearest).
@@ -1646,7 +1645,7 @@ bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double
                 const int32_t sj = model.paintSeedAt(n, lx + kBall[k][0], ly + kBall[k][1], lz + kBall[k][2]);
                 if (sj < 0) continue;
                 painted |= 1u << k;
-                test(sj);
+                test(sj, kNear[k]);
             }
             for (int a = 0; a < 7 && ok; ++a) {
                 if (painted & kReach[a]) continue;
@@ -1659,7 +1658,7 @@ bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double
                             const int32_t sj = model.paintSeedAt(n, x + p, yy + q, z + e);
                             if (sj < 0) continue;
                             reached = true;
-                            test(sj);
+                            test(sj, false);
                         }
                 if (!reached) ok = false; // not reached by the rays
             }
@@ -1691,8 +1690,10 @@ openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d
     if (model.failed) return nullptr;
     // The lower bound |d − D| on the side facing the input surface is attained where the ball of
     // radius |d| on the grown side touches the surface at the foot only (see ballClear()).
-    if (d != 0 && !ballClear(grid, model, std::abs(d), d > 0 ? 1 : -1, s.interrupted)) return nullptr;
-    scatterDistances(grid, lo, hi, lo, hi, model, s.interrupted);
+    if (d != 0 && !ballClear(grid, model, std::abs(d), d > 0 ? 1 : -1, true, s.interrupted)) return nullptr;
+    // Only the distances the result keeps (|D − d| < bg, within a voxel beyond [lo, hi]).
+    scatterDistances(grid, lo, hi, lo, hi, std::max(lo - vs, d - double(bg)), std::min(hi + vs, d + double(bg)), model,
+                     s.interrupted);
     if (model.failed) return nullptr;
     const size_t nLeaves = model.reg.size();
     Poller poll{s.interrupted};
@@ -1808,7 +1809,7 @@ bool ballRollsFreely(const openvdb::FloatGrid& grid, double r, int side, const s
     ScatterModel model;
     scatterPaint(grid, lo, hi, model, interrupted);
     if (model.failed) return false;
-    const bool clear = ballClear(grid, model, r, side, interrupted);
+    const bool clear = ballClear(grid, model, r, side, false, interrupted);
     return clear;
 }
 
