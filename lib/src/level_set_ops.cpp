@@ -1097,23 +1097,24 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
 
 
 /// The distances to the input's surface over [lo, hi] (world units, signed) by scattering feet
-/// instead of sweeping the slab from the input's band: the voxels of the input next to its
-/// surface (|φ| < 0.55 voxel) give seeds (their foot on φ̃'s zero set by Newton steps, the normal
-/// and the principal curvatures there: SurfaceSeed); each seed paints the voxels along its normal
-/// ray over the range wanted with (|x − foot|, seed number), the minimum kept per voxel (a 64-bit
-/// atomic minimum: the same result in any order, so reproducible); where the surface curves so
-/// that the rays fan out by more than 1.6 voxels, a cube around each sample. Then every voxel
-/// painted or next to a painted one takes the smallest modelDistance() over its own and its six
-/// face neighbours' seeds (all 26 where the rays left a gap; rays converge and cross on concave
-/// parts: the minimum is the nearest part), and keeps that seed (model.best, for
-/// lowerBoundAttainedByModel). In [exactLo, exactHi] a value is refined on φ̃'s zero set
-/// (projectToLevel from the best seed's foot, kept when below every foot's distance) where the
-/// models of the seeds whose feet lie within 1.5 voxels of the best one disagree by more than
-/// 2e-3 voxel or the model exceeds the nearest foot's distance (varying curvature).
-/// Rays start where the input's band ends (its values are exact distances): a voxel whose nearest
-/// surface part is nearer than the range asked for is painted by that part and left out. The
-/// distances stay in the model (model.dist, read by offsetByScatter()), which gives up
-/// (model.failed) where it is not to be trusted; the side of a voxel is the input's sign.
+/// instead of sweeping the slab from the input's band, in two steps. scatterPaint(): the voxels of
+/// the input next to its surface (|φ| < 0.55 voxel) give seeds (their foot on φ̃'s zero set by
+/// Newton steps, the normal and the principal curvatures there: SurfaceSeed); each seed paints the
+/// voxels along its normal ray over the range wanted with (|x − foot|, seed number), the minimum
+/// kept per voxel (model.paint, a 64-bit atomic minimum: the same result in any order, so
+/// reproducible); where the surface curves so that the rays fan out by more than 1.6 voxels, a
+/// cube around each sample. Rays start where the input's band ends (its values are exact
+/// distances; model.rayStart): a voxel whose nearest surface part is nearer than the range asked
+/// for is painted by that part and left out. The paint alone answers ballClear().
+/// scatterDistances(): every voxel painted or next to a painted one takes the smallest
+/// modelDistance() over its own and its six face neighbours' seeds (all 26 where the rays left a
+/// gap; rays converge and cross on concave parts: the minimum is the nearest part). In [exactLo,
+/// exactHi] a value is refined on φ̃'s zero set (projectToLevel from the best seed's foot, kept
+/// when below every foot's distance) where the models of the seeds whose feet lie within 1.5
+/// voxels of the best one disagree by more than 2e-3 voxel or the model exceeds the nearest foot's
+/// distance (varying curvature); only values in [keepLo, keepHi] are kept. The distances stay in
+/// the model (model.dist, read by offsetByScatter()), which gives up (model.failed) where it is
+/// not to be trusted; the side of a voxel is the input's sign.
 void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterModel& model,
                   const std::function<bool()>& interrupted)
 {
@@ -1143,10 +1144,13 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
     {
         openvdb::tree::LeafManager<const TreeT> leaves(grid.tree());
         std::vector<std::vector<SurfaceSeed>> perLeaf(leaves.leafCount());
-        leaves.foreach([&](const LeafT& leaf, size_t ln) {
+        // Accessors per range of leaves, not per leaf (each registers with the tree).
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.leafCount()), [&](const tbb::blocked_range<size_t>& lr) {
+          Interpolant f(grid.tree(), vs);
+          openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+          for (size_t ln = lr.begin(); ln < lr.end(); ++ln) {
             if (poll()) return;
-            Interpolant f(grid.tree(), vs);
-            openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+            const LeafT& leaf = leaves.leaf(ln);
             const float* d = leaf.buffer().data();
             const Coord o = leaf.origin();
             auto at = [&](int x, int y, int z) {
@@ -1199,8 +1203,12 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
                 s.concave = std::max(0.0, -0.5 * (tr - disc)); // rays inward by 1 + t·(−κ2)
                 perLeaf[ln].push_back(s);
             }
+          }
         });
         poll.check();
+        size_t total = 0;
+        for (const auto& v : perLeaf) total += v.size();
+        model.seeds.reserve(total);
         for (auto& v : perLeaf) model.seeds.insert(model.seeds.end(), v.begin(), v.end());
     }
     if (model.seeds.empty()) throw EmptyResult("the level set has no surface to extend the band from");
@@ -1554,11 +1562,14 @@ void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, doub
 /// bring its own error (6e-3 voxel seen 3 voxels inside a sphere of 25, from a seed 3.1 voxels
 /// away). Another part near y faces y, against the foot's normal by more than 25° (the walls of a
 /// gap or a thin part face each other). The points y are about one per voxel of the level set
-/// {D = side·r}, as dense as the voxels of the result.
-/// Then every point of the surface lies on a ball of radius r on that side that meets the
-/// surface nowhere else: its distance along the normal is the distance up to r (the lower bound
-/// |c − D| of the distance to the level c = side·r is attained on the side facing the surface),
-/// and the opening (side −1) or the closing (+1) by r is the solid itself.
+/// {D = side·r}, as dense as the voxels of the result. With `modelsAgree` (the offsets), the seeds
+/// of y's voxel and of its six face neighbours are tested even when of the same sheet: their
+/// models must put y at r to 5e-3 voxel, as the offsets' values are those models (an osculating
+/// circle that is off there, on a small or varying curvature, sends the offset to its exact
+/// fallback). Then every point of the surface lies on a ball of radius r on that side that meets
+/// the surface nowhere else: its distance along the normal is the distance up to r (the lower
+/// bound |c − D| of the distance to the level c = side·r is attained on the side facing the
+/// surface), and the opening (side −1) or the closing (+1) by r is the solid itself.
 bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side, bool modelsAgree,
                const std::function<bool()>& interrupted)
 {
@@ -1674,11 +1685,14 @@ bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double
 
 /// The offset by d of an exact grid (no analytic field) straight from the scatter model, with a
 /// band of wBelow voxels inside the new surface and wAbove outside (background: the larger): the
-/// distances D to the input surface in [d − wBelow, d + wAbove] (extendBandScatter(), exact in the
-/// input's band), then on the side facing away from the input surface D − d as it is, on the
-/// other side D − d where the seeds confirm the lower bound (lowerBoundAttainedByModel()); the
-/// signs elsewhere by flood fill. Null where some voxel's bound is not confirmed (near creases of
-/// the new surface): the caller then takes the projecting path (covered(), distanceToLevels()).
+/// distances D to the input surface in [d − wBelow, d + wAbove] (scatterPaint(),
+/// scatterDistances(), exact in the input's band), D − d as it is on both sides of the new
+/// surface once the paint shows that the ball of radius |d| at every seed's foot on the grown
+/// side meets the surface nowhere else and the models around its centre agree (ballClear(): then
+/// the lower bound |D − d| on the side facing the input surface is attained, along the ray
+/// through the voxel's foot); the signs elsewhere by flood fill. Null where the ball test or the
+/// model fails (near creases of the new surface, focal points): the caller then takes the
+/// projecting path (covered(), distanceToLevels()).
 openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d, double wBelow, double wAbove,
                                         const LevelSetOpSettings& s)
 {
@@ -1786,22 +1800,13 @@ openvdb::FloatGrid::Ptr shellLevelSet(const openvdb::FloatGrid& grid, double t, 
 
 namespace {
 /// Whether a ball of radius r rolls freely along the whole surface of an exact grid on one side
-/// (side = −1: inside, as the opening needs; +1: outside, the closing): every seed's ray from its
-/// foot into that side is clear for r. The seeds and the model are extendBandScatter()'s over the
-/// levels r − 2.5 to r + 1.5 voxels on that side; for each seed the point y = foot + side·r·n
-/// must have distance r from the surface by the models of the seeds of y's voxel and of its six
-/// face neighbours (within 1.7 voxels of y: all in that range; the seed's own model puts y there
-/// exactly), to 5e-3 voxel as lowerBoundAttainedByModel(): no other part of the surface is nearer
-/// to y (the seeds of the same sheet near the foot are left out, see below). Each of the seven
-/// voxels must have a seed: the model leaves none to a voxel nearer to
-/// the surface than the range (its rays paint every voxel with the nearest foot, so a voxel next
-/// to y that is nearer to another part of the surface takes that part's seed, or none). (The
-/// points y are as dense on the level set {D = side·r} as those of the offsets' per-voxel test,
-/// about one per voxel.) Then
-/// every point of the surface lies on a ball of radius r on that side that meets the surface
-/// nowhere else, so the opening (erosion, then dilation) or the closing (the reverse) is the solid
-/// itself, and its distance the input's own. False where the model does not hold (focal points
-/// within r + 3 voxels, creases, a seed's y in no voxel of the model): the two stages decide.
+/// (side = −1: inside, as the opening needs; +1: outside, the closing): ballClear() on the paint of
+/// scatterPaint() over the levels r − 2.5 to r + 1.5 voxels on that side (the seeds of the same
+/// sheet near the foot left out: see there). Then every point of the surface lies on a ball of
+/// radius r on that side that meets the surface nowhere else, so the opening (erosion, then
+/// dilation) or the closing (the reverse) is the solid itself, and its distance the input's own.
+/// False where the model does not hold (focal points within r + 2 voxels, another part of the
+/// surface or a seedless voxel around a ball's centre): the two stages decide.
 bool ballRollsFreely(const openvdb::FloatGrid& grid, double r, int side, const std::function<bool()>& interrupted)
 {
     const double vs = grid.voxelSize()[0];
