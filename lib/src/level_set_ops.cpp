@@ -30,7 +30,6 @@
 #include <unordered_map>
 #include <vector>
 
-
 namespace lskit {
 
 namespace {
