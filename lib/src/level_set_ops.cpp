@@ -87,21 +87,17 @@ private:
         // background, read through the accessor.
         int s[3];
         for (int a = 0; a < 3; ++a) s[a] = 8 - (i0[a] & 7);
-        // Successive evaluations (a projection's steps) mostly have the same taps: the leaves are
-        // looked up again only when the first tap moves.
-        if (!(i0[0] == mI0[0] && i0[1] == mI0[1] && i0[2] == mI0[2])) {
-            mI0[0] = i0[0];
-            mI0[1] = i0[1];
-            mI0[2] = i0[2];
+        // Successive evaluations (a projection's steps, the feet of neighbouring voxels) mostly
+        // have their first tap in the same leaf: the 2×2×2 leaves from that one are looked up
+        // again only when it changes.
+        const Coord o0(i0[0] & ~7, i0[1] & ~7, i0[2] & ~7);
+        if (o0 != mO0) {
+            mO0 = o0;
             for (int a = 0; a < 2; ++a)
                 for (int b = 0; b < 2; ++b)
-                    for (int c = 0; c < 2; ++c) mLeafData[a][b][c] = nullptr;
-            for (int a = 0; a < (s[0] < 4 ? 2 : 1); ++a)
-                for (int b = 0; b < (s[1] < 4 ? 2 : 1); ++b)
-                    for (int c = 0; c < (s[2] < 4 ? 2 : 1); ++c) {
-                        const Coord o(i0[0] + a * s[0], i0[1] + b * s[1], i0[2] + c * s[2]);
-                        if (const TreeT::LeafNodeType* leaf = mAcc.probeConstLeaf(o))
-                            mLeafData[a][b][c] = leaf->buffer().data();
+                    for (int c = 0; c < 2; ++c) {
+                        const TreeT::LeafNodeType* leaf = mAcc.probeConstLeaf(o0.offsetBy(8 * a, 8 * b, 8 * c));
+                        mLeafData[a][b][c] = leaf ? leaf->buffer().data() : nullptr;
                     }
         }
         const float* const(&leafData)[2][2][2] = mLeafData;
@@ -160,8 +156,8 @@ private:
 
     openvdb::tree::ValueAccessor<const TreeT> mAcc;
     double mVs, mInv;
-    int mI0[3] = {std::numeric_limits<int>::min(), 0, 0}; // the first tap of the last evaluation
-    const float* mLeafData[2][2][2] = {};                  // and its leaves' buffers (null: none)
+    Coord mO0{std::numeric_limits<int>::min()}; // the leaf of the first tap of the last evaluation
+    const float* mLeafData[2][2][2] = {};        // and its 2×2×2 leaves' buffers (null: none)
 };
 
 /// The closest point to `p` of the level set {φ̃ = c}, starting from `seed`: Newton steps onto the
@@ -284,15 +280,32 @@ public:
     /// The number of the leaf at `origin` (a multiple of 8), or −1.
     int32_t find(const Coord& origin) const
     {
+        const int64_t c = cell(origin);
+        if (c >= 0) return mDense[size_t(c)];
         const auto it = mId.find(key(origin));
         return it == mId.end() ? -1 : it->second;
+    }
+    /// Leaves with origins in [lo, hi] (multiples of 8) are then numbered in a dense array (a
+    /// lookup without hashing); only while the registry is empty.
+    void setDenseBox(const Coord& lo, const Coord& hi)
+    {
+        mLo = Coord(lo.x() >> 3, lo.y() >> 3, lo.z() >> 3);
+        for (int a = 0; a < 3; ++a) mDim[a] = std::max(0, (hi[a] >> 3) - mLo[a] + 1);
+        mDense.assign(size_t(mDim[0]) * mDim[1] * mDim[2], -1);
     }
     /// The number of the leaf at `origin`, added (with its neighbour links) when new.
     int32_t add(const Coord& origin)
     {
-        const auto [it, fresh] = mId.emplace(key(origin), int32_t(mOrigin.size()));
-        if (!fresh) return it->second;
-        const int32_t n = it->second;
+        const int64_t c = cell(origin);
+        if (c >= 0 && mDense[size_t(c)] >= 0) return mDense[size_t(c)];
+        int32_t n;
+        if (c >= 0) {
+            n = mDense[size_t(c)] = int32_t(mOrigin.size());
+        } else {
+            const auto [it, fresh] = mId.emplace(key(origin), int32_t(mOrigin.size()));
+            if (!fresh) return it->second;
+            n = it->second;
+        }
         mOrigin.push_back(origin);
         mNb.emplace_back();
         for (int a = -1; a <= 1; ++a)
@@ -317,6 +330,16 @@ public:
     }
 
 private:
+    /// The index of a leaf origin in the dense box, or −1 outside it.
+    int64_t cell(const Coord& o) const
+    {
+        const int x = (o.x() >> 3) - mLo.x(), y = (o.y() >> 3) - mLo.y(), z = (o.z() >> 3) - mLo.z();
+        if (unsigned(x) >= unsigned(mDim[0]) || unsigned(y) >= unsigned(mDim[1]) || unsigned(z) >= unsigned(mDim[2])) return -1;
+        return (int64_t(x) * mDim[1] + y) * mDim[2] + z;
+    }
+    Coord mLo;
+    int mDim[3] = {0, 0, 0};
+    std::vector<int32_t> mDense;
     static uint64_t key(const Coord& o)
     {
         return (uint64_t(uint32_t(o.x() >> 3) & 0x1fffff) << 42) | (uint64_t(uint32_t(o.y() >> 3) & 0x1fffff) << 21) |
@@ -452,12 +475,16 @@ inline bool containsSeed(const int32_t* a, int n, int32_t v)
     return false;
 }
 
-/// The input's surface as seeds (feet of the voxels next to it) and, for every voxel of the
-/// extended band, the seed nearest to it (by the seeds' modelDistance): see extendBandScatter().
+/// The input's surface as seeds (feet of the voxels next to it), the nearest of them along the
+/// rays for every voxel the rays reach (paint) and, where asked, the distances over a range of
+/// levels (dist): see scatterPaint() and scatterDistances().
 struct ScatterModel {
     std::vector<SurfaceSeed> seeds;
     LeafRegistry reg;
-    std::vector<std::unique_ptr<int32_t[]>> best; // per leaf of reg, per voxel: the seed, −1: none
+    /// Per leaf of reg, per voxel: (|x − foot| as float bits) << 32 | seed number, the smallest
+    /// over the rays that reach the voxel (kNone: none).
+    static constexpr uint64_t kNone = ~uint64_t(0);
+    std::vector<std::unique_ptr<std::atomic<uint64_t>[]>> paint;
     /// Per leaf of reg, per voxel: the signed distance in the range asked for (the input's own in
     /// its band; NaN: none).
     std::vector<std::unique_ptr<float[]>> dist;
@@ -465,6 +492,9 @@ struct ScatterModel {
     /// rays' reach is above 0.5 (near a focal point, or a crease the interpolant rounds), or a
     /// voxel in the range has no seed whose model holds there.
     std::atomic<bool> failed{false};
+    /// The distance from the surface (world units) where the rays start when the range lies on
+    /// one side (its band's values are exact nearer than that), 0 when they cross the surface.
+    double rayStart = 0;
     const openvdb::math::Transform* xf = nullptr;
     /// Where the grid's map is an axis-aligned uniform scale and a translation (as the level sets
     /// lskit writes and reads), world to index as index = (world − t)·inverseScale, the map's own
@@ -478,47 +508,20 @@ struct ScatterModel {
         const openvdb::Vec3d i = xf->worldToIndex(openvdb::Vec3d(w.x, w.y, w.z));
         return glm::dvec3(i.x(), i.y(), i.z());
     }
-    /// The seed of the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n, or −1.
-    int32_t seedAt(int32_t n, int x, int y, int z) const
+    /// The paint of the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n (kNone: none, or no leaf).
+    uint64_t paintAt(int32_t n, int x, int y, int z) const
     {
+        if (((x | y | z) & ~7) == 0) return paint[n][(x << 6) | (y << 3) | z].load(std::memory_order_relaxed);
         const int64_t q = reg.at(n, x, y, z);
-        return q < 0 ? -1 : best[q >> 9][q & 511];
+        return q < 0 ? kNone : paint[q >> 9][q & 511].load(std::memory_order_relaxed);
+    }
+    /// The seed the rays leave at the voxel at local (x, y, z) ∈ [−8, 16)³ of leaf n, or −1.
+    int32_t paintSeedAt(int32_t n, int x, int y, int z) const
+    {
+        const uint64_t v = paintAt(n, x, y, z);
+        return v == kNone ? -1 : int32_t(v & 0xffffffffu);
     }
 };
-
-/// lowerBoundAttainedOnGrid() by the model instead of the interpolant: the point y = p + (c − v)·n
-/// (n the direction of the model's gradient at p, v p's exact distance) lies on {D = c} when the
-/// seeds of y's voxel and of its six face neighbours put it there to 5e-3 voxel (near a crease
-/// another part of the surface is nearer to y: the bound is not attained; where D(y) = c − δ the
-/// bound accepted is off by at most about δ, so a tolerance of half the 0.01 voxel the offsets
-/// keep; the models themselves are off by up to 4e-3 voxel at y on a sphere of 25 voxels). p is
-/// the voxel at local (lx, ly, lz) of the model's leaf n (origin `origin`). False without seeds.
-bool lowerBoundAttainedByModel(const ScatterModel& m, int32_t n, const Coord& origin, int lx, int ly, int lz,
-                               const glm::dvec3& p, double v, double c, double vs)
-{
-    const int32_t sp = m.seedAt(n, lx, ly, lz);
-    if (sp < 0) return false;
-    glm::dvec3 dir;
-    if (!std::isfinite(modelDistance(m.seeds[sp], p, &dir))) return false;
-    const glm::dvec3 y = p + (c - v) * dir;
-    const glm::dvec3 yi = m.worldToIndex(y);
-    const int cx = int(std::floor(yi.x + 0.5)) - origin.x(), cy = int(std::floor(yi.y + 0.5)) - origin.y(),
-              cz = int(std::floor(yi.z + 0.5)) - origin.z();
-    if (std::min({cx, cy, cz}) < -7 || std::max({cx, cy, cz}) > 14) return false;
-    static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
-    const double sgn = c < 0 ? -1.0 : 1.0;
-    double best = std::numeric_limits<double>::infinity();
-    int32_t seen[7];
-    int nSeen = 0;
-    for (const auto& o : kOff) {
-        const int32_t s = m.seedAt(n, cx + o[0], cy + o[1], cz + o[2]);
-        if (s < 0 || containsSeed(seen, nSeen, s)) continue;
-        seen[nSeen++] = s;
-        const double d = sgn * modelDistance(m.seeds[s], y);
-        if (d < best) best = d; // NaN compares false: skipped
-    }
-    return std::isfinite(best) && std::abs(best - sgn * c) < 5e-3 * vs;
-}
 
 /// The distance of every active voxel of `grid` (band covering the levels) to the boundary of
 /// {φ̃ ≤ c} (shell = false, c = level) or of the wall {|φ̃| ≤ c} (shell = true, c = t/2 > 0).
@@ -679,8 +682,12 @@ openvdb::FloatGrid::Ptr distanceToLevels(const openvdb::FloatGrid& grid, double 
 
 openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo,
                                         double exactHi, const std::function<bool()>& interrupted);
-void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
-                       ScatterModel& model, const std::function<bool()>& interrupted);
+void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterModel& model,
+                  const std::function<bool()>& interrupted);
+void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
+                      double keepLo, double keepHi, ScatterModel& model, const std::function<bool()>& interrupted);
+bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side, bool modelsAgree,
+               const std::function<bool()>& interrupted);
 openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d, double wBelow, double wAbove,
                                         const LevelSetOpSettings& s);
 
@@ -1089,30 +1096,30 @@ openvdb::FloatGrid::Ptr extendBandExact(const openvdb::FloatGrid& grid, double l
 
 
 /// The distances to the input's surface over [lo, hi] (world units, signed) by scattering feet
-/// instead of sweeping the slab from the input's band: the voxels of the input next to its
-/// surface (|φ| < 0.55 voxel) give seeds (their foot on φ̃'s zero set by Newton steps, the normal
-/// and the principal curvatures there: SurfaceSeed); each seed paints the voxels along its normal
-/// ray over the range wanted with (|x − foot|, seed number), the minimum kept per voxel (a 64-bit
-/// atomic minimum: the same result in any order, so reproducible); where the surface curves so
-/// that the rays fan out by more than 1.6 voxels, a cube around each sample. Then every voxel
-/// painted or next to a painted one takes the smallest modelDistance() over its own and its six
-/// face neighbours' seeds (all 26 where the rays left a gap; rays converge and cross on concave
-/// parts: the minimum is the nearest part), and keeps that seed (model.best, for
-/// lowerBoundAttainedByModel). In [exactLo, exactHi] a value is refined on φ̃'s zero set
-/// (projectToLevel from the best seed's foot, kept when below every foot's distance) where the
-/// models of the seeds whose feet lie within 1.5 voxels of the best one disagree by more than
-/// 2e-3 voxel or the model exceeds the nearest foot's distance (varying curvature).
-/// Rays start where the input's band ends (its values are exact distances): a voxel whose nearest
-/// surface part is nearer than the range asked for is painted by that part and left out. The
-/// distances stay in the model (model.dist, read by offsetByScatter()), which gives up
-/// (model.failed) where it is not to be trusted; the side of a voxel is the input's sign.
-void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
-                       ScatterModel& model, const std::function<bool()>& interrupted)
+/// instead of sweeping the slab from the input's band, in two steps. scatterPaint(): the voxels of
+/// the input next to its surface (|φ| < 0.55 voxel) give seeds (their foot on φ̃'s zero set by
+/// Newton steps, the normal and the principal curvatures there: SurfaceSeed); each seed paints the
+/// voxels along its normal ray over the range wanted with (|x − foot|, seed number), the minimum
+/// kept per voxel (model.paint, a 64-bit atomic minimum: the same result in any order, so
+/// reproducible); where the surface curves so that the rays fan out by more than 1.6 voxels, a
+/// cube around each sample. Rays start where the input's band ends (its values are exact
+/// distances; model.rayStart): a voxel whose nearest surface part is nearer than the range asked
+/// for is painted by that part and left out. The paint alone answers ballClear().
+/// scatterDistances(): every voxel painted or next to a painted one takes the smallest
+/// modelDistance() over its own and its six face neighbours' seeds (all 26 where the rays left a
+/// gap; rays converge and cross on concave parts: the minimum is the nearest part). In [exactLo,
+/// exactHi] a value is refined on φ̃'s zero set (projectToLevel from the best seed's foot, kept
+/// when below every foot's distance) where the models of the seeds whose feet lie within 1.5
+/// voxels of the best one disagree by more than 2e-3 voxel or the model exceeds the nearest foot's
+/// distance (varying curvature); only values in [keepLo, keepHi] are kept. The distances stay in
+/// the model (model.dist, read by offsetByScatter()), which gives up (model.failed) where it is
+/// not to be trusted; the side of a voxel is the input's sign.
+void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterModel& model,
+                  const std::function<bool()>& interrupted)
 {
     checkLevelSetGrid(grid);
     const double vs = grid.voxelSize()[0], inv = 1.0 / vs;
     const float bgIn = grid.background();
-    const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
     const openvdb::math::Transform& xf = grid.transform();
     model.xf = &xf;
     {
@@ -1136,10 +1143,13 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
     {
         openvdb::tree::LeafManager<const TreeT> leaves(grid.tree());
         std::vector<std::vector<SurfaceSeed>> perLeaf(leaves.leafCount());
-        leaves.foreach([&](const LeafT& leaf, size_t ln) {
+        // Accessors per range of leaves, not per leaf (each registers with the tree).
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.leafCount()), [&](const tbb::blocked_range<size_t>& lr) {
+          Interpolant f(grid.tree(), vs);
+          openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+          for (size_t ln = lr.begin(); ln < lr.end(); ++ln) {
             if (poll()) return;
-            Interpolant f(grid.tree(), vs);
-            openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+            const LeafT& leaf = leaves.leaf(ln);
             const float* d = leaf.buffer().data();
             const Coord o = leaf.origin();
             auto at = [&](int x, int y, int z) {
@@ -1192,8 +1202,12 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                 s.concave = std::max(0.0, -0.5 * (tr - disc)); // rays inward by 1 + t·(−κ2)
                 perLeaf[ln].push_back(s);
             }
+          }
         });
         poll.check();
+        size_t total = 0;
+        for (const auto& v : perLeaf) total += v.size();
+        model.seeds.reserve(total);
         for (auto& v : perLeaf) model.seeds.insert(model.seeds.end(), v.begin(), v.end());
     }
     if (model.seeds.empty()) throw EmptyResult("the level set has no surface to extend the band from");
@@ -1206,6 +1220,7 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
     double tlo = lo * inv - 0.5, thi = hi * inv + 0.5;
     if (lo > 0) tlo = std::min(lo, edge) * inv;
     if (hi < 0) thi = std::max(hi, -edge) * inv;
+    model.rayStart = tlo > 0 ? tlo * vs : thi < 0 ? -thi * vs : 0.0;
     // Samples 0.6 voxel apart: the nearest voxel of each leaves few gaps along a ray (the face
     // neighbours fill them below).
     const int nSteps = std::max(1, int(std::ceil((thi - tlo) / 0.6)));
@@ -1235,93 +1250,175 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
             fn(c, r, fi);
         }
     };
-    // The leaves the rays reach (in chunks of seeds, merged in order), registered serially.
+    // Paint: per voxel the smallest (|x − foot| as float bits, seed number), by an atomic
+    // minimum (the same in any order).
+    constexpr uint64_t kNone = ScatterModel::kNone;
+    auto paintVoxel = [&](std::atomic<uint64_t>* leafPaint, const Coord& q, const openvdb::Vec3d& fi, size_t i) {
+        const double dx = q.x() - fi.x(), dy = q.y() - fi.y(), dz = q.z() - fi.z();
+        const float ub = float(std::sqrt(dx * dx + dy * dy + dz * dz) * vs);
+        uint32_t bits;
+        std::memcpy(&bits, &ub, 4);
+        const uint64_t key = (uint64_t(bits) << 32) | uint64_t(i);
+        std::atomic<uint64_t>& slot = leafPaint[((q.x() & 7) << 6) | ((q.y() & 7) << 3) | (q.z() & 7)];
+        uint64_t cur = slot.load(std::memory_order_relaxed);
+        while (key < cur && !slot.compare_exchange_weak(cur, key, std::memory_order_relaxed)) {}
+    };
+    auto newPaint = [] {
+        std::unique_ptr<std::atomic<uint64_t>[]> p(new std::atomic<uint64_t>[512]);
+        for (int k = 0; k < 512; ++k) p[k].store(kNone, std::memory_order_relaxed);
+        return p;
+    };
+    auto& paint = model.paint;
+    bool paintedAlready = false;
+    // The leaves the rays reach, registered serially in the order of their origins (x, y, z):
+    // where the box of the feet widened by the rays' reach has few leaf cells (16 per input leaf:
+    // a pointer each, 128 bytes per input leaf of 2 KiB or more), painted in one pass with a leaf's paint
+    // allocated when a ray first reaches it (the box's array then numbers the leaves: see
+    // LeafRegistry::setDenseBox()); else collected in chunks of seeds, sorted and merged, and
+    // painted after.
     {
-        const size_t nChunks = std::min<size_t>(256, nSeeds);
-        std::vector<std::vector<Coord>> origins(nChunks);
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, nChunks), [&](const tbb::blocked_range<size_t>& r) {
-            for (size_t ch = r.begin(); ch < r.end(); ++ch) {
-                std::vector<Coord>& o = origins[ch];
+        std::vector<Coord> all;
+        Coord fLo(std::numeric_limits<int>::max()), fHi(std::numeric_limits<int>::min());
+        for (const SurfaceSeed& sd : model.seeds) {
+            const openvdb::Vec3d fi = xf.worldToIndex(openvdb::Vec3d(sd.foot.x, sd.foot.y, sd.foot.z));
+            for (int a = 0; a < 3; ++a) {
+                fLo[a] = std::min(fLo[a], int(std::floor(fi[a])));
+                fHi[a] = std::max(fHi[a], int(std::ceil(fi[a])));
+            }
+        }
+        const int pad = int(std::ceil(std::max(std::abs(tlo), std::abs(thi)))) + 6; // the reach, a cube's 4, rounding
+        const Coord bLo(fLo.x() - pad, fLo.y() - pad, fLo.z() - pad), bHi(fHi.x() + pad, fHi.y() + pad, fHi.z() + pad);
+        const int64_t cells = int64_t((bHi.x() >> 3) - (bLo.x() >> 3) + 1) * ((bHi.y() >> 3) - (bLo.y() >> 3) + 1) *
+                              ((bHi.z() >> 3) - (bLo.z() >> 3) + 1);
+        if (cells <= 16 * int64_t(grid.tree().leafCount()) + 4096) {
+            const int nx = (bHi.x() >> 3) - (bLo.x() >> 3) + 1, ny = (bHi.y() >> 3) - (bLo.y() >> 3) + 1,
+                      nz = (bHi.z() >> 3) - (bLo.z() >> 3) + 1;
+            const int ox = bLo.x() >> 3, oy = bLo.y() >> 3, oz = bLo.z() >> 3;
+            std::vector<std::atomic<std::atomic<uint64_t>*>> cellPaint(static_cast<size_t>(cells));
+            for (auto& c : cellPaint) c.store(nullptr, std::memory_order_relaxed);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
+                if (poll()) return;
                 Coord lastO(std::numeric_limits<int>::min());
-                for (size_t i = nSeeds * ch / nChunks; i < nSeeds * (ch + 1) / nChunks; ++i)
-                    forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d&) {
-                        for (int a = -1; a <= 1; a += 2)
-                            for (int b = -1; b <= 1; b += 2)
-                                for (int e = -1; e <= 1; e += 2) {
-                                    const Coord q(c.x() + a * rr, c.y() + b * rr, c.z() + e * rr);
+                std::atomic<uint64_t>* lastP = nullptr;
+                for (size_t i = r.begin(); i < r.end(); ++i)
+                    forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
+                        for (int a = -rr; a <= rr; ++a)
+                            for (int b = -rr; b <= rr; ++b)
+                                for (int e = -rr; e <= rr; ++e) {
+                                    const Coord q(c.x() + a, c.y() + b, c.z() + e);
                                     const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
-                                    if (oq != lastO) o.push_back(oq);
-                                    lastO = oq;
-                                    if (rr == 0) return;
+                                    if (oq != lastO) {
+                                        lastO = oq;
+                                        const int64_t k = (int64_t((oq.x() >> 3) - ox) * ny + ((oq.y() >> 3) - oy)) * nz + ((oq.z() >> 3) - oz);
+                                        std::atomic<std::atomic<uint64_t>*>& cp = cellPaint[size_t(k)];
+                                        lastP = cp.load(std::memory_order_acquire);
+                                        if (!lastP) {
+                                            std::atomic<uint64_t>* fresh = newPaint().release();
+                                            if (cp.compare_exchange_strong(lastP, fresh, std::memory_order_acq_rel)) lastP = fresh;
+                                            else delete[] fresh; // another thread's came first: lastP is it
+                                        }
+                                    }
+                                    paintVoxel(lastP, q, fi, i);
                                 }
                     });
-                std::sort(o.begin(), o.end());
-                o.erase(std::unique(o.begin(), o.end()), o.end());
+            });
+            for (size_t k = 0; k < size_t(cells); ++k)
+                if (cellPaint[k].load(std::memory_order_relaxed)) {
+                    const int z = int(k % nz), y = int((k / nz) % ny), x = int(k / (size_t(nz) * ny));
+                    all.emplace_back((x + ox) * 8, (y + oy) * 8, (z + oz) * 8);
+                }
+            // Every input leaf first (its voxels take seeds for the bound test), then the rays'.
+            model.reg.setDenseBox(Coord(ox * 8, oy * 8, oz * 8), Coord((ox + nx - 1) * 8, (oy + ny - 1) * 8, (oz + nz - 1) * 8));
+            for (auto it = grid.tree().cbeginLeaf(); it; ++it) model.reg.add(it->origin());
+            for (const Coord& o : all) model.reg.add(o);
+            paint.resize(model.reg.size());
+            for (size_t n = 0; n < paint.size(); ++n) {
+                const Coord& o = model.reg.origin(int32_t(n));
+                const int x = (o.x() >> 3) - ox, y = (o.y() >> 3) - oy, z = (o.z() >> 3) - oz;
+                std::atomic<uint64_t>* p = nullptr;
+                if (unsigned(x) < unsigned(nx) && unsigned(y) < unsigned(ny) && unsigned(z) < unsigned(nz))
+                    p = cellPaint[(size_t(x) * ny + y) * nz + z].load(std::memory_order_relaxed);
+                if (p) paint[n].reset(p);
+                else paint[n] = newPaint(); // an input leaf the rays do not reach
             }
-        });
-        std::vector<Coord> all;
-        for (auto& o : origins) all.insert(all.end(), o.begin(), o.end());
-        std::sort(all.begin(), all.end());
-        all.erase(std::unique(all.begin(), all.end()), all.end());
-        // Every input leaf too (its voxels take seeds for the bound test), then the rays'.
-        for (auto it = grid.tree().cbeginLeaf(); it; ++it) model.reg.add(it->origin());
-        for (const Coord& o : all) model.reg.add(o);
+            paintedAlready = true;
+        } else {
+            const size_t nChunks = std::min<size_t>(256, nSeeds);
+            std::vector<std::vector<Coord>> origins(nChunks);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, nChunks), [&](const tbb::blocked_range<size_t>& r) {
+                for (size_t ch = r.begin(); ch < r.end(); ++ch) {
+                    std::vector<Coord>& o = origins[ch];
+                    Coord lastO(std::numeric_limits<int>::min());
+                    for (size_t i = nSeeds * ch / nChunks; i < nSeeds * (ch + 1) / nChunks; ++i)
+                        forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d&) {
+                            for (int a = -1; a <= 1; a += 2)
+                                for (int b = -1; b <= 1; b += 2)
+                                    for (int e = -1; e <= 1; e += 2) {
+                                        const Coord q(c.x() + a * rr, c.y() + b * rr, c.z() + e * rr);
+                                        const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
+                                        if (oq != lastO) o.push_back(oq);
+                                        lastO = oq;
+                                        if (rr == 0) return;
+                                    }
+                        });
+                    std::sort(o.begin(), o.end());
+                    o.erase(std::unique(o.begin(), o.end()), o.end());
+                }
+            });
+            for (auto& o : origins) all.insert(all.end(), o.begin(), o.end());
+            std::sort(all.begin(), all.end());
+            all.erase(std::unique(all.begin(), all.end()), all.end());
+            // Every input leaf too (its voxels take seeds for the bound test), then the rays'.
+            for (auto it = grid.tree().cbeginLeaf(); it; ++it) model.reg.add(it->origin());
+            for (const Coord& o : all) model.reg.add(o);
+        }
     }
     const size_t nLeaves = model.reg.size();
-    // Paint: per voxel the smallest (|x − foot| as float bits, seed number).
-    constexpr uint64_t kNone = ~uint64_t(0);
-    std::vector<std::unique_ptr<std::atomic<uint64_t>[]>> paint(nLeaves);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t n = r.begin(); n < r.end(); ++n) {
-            paint[n].reset(new std::atomic<uint64_t>[512]);
-            for (int p = 0; p < 512; ++p) paint[n][p].store(kNone, std::memory_order_relaxed);
-        }
-    });
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
-        if (poll()) return;
-        Coord lastO(std::numeric_limits<int>::min());
-        int32_t lastN = -1;
-        for (size_t i = r.begin(); i < r.end(); ++i)
-            forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
-                for (int a = -rr; a <= rr; ++a)
-                    for (int b = -rr; b <= rr; ++b)
-                        for (int e = -rr; e <= rr; ++e) {
-                            const Coord q(c.x() + a, c.y() + b, c.z() + e);
-                            const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
-                            if (oq != lastO) {
-                                lastO = oq;
-                                lastN = model.reg.find(oq);
+    if (!paintedAlready) {
+        paint.resize(nLeaves);
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t n = r.begin(); n < r.end(); ++n) paint[n] = newPaint();
+        });
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
+            if (poll()) return;
+            Coord lastO(std::numeric_limits<int>::min());
+            int32_t lastN = -1;
+            for (size_t i = r.begin(); i < r.end(); ++i)
+                forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
+                    for (int a = -rr; a <= rr; ++a)
+                        for (int b = -rr; b <= rr; ++b)
+                            for (int e = -rr; e <= rr; ++e) {
+                                const Coord q(c.x() + a, c.y() + b, c.z() + e);
+                                const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
+                                if (oq != lastO) {
+                                    lastO = oq;
+                                    lastN = model.reg.find(oq);
+                                }
+                                if (lastN >= 0) paintVoxel(paint[lastN].get(), q, fi, i);
                             }
-                            if (lastN < 0) continue;
-                            const double dx = q.x() - fi.x(), dy = q.y() - fi.y(), dz = q.z() - fi.z();
-                            const float ub = float(std::sqrt(dx * dx + dy * dy + dz * dz) * vs);
-                            uint32_t bits;
-                            std::memcpy(&bits, &ub, 4);
-                            const uint64_t key = (uint64_t(bits) << 32) | uint64_t(i);
-                            std::atomic<uint64_t>& slot = paint[lastN][((q.x() & 7) << 6) | ((q.y() & 7) << 3) | (q.z() & 7)];
-                            uint64_t cur = slot.load(std::memory_order_relaxed);
-                            while (key < cur && !slot.compare_exchange_weak(cur, key, std::memory_order_relaxed)) {}
-                        }
-            });
-    });
+                });
+        });
+    }
     poll.check();
+}
+
+void scatterDistances(const openvdb::FloatGrid& grid, double lo, double hi, double exactLo, double exactHi,
+                      double keepLo, double keepHi, ScatterModel& model, const std::function<bool()>& interrupted)
+{
+    const double vs = grid.voxelSize()[0];
+    const float bgIn = grid.background();
+    const float bgNew = std::max(bgIn, float(std::max(std::abs(lo), std::abs(hi)) + vs));
+    const openvdb::math::Transform& xf = grid.transform();
+    constexpr uint64_t kNone = ScatterModel::kNone;
+    const auto& paint = model.paint;
+    const size_t nLeaves = model.reg.size();
+    Poller poll{interrupted};
 
     // Per voxel painted or next to one: the nearest seed by the models of its own and its face
     // neighbours' seeds; the new voxels' values (beyond the input's band, in [lo, hi] widened by a
     // voxel) into per-leaf lists, written after.
-    model.best.resize(nLeaves);
     model.dist.resize(nLeaves);
-    auto seedOf = [&](int32_t n, int x, int y, int z) -> int32_t {
-        uint64_t v;
-        if (((x | y | z) & ~7) == 0) {
-            v = paint[n][(x << 6) | (y << 3) | z].load(std::memory_order_relaxed);
-        } else {
-            const int64_t q = model.reg.at(n, x, y, z);
-            if (q < 0) return -1;
-            v = paint[q >> 9][q & 511].load(std::memory_order_relaxed);
-        }
-        return v == kNone ? -1 : int32_t(v & 0xffffffffu);
-    };
+    auto seedOf = [&](int32_t n, int x, int y, int z) { return model.paintSeedAt(n, x, y, z); };
     // The painted voxels as bits, dilated by one voxel (26 neighbours): the voxels to visit.
     std::vector<LeafBits> painted(nLeaves), visit;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
@@ -1333,15 +1430,12 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
     dilate26(model.reg, painted, visit);
     // A voxel whose own foot is nearer than this (world units) is out of the range (|D| ≤ that
     // foot's distance): the range lies on one side of the surface, two voxels of margin.
-    const double nearLimit = lo > 0 ? lo - vs : hi < 0 ? -hi - vs : 0.0;
+    const double nearLimit = lo > 0 ? keepLo : hi < 0 ? -keepHi : 0.0;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
         openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
         Interpolant f(grid.tree(), vs);
         for (size_t nn = r.begin(); nn < r.end(); ++nn) {
             const int32_t n = int32_t(nn);
-            model.best[n].reset(new int32_t[512]);
-            int32_t* bestOf = model.best[n].get();
-            std::fill(bestOf, bestOf + 512, -1);
             model.dist[n].reset(new float[512]);
             float* distOf = model.dist[n].get();
             std::fill(distOf, distOf + 512, std::numeric_limits<float>::quiet_NaN());
@@ -1359,7 +1453,7 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                 const bool inBand = inLeaf && inLeaf->isValueOn(pos);
                 if (inBand) {
                     const double v = inLeaf->getValue(pos);
-                    if (v < lo - vs || v > hi + vs) continue;
+                    if (v < keepLo || v > keepHi) continue;
                 } else if (nearLimit > 0) {
                     // Painted nearer than the range on either side (the rays' first voxels, which
                     // only make sure that such voxels are left out): no more to do.
@@ -1390,7 +1484,6 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                             }
                 if (nc == 0) continue;
                 if (inBand) {
-                    bestOf[pos] = cand[0];
                     distOf[pos] = inLeaf->getValue(pos);
                     continue;
                 }
@@ -1407,7 +1500,7 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                 ub = std::sqrt(ub);
                 const double sgn = (inLeaf ? inLeaf->getValue(pos) : tileValue) < 0 ? -1.0 : 1.0;
                 // Range test on the upper bound first where it decides (the near side's edge).
-                if ((sgn > 0 && ub < lo - 2 * vs) || (sgn < 0 && -ub > hi + 2 * vs)) continue;
+                if ((sgn > 0 && ub < keepLo) || (sgn < 0 && -ub > keepHi)) continue;
                 const bool exactHere = sgn * ub >= exactLo - 1.5 * vs && sgn * ub <= exactHi + 1.5 * vs;
                 double best = std::numeric_limits<double>::infinity();
                 int32_t bestS = -1;
@@ -1424,13 +1517,12 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
                 if (bestS < 0) {
                     // No model holds here: unless the nearest foot puts the voxel out of the range, the
                     // direct offset gives up (offsetByScatter's caller takes the projecting path).
-                    if (!(sgn > 0 ? ub < lo - vs : -ub > hi + vs)) model.failed = true;
+                    if (!(sgn > 0 ? ub < keepLo : -ub > keepHi)) model.failed = true;
                     continue;
                 }
-                bestOf[pos] = bestS;
                 double dist = best;
                 const double est = sgn * best;
-                if (est < lo - vs || est > hi + vs || !(best < double(bgNew))) continue;
+                if (est < keepLo || est > keepHi || !(best < double(bgNew))) continue;
                 if (est >= exactLo - 0.5 * vs && est <= exactHi + 0.5 * vs) {
                     bool refine = best > ub + 1e-4 * vs;
                     const glm::dvec3& fb = model.seeds[bestS].foot;
@@ -1452,13 +1544,154 @@ void extendBandScatter(const openvdb::FloatGrid& grid, double lo, double hi, dou
     poll.check();
 }
 
+/// Whether the ball of radius r ≥ 0 (world units) on one side of the surface (side = +1: outside,
+/// −1: inside) at every seed's foot meets the surface nowhere else, by the rays' paint
+/// (scatterPaint(), over a range of levels that covers side·r ± 2 voxels): for each seed the ball's
+/// centre y = foot + side·r·n must have distance r from the surface by every seed the rays leave
+/// around y (at the 25 voxels within two face steps of y's voxel: each of y's voxel and its six
+/// face neighbours with the seeds of its own face neighbours, or of its 26 where the rays left a
+/// gap, as a voxel's distance is modelled in scatterDistances()), to 5e-3 voxel: no such seed's
+/// foot is nearer to y than r (a point of the surface), nor its modelDistance(). Each of the
+/// seven voxels must have a seed (the rays paint every voxel they reach with the nearest foot, so
+/// a voxel next to y that is nearer to another part of the surface takes that part's seed). A
+/// seed of the same sheet near the foot (within r + 2 voxels, normals within 25°) is no other
+/// part: by the focal-point check of scatterPaint() (curvature × the rays' reach ≤ 0.5, the reach
+/// beyond r + 2 voxels) the sheet curves less than half as much as the ball within several times
+/// that distance of the foot, so it comes no nearer to y than the foot; its model would only
+/// bring its own error (6e-3 voxel seen 3 voxels inside a sphere of 25, from a seed 3.1 voxels
+/// away). Another part near y faces y, against the foot's normal by more than 25° (the walls of a
+/// gap or a thin part face each other). The points y are about one per voxel of the level set
+/// {D = side·r}, as dense as the voxels of the result. With `modelsAgree` (the offsets), the seeds
+/// of y's voxel and of its six face neighbours are tested even when of the same sheet: their
+/// models must put y at r to 5e-3 voxel, as the offsets' values are those models (an osculating
+/// circle that is off there, on a small or varying curvature, sends the offset to its exact
+/// fallback). Then every point of the surface lies on a ball of radius r on that side that meets
+/// the surface nowhere else: its distance along the normal is the distance up to r (the lower
+/// bound |c − D| of the distance to the level c = side·r is attained on the side facing the
+/// surface), and the opening (side −1) or the closing (+1) by r is the solid itself.
+bool ballClear(const openvdb::FloatGrid& grid, const ScatterModel& model, double r, int side, bool modelsAgree,
+               const std::function<bool()>& interrupted)
+{
+    const double vs = grid.voxelSize()[0], tol = 5e-3 * vs;
+    // A part of the surface nearer to y than where the rays start is not in the paint: the input's
+    // exact value at y's voxel c (within the band: |c − y| ≤ 0.87 voxel) shows it, D(y) ≤ |φ(c)| +
+    // |c − y| < r, when r exceeds that start by two such steps (else this cannot tell).
+    if (model.rayStart > 0 && !(model.rayStart + 1.75 * vs + tol < r)) return false;
+    const size_t nSeeds = model.seeds.size();
+    std::atomic<bool> clear{true};
+    Poller poll{interrupted};
+    static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+    const double near2 = (r + 2 * vs) * (r + 2 * vs), far2 = (r - tol) * (r - tol);
+    // The voxels within two face steps of the origin, and for each of the seven of kOff the bits of
+    // those within one face step of it.
+    int kBall[25][3];
+    bool kNear[25];
+    uint32_t kReach[7] = {};
+    {
+        int k = 0;
+        for (int a = -2; a <= 2; ++a)
+            for (int b = -2; b <= 2; ++b)
+                for (int c = -2; c <= 2; ++c)
+                    if (std::abs(a) + std::abs(b) + std::abs(c) <= 2) {
+                        kBall[k][0] = a;
+                        kBall[k][1] = b;
+                        kBall[k][2] = c;
+                        kNear[k] = std::abs(a) + std::abs(b) + std::abs(c) <= 1;
+                        for (int o = 0; o < 7; ++o)
+                            if (std::abs(a - kOff[o][0]) + std::abs(b - kOff[o][1]) + std::abs(c - kOff[o][2]) <= 1)
+                                kReach[o] |= 1u << k;
+                        ++k;
+                    }
+    }
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 256), [&](const tbb::blocked_range<size_t>& range) {
+        if (poll()) return;
+        openvdb::tree::ValueAccessor<const TreeT> acc(grid.tree());
+        Coord lastO(std::numeric_limits<int>::min());
+        int32_t n = -1;
+        for (size_t i = range.begin(); i < range.end() && clear.load(std::memory_order_relaxed); ++i) {
+            const SurfaceSeed& sd = model.seeds[i];
+            const glm::dvec3 y = sd.foot + (side * r) * sd.normal;
+            const glm::dvec3 yi = model.worldToIndex(y);
+            const Coord c(int(std::floor(yi.x + 0.5)), int(std::floor(yi.y + 0.5)), int(std::floor(yi.z + 0.5)));
+            const Coord o(c.x() & ~7, c.y() & ~7, c.z() & ~7);
+            if (o != lastO) {
+                lastO = o;
+                n = model.reg.find(o);
+            }
+            if (n < 0) {
+                clear = false;
+                break;
+            }
+            // y's voxel on the other side of the surface (inside another part: the rays of a
+            // side do not paint the other side's depths), or nearer to it than the rays start.
+            float v;
+            const bool active = acc.probeValue(c, v);
+            if (side * v < 0 || (active && model.rayStart > 0 &&
+                                 std::abs(double(v)) + glm::length((yi - glm::dvec3(c.x(), c.y(), c.z())) * vs) < r - tol)) {
+                clear = false;
+                break;
+            }
+            const int lx = c.x() - o.x(), ly = c.y() - o.y(), lz = c.z() - o.z();
+            // The seeds around y, each tested where it is met (a seed met again is tested again:
+            // cheaper than looking it up; most are of the same sheet, rejected at once). The seed's
+            // own model puts y at r exactly.
+            bool ok = true;
+            auto test = [&](int32_t sj, bool near) {
+                if (sj == int32_t(i)) return;
+                const SurfaceSeed& other = model.seeds[sj];
+                const glm::dvec3 df = other.foot - sd.foot;
+                if (!(modelsAgree && near) && glm::dot(df, df) < near2 && glm::dot(other.normal, sd.normal) > 0.9)
+                    return; // the same sheet
+                const glm::dvec3 dy = y - other.foot;
+                // Nearer than r − 5e-3 voxel by another seed's foot or model: the ball meets the
+                // surface there (a NaN model: y is beyond its circle's centre, not y's nearest).
+                if (glm::dot(dy, dy) < far2 || side * modelDistance(other, y) < r - tol) ok = false;
+            };
+            // The 25 voxels within two face steps of y's voxel, each tested once; bit k of
+            // `painted` for the k-th of kBall. Each of the seven voxels is reached when a voxel of
+            // its own face stencil is painted (kReach: the bits of those), else by its 26.
+            uint32_t painted = 0;
+            for (int k = 0; k < 25; ++k) {
+                const int32_t sj = model.paintSeedAt(n, lx + kBall[k][0], ly + kBall[k][1], lz + kBall[k][2]);
+                if (sj < 0) continue;
+                painted |= 1u << k;
+                test(sj, kNear[k]);
+            }
+            for (int a = 0; a < 7 && ok; ++a) {
+                if (painted & kReach[a]) continue;
+                const int x = lx + kOff[a][0], yy = ly + kOff[a][1], z = lz + kOff[a][2];
+                bool reached = false;
+                for (int p = -1; p <= 1; ++p)
+                    for (int q = -1; q <= 1; ++q)
+                        for (int e = -1; e <= 1; ++e) {
+                            if (std::abs(p) + std::abs(q) + std::abs(e) < 2) continue; // the face stencil: none
+                            const int32_t sj = model.paintSeedAt(n, x + p, yy + q, z + e);
+                            if (sj < 0) continue;
+                            reached = true;
+                            test(sj, false);
+                        }
+                if (!reached) ok = false; // not reached by the rays
+            }
+            if (!ok) {
+                clear = false;
+                break;
+            }
+        }
+    });
+    poll.check();
+    return clear;
+}
+
 /// The offset by d of an exact grid (no analytic field) straight from the scatter model, with a
 /// band of wBelow voxels inside the new surface and wAbove outside (background: the larger): the
-/// distances D to the input surface in [d − wBelow, d + wAbove] (extendBandScatter(), exact in the
-/// input's band), then on the side facing away from the input surface D − d as it is, on the
-/// other side D − d where the seeds confirm the lower bound (lowerBoundAttainedByModel()); the
-/// signs elsewhere by flood fill. Null where some voxel's bound is not confirmed (near creases of
-/// the new surface): the caller then takes the projecting path (covered(), distanceToLevels()).
+/// distances D to the input surface in [d − wBelow, d + wAbove] (scatterPaint(),
+/// scatterDistances(), exact in the input's band), D − d as it is on both sides of the new
+/// surface once the paint shows that the ball of radius |d| at every seed's foot on the grown
+/// side meets the surface nowhere else and the models around its centre agree (ballClear(): then
+/// the lower bound |D − d| on the side facing the input surface is attained, along the ray
+/// through the voxel's foot); the signs elsewhere by flood fill. Null where the ball test or the
+/// model fails (near creases of the new surface, focal points): the caller then takes the
+/// projecting path (covered(), distanceToLevels()).
 openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d, double wBelow, double wAbove,
                                         const LevelSetOpSettings& s)
 {
@@ -1466,39 +1699,32 @@ openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d
     const float bg = bandBackground(vs, std::max(wBelow, wAbove));
     const double lo = d - wBelow * vs, hi = d + wAbove * vs;
     ScatterModel model;
-    extendBandScatter(grid, lo, hi, lo, hi, model, s.interrupted);
+    scatterPaint(grid, lo, hi, model, s.interrupted);
+    if (model.failed) return nullptr;
+    // The lower bound |d − D| on the side facing the input surface is attained where the ball of
+    // radius |d| on the grown side touches the surface at the foot only (see ballClear()).
+    if (d != 0 && !ballClear(grid, model, std::abs(d), d > 0 ? 1 : -1, true, s.interrupted)) return nullptr;
+    // Only the distances the result keeps (|D − d| < bg, within a voxel beyond [lo, hi]).
+    scatterDistances(grid, lo, hi, lo, hi, std::max(lo - vs, d - double(bg)), std::min(hi + vs, d + double(bg)), model,
+                     s.interrupted);
     if (model.failed) return nullptr;
     const size_t nLeaves = model.reg.size();
     Poller poll{s.interrupted};
-    std::atomic<bool> failed{false};
     std::vector<std::vector<std::pair<uint16_t, float>>> values(nLeaves);
-    const openvdb::math::Transform& xf = grid.transform();
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t nn = r.begin(); nn < r.end(); ++nn) {
-            const int32_t n = int32_t(nn);
-            if (failed.load(std::memory_order_relaxed) || poll()) continue;
+        for (size_t n = r.begin(); n < r.end(); ++n) {
+            if (poll()) continue;
             const float* D = model.dist[n].get();
-            const Coord origin = model.reg.origin(n);
-            const glm::dvec3 wo = worldOf(xf, origin);
             for (int pos = 0; pos < 512; ++pos) {
                 const double v = D[pos];
                 if (!std::isfinite(v)) continue;
                 const double e = v - d;
                 if (!(std::abs(e) < double(bg))) continue;
-                if (!(e * d > 0)) { // the lower-bound side
-                    const int x = pos >> 6, y = (pos >> 3) & 7, z = pos & 7;
-                    const glm::dvec3 p = wo + vs * glm::dvec3(x, y, z);
-                    if (!lowerBoundAttainedByModel(model, n, origin, x, y, z, p, v, d, vs)) {
-                        failed = true;
-                        break;
-                    }
-                }
                 values[n].emplace_back(uint16_t(pos), float(e));
             }
         }
     });
     poll.check();
-    if (failed) return nullptr;
     openvdb::FloatGrid::Ptr out = grid.copyWithNewTree();
     out->setTree(std::make_shared<TreeT>(bg));
     std::vector<LeafT*> outLeaf(nLeaves, nullptr);
@@ -1573,82 +1799,21 @@ openvdb::FloatGrid::Ptr shellLevelSet(const openvdb::FloatGrid& grid, double t, 
 
 namespace {
 /// Whether a ball of radius r rolls freely along the whole surface of an exact grid on one side
-/// (side = −1: inside, as the opening needs; +1: outside, the closing): every seed's ray from its
-/// foot into that side is clear for r. The seeds and the model are extendBandScatter()'s over the
-/// levels r − 2.5 to r + 1.5 voxels on that side; for each seed the point y = foot + side·r·n
-/// must have distance r from the surface by the models of the seeds of y's voxel and of its six
-/// face neighbours (within 1.7 voxels of y: all in that range; the seed's own model puts y there
-/// exactly), to 5e-3 voxel as lowerBoundAttainedByModel(): no other part of the surface is nearer
-/// to y (the seeds of the same sheet near the foot are left out, see below). Each of the seven
-/// voxels must have a seed: the model leaves none to a voxel nearer to
-/// the surface than the range (its rays paint every voxel with the nearest foot, so a voxel next
-/// to y that is nearer to another part of the surface takes that part's seed, or none). (The
-/// points y are as dense on the level set {D = side·r} as those of the offsets' per-voxel test,
-/// about one per voxel.) Then
-/// every point of the surface lies on a ball of radius r on that side that meets the surface
-/// nowhere else, so the opening (erosion, then dilation) or the closing (the reverse) is the solid
-/// itself, and its distance the input's own. False where the model does not hold (focal points
-/// within r + 3 voxels, creases, a seed's y in no voxel of the model): the two stages decide.
+/// (side = −1: inside, as the opening needs; +1: outside, the closing): ballClear() on the paint of
+/// scatterPaint() over the levels r − 2.5 to r + 1.5 voxels on that side (the seeds of the same
+/// sheet near the foot left out: see there). Then every point of the surface lies on a ball of
+/// radius r on that side that meets the surface nowhere else, so the opening (erosion, then
+/// dilation) or the closing (the reverse) is the solid itself, and its distance the input's own.
+/// False where the model does not hold (focal points within r + 2 voxels, another part of the
+/// surface or a seedless voxel around a ball's centre): the two stages decide.
 bool ballRollsFreely(const openvdb::FloatGrid& grid, double r, int side, const std::function<bool()>& interrupted)
 {
     const double vs = grid.voxelSize()[0];
     const double lo = side < 0 ? -r - 1.5 * vs : r - 2.5 * vs, hi = side < 0 ? -r + 2.5 * vs : r + 1.5 * vs;
     ScatterModel model;
-    extendBandScatter(grid, lo, hi, lo, hi, model, interrupted);
+    scatterPaint(grid, lo, hi, model, interrupted);
     if (model.failed) return false;
-    const size_t nSeeds = model.seeds.size();
-    std::atomic<bool> clear{true};
-    Poller poll{interrupted};
-    static constexpr int kOff[7][3] = {{0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
-    const double near2 = (r + 2 * vs) * (r + 2 * vs);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 256), [&](const tbb::blocked_range<size_t>& range) {
-        if (poll()) return;
-        Coord lastO(std::numeric_limits<int>::min());
-        int32_t n = -1;
-        for (size_t i = range.begin(); i < range.end() && clear.load(std::memory_order_relaxed); ++i) {
-            const SurfaceSeed& sd = model.seeds[i];
-            const glm::dvec3 y = sd.foot + (side * r) * sd.normal;
-            const glm::dvec3 yi = model.worldToIndex(y);
-            const Coord c(int(std::floor(yi.x + 0.5)), int(std::floor(yi.y + 0.5)), int(std::floor(yi.z + 0.5)));
-            const Coord o(c.x() & ~7, c.y() & ~7, c.z() & ~7);
-            if (o != lastO) {
-                lastO = o;
-                n = model.reg.find(o);
-            }
-            if (n < 0) {
-                clear = false;
-                break;
-            }
-            int32_t seen[8] = {int32_t(i)};
-            int nSeen = 1;
-            const int lx = c.x() - o.x(), ly = c.y() - o.y(), lz = c.z() - o.z();
-            for (const auto& off : kOff) {
-                const int32_t sj = model.seedAt(n, lx + off[0], ly + off[1], lz + off[2]);
-                if (sj < 0) { // nearer to the surface than the range, or not reached
-                    clear = false;
-                    break;
-                }
-                if (containsSeed(seen, nSeen, sj)) continue;
-                seen[nSeen++] = sj;
-                // A seed of the same sheet near the foot (within r + 2 voxels, normals within 25°)
-                // is no other part: by the focal-point check (curvature × (r + 2 voxels) ≤ 0.5
-                // everywhere) the sheet curves less than half as much as the ball within several
-                // times that distance of the foot, so it comes no nearer to y than the foot; its
-                // model would only bring its own error (6e-3 voxel seen 3 voxels inside a sphere of
-                // 25, from a seed 3.1 voxels away). Another part near y faces y, against the foot's
-                // normal by more than 25° (the walls of a gap or a thin part face each other).
-                const SurfaceSeed& other = model.seeds[sj];
-                const glm::dvec3 df = other.foot - sd.foot;
-                if (glm::dot(df, df) < near2 && glm::dot(other.normal, sd.normal) > 0.9) continue;
-                // Nearer than r − 5e-3 voxel by another seed's model: the ball meets the surface there.
-                if (side * modelDistance(other, y) < r - 5e-3 * vs) { // NaN: not y's nearest
-                    clear = false;
-                    break;
-                }
-            }
-        }
-    });
-    poll.check();
+    const bool clear = ballClear(grid, model, r, side, false, interrupted);
     return clear;
 }
 
