@@ -20,14 +20,17 @@
 // the result-band voxels along its normal ray with |x − foot| (an atomic minimum: the same result
 // in any thread order), and each painted voxel takes the smallest osculating-circle distance over
 // its own and its neighbours' seeds, projected onto φ̃ only where nearby seeds disagree; only the
-// result's band is computed. It falls back to the layered extension below wherever its model
-// does not hold (curvature × reach above 0.5, a voxel no seed reaches, a lower bound not confirmed
-// to 5e-3 voxel: creases); a voxel whose projection fails (φ̃'s gradient vanishing between two
-// surfaces) takes the nearest foot of its neighbours within 3 voxels and projects from there.
-// Opening and closing of a grid first ask whether a ball of radius r rolls freely along the whole
-// surface on the side the first stage grows into (each seed's point r along its normal checked
-// against the models of the seeds around it); if it does, the shape is its own opening (closing)
-// and the input's distances are the result, else the two stages run. Where the band must reach
+// result's band is computed. Its lower bounds (the side facing the input surface) are confirmed
+// once per seed rather than per voxel: the ball of radius |d| on the grown side at each seed's
+// foot must meet the surface nowhere else, by the feet and models the rays left around its centre
+// (then every point of that side lies on such a ball, and D − d is the distance). It falls back
+// to the layered extension below wherever its model does not hold (curvature × reach above 0.5,
+// a voxel no seed reaches, a ball not clear to 5e-3 voxel: creases, gaps); a voxel whose
+// projection fails (φ̃'s gradient vanishing between two surfaces) takes the nearest foot of its
+// neighbours within 3 voxels and projects from there. Opening and closing of a grid first ask
+// the same of the ball of radius r on the side the first stage grows into, from the seeds and
+// the rays' paint alone; if it rolls freely along the whole surface, the shape is its own opening
+// (closing) and the input's distances are the result, else the two stages run. Where the band must reach
 // beyond the input's it is extended first:
 // the feet of the voxels near the surface are carried outward from the frontier of the last
 // layer only (26 neighbours), the layers ordered by distance, each new voxel's foot refined on
