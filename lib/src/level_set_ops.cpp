@@ -1270,6 +1270,29 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
     };
     auto& paint = model.paint;
     bool paintedAlready = false;
+    // Paints the samples of every seed's ray; leafPaintOf(origin) gives the paint of the leaf at
+    // that origin (null: not painted), asked once per run of samples in one leaf.
+    auto paintRays = [&](auto&& leafPaintOf) {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
+            if (poll()) return;
+            Coord lastO(std::numeric_limits<int>::min());
+            std::atomic<uint64_t>* lastP = nullptr;
+            for (size_t i = r.begin(); i < r.end(); ++i)
+                forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
+                    for (int a = -rr; a <= rr; ++a)
+                        for (int b = -rr; b <= rr; ++b)
+                            for (int e = -rr; e <= rr; ++e) {
+                                const Coord q(c.x() + a, c.y() + b, c.z() + e);
+                                const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
+                                if (oq != lastO) {
+                                    lastO = oq;
+                                    lastP = leafPaintOf(oq);
+                                }
+                                if (lastP) paintVoxel(lastP, q, fi, i);
+                            }
+                });
+        });
+    };
     // The leaves the rays reach, registered serially in the order of their origins (x, y, z):
     // where the box of the feet widened by the rays' reach has few leaf cells (16 per input leaf:
     // a pointer each, 128 bytes per input leaf of 2 KiB or more), painted in one pass with a leaf's paint
@@ -1296,31 +1319,16 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
             const int ox = bLo.x() >> 3, oy = bLo.y() >> 3, oz = bLo.z() >> 3;
             std::vector<std::atomic<std::atomic<uint64_t>*>> cellPaint(static_cast<size_t>(cells));
             for (auto& c : cellPaint) c.store(nullptr, std::memory_order_relaxed);
-            tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
-                if (poll()) return;
-                Coord lastO(std::numeric_limits<int>::min());
-                std::atomic<uint64_t>* lastP = nullptr;
-                for (size_t i = r.begin(); i < r.end(); ++i)
-                    forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
-                        for (int a = -rr; a <= rr; ++a)
-                            for (int b = -rr; b <= rr; ++b)
-                                for (int e = -rr; e <= rr; ++e) {
-                                    const Coord q(c.x() + a, c.y() + b, c.z() + e);
-                                    const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
-                                    if (oq != lastO) {
-                                        lastO = oq;
-                                        const int64_t k = (int64_t((oq.x() >> 3) - ox) * ny + ((oq.y() >> 3) - oy)) * nz + ((oq.z() >> 3) - oz);
-                                        std::atomic<std::atomic<uint64_t>*>& cp = cellPaint[size_t(k)];
-                                        lastP = cp.load(std::memory_order_acquire);
-                                        if (!lastP) {
-                                            std::atomic<uint64_t>* fresh = newPaint().release();
-                                            if (cp.compare_exchange_strong(lastP, fresh, std::memory_order_acq_rel)) lastP = fresh;
-                                            else delete[] fresh; // another thread's came first: lastP is it
-                                        }
-                                    }
-                                    paintVoxel(lastP, q, fi, i);
-                                }
-                    });
+            paintRays([&](const Coord& oq) {
+                const int64_t k = (int64_t((oq.x() >> 3) - ox) * ny + ((oq.y() >> 3) - oy)) * nz + ((oq.z() >> 3) - oz);
+                std::atomic<std::atomic<uint64_t>*>& cp = cellPaint[size_t(k)];
+                std::atomic<uint64_t>* p = cp.load(std::memory_order_acquire);
+                if (!p) {
+                    std::atomic<uint64_t>* fresh = newPaint().release();
+                    if (cp.compare_exchange_strong(p, fresh, std::memory_order_acq_rel)) p = fresh;
+                    else delete[] fresh; // another thread's came first: p is it
+                }
+                return p;
             });
             for (size_t k = 0; k < size_t(cells); ++k)
                 if (cellPaint[k].load(std::memory_order_relaxed)) {
@@ -1379,24 +1387,9 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
         tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
             for (size_t n = r.begin(); n < r.end(); ++n) paint[n] = newPaint();
         });
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, nSeeds, 64), [&](const tbb::blocked_range<size_t>& r) {
-            if (poll()) return;
-            Coord lastO(std::numeric_limits<int>::min());
-            int32_t lastN = -1;
-            for (size_t i = r.begin(); i < r.end(); ++i)
-                forRay(i, [&](const Coord& c, int rr, const openvdb::Vec3d& fi) {
-                    for (int a = -rr; a <= rr; ++a)
-                        for (int b = -rr; b <= rr; ++b)
-                            for (int e = -rr; e <= rr; ++e) {
-                                const Coord q(c.x() + a, c.y() + b, c.z() + e);
-                                const Coord oq(q.x() & ~7, q.y() & ~7, q.z() & ~7);
-                                if (oq != lastO) {
-                                    lastO = oq;
-                                    lastN = model.reg.find(oq);
-                                }
-                                if (lastN >= 0) paintVoxel(paint[lastN].get(), q, fi, i);
-                            }
-                });
+        paintRays([&](const Coord& oq) -> std::atomic<uint64_t>* {
+            const int32_t n = model.reg.find(oq);
+            return n < 0 ? nullptr : paint[size_t(n)].get();
         });
     }
     poll.check();
