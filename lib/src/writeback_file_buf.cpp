@@ -68,18 +68,14 @@ bool WritebackFileBuf::writeAt(const char* s, std::size_t n)
 
 void WritebackFileBuf::startWriteback()
 {
-#ifdef SYNC_FILE_RANGE_WRITE
-    // Advice only: nothing is waited for and a failure is ignored (fsync still makes it durable).
     // Whole steps only: the partly written last one would be queued again with its next bytes.
     const std::uint64_t upTo = mHigh / kWritebackStep * kWritebackStep;
     if (upTo <= mQueued) return;
+#ifdef SYNC_FILE_RANGE_WRITE
+    // Advice only: nothing is waited for and a failure is ignored (fsync still makes it durable).
     (void)::sync_file_range(mFd, off_t(mQueued), off_t(upTo - mQueued), SYNC_FILE_RANGE_WRITE);
-    mQueued = upTo;
-#else
-    const std::uint64_t upTo = mHigh / kWritebackStep * kWritebackStep;
-    if (upTo <= mQueued) return;
-    mQueued = upTo;
 #endif
+    mQueued = upTo;
     {
         std::lock_guard<std::mutex> lock(mMutex);
         mWanted = mQueued;
