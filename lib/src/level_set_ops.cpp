@@ -1317,11 +1317,16 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
             const int nx = (bHi.x() >> 3) - (bLo.x() >> 3) + 1, ny = (bHi.y() >> 3) - (bLo.y() >> 3) + 1,
                       nz = (bHi.z() >> 3) - (bLo.z() >> 3) + 1;
             const int ox = bLo.x() >> 3, oy = bLo.y() >> 3, oz = bLo.z() >> 3;
+            // The cell of the leaf at origin o in the box, −1 outside it.
+            const auto cellOf = [&](const Coord& o) -> int64_t {
+                const int x = (o.x() >> 3) - ox, y = (o.y() >> 3) - oy, z = (o.z() >> 3) - oz;
+                if (unsigned(x) >= unsigned(nx) || unsigned(y) >= unsigned(ny) || unsigned(z) >= unsigned(nz)) return -1;
+                return (int64_t(x) * ny + y) * nz + z;
+            };
             std::vector<std::atomic<std::atomic<uint64_t>*>> cellPaint(static_cast<size_t>(cells));
             for (auto& c : cellPaint) c.store(nullptr, std::memory_order_relaxed);
             paintRays([&](const Coord& oq) {
-                const int64_t k = (int64_t((oq.x() >> 3) - ox) * ny + ((oq.y() >> 3) - oy)) * nz + ((oq.z() >> 3) - oz);
-                std::atomic<std::atomic<uint64_t>*>& cp = cellPaint[size_t(k)];
+                std::atomic<std::atomic<uint64_t>*>& cp = cellPaint[size_t(cellOf(oq))]; // (the box holds every ray)
                 std::atomic<uint64_t>* p = cp.load(std::memory_order_acquire);
                 if (!p) {
                     std::atomic<uint64_t>* fresh = newPaint().release();
@@ -1341,11 +1346,8 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
             for (const Coord& o : all) model.reg.add(o);
             paint.resize(model.reg.size());
             for (size_t n = 0; n < paint.size(); ++n) {
-                const Coord& o = model.reg.origin(int32_t(n));
-                const int x = (o.x() >> 3) - ox, y = (o.y() >> 3) - oy, z = (o.z() >> 3) - oz;
-                std::atomic<uint64_t>* p = nullptr;
-                if (unsigned(x) < unsigned(nx) && unsigned(y) < unsigned(ny) && unsigned(z) < unsigned(nz))
-                    p = cellPaint[(size_t(x) * ny + y) * nz + z].load(std::memory_order_relaxed);
+                const int64_t k = cellOf(model.reg.origin(int32_t(n)));
+                std::atomic<uint64_t>* p = k < 0 ? nullptr : cellPaint[size_t(k)].load(std::memory_order_relaxed);
                 if (p) paint[n].reset(p);
                 else paint[n] = newPaint(); // an input leaf the rays do not reach
             }
@@ -1805,9 +1807,7 @@ bool ballRollsFreely(const openvdb::FloatGrid& grid, double r, int side, const s
     const double lo = side < 0 ? -r - 1.5 * vs : r - 2.5 * vs, hi = side < 0 ? -r + 2.5 * vs : r + 1.5 * vs;
     ScatterModel model;
     scatterPaint(grid, lo, hi, model, interrupted);
-    if (model.failed) return false;
-    const bool clear = ballClear(grid, model, r, side, false, interrupted);
-    return clear;
+    return !model.failed && ballClear(grid, model, r, side, false, interrupted);
 }
 
 openvdb::FloatGrid::Ptr twoStage(const openvdb::FloatGrid& grid, double first, const LevelSetOpSettings& s)
@@ -2016,15 +2016,13 @@ void growBandUpwind(openvdb::FloatGrid& g, int layers, float bg, Poller& poll)
         // same layer). A second such pass changed 84 % of the voxels again but the smoothing's
         // result hardly (the r = 0.5 sphere at 1/100: mean ||∇φ| − 1| 0.000599 → 0.000612 for
         // mean:2, 0.000659 → 0.000643 for gaussian:2) at a third of the cost.
-        for (int pass = 1; pass < 2; ++pass) {
-            forLeaves([&](int32_t n) {
-                if (members[n].empty() || poll()) return;
-                const float* d = dataOf[n];
-                for (auto& [pos, u] : members[n]) u = std::min(float(update(n, pos, true)), std::abs(d[pos]));
-            });
-            poll.check();
-            commit();
-        }
+        forLeaves([&](int32_t n) {
+            if (members[n].empty() || poll()) return;
+            const float* d = dataOf[n];
+            for (auto& [pos, u] : members[n]) u = std::min(float(update(n, pos, true)), std::abs(d[pos]));
+        });
+        poll.check();
+        commit();
         // The layer's voxels become known (active); those that reach bg stay unreached
         // (inactive at ±bg) and are not read by the next layers.
         forLeaves([&](int32_t n) {
