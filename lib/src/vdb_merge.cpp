@@ -546,13 +546,13 @@ void writeLeafBuffersConsuming(const openvdb::FloatGrid& grid, std::ostream& os,
     constexpr std::size_t kBatchLeaves = 16384; // (a wave of the leaf writer)
     auto& tree = const_cast<Tree&>(grid.tree());
     const float bg = tree.background();
-    std::vector<openvdb::Coord> slots;
-    for (auto it = tree.root().cbeginChildOn(); it; ++it) slots.push_back(it->origin());
-    for (const openvdb::Coord& slot : slots) {
-        std::vector<openvdb::Coord> nodes;
-        for (auto it = tree.root().cbeginChildOn(); it; ++it)
-            if (it->origin() == slot)
-                for (auto c = it->cbeginChildOn(); c; ++c) nodes.push_back(c->origin());
+    // Each root child's origin and its 128³ nodes' origins, listed before any is taken out.
+    std::vector<std::pair<openvdb::Coord, std::vector<openvdb::Coord>>> slots;
+    for (auto it = tree.root().cbeginChildOn(); it; ++it) {
+        slots.emplace_back(it->origin(), std::vector<openvdb::Coord>());
+        for (auto c = it->cbeginChildOn(); c; ++c) slots.back().second.push_back(c->origin());
+    }
+    for (const auto& [slot, nodes] : slots) {
         std::size_t at = 0;
         while (at < nodes.size()) {
             openvdb::FloatGrid::Ptr batch = openvdb::FloatGrid::create(bg);
