@@ -517,6 +517,13 @@ private:
     std::vector<double> mValues;
 };
 
+/// `lskit: error: RANKS: ` before every line of a message from those ranks (rank 0 reports them).
+void printRankError(const std::string& ranks, const std::string& message)
+{
+    std::istringstream lines(message);
+    for (std::string line; std::getline(lines, line);) std::cerr << "lskit: error: " << ranks << ": " << line << "\n";
+}
+
 /// mpirun -np N lskit build (issue 18): rank r builds piece r of N (shard.h) and writes it in two
 /// parts (vdb_merge.h SplitPiece): its head (the topology, a few percent of the bytes), which
 /// every rank sends to rank 0 once all have succeeded, then its leaves. Rank 0 writes the one
@@ -593,10 +600,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
     timeline.mark("agree");
     if (agreed.code != 0) {
         if (world.rank == 0) {
-            for (const auto& [ranks, m] : agreed.messages) {
-                std::istringstream lines(m);
-                for (std::string line; std::getline(lines, line);) std::cerr << "lskit: error: " << ranks << ": " << line << "\n";
-            }
+            for (const auto& [ranks, m] : agreed.messages) printRankError(ranks, m);
             std::cerr << "lskit: nothing written: " << (agreed.messages.size() == 1 ? agreed.messages.front().first : "several ranks")
                       << " failed\n";
         }
@@ -678,8 +682,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         setPendingTempFile("");
         othersDone(e.code);
         const std::string ranks = "rank " + std::to_string(e.rank) + " of " + std::to_string(world.size);
-        std::istringstream lines(e.what());
-        for (std::string line; std::getline(lines, line);) std::cerr << "lskit: error: " << ranks << ": " << line << "\n";
+        printRankError(ranks, e.what());
         std::cerr << "lskit: nothing written: " << ranks << " failed\n";
         return e.code;
     } catch (...) {

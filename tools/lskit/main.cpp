@@ -57,7 +57,8 @@ void keepUntilExit(std::shared_ptr<const void> p)
 {
     // Never destroyed (nor reported as a leak: reachable from this pointer until the end).
     static auto* kept = new std::vector<std::shared_ptr<const void>>;
-    std::lock_guard<std::mutex> lock(gTempMutex);
+    static std::mutex keptMutex;
+    std::lock_guard<std::mutex> lock(keptMutex);
     kept->push_back(std::move(p));
 }
 
