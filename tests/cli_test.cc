@@ -71,16 +71,22 @@ TEST(Cli, VersionPrintsLskitAndExitsZero)
 // --version names the allocator the executable runs on. Built with jemalloc (LSKIT_JEMALLOC), it is
 // jemalloc's own report of its options: transparent huge pages must be on (tools/lskit/allocator.cpp's
 // malloc_conf reached jemalloc), and MALLOC_CONF in the environment overrides them as jemalloc(3) says.
+// Every arena was given its large first mapping (useHugePageExtents()), unless LSKIT_NO_HUGE_EXTENTS=1
+// asks for jemalloc's own growth.
 TEST(Cli, VersionNamesTheAllocatorAndItsHugePages)
 {
     const auto r = runCli({"--version"});
     ASSERT_EQ(r.exitCode, 0) << describe(r);
     if (contains(r.out, "allocator: jemalloc ")) {
-        EXPECT_TRUE(contains(r.out, "(thp: always)")) << describe(r);
+        EXPECT_TRUE(contains(r.out, "(thp: always; arenas: each started on one 32 MiB mapping)")) << describe(r);
         ::setenv("MALLOC_CONF", "thp:never", 1);
         const auto over = runCli({"--version"});
         ::unsetenv("MALLOC_CONF");
-        EXPECT_TRUE(contains(over.out, "(thp: never)")) << describe(over);
+        EXPECT_TRUE(contains(over.out, "(thp: never;")) << describe(over);
+        ::setenv("LSKIT_NO_HUGE_EXTENTS", "1", 1);
+        const auto own = runCli({"--version"});
+        ::unsetenv("LSKIT_NO_HUGE_EXTENTS");
+        EXPECT_TRUE(contains(own.out, "arenas: jemalloc's own growth)")) << describe(own);
     } else {
         EXPECT_TRUE(contains(r.out, "allocator: the system's malloc")) << describe(r);
     }

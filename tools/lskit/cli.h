@@ -78,6 +78,10 @@ std::string formatNumber(double v);
 /// Which malloc this executable runs on and how, for --version: "jemalloc 5.3.0-0-g… (thp: always)"
 /// or "the system's malloc" (defined in allocator.cpp).
 std::string allocatorDescription();
+/// With jemalloc: gives each arena one large first mapping, so that what it allocates first is
+/// backed by whole huge pages, not 4 KiB pages at the edges of small mappings (allocator.cpp).
+/// Call first in main().
+void primeArenas();
 /// Returns the memory freed so far to the system (jemalloc keeps freed pages for reuse for a few
 /// seconds, glibc at the top of its heaps): between the pieces of an out-of-core build, so that
 /// the next piece's peak does not sit on the last one's leftovers. Defined in allocator.cpp.

@@ -146,6 +146,7 @@ int interruptedExit()
 int main(int argc, char** argv)
 {
     using namespace lskit::cli;
+    primeArenas();
     CLI::App app{"lskit — exact sparse narrow-band level sets from JSON scenes of implicit shapes, on OpenVDB"};
     app.require_subcommand(1);
     // (A callback: the allocator is asked only when --version is given, not at every start.)
