@@ -195,12 +195,16 @@ TEST(LevelSetOps, DilationBetweenTwoSpheresIsExactOnTheirPlaneOfSymmetry)
         EXPECT_NEAR(acc.getValue(openvdb::Coord(0, j, 0)) / 0.02, (j * 0.02 - circle + 0.06) / 0.02, 0.1) << "(0, " << j << ", 0), voxels";
 }
 
-// The check that lets an offset take D − d as it is on the side facing the input surface (the ball
-// of radius d at every foot meets the surface nowhere else, ballClear) must see the other parts of
-// the surface: two spheres (r 0.7, 35 voxels: smooth enough for the scattered feet) 6 voxels
-// apart dilated by 10 voxels, so that the balls at the feet facing the gap reach 4 voxels into
-// the other sphere. The result is the union of the balls of radius 0.9, with a crease circle of
-// radius 20 voxels in x = 0: within 0.01 voxel of it away from the crease plane.
+// A dilation far across a gap: two spheres (r 0.7, 35 voxels) 6 voxels apart dilated by 10
+// voxels, so that the rays of the feet facing the gap run 4 voxels into the other sphere. There
+// the scattered model gives up (a voxel inside the other sphere has no seed of its own side:
+// scatterDistances() sets model.failed, checked by hand) and the layered extension with its
+// projections answers. The result is the union of the balls of radius 0.9, with a crease circle of
+// radius 20 voxels in x = 0: within 0.01 voxel of it away from the crease plane. (The ball test
+// that lets the scattered model take D − d, ballClear(), is what
+// DilationBetweenTwoSpheresIsExactOnTheirPlaneOfSymmetry and
+// OpeningAndClosingSeeTheOtherPartsOfTheSurface fail without: both fail with it forced true;
+// this one does not reach it.)
 TEST(LevelSetOps, DilationFarAcrossAGapSeesTheOtherPart)
 {
     const auto g = lskit::buildScene(scene(R"({"type": "union", "children": [
