@@ -1703,32 +1703,35 @@ openvdb::FloatGrid::Ptr offsetByScatter(const openvdb::FloatGrid& grid, double d
     scatterDistances(grid, lo, hi, lo, hi, std::max(lo - vs, d - double(bg)), std::min(hi + vs, d + double(bg)), model,
                      s.interrupted);
     if (model.failed) return nullptr;
+    // The result's leaves straight from the distances (D − d within the band), made in parallel and
+    // added to the tree after, serially; their inactive values the background, as touchLeaf()
+    // would make them, for the flood fill to sign.
     const size_t nLeaves = model.reg.size();
     Poller poll{s.interrupted};
-    std::vector<std::vector<std::pair<uint16_t, float>>> values(nLeaves);
+    std::vector<std::unique_ptr<LeafT>> leaves(nLeaves);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
         for (size_t n = r.begin(); n < r.end(); ++n) {
             if (poll()) continue;
             const float* D = model.dist[n].get();
+            LeafT* leaf = nullptr;
             for (int pos = 0; pos < 512; ++pos) {
                 const double v = D[pos];
                 if (!std::isfinite(v)) continue;
                 const double e = v - d;
                 if (!(std::abs(e) < double(bg))) continue;
-                values[n].emplace_back(uint16_t(pos), float(e));
+                if (!leaf) {
+                    leaves[n].reset(new LeafT(model.reg.origin(int32_t(n)), bg));
+                    leaf = leaves[n].get();
+                }
+                leaf->setValueOn(openvdb::Index(pos), float(e));
             }
         }
     });
     poll.check();
     openvdb::FloatGrid::Ptr out = grid.copyWithNewTree();
     out->setTree(std::make_shared<TreeT>(bg));
-    std::vector<LeafT*> outLeaf(nLeaves, nullptr);
-    for (size_t n = 0; n < nLeaves; ++n)
-        if (!values[n].empty()) outLeaf[n] = out->tree().touchLeaf(model.reg.origin(int32_t(n)));
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nLeaves), [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t n = r.begin(); n < r.end(); ++n)
-            for (const auto& [pos, v] : values[n]) outLeaf[n]->setValueOn(pos, v);
-    });
+    for (auto& leaf : leaves)
+        if (leaf) out->tree().addLeaf(leaf.release());
     openvdb::tools::signedFloodFill(out->tree());
     out->setGridClass(openvdb::GRID_LEVEL_SET);
     return out;
