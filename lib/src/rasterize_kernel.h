@@ -55,6 +55,46 @@ inline CoordBBox activeIndexBox(const Bounds& shapeBounds, const RasterSettings&
     return box;
 }
 
+/// The second stage of both rasterizers (SparseRasterizer below, union_raster.cpp's): `build(job)`
+/// makes each job's 128³ node, or null where it holds no band and sets job.tile to its sign (an
+/// inside tile, −bg, when < 0), in parallel over the jobs with the interrupter polled and
+/// "rasterize" progress reported; then the nodes go to their parents and the 4096³ `tops` to the
+/// root. Interrupted: everything built, `tops` included, is freed and Interrupted thrown. A Job has
+/// `parent` (Int2T*), `origin`, `result` (Int1T*) and `tile`.
+template<class Job, class Build>
+void buildNodeJobs(std::vector<Job>& jobs, std::vector<Int2T*>& tops, RootT& root, float bg, const RasterSettings& s,
+                   Build&& build)
+{
+    std::atomic<bool> stop{false};
+    std::size_t done = 0; // guarded by progressMutex
+    std::mutex progressMutex;
+    if (s.progress) s.progress(0.0, "rasterize");
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, jobs.size(), 1), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            if (stop.load(std::memory_order_relaxed)) return;
+            if (s.interrupted && s.interrupted()) {
+                stop = true;
+                return;
+            }
+            jobs[i].result = build(jobs[i]);
+            if (s.progress) {
+                std::lock_guard<std::mutex> lock(progressMutex);
+                s.progress(double(++done) / double(jobs.size()), "rasterize");
+            }
+        }
+    });
+    if (stop) {
+        for (Job& j : jobs) delete j.result;
+        for (Int2T* t : tops) delete t;
+        throw Interrupted();
+    }
+    for (Job& j : jobs) {
+        if (j.result) j.parent->addChild(j.result);
+        else if (j.tile < 0) j.parent->addTile(Int2T::coordToOffset(j.origin), -bg, false);
+    }
+    for (Int2T* t : tops) root.addChild(t);
+}
+
 /// The value of a voxel: `fn.bandDistance(p, band)` when the function has it (exact where
 /// |d| < band, and any value with |v| ≥ band elsewhere, with the right sign), else fn(p).
 template<class F>
@@ -146,32 +186,7 @@ public:
                     }
                 }
 
-        std::atomic<bool> stop{false};
-        std::size_t done = 0; // guarded by progressMutex
-        std::mutex progressMutex;
-        if (mS.progress) mS.progress(0.0, "rasterize");
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, jobs.size(), 1),
-            [&](const tbb::blocked_range<std::size_t>& r) {
-                for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                    if (stop.load(std::memory_order_relaxed)) return;
-                    if (mS.interrupted && mS.interrupted()) { stop = true; return; }
-                    jobs[i].result = buildInt1(jobs[i].origin, jobs[i].tile);
-                    if (mS.progress) {
-                        std::lock_guard<std::mutex> lock(progressMutex);
-                        mS.progress(double(++done) / double(jobs.size()), "rasterize");
-                    }
-                }
-            });
-        if (stop) {
-            for (Job& j : jobs) delete j.result;
-            for (Int2T* t : tops) delete t;
-            throw Interrupted();
-        }
-        for (Job& j : jobs) {
-            if (j.result) j.parent->addChild(j.result);
-            else if (j.tile < 0) j.parent->addTile(Int2T::coordToOffset(j.origin), -mBg, false);
-        }
-        for (Int2T* t : tops) root.addChild(t);
+        buildNodeJobs(jobs, tops, root, mBg, mS, [&](Job& j) { return buildInt1(j.origin, j.tile); });
         return grid;
     }
 

@@ -746,38 +746,11 @@ public:
             lists.push_back(std::move(flat));
         }
 
-        std::atomic<bool> stop{false};
-        std::size_t done = 0;
-        std::mutex progressMutex;
-        if (mS.progress) mS.progress(0.0, "rasterize");
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, jobs.size(), 1),
-            [&](const tbb::blocked_range<std::size_t>& r) {
-                for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                    if (stop.load(std::memory_order_relaxed)) return;
-                    if (mS.interrupted && mS.interrupted()) {
-                        stop = true;
-                        return;
-                    }
-                    Job& j = jobs[i];
-                    const std::uint32_t* items = lists[j.list].data() + j.offset;
-                    j.result = mParticles ? buildInt1Particles(j.origin, items, j.count, j.tile)
-                                          : buildInt1(j.origin, items, j.count, j.tile);
-                    if (mS.progress) {
-                        std::lock_guard<std::mutex> lock(progressMutex);
-                        mS.progress(double(++done) / double(jobs.size()), "rasterize");
-                    }
-                }
-            });
-        if (stop) {
-            for (Job& j : jobs) delete j.result;
-            for (Int2T* t : nodes) delete t;
-            throw Interrupted();
-        }
-        for (Job& j : jobs) {
-            if (j.result) j.parent->addChild(j.result);
-            else if (j.tile < 0) j.parent->addTile(Int2T::coordToOffset(j.origin), -mG.bg, false);
-        }
-        for (Int2T* t : nodes) root.addChild(t);
+        detail::buildNodeJobs(jobs, nodes, root, mG.bg, mS, [&](Job& j) {
+            const std::uint32_t* items = lists[j.list].data() + j.offset;
+            return mParticles ? buildInt1Particles(j.origin, items, j.count, j.tile)
+                              : buildInt1(j.origin, items, j.count, j.tile);
+        });
         openvdb::tools::pruneLevelSet(grid->tree());
         return grid;
     }
