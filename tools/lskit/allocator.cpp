@@ -22,8 +22,10 @@
 #ifdef LSKIT_HAVE_JEMALLOC
 #include <jemalloc/jemalloc.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <thread>
 
 namespace {
 // A huge page needs a 2 MiB block of address space that lies whole inside one mapping when it is
@@ -37,7 +39,7 @@ namespace {
 // space: nothing is touched. (jemalloc's extent hooks could place every extent so, but custom hooks
 // deadlock jemalloc 5.3.0, Debian 12's, in decay during reentrancy: fixed in 5.3.1, PR #2409.)
 constexpr std::size_t kPrimeBytes = std::size_t(32) << 20;
-bool gPrimed = false; // every automatic arena got its first mapping
+bool gPrimed = false; // every arena primeArenas() chose got its first mapping
 } // namespace
 
 extern "C" {
@@ -62,11 +64,14 @@ void primeArenas()
         std::fclose(f);
         if (mode == '2') return;
     }
-    // The automatic arenas (threads are spread over them); an explicit arena also takes the large
-    // allocation itself, which would otherwise go to the arena for those above 8 MiB.
+    // The automatic arenas (jemalloc gives each new thread an arena of its own while there are
+    // some: 4 per CPU), as many as the process has threads at most: the workers, main and a few
+    // helpers (a 128-core machine would otherwise start 512 arenas). An explicit arena also takes
+    // the large allocation itself, which would otherwise go to the arena for those above 8 MiB.
     unsigned narenas = 0;
     std::size_t sz = sizeof(narenas);
     if (mallctl("opt.narenas", &narenas, &sz, nullptr, 0) != 0) return;
+    narenas = std::min(narenas, std::max(8u, std::thread::hardware_concurrency() + 4));
     bool all = true;
     for (unsigned i = 0; i < narenas; ++i) {
         void* p = mallocx(kPrimeBytes, MALLOCX_ARENA(i) | MALLOCX_TCACHE_NONE);
