@@ -280,23 +280,39 @@ public:
     /// The number of the leaf at `origin` (a multiple of 8), or −1.
     int32_t find(const Coord& origin) const
     {
-        const int64_t c = cell(origin);
+        const int64_t c = denseCell(origin);
         if (c >= 0) return mDense[size_t(c)];
         const auto it = mId.find(key(origin));
         return it == mId.end() ? -1 : it->second;
     }
-    /// Leaves with origins in [lo, hi] (multiples of 8) are then numbered in a dense array (a
-    /// lookup without hashing); only while the registry is empty.
+    /// Leaves with origins in the leaf cells of the voxels [lo, hi] are then numbered in a dense
+    /// array (a lookup without hashing); only while the registry is empty.
     void setDenseBox(const Coord& lo, const Coord& hi)
     {
         mLo = Coord(lo.x() >> 3, lo.y() >> 3, lo.z() >> 3);
         for (int a = 0; a < 3; ++a) mDim[a] = std::max(0, (hi[a] >> 3) - mLo[a] + 1);
         mDense.assign(size_t(mDim[0]) * mDim[1] * mDim[2], -1);
     }
+    /// The number of leaf cells of the dense box (0: none set).
+    size_t denseCells() const { return mDense.size(); }
+    /// The index of the leaf cell at origin `o` in the dense box, or −1 outside it.
+    int64_t denseCell(const Coord& o) const
+    {
+        const int x = (o.x() >> 3) - mLo.x(), y = (o.y() >> 3) - mLo.y(), z = (o.z() >> 3) - mLo.z();
+        if (unsigned(x) >= unsigned(mDim[0]) || unsigned(y) >= unsigned(mDim[1]) || unsigned(z) >= unsigned(mDim[2])) return -1;
+        return (int64_t(x) * mDim[1] + y) * mDim[2] + z;
+    }
+    /// The origin of the dense box's leaf cell k (< denseCells()).
+    Coord denseOrigin(size_t k) const
+    {
+        const int z = int(k % size_t(mDim[2])), y = int((k / size_t(mDim[2])) % size_t(mDim[1])),
+                  x = int(k / (size_t(mDim[2]) * size_t(mDim[1])));
+        return Coord((x + mLo.x()) * 8, (y + mLo.y()) * 8, (z + mLo.z()) * 8);
+    }
     /// The number of the leaf at `origin`, added (with its neighbour links) when new.
     int32_t add(const Coord& origin)
     {
-        const int64_t c = cell(origin);
+        const int64_t c = denseCell(origin);
         if (c >= 0 && mDense[size_t(c)] >= 0) return mDense[size_t(c)];
         int32_t n;
         if (c >= 0) {
@@ -330,13 +346,6 @@ public:
     }
 
 private:
-    /// The index of a leaf origin in the dense box, or −1 outside it.
-    int64_t cell(const Coord& o) const
-    {
-        const int x = (o.x() >> 3) - mLo.x(), y = (o.y() >> 3) - mLo.y(), z = (o.z() >> 3) - mLo.z();
-        if (unsigned(x) >= unsigned(mDim[0]) || unsigned(y) >= unsigned(mDim[1]) || unsigned(z) >= unsigned(mDim[2])) return -1;
-        return (int64_t(x) * mDim[1] + y) * mDim[2] + z;
-    }
     Coord mLo;
     int mDim[3] = {0, 0, 0};
     std::vector<int32_t> mDense;
@@ -1314,19 +1323,13 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
         const int64_t cells = int64_t((bHi.x() >> 3) - (bLo.x() >> 3) + 1) * ((bHi.y() >> 3) - (bLo.y() >> 3) + 1) *
                               ((bHi.z() >> 3) - (bLo.z() >> 3) + 1);
         if (cells <= 16 * int64_t(grid.tree().leafCount()) + 4096) {
-            const int nx = (bHi.x() >> 3) - (bLo.x() >> 3) + 1, ny = (bHi.y() >> 3) - (bLo.y() >> 3) + 1,
-                      nz = (bHi.z() >> 3) - (bLo.z() >> 3) + 1;
-            const int ox = bLo.x() >> 3, oy = bLo.y() >> 3, oz = bLo.z() >> 3;
-            // The cell of the leaf at origin o in the box, −1 outside it.
-            const auto cellOf = [&](const Coord& o) -> int64_t {
-                const int x = (o.x() >> 3) - ox, y = (o.y() >> 3) - oy, z = (o.z() >> 3) - oz;
-                if (unsigned(x) >= unsigned(nx) || unsigned(y) >= unsigned(ny) || unsigned(z) >= unsigned(nz)) return -1;
-                return (int64_t(x) * ny + y) * nz + z;
-            };
-            std::vector<std::atomic<std::atomic<uint64_t>*>> cellPaint(static_cast<size_t>(cells));
+            // (The box's leaf cells number the registry's leaves too, so it is set first.)
+            model.reg.setDenseBox(bLo, bHi);
+            std::vector<std::atomic<std::atomic<uint64_t>*>> cellPaint(model.reg.denseCells());
             for (auto& c : cellPaint) c.store(nullptr, std::memory_order_relaxed);
             paintRays([&](const Coord& oq) {
-                std::atomic<std::atomic<uint64_t>*>& cp = cellPaint[size_t(cellOf(oq))]; // (the box holds every ray)
+                // (The box holds every ray.)
+                std::atomic<std::atomic<uint64_t>*>& cp = cellPaint[size_t(model.reg.denseCell(oq))];
                 std::atomic<uint64_t>* p = cp.load(std::memory_order_acquire);
                 if (!p) {
                     std::atomic<uint64_t>* fresh = newPaint().release();
@@ -1335,18 +1338,14 @@ void scatterPaint(const openvdb::FloatGrid& grid, double lo, double hi, ScatterM
                 }
                 return p;
             });
-            for (size_t k = 0; k < size_t(cells); ++k)
-                if (cellPaint[k].load(std::memory_order_relaxed)) {
-                    const int z = int(k % nz), y = int((k / nz) % ny), x = int(k / (size_t(nz) * ny));
-                    all.emplace_back((x + ox) * 8, (y + oy) * 8, (z + oz) * 8);
-                }
+            for (size_t k = 0; k < cellPaint.size(); ++k)
+                if (cellPaint[k].load(std::memory_order_relaxed)) all.push_back(model.reg.denseOrigin(k));
             // Every input leaf first (its voxels take seeds for the bound test), then the rays'.
-            model.reg.setDenseBox(Coord(ox * 8, oy * 8, oz * 8), Coord((ox + nx - 1) * 8, (oy + ny - 1) * 8, (oz + nz - 1) * 8));
             for (auto it = grid.tree().cbeginLeaf(); it; ++it) model.reg.add(it->origin());
             for (const Coord& o : all) model.reg.add(o);
             paint.resize(model.reg.size());
             for (size_t n = 0; n < paint.size(); ++n) {
-                const int64_t k = cellOf(model.reg.origin(int32_t(n)));
+                const int64_t k = model.reg.denseCell(model.reg.origin(int32_t(n)));
                 std::atomic<uint64_t>* p = k < 0 ? nullptr : cellPaint[size_t(k)].load(std::memory_order_relaxed);
                 if (p) paint[n].reset(p);
                 else paint[n] = newPaint(); // an input leaf the rays do not reach
