@@ -75,8 +75,8 @@ std::string formatSeconds(double seconds);
 /// A number with at most 6 significant digits ("3", "2.5").
 std::string formatNumber(double v);
 
-/// Which malloc this executable runs on and how, for --version: "jemalloc 5.3.0-0-g… (thp: always)"
-/// or "the system's malloc" (defined in allocator.cpp).
+/// Which malloc this executable runs on and how, for --version: "jemalloc 5.3.0-0-g… (thp: always;
+/// arenas: each started on one 32 MiB mapping)" or "the system's malloc" (defined in allocator.cpp).
 std::string allocatorDescription();
 /// With jemalloc: gives each arena one large first mapping, so that what it allocates first is
 /// backed by whole huge pages, not 4 KiB pages at the edges of small mappings (allocator.cpp).
