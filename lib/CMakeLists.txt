@@ -71,6 +71,7 @@ set(LSKIT_IO_SOURCES
   src/output_set.cpp
   src/vdb_archive.cpp
   src/vdb_bytes.cpp
+  src/leaf_stream.cpp
   src/vdb_io.cpp
   src/vdb_merge.cpp
   src/vdb_validate.cpp
@@ -104,6 +105,7 @@ set(LSKIT_PUBLIC_HEADERS
   include/lskit/function_operators.h
   include/lskit/glyphs.h
   include/lskit/image.h
+  include/lskit/leaf_stream.h
   include/lskit/level_set_file.h
   include/lskit/level_set_ops.h
   include/lskit/level_set_ops_accuracy.h

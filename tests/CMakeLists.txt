@@ -19,6 +19,7 @@ set(LSKIT_TEST_SOURCES
   function_operators_test.cc
   image_test.cc
   interop_test.cc
+  leaf_stream_test.cc
   level_set_ops_test.cc
   median27_test.cc
   mesh_cli_test.cc
@@ -72,7 +73,7 @@ set(LSKIT_TEST_UNITY_GROUPS
   "a: cli colormap estimate image operators"
   "b: interop mesh primitives robust"
   "c: accuracy analyze rasterize scene"
-  "d: csg mesh_io render vdb_io"
+  "d: csg leaf_stream mesh_io render vdb_io"
   "e: build_outputs function_operators mesh_cli mesh_solid quadric_batch transform vdb_validate vdb_write"
   "f: accuracy_report content_uuid nanovdb_io sample warp"
   "g: level_set_ops output_set pattern point_file shard union_raster"

@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <stdexcept>
 #include <vector>
 #include <cmath>
 
@@ -183,6 +184,8 @@ openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t
 {
     std::vector<const PlacedPrimitive*> fast;
     std::vector<std::size_t> rest;
+    RasterSettings plain = settings; // (composed children are not the result)
+    plain.nodeDone = nullptr;
     RasterSettings wholeSettings;
     wholeSettings.voxelSize = settings.voxelSize;
     wholeSettings.halfWidth = settings.halfWidth;
@@ -192,11 +195,13 @@ openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t
         // A leaf clipped by the whole build's domain holds, outside it, tile signs that depend on
         // how its own tree was cut; the composite of such grids is kept exactly as it was.
         if (c.isLeaf() && !unclippedByDomain(c.leaf(), wholeSettings))
-            return reduceSharp(s, indices, CsgOp::Union, settings, whole, tracker);
+            return reduceSharp(s, indices, CsgOp::Union, plain, whole, tracker);
         if (c.isLeaf() && unionRasterizable(c.leaf())) fast.push_back(&c.leaf());
         else rest.push_back(i);
     }
-    if (fast.size() < 2) return reduceSharp(s, indices, CsgOp::Union, settings, whole, tracker);
+    if (fast.size() < 2) return reduceSharp(s, indices, CsgOp::Union, plain, whole, tracker);
+    if (!rest.empty() && settings.nodeDone)
+        throw std::logic_error("sharpUnion: nodeDone with children outside the one pass (buildsInOnePass)");
     RasterSettings fs = settings;
     // The work of the leaves and of the composites the one pass replaces (see workUnits()).
     if (auto unit = tracker.unit("rasterize", double(fast.size()) + kCsgUnits * double(fast.size() - 1)))
@@ -205,7 +210,7 @@ openvdb::FloatGrid::Ptr sharpUnion(const Shape& s, const std::vector<std::size_t
         fs.progress = nullptr;
     openvdb::FloatGrid::Ptr acc = detail::rasterizeUnionOfPiece(fast, fs, whole);
     if (rest.empty()) return acc;
-    openvdb::FloatGrid::Ptr others = reduceSharp(s, rest, CsgOp::Union, settings, whole, tracker);
+    openvdb::FloatGrid::Ptr others = reduceSharp(s, rest, CsgOp::Union, plain, whole, tracker);
     poll(settings);
     csgCombine(*acc, *others, CsgOp::Union, 0, /*prune=*/false);
     tracker.add(kCsgUnits, "CSG");
@@ -223,6 +228,7 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
         else
             leafSettings.progress = nullptr;
         // A point cloud in a piece is scattered as in the whole build (rasterizeUnionOfPiece()).
+        if (!p.exact() || std::holds_alternative<MeshSolid>(p.primitive)) leafSettings.nodeDone = nullptr; // (not final: see buildsInOnePass)
         openvdb::FloatGrid::Ptr g = std::holds_alternative<SphereSet>(p.primitive)
                                         ? detail::rasterizeUnionOfPiece({&p}, leafSettings, whole)
                                         : rasterize(p, leafSettings);
@@ -231,6 +237,11 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
         redistanceToField(*g, [&p](const glm::dvec3& x) { return p.distance(x); }, settings.halfWidth,
                           settings.interrupted, tracker.unit("redistance"));
         return g;
+    }
+    if (settings.nodeDone && (s.isLevelSetOp() || s.isWarp())) {
+        RasterSettings plain = settings; // (their rasterizations are not the result)
+        plain.nodeDone = nullptr;
+        return compose(s, plain, whole, tracker);
     }
     if (s.isLevelSetOp()) {
         // Offset, shell, open, close, smooth (level_set_ops.h): the child with a wider band.
@@ -252,6 +263,8 @@ openvdb::FloatGrid::Ptr compose(const Shape& s, const RasterSettings& settings, 
         return detail::buildWarp(s, ws, tracker.unit("redistance"));
     }
     RasterSettings childSettings = settings;
+    // Only a sharp union's one pass (sharpUnion()) makes the result's nodes themselves.
+    if (s.blend > 0 || s.op() != CsgOp::Union) childSettings.nodeDone = nullptr;
     if (s.blend > 0) {
         // Widen the children's band (in whole voxels, plus one for safety) for the blend.
         childSettings.halfWidth =
@@ -319,8 +332,24 @@ openvdb::FloatGrid::Ptr detail::buildLevelSetPiece(const Shape& shape, const Ras
     return g;
 }
 
+bool buildsInOnePass(const Scene& scene)
+{
+    const Shape& s = scene.shape;
+    if (s.isLeaf()) return s.leaf().exact() && !std::holds_alternative<MeshSolid>(s.leaf().primitive);
+    // compose()'s sharp union with every child taken by sharpUnion()'s one pass (and no rest).
+    if (s.isLevelSetOp() || s.isWarp() || s.blend > 0 || s.op() != CsgOp::Union || s.children.size() < 2) return false;
+    RasterSettings whole;
+    whole.voxelSize = scene.voxelSize;
+    whole.halfWidth = scene.halfWidth;
+    if (scene.domain) whole.domain = *scene.domain;
+    for (const Shape& c : s.children)
+        if (!c.isLeaf() || !unionRasterizable(c.leaf()) || !unclippedByDomain(c.leaf(), whole)) return false;
+    return true;
+}
+
 openvdb::FloatGrid::Ptr buildScene(const Scene& scene, BuildStats* stats, double vsOverride, double hwOverride,
-                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
+                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress,
+                                   RasterSettings::NodeFn nodeDone)
 {
     RasterSettings s;
     s.voxelSize = vsOverride > 0 ? vsOverride : scene.voxelSize;
@@ -328,6 +357,10 @@ openvdb::FloatGrid::Ptr buildScene(const Scene& scene, BuildStats* stats, double
     if (scene.domain) s.domain = *scene.domain;
     s.interrupted = std::move(interrupted);
     s.progress = std::move(progress);
+    if (nodeDone) {
+        if (!buildsInOnePass(scene)) throw std::invalid_argument("buildScene: nodeDone for a scene not built in one pass");
+        s.nodeDone = std::move(nodeDone);
+    }
     BuildStats local;
     openvdb::FloatGrid::Ptr g;
     try {

@@ -77,6 +77,7 @@ void buildNodeJobs(std::vector<Job>& jobs, std::vector<Int2T*>& tops, RootT& roo
                 return;
             }
             jobs[i].result = build(jobs[i]);
+            if (jobs[i].result && s.nodeDone) s.nodeDone(*jobs[i].result);
             if (s.progress) {
                 std::lock_guard<std::mutex> lock(progressMutex);
                 s.progress(double(++done) / double(jobs.size()), "rasterize");

@@ -67,5 +67,8 @@ void writeFloatLeafBuffers(const openvdb::FloatGrid& grid, std::ostream& os, con
 /// from there; a larger one is decoded through io::File (readVdb(path) uses 256 MiB). Both ways
 /// give the same grids and the same errors; tests read small files both ways through this.
 VdbContents readVdb(const std::string& path, std::uint64_t inMemoryMaxBytes);
+/// The compression flags the archive writes a level set's leaf buffers with for `codec` (OpenVDB
+/// never zips level sets: io::Archive::setGridCompression). Defined in vdb_io.cpp.
+std::uint32_t levelSetLeafCompression(VdbCodec codec);
 
 } // namespace lskit::detail

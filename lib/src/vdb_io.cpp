@@ -6,6 +6,7 @@
 #include "lskit/vdb_bytes.h"
 #include "lskit/vdb_validate.h"
 #include "vdb_archive.h"
+#include "lskit/leaf_stream.h"
 #include "writeback_file_buf.h"
 
 #include <openvdb/io/Archive.h>
@@ -308,6 +309,15 @@ class ParallelArchive : public openvdb::io::Archive {
 public:
     explicit ParallelArchive(std::uint32_t compression) { setCompression(compression); }
 
+    /// The compression flags this archive writes `grid`'s data with.
+    std::uint32_t flagsFor(const openvdb::GridBase& grid) const
+    {
+        std::ostringstream ss(std::ios::binary);
+        openvdb::io::setDataCompression(ss, compression());
+        setGridCompression(ss, grid);
+        return openvdb::io::getDataCompression(ss);
+    }
+
     /// Writes the archive with a content UUID (content_uuid.h) in its header. In the seekable
     /// layout (grid descriptors with offsets, patched as io::Archive does) the bytes are written
     /// as they come and the caller sets the UUID afterwards (detail::setContentUuid).
@@ -334,6 +344,8 @@ public:
     bool mSeekable = false;
     /// When set, called for each float grid in place of writing its leaf buffers (writeVdbBytesWith).
     detail::LeafBuffersHook mLeafHook;
+    /// VdbWriteOptions::leaves.
+    const LeafStream* mStreamed = nullptr;
 
 private:
     friend void detail::writeFloatLeafBuffers(const openvdb::FloatGrid&, std::ostream&, const openvdb::io::StreamMetadata::Ptr&);
@@ -411,10 +423,20 @@ private:
         setGridCompression(os, grid);
         const auto* pieceGrid = dynamic_cast<const FloatGrid*>(&grid);
         if (!mSeekable || !grid.getMetadata<StringMetadata>("lskit_shard_nodes")) pieceGrid = nullptr;
+        // A level set written as it was built: its leaves' bytes are the stream's.
+        const auto* fgrid = dynamic_cast<const FloatGrid*>(&grid);
+        const LeafStream* streamed = fgrid && mStreamed && mStreamed->holds(*fgrid) ? mStreamed : nullptr;
+        if (streamed && !streamed->matches(*fgrid, io::getDataCompression(os)))
+            throw std::logic_error("writeVdb: the leaves were streamed with other write options");
         if (io::getWriteGridStatsMetadata(os) || pieceGrid) {
             GridBase::Ptr copy = ConstPtrCast<GridBase>(grid.copyGrid()); // shallow
             if (io::getWriteGridStatsMetadata(os)) {
                 copy->addStatsMetadata();
+                // The memory the grid has with its values (what the file records for a reader).
+                if (streamed)
+                    copy->insertMeta(GridBase::META_FILE_MEM_BYTES,
+                                     Int64Metadata(copy->metaValue<Int64>(GridBase::META_FILE_MEM_BYTES)
+                                                   + Int64(streamed->takenLeaves() * FloatTree::LeafNodeType::SIZE * sizeof(float))));
                 copy->insertMeta(GridBase::META_FILE_COMPRESSION,
                                  StringMetadata(io::compressionToString(io::getDataCompression(os))));
             }
@@ -430,7 +452,8 @@ private:
         grid.writeTopology(os);
         if (mSeekable) gd.setBlockPos(os.tellp());
         if (const auto* fg = dynamic_cast<const FloatGrid*>(&grid)) {
-            if (mLeafHook) mLeafHook(*fg, os, gridMeta); // (vdb_archive.h: writeVdbBytesWith)
+            if (streamed) streamed->write(fg->tree(), os, fg->saveFloatAsHalf());
+            else if (mLeafHook) mLeafHook(*fg, os, gridMeta); // (vdb_archive.h: writeVdbBytesWith)
             else writeLeafBuffers(*fg, os, gridMeta);
         } else {
             grid.writeBuffers(os);
@@ -580,6 +603,7 @@ void writeVdbStream(std::ostream& os, const openvdb::GridCPtrVec& grids, const o
     try {
         ParallelArchive archive(codecFlags(options.codec));
         archive.mSeekable = options.seekable;
+        archive.mStreamed = options.leaves;
         if (options.seekable) {
             // Positions relative to the file's start, and the UUID set from the finished bytes.
             const VdbBytes bytes = writeVdbBytes(grids, meta, options);
@@ -597,6 +621,14 @@ VdbBytes writeVdbBytes(const openvdb::GridCPtrVec& grids, const openvdb::MetaMap
     return detail::writeVdbBytesWith(grids, meta, options, {});
 }
 
+std::uint32_t detail::levelSetLeafCompression(VdbCodec codec)
+{
+    initializeOpenVdb();
+    openvdb::FloatGrid grid;
+    grid.setGridClass(openvdb::GRID_LEVEL_SET);
+    return ParallelArchive(codecFlags(codec)).flagsFor(grid);
+}
+
 void detail::writeFloatLeafBuffers(const openvdb::FloatGrid& grid, std::ostream& os, const openvdb::io::StreamMetadata::Ptr& gridMeta)
 {
     ParallelArchive::writeLeafBuffers(grid, os, gridMeta);
@@ -609,6 +641,7 @@ VdbBytes detail::writeVdbBytesWith(const openvdb::GridCPtrVec& grids, const open
     try {
         ParallelArchive archive(codecFlags(options.codec));
         archive.mLeafHook = hook;
+        archive.mStreamed = options.leaves;
         // Both layouts write into memory that can seek back: the seekable one patches its
         // descriptors' offsets, the other writes the UUID after digesting the bytes (writeAll).
         archive.mSeekable = options.seekable;
@@ -653,6 +686,7 @@ void writeVdb(const std::string& path, const openvdb::GridCPtrVec& grids, const 
         try {
             ParallelArchive archive(codecFlags(options.codec));
             archive.mSeekable = options.seekable;
+            archive.mStreamed = options.leaves;
             archive.writeAll(os, withOptions(grids, options), meta);
             os.flush();
         } catch (const Interrupted&) {

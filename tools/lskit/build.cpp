@@ -9,6 +9,7 @@
 #include "lskit/analyze.h"
 #include "lskit/atomic_file.h"
 #include "lskit/build.h"
+#include "lskit/leaf_stream.h"
 #include "lskit/derived_grids.h"
 #include "lskit/error.h"
 #include "lskit/estimate.h"
@@ -771,7 +772,20 @@ int runBuild(const BuildOptions& o, const Common& c)
     ProgressBar bar(ProgressBar::shouldShow(c.quiet));
     RasterSettings::ProgressFn onProgress;
     if (bar.enabled()) onProgress = [&bar](double f, const char* step) { bar.update(f, step); };
-    openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
+    // When the .vdb's level set is all the build makes (no derived grid, fog, mesh, preview or
+    // NanoVDB file reads its values) and the rasterizer's nodes are the result, the leaves are
+    // written for the file as they are made and keep only their masks (leaf_stream.h).
+    VdbWriteOptions writeOptions;
+    writeOptions.codec = parseVdbCodec(o.codec);
+    writeOptions.half = o.half;
+    const double vs = o.voxelSize > 0 ? o.voxelSize : scene.voxelSize, hw = o.halfWidth > 0 ? o.halfWidth : scene.halfWidth;
+    std::shared_ptr<LeafStream> streamed;
+    if (prepared.ops.empty() && !o.fog && o.outputs.mesh.empty() && o.outputs.preview.empty() && o.nanovdb.empty() &&
+        buildsInOnePass(scene))
+        streamed = std::make_shared<LeafStream>(writeOptions, bandBackground(vs, hw));
+    openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress,
+                                              streamed ? streamed->sink() : RasterSettings::NodeFn());
+    if (streamed) streamed->bind(*grid);
     if (interruptRequested()) throw Interrupted();
     times.mark("build");
     openvdb::GridPtrVec grids{grid};
@@ -792,8 +806,8 @@ int runBuild(const BuildOptions& o, const Common& c)
     }
     // --- file options (file conventions, issue 5; write speed, issue 7) ---
     LevelSetFileOptions fo;
-    fo.vdb.codec = parseVdbCodec(o.codec);
-    fo.vdb.half = o.half;
+    fo.vdb = writeOptions;
+    fo.vdb.leaves = streamed.get();
     fo.fog = o.fog;
     const openvdb::GridCPtrVec out = levelSetFileGrids(grids, fo);
     // The fog volume is also one of the grids the summary lists and the preview may colour by.
@@ -859,7 +873,12 @@ int runBuild(const BuildOptions& o, const Common& c)
         const double vs = grid->voxelSize()[0];
         std::cout << "lskit build: wrote " << o.output << "\n"
                   << "  level set \"" << grid->getName() << "\": " << grid->activeVoxelCount() << " active voxels in "
-                  << grid->tree().leafCount() << " leaves, " << formatBytes(double(grid->memUsage())) << " in memory\n"
+                  << grid->tree().leafCount() << " leaves, "
+                  << formatBytes(double(grid->memUsage()) + (streamed ? double(streamed->bytes()) : 0.0)) << " in memory"
+                  << (streamed ? " (written as built: the values held as the file's " + formatBytes(double(streamed->bytes()))
+                                     + " of leaf bytes)"
+                               : std::string())
+                  << "\n"
                   << "  voxel size " << vs << ", band ±" << grid->background() / vs << " voxels, world bbox "
                   << wb.min() << " – " << wb.max() << " (index " << ib.min() << " – " << ib.max() << ")\n"
                   << "  " << stats.leafShapes << " shape(s), " << stats.csgOperations << " CSG operation(s)"
@@ -873,6 +892,7 @@ int runBuild(const BuildOptions& o, const Common& c)
     }
     for (const auto& g : grids) keepUntilExit(g);
     for (const auto& g : out) keepUntilExit(g);
+    if (streamed) keepUntilExit(streamed);
     return 0;
 }
 

@@ -36,10 +36,19 @@ openvdb::FloatGrid::Ptr buildLevelSet(const Shape& shape, const RasterSettings& 
 /// `interrupted` and `progress` are optional and behave as in RasterSettings: the build polls
 /// `interrupted` in every long step (rasterizing, CSG, redistancing) and throws Interrupted;
 /// `progress` gets the fraction of the whole build done and the current step's name.
+/// `nodeDone` (RasterSettings::nodeDone) gets the result's 128³ nodes as they are rasterized:
+/// only for a scene that buildsInOnePass() (else std::invalid_argument).
 openvdb::FloatGrid::Ptr buildScene(const Scene& scene, BuildStats* stats = nullptr,
                                    double voxelSizeOverride = 0, double halfWidthOverride = 0,
                                    std::function<bool()> interrupted = {},
-                                   RasterSettings::ProgressFn progress = {});
+                                   RasterSettings::ProgressFn progress = {},
+                                   RasterSettings::NodeFn nodeDone = {});
+
+/// Whether the level set of `scene` is one rasterizer's result as it leaves the rasterizer, with
+/// no composite, redistancing or operation after: an exact primitive other than a mesh, or a
+/// sharp union of at least two of them none of which the scene's domain clips (the one pass of
+/// union_raster.h). Then its 128³ nodes are final as they are made (RasterSettings::nodeDone).
+bool buildsInOnePass(const Scene& scene);
 
 /// "lskit <version>".
 const char* versionString();

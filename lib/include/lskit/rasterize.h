@@ -42,6 +42,16 @@ struct RasterSettings {
     /// (thousands per build): throttle any display in the callback. It must not throw.
     using ProgressFn = std::function<void(double fraction, const char* step)>;
     ProgressFn progress;
+    /// Optional: each internal node of 128³ voxels of the result, with its leaves, as the
+    /// rasterizer finishes it (from its worker threads, several at once, each node once, before
+    /// the node joins the tree and in no particular order), for a consumer of the leaves as they
+    /// are made (leaf_stream.h: their bytes for the file, so that their values need not stay in
+    /// memory). The node's leaves may be replaced or emptied. Only the rasterizers call it
+    /// (rasterize() and the one pass of a union), on their own result: a build hands it to them
+    /// only where that result is the finished level set (buildsInOnePass()).
+    using Int1Node = openvdb::FloatTree::RootNodeType::ChildNodeType::ChildNodeType;
+    using NodeFn = std::function<void(Int1Node& node)>;
+    NodeFn nodeDone;
 };
 
 /// Rasterizes one placed primitive as a narrow-band level set (FloatGrid, class level set,

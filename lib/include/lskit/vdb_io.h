@@ -73,6 +73,10 @@ struct VdbWriteOptions {
     /// merge (vdb_merge.h) to find their parts without decoding them; writeVdbStream() needs a
     /// seekable stream for it. The header UUID is the content UUID all the same.
     bool seekable = false;
+    /// The leaf buffers of a level set written as it was built (leaf_stream.h): for the grid
+    /// they are bound to, whose leaves hold only their masks, the bytes come from there. Not
+    /// owned: it must outlive the write.
+    const class LeafStream* leaves = nullptr;
 };
 
 /// Writes `grids` (and file metadata) to `path` atomically, in OpenVDB's standard file format,

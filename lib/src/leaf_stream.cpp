@@ -1,0 +1,134 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "lskit/leaf_stream.h"
+
+#include "vdb_archive.h"
+
+#include <openvdb/io/io.h>
+
+#include <ostream>
+#include <stdexcept>
+#include <streambuf>
+
+namespace lskit {
+
+namespace {
+
+using Int1 = RasterSettings::Int1Node;
+using Leaf = openvdb::FloatTree::LeafNodeType;
+
+/// An append-only stream buffer over a byte vector.
+struct VectorBuf : std::streambuf {
+    explicit VectorBuf(std::vector<char>& v) : bytes(v) {}
+    std::vector<char>& bytes;
+
+protected:
+    std::streamsize xsputn(const char* s, std::streamsize n) override
+    {
+        bytes.insert(bytes.end(), s, s + n);
+        return n;
+    }
+    int_type overflow(int_type c) override
+    {
+        if (!traits_type::eq_int_type(c, traits_type::eof())) bytes.push_back(traits_type::to_char_type(c));
+        return traits_type::not_eof(c);
+    }
+};
+
+} // namespace
+
+LeafStream::LeafStream(const VdbWriteOptions& options, float background)
+    : mFlags(detail::levelSetLeafCompression(options.codec)), mBackground(background), mHalf(options.half)
+{
+}
+
+RasterSettings::NodeFn LeafStream::sink()
+{
+    return [this](Int1& node) { take(node); };
+}
+
+void LeafStream::bind(const openvdb::FloatGrid& grid)
+{
+    std::lock_guard<std::mutex> lock(mMutex);
+    mTree = &grid.baseTree();
+}
+
+bool LeafStream::holds(const openvdb::FloatGrid& grid) const
+{
+    std::lock_guard<std::mutex> lock(mMutex);
+    return mTree == &grid.baseTree();
+}
+
+void LeafStream::take(Int1& node)
+{
+    NodeBytes nb;
+    std::size_t reserve = 0;
+    for (auto it = node.cbeginChildOn(); it; ++it)
+        if (!it->isInactive()) reserve += std::size_t(it->onVoxelCount()) * (mHalf ? 2 : 4) + 192;
+    nb.bytes.reserve(reserve);
+    VectorBuf buf(nb.bytes);
+    std::ostream os(&buf);
+    // The state the archive gives the stream of a level set's leaf buffers (vdb_io.cpp).
+    openvdb::io::setDataCompression(os, mFlags);
+    openvdb::io::setGridBackgroundValuePtr(os, &mBackground);
+    std::uint64_t taken = 0;
+    for (auto it = node.beginChildOn(); it; ++it) {
+        Leaf& leaf = *it;
+        if (leaf.isInactive()) continue; // (pruning reads its values)
+        const std::size_t before = nb.bytes.size();
+        leaf.writeBuffers(os, mHalf);
+        nb.sizes.push_back(std::uint32_t(nb.bytes.size() - before));
+        Leaf::Buffer none(openvdb::PartialCreate(), mBackground); // no values
+        leaf.swap(none);                                          // (the values freed with `none`)
+        ++taken;
+    }
+    if (!os) throw std::bad_alloc();
+    std::lock_guard<std::mutex> lock(mMutex);
+    mTaken += taken;
+    mBytes += nb.bytes.size();
+    mNodes[node.origin()] = std::move(nb);
+}
+
+bool LeafStream::matches(const openvdb::FloatGrid& grid, std::uint32_t flags) const
+{
+    return grid.saveFloatAsHalf() == mHalf && flags == mFlags;
+}
+
+void LeafStream::write(const openvdb::FloatTree& tree, std::ostream& os, bool half) const
+{
+    std::lock_guard<std::mutex> lock(mMutex);
+    if (half != mHalf) throw std::logic_error("LeafStream::write: not the precision the leaves were written at");
+    // OpenVDB's writeBuffers order: the root's children in its table's order, each node's children
+    // in offset order.
+    for (auto top = tree.root().cbeginChildOn(); top; ++top)
+        for (auto mid = top->cbeginChildOn(); mid; ++mid) {
+            const auto found = mNodes.find(mid->origin());
+            std::size_t k = 0, offset = 0;
+            for (auto leaf = mid->cbeginChildOn(); leaf; ++leaf) {
+                if (!leaf->buffer().empty()) {
+                    leaf->writeBuffers(os, half);
+                    continue;
+                }
+                if (found == mNodes.end() || k >= found->second.sizes.size())
+                    throw std::logic_error("LeafStream::write: a leaf without values whose bytes this stream does not hold");
+                const std::uint32_t n = found->second.sizes[k++];
+                os.write(found->second.bytes.data() + offset, std::streamsize(n));
+                offset += n;
+            }
+            if (found != mNodes.end() && k != found->second.sizes.size())
+                throw std::logic_error("LeafStream::write: the tree lacks leaves this stream wrote");
+        }
+}
+
+std::uint64_t LeafStream::takenLeaves() const
+{
+    std::lock_guard<std::mutex> lock(mMutex);
+    return mTaken;
+}
+
+std::uint64_t LeafStream::bytes() const
+{
+    std::lock_guard<std::mutex> lock(mMutex);
+    return mBytes;
+}
+
+} // namespace lskit
