@@ -9,13 +9,16 @@
 #include "lskit/error.h"
 #include "lskit/leaf_stream.h"
 #include "lskit/scene.h"
+#include "lskit/shard.h"
 #include "lskit/vdb_bytes.h"
 #include "lskit/vdb_io.h"
+#include "lskit/vdb_merge.h"
 
 #include <gtest/gtest.h>
 #include <openvdb/openvdb.h>
 
 #include <cstring>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 
@@ -79,6 +82,41 @@ TEST(LeafStream, TheFileIsTheOneWrittenFromTheValues)
                 EXPECT_EQ(std::memcmp(gotSeekable.data(), expectedSeekable.data(), gotSeekable.size()), 0);
                 EXPECT_TRUE(s.grid->tree().hasSameTopology(plain->tree()));
             }
+    }
+}
+
+TEST(LeafStream, PiecesAreThePiecesWrittenFromTheValues)
+{
+    // A piece is built in boxes around its nodes and keeps some of their nodes (shard.h): the
+    // stream keeps the bytes of those it keeps. Around the origin the union spans 8 root nodes,
+    // and 3 pieces cut inside them. Each piece's file (seekable) and its split form (an MPI
+    // rank's head and leaves) are the bytes written from the values.
+    lskit::initializeOpenVdb();
+    const lskit::Scene scene = lskit::parseScene(sceneText(kUnion, 0.01), "s.json");
+    const int n = 3;
+    const lskit::ShardPlan plan = lskit::planShards(scene, n);
+    lskit::VdbWriteOptions wo;
+    wo.seekable = true;
+    for (int i = 0; i < n; ++i) {
+        SCOPED_TRACE("piece " + std::to_string(i));
+        const openvdb::FloatGrid::Ptr plain = lskit::buildShard(scene, plan, {i, n}, "key");
+        lskit::LeafStream stream(wo, lskit::bandBackground(scene.voxelSize, scene.halfWidth));
+        const openvdb::FloatGrid::Ptr g = lskit::buildShard(scene, plan, {i, n}, "key", nullptr, 0, 0, {}, {}, stream.sink());
+        stream.bind(*g);
+        EXPECT_GT(stream.takenLeaves(), 0u);
+        lskit::VdbWriteOptions streamed = wo;
+        streamed.leaves = &stream;
+        const lskit::VdbBytes expected = lskit::writeVdbBytes({plain}, {}, wo);
+        const lskit::VdbBytes got = lskit::writeVdbBytes({g}, {}, streamed);
+        ASSERT_EQ(got.size(), expected.size());
+        EXPECT_EQ(std::memcmp(got.data(), expected.data(), got.size()), 0);
+        const lskit::SplitPiece a = lskit::writeSplitPiece({plain}, wo), b = lskit::writeSplitPiece({g}, streamed);
+        ASSERT_EQ(b.head.size(), a.head.size());
+        EXPECT_EQ(std::memcmp(b.head.data(), a.head.data(), a.head.size()), 0);
+        std::ostringstream la, lb;
+        a.leaves.at(0)(la);
+        b.leaves.at(0)(lb);
+        EXPECT_TRUE(la.str() == lb.str()) << la.str().size() << " vs " << lb.str().size() << " bytes of leaves";
     }
 }
 

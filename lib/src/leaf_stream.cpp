@@ -6,6 +6,7 @@
 #include <openvdb/io/io.h>
 
 #include <ostream>
+#include <set>
 #include <stdexcept>
 #include <streambuf>
 
@@ -48,8 +49,21 @@ RasterSettings::NodeFn LeafStream::sink()
 
 void LeafStream::bind(const openvdb::FloatGrid& grid)
 {
+    std::set<const Int1*> live;
+    for (auto top = grid.tree().root().cbeginChildOn(); top; ++top)
+        for (auto mid = top->cbeginChildOn(); mid; ++mid) live.insert(&*mid);
     std::lock_guard<std::mutex> lock(mMutex);
     mTree = &grid.baseTree();
+    mTaken = mBytes = 0;
+    for (auto it = mNodes.begin(); it != mNodes.end();) {
+        if (!live.count(it->first)) {
+            it = mNodes.erase(it);
+            continue;
+        }
+        mTaken += it->second.sizes.size();
+        mBytes += it->second.bytes.size();
+        ++it;
+    }
 }
 
 bool LeafStream::holds(const openvdb::FloatGrid& grid) const
@@ -85,7 +99,7 @@ void LeafStream::take(Int1& node)
     std::lock_guard<std::mutex> lock(mMutex);
     mTaken += taken;
     mBytes += nb.bytes.size();
-    mNodes[node.origin()] = std::move(nb);
+    mNodes[&node] = std::move(nb);
 }
 
 bool LeafStream::matches(const openvdb::FloatGrid& grid, std::uint32_t flags) const
@@ -101,7 +115,7 @@ void LeafStream::write(const openvdb::FloatTree& tree, std::ostream& os, bool ha
     // in offset order.
     for (auto top = tree.root().cbeginChildOn(); top; ++top)
         for (auto mid = top->cbeginChildOn(); mid; ++mid) {
-            const auto found = mNodes.find(mid->origin());
+            const auto found = mNodes.find(&*mid);
             std::size_t k = 0, offset = 0;
             for (auto leaf = mid->cbeginChildOn(); leaf; ++leaf) {
                 if (!leaf->buffer().empty()) {

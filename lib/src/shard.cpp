@@ -19,6 +19,7 @@
 #include <openvdb/tools/LevelSetSphere.h>
 #include <openvdb/tools/Prune.h>
 #include <memory>
+#include <stdexcept>
 #include <variant>
 
 namespace lskit {
@@ -614,7 +615,8 @@ void requirePlanFor(const ShardPlan& plan, const ShardSpec& spec)
 /// builds it (unions in one pass even where a leaf crosses the box's faces: build_piece.h); a
 /// SceneError without a location is given the scene file's.
 openvdb::FloatGrid::Ptr buildGroup(const Scene& scene, const BuildGroup& group, double vs, double hw,
-                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress, BuildStats* stats)
+                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress, BuildStats* stats,
+                                   RasterSettings::NodeFn nodeDone)
 {
     RasterSettings s;
     s.voxelSize = vs;
@@ -622,6 +624,7 @@ openvdb::FloatGrid::Ptr buildGroup(const Scene& scene, const BuildGroup& group, 
     s.domain = group.domain;
     s.interrupted = std::move(interrupted);
     s.progress = std::move(progress);
+    s.nodeDone = std::move(nodeDone);
     try {
         return detail::buildLevelSetPiece(scene.shape, s, scene.domain ? *scene.domain : Bounds::infinite(), stats);
     } catch (const SceneError& e) {
@@ -634,10 +637,12 @@ openvdb::FloatGrid::Ptr buildGroup(const Scene& scene, const BuildGroup& group, 
 
 openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, const ShardSpec& spec, const std::string& settingsKey,
                                    BuildStats* stats, double vsOverride, double hwOverride,
-                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress)
+                                   std::function<bool()> interrupted, RasterSettings::ProgressFn progress,
+                                   RasterSettings::NodeFn nodeDone)
 {
     const double vs = resolved(vsOverride, scene.voxelSize), hw = resolved(hwOverride, scene.halfWidth);
     requirePlanFor(plan, spec);
+    if (nodeDone && !buildsInOnePass(scene)) throw std::invalid_argument("buildShard: nodeDone for a scene not built in one pass");
     const std::vector<BuildGroup> groups = buildGroups(scene, plan, spec.index, vs, hw);
     openvdb::FloatGrid::Ptr out;
     BuildStats local;
@@ -645,7 +650,7 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, co
         const float bg = float(hw * vs); // (the background every build of the scene has)
         for (const BuildGroup& group : groups) {
             BuildStats part;
-            const openvdb::FloatGrid::Ptr g = buildGroup(scene, group, vs, hw, interrupted, progress, &part);
+            const openvdb::FloatGrid::Ptr g = buildGroup(scene, group, vs, hw, interrupted, progress, &part, nodeDone);
             if (interrupted && interrupted()) break;
             local.leafShapes = part.leafShapes;
             local.csgOperations = part.csgOperations;
@@ -718,7 +723,7 @@ openvdb::GridPtrVec deriveShardGrids(const Scene& scene, const ShardPlan& plan, 
             }
     };
     for (const BuildGroup& group : buildGroups(scene, plan, spec.index, vs, sourceBand)) {
-        const openvdb::FloatGrid::Ptr g = buildGroup(scene, group, vs, sourceBand, interrupted, {}, nullptr);
+        const openvdb::FloatGrid::Ptr g = buildGroup(scene, group, vs, sourceBand, interrupted, {}, nullptr, {});
         if (interrupted && interrupted()) throw Interrupted();
         if (g->activeVoxelCount() == 0) continue; // (computeOperators refuses an empty level set)
         g->setName(piece.getName()); // (the derived grids' lskit_source_grid)

@@ -452,8 +452,8 @@ private:
         grid.writeTopology(os);
         if (mSeekable) gd.setBlockPos(os.tellp());
         if (const auto* fg = dynamic_cast<const FloatGrid*>(&grid)) {
-            if (streamed) streamed->write(fg->tree(), os, fg->saveFloatAsHalf());
-            else if (mLeafHook) mLeafHook(*fg, os, gridMeta); // (vdb_archive.h: writeVdbBytesWith)
+            if (mLeafHook) mLeafHook(*fg, os, gridMeta); // (vdb_archive.h: writeVdbBytesWith; it takes streamed leaves too)
+            else if (streamed) streamed->write(fg->tree(), os, fg->saveFloatAsHalf());
             else writeLeafBuffers(*fg, os, gridMeta);
         } else {
             grid.writeBuffers(os);

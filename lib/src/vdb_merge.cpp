@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "lskit/vdb_merge.h"
+#include "lskit/leaf_stream.h"
 
 #include "lskit/content_uuid.h"
 #include "lskit/error.h"
@@ -19,6 +20,7 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <stdexcept>
 #include <sstream>
 
 namespace lskit {
@@ -581,6 +583,7 @@ SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOpti
         std::uint32_t compression = 0;
         const void* background = nullptr;
         io::StreamMetadata::Ptr meta;
+        const LeafStream* streamed = nullptr; // (VdbWriteOptions::leaves, when they are this grid's)
     };
     std::vector<std::shared_ptr<LeafState>> states;
     SplitPiece piece;
@@ -591,6 +594,11 @@ SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOpti
                                                st->compression = io::getDataCompression(os);
                                                st->background = io::getGridBackgroundValuePtr(os);
                                                st->meta = meta;
+                                               if (options.leaves && options.leaves->holds(grid)) {
+                                                   if (!options.leaves->matches(grid, st->compression))
+                                                       throw std::logic_error("writeSplitPiece: the leaves were streamed with other write options");
+                                                   st->streamed = options.leaves;
+                                               }
                                                states.push_back(std::move(st));
                                            });
     // The hook ran for the float grids, in file order.
@@ -621,7 +629,8 @@ SplitPiece writeSplitPiece(const openvdb::GridCPtrVec& grids, const VdbWriteOpti
             io::setDataCompression(os, st->compression);
             io::setGridBackgroundValuePtr(os, st->background);
             io::setStreamMetadataPtr(os, st->meta, /*transfer=*/false);
-            if (consumeTrees) writeLeafBuffersConsuming(*st->grid, os, st->meta);
+            if (st->streamed) st->streamed->write(st->grid->tree(), os, st->grid->saveFloatAsHalf());
+            else if (consumeTrees) writeLeafBuffersConsuming(*st->grid, os, st->meta);
             else detail::writeFloatLeafBuffers(*st->grid, os, st->meta);
         });
     }

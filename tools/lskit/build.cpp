@@ -239,6 +239,18 @@ openvdb::GridCPtrVec pieceFileGrids(const BuildOptions& o, const Scene& scene, c
     return out;
 }
 
+/// The leaf stream for a piece's level set (leaf_stream.h), when the piece's file holds only it
+/// (no derived grid or fog reads its values) and the scene is one rasterizer pass; else null.
+std::shared_ptr<LeafStream> pieceLeafStream(const BuildOptions& o, const Scene& scene)
+{
+    if (!o.outputs.grids.empty() || o.fog || !buildsInOnePass(scene)) return nullptr;
+    VdbWriteOptions wo;
+    wo.codec = parseVdbCodec(o.codec);
+    wo.half = o.half;
+    const double vs = o.voxelSize > 0 ? o.voxelSize : scene.voxelSize, hw = o.halfWidth > 0 ? o.halfWidth : scene.halfWidth;
+    return std::make_shared<LeafStream>(wo, bandBackground(vs, hw));
+}
+
 /// lskit build --shard I/N: piece I of N (shard.h), written in the seekable layout for the merge.
 int runShardBuild(const BuildOptions& o, const Common& c)
 {
@@ -258,14 +270,17 @@ int runShardBuild(const BuildOptions& o, const Common& c)
     BuildStats stats;
     const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
     const ShardPlan plan = planShards(scene, spec.count, o.voxelSize, o.halfWidth);
-    openvdb::FloatGrid::Ptr grid =
-        buildShard(scene, plan, spec, key, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
+    const std::shared_ptr<LeafStream> streamed = pieceLeafStream(o, scene);
+    openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, spec, key, &stats, o.voxelSize, o.halfWidth, interruptRequested,
+                                              onProgress, streamed ? streamed->sink() : RasterSettings::NodeFn());
+    if (streamed) streamed->bind(*grid);
     if (interruptRequested()) throw Interrupted();
     const openvdb::GridCPtrVec grids = pieceFileGrids(o, scene, plan, spec, grid);
     VdbWriteOptions wo;
     wo.codec = codec;
     wo.half = o.half;
     wo.seekable = true;
+    wo.leaves = streamed.get();
     WriteHooks hooks;
     hooks.interrupted = interruptRequested;
     if (bar.enabled()) hooks.progress = [&bar](double f) { bar.update(f, "write"); };
@@ -363,8 +378,11 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
                 onProgress = [&bar, i, &plan](double f, const char*) {
                     bar.update((i + f) / plan.count, ("piece " + std::to_string(i + 1) + "/" + std::to_string(plan.count)).c_str());
                 };
-            openvdb::FloatGrid::Ptr grid =
-                buildShard(scene, plan, {i, plan.count}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, onProgress);
+            std::shared_ptr<LeafStream> streamed = pieceLeafStream(o, scene);
+            openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, {i, plan.count}, key, nullptr, o.voxelSize, o.halfWidth,
+                                                      interruptRequested, onProgress,
+                                                      streamed ? streamed->sink() : RasterSettings::NodeFn());
+            if (streamed) streamed->bind(*grid);
             if (interruptRequested()) throw Interrupted();
             voxels += grid->activeVoxelCount();
             openvdb::GridCPtrVec grids = pieceFileGrids(o, scene, plan, {i, plan.count}, grid);
@@ -372,9 +390,12 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
             trackStagingFile(path, true);
             WriteHooks hooks;
             hooks.interrupted = interruptRequested;
+            wo.leaves = streamed.get();
             writeVdb(path, grids, openvdb::MetaMap(), wo, hooks);
+            wo.leaves = nullptr;
             grids.clear();
             grid.reset();
+            streamed.reset();
             releaseFreedMemory();
         }
         if (bar.enabled()) bar.update(0.99, "merge");
@@ -540,6 +561,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
     };
     RankTimeline timeline;
+    std::shared_ptr<LeafStream> streamed; // (before the piece: its leaf writers read it)
     SplitPiece piece; // this rank's piece: its head in memory, its leaves still to write
     double voxels = 0, buildSeconds = 0, serializeSeconds = 0;
     int code = 0;
@@ -576,8 +598,10 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         }
         const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
         timeline.mark("plan");
-        openvdb::FloatGrid::Ptr grid =
-            buildShard(scene, plan, {world.rank, world.size}, key, nullptr, o.voxelSize, o.halfWidth, interruptRequested, {});
+        streamed = pieceLeafStream(o, scene);
+        openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, {world.rank, world.size}, key, nullptr, o.voxelSize, o.halfWidth,
+                                                  interruptRequested, {}, streamed ? streamed->sink() : RasterSettings::NodeFn());
+        if (streamed) streamed->bind(*grid);
         if (interruptRequested()) throw Interrupted();
         timeline.mark("build");
         voxels = double(grid->activeVoxelCount());
@@ -588,6 +612,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         wo.codec = parseVdbCodec(o.codec);
         wo.half = o.half;
         wo.seekable = true;
+        wo.leaves = streamed.get(); // (the leaves' bytes, written as the rasterizer made them)
         // (Its leaf writers hold the trees; on a rank > 0 they free them as they go: the blocks
         // its leaves are sent from then reuse the trees' memory rather than fresh pages.)
         piece = writeSplitPiece(grids, wo, world.rank != 0);

@@ -16,7 +16,8 @@
 //
 // Leaves without active voxels keep their values (a level set's pruning reads them: tiles take
 // their sign) and are written from them. Only a grid whose nodes are final as the rasterizer
-// finishes them can be streamed: buildsInOnePass() (build.h) says which.
+// finishes them can be streamed: buildsInOnePass() (build.h) says which; a piece of one
+// (buildShard(), shard.h) keeps some of the nodes of its boxes' builds, the same objects.
 #pragma once
 
 #include "lskit/rasterize.h"
@@ -48,7 +49,10 @@ public:
     void take(RasterSettings::Int1Node& node);
 
     /// Names the grid built with this stream (its tree: shallow copies share it), the one whose
-    /// leaf buffers writeVdb() then takes from here.
+    /// leaf buffers writeVdb() then takes from here, and drops the bytes of nodes the build made
+    /// and did not keep (a piece's margins: shard.h). The nodes are known by their address, which
+    /// they keep when a piece takes them over; a node made later at a freed node's address
+    /// replaces its bytes.
     void bind(const openvdb::FloatGrid& grid);
     /// Whether `grid`'s tree is the bound one.
     bool holds(const openvdb::FloatGrid& grid) const;
@@ -76,7 +80,7 @@ private:
     float mBackground;
     bool mHalf;
     mutable std::mutex mMutex;
-    std::map<openvdb::Coord, NodeBytes> mNodes; ///< by the 128³ node's origin
+    std::map<const RasterSettings::Int1Node*, NodeBytes> mNodes; ///< by the 128³ node
     std::uint64_t mTaken = 0, mBytes = 0;
     const openvdb::TreeBase* mTree = nullptr; ///< bind()'s
 };

@@ -93,11 +93,15 @@ openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardSpec& spec, co
 
 /// buildShard() with `plan` = planShards(scene, spec.count, voxelSize, halfWidth) made by the
 /// caller (who needed it already: the MPI build's memory check, the out-of-core build); throws
-/// InputError when the plan is not for spec.count pieces.
+/// InputError when the plan is not for spec.count pieces. `nodeDone` (RasterSettings::nodeDone,
+/// only for a scene that buildsInOnePass(), else std::invalid_argument) gets the 128³ nodes of
+/// every box's build, those the piece keeps (the same objects: a LeafStream knows them by their
+/// address) and those of its margins it drops.
 openvdb::FloatGrid::Ptr buildShard(const Scene& scene, const ShardPlan& plan, const ShardSpec& spec,
                                    const std::string& settingsKey, BuildStats* stats = nullptr,
                                    double voxelSizeOverride = 0, double halfWidthOverride = 0,
-                                   std::function<bool()> interrupted = {}, RasterSettings::ProgressFn progress = {});
+                                   std::function<bool()> interrupted = {}, RasterSettings::ProgressFn progress = {},
+                                   RasterSettings::NodeFn nodeDone = {});
 
 /// Voxels beyond a piece's nodes that its build still computes (so that nothing a node of the
 /// piece holds depends on where the build's domain was cut): what smooth blends' widened bands,
