@@ -8,7 +8,6 @@
 #include <ostream>
 #include <set>
 #include <stdexcept>
-#include <streambuf>
 
 namespace lskit {
 
@@ -16,24 +15,6 @@ namespace {
 
 using Int1 = RasterSettings::Int1Node;
 using Leaf = openvdb::FloatTree::LeafNodeType;
-
-/// An append-only stream buffer over a byte vector.
-struct VectorBuf : std::streambuf {
-    explicit VectorBuf(std::vector<char>& v) : bytes(v) {}
-    std::vector<char>& bytes;
-
-protected:
-    std::streamsize xsputn(const char* s, std::streamsize n) override
-    {
-        bytes.insert(bytes.end(), s, s + n);
-        return n;
-    }
-    int_type overflow(int_type c) override
-    {
-        if (!traits_type::eq_int_type(c, traits_type::eof())) bytes.push_back(traits_type::to_char_type(c));
-        return traits_type::not_eof(c);
-    }
-};
 
 } // namespace
 
@@ -78,8 +59,8 @@ void LeafStream::take(Int1& node)
     std::size_t reserve = 0;
     for (auto it = node.cbeginChildOn(); it; ++it)
         if (!it->isInactive()) reserve += std::size_t(it->onVoxelCount()) * (mHalf ? 2 : 4) + 192;
-    nb.bytes.reserve(reserve);
-    VectorBuf buf(nb.bytes);
+    detail::ByteVectorBuf buf;
+    buf.bytes.reserve(reserve);
     std::ostream os(&buf);
     // The state the archive gives the stream of a level set's leaf buffers (vdb_io.cpp).
     openvdb::io::setDataCompression(os, mFlags);
@@ -88,14 +69,15 @@ void LeafStream::take(Int1& node)
     for (auto it = node.beginChildOn(); it; ++it) {
         Leaf& leaf = *it;
         if (leaf.isInactive()) continue; // (pruning reads its values)
-        const std::size_t before = nb.bytes.size();
+        const std::size_t before = buf.bytes.size();
         leaf.writeBuffers(os, mHalf);
-        nb.sizes.push_back(std::uint32_t(nb.bytes.size() - before));
+        nb.sizes.push_back(std::uint32_t(buf.bytes.size() - before));
         Leaf::Buffer none(openvdb::PartialCreate(), mBackground); // no values
         leaf.swap(none);                                          // (the values freed with `none`)
         ++taken;
     }
     if (!os) throw std::bad_alloc();
+    nb.bytes = std::move(buf.bytes);
     std::lock_guard<std::mutex> lock(mMutex);
     mTaken += taken;
     mBytes += nb.bytes.size();

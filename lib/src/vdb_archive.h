@@ -12,9 +12,29 @@
 #include <cstdint>
 #include <functional>
 #include <iosfwd>
+#include <streambuf>
 #include <string>
+#include <vector>
 
 namespace lskit::detail {
+
+/// An append-only stream buffer over a byte vector (which keeps its capacity when cleared): the
+/// bytes of leaf buffers serialized into memory (the parallel writer's chunks, leaf_stream.h).
+struct ByteVectorBuf : std::streambuf {
+    std::vector<char> bytes;
+
+protected:
+    std::streamsize xsputn(const char* s, std::streamsize n) override
+    {
+        bytes.insert(bytes.end(), s, s + n);
+        return n;
+    }
+    int_type overflow(int_type c) override
+    {
+        if (!traits_type::eq_int_type(c, traits_type::eof())) bytes.push_back(traits_type::to_char_type(c));
+        return traits_type::not_eof(c);
+    }
+};
 
 /// io::Archive's protected header functions, opened up.
 class ArchiveGlue : public openvdb::io::Archive {

@@ -281,22 +281,7 @@ std::uint32_t codecFlags(VdbCodec c)
     return COMPRESS_BLOSC | COMPRESS_ACTIVE_MASK;
 }
 
-/// An append-only stream buffer over a byte vector that keeps its capacity when cleared.
-struct ChunkBuf : std::streambuf {
-    std::vector<char> bytes;
-
-protected:
-    std::streamsize xsputn(const char* s, std::streamsize n) override
-    {
-        bytes.insert(bytes.end(), s, s + n);
-        return n;
-    }
-    int_type overflow(int_type c) override
-    {
-        if (!traits_type::eq_int_type(c, traits_type::eof())) bytes.push_back(traits_type::to_char_type(c));
-        return traits_type::not_eof(c);
-    }
-};
+using ChunkBuf = detail::ByteVectorBuf;
 
 /// OpenVDB's non-seekable archive format (what io::Stream writes, less the optional
 /// file_delayed_load grid metadata), with one difference in how it is produced: the leaf buffers of float grids, which are independent records written in tree
