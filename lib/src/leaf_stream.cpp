@@ -98,18 +98,24 @@ void LeafStream::write(const openvdb::FloatTree& tree, std::ostream& os, bool ha
     for (auto top = tree.root().cbeginChildOn(); top; ++top)
         for (auto mid = top->cbeginChildOn(); mid; ++mid) {
             const auto found = mNodes.find(&*mid);
-            std::size_t k = 0, offset = 0;
+            // The taken leaves' records in runs (a whole node's in one write, mostly: large
+            // writes go to the file without the stream's buffer).
+            std::size_t k = 0, offset = 0, runStart = 0;
+            const auto flush = [&] {
+                if (offset > runStart) os.write(found->second.bytes.data() + runStart, std::streamsize(offset - runStart));
+                runStart = offset;
+            };
             for (auto leaf = mid->cbeginChildOn(); leaf; ++leaf) {
                 if (!leaf->buffer().empty()) {
+                    if (found != mNodes.end()) flush();
                     leaf->writeBuffers(os, half);
                     continue;
                 }
                 if (found == mNodes.end() || k >= found->second.sizes.size())
                     throw std::logic_error("LeafStream::write: a leaf without values whose bytes this stream does not hold");
-                const std::uint32_t n = found->second.sizes[k++];
-                os.write(found->second.bytes.data() + offset, std::streamsize(n));
-                offset += n;
+                offset += found->second.sizes[k++];
             }
+            if (found != mNodes.end()) flush();
             if (found != mNodes.end() && k != found->second.sizes.size())
                 throw std::logic_error("LeafStream::write: the tree lacks leaves this stream wrote");
         }
