@@ -193,6 +193,31 @@ TEST(LeafStream, BuildsInOnePassSaysWhichScenesCanStream)
     EXPECT_FALSE(onePass(kUnion, R"("domain": {"min": [-1, -1, -1], "max": [0, 1, 1]})"));
 }
 
+TEST(LeafStream, ItPaysWhereLeavesAreMostlyInactive)
+{
+    // A narrow band around a surface fills about 40 % of its leaves; small particles whose bands
+    // cover their neighbourhood fill nearly all of them, and streaming them would keep about as
+    // many bytes as values.
+    const auto pays = [](const std::string& shape) { return lskit::leafStreamPays(lskit::parseScene(sceneText(shape, 0.01), "s.json")); };
+    EXPECT_TRUE(pays(kSphere));
+    EXPECT_TRUE(pays(kUnion));
+    std::string centers;
+    for (int i = 0; i < 8; ++i) // (5 voxels apart: every voxel of the cloud is within 3 of a sphere)
+        for (int j = 0; j < 8; ++j)
+            for (int k = 0; k < 8; ++k)
+                centers += std::string(centers.empty() ? "" : ", ") + "[" + std::to_string(0.05 * i) + ", " + std::to_string(0.05 * j) + ", " +
+                           std::to_string(0.05 * k) + "]";
+    const std::string dense = R"({"type": "spheres", "radius": 0.02, "centers": [)" + centers + "]}";
+    EXPECT_FALSE(pays(dense));
+    const lskit::Scene scene = lskit::parseScene(sceneText(dense, 0.01), "s.json");
+    EXPECT_TRUE(lskit::buildsInOnePass(scene)) << "it could stream; it does not pay";
+    const openvdb::FloatGrid::Ptr g = lskit::buildScene(scene);
+    EXPECT_GT(double(g->activeVoxelCount()), 0.5 * 512 * double(g->tree().leafCount()))
+        << g->activeVoxelCount() << " active voxels in " << g->tree().leafCount() << " leaves: the estimate's verdict should hold";
+    // Not a one-pass scene: never.
+    EXPECT_FALSE(pays(R"({"type": "difference", "children": [{"type": "sphere", "radius": 0.5}, {"type": "sphere", "radius": 0.2}]})"));
+}
+
 TEST(LeafStream, WhatCannotStreamIsRefused)
 {
     lskit::initializeOpenVdb();

@@ -2,6 +2,8 @@
 #include "lskit/leaf_stream.h"
 
 #include "vdb_archive.h"
+#include "lskit/build.h"
+#include "lskit/estimate.h"
 
 #include <openvdb/io/io.h>
 
@@ -119,6 +121,13 @@ void LeafStream::write(const openvdb::FloatTree& tree, std::ostream& os, bool ha
             if (found != mNodes.end() && k != found->second.sizes.size())
                 throw std::logic_error("LeafStream::write: the tree lacks leaves this stream wrote");
         }
+}
+
+bool leafStreamPays(const Scene& scene, double voxelSizeOverride, double halfWidthOverride)
+{
+    if (!buildsInOnePass(scene)) return false;
+    const BuildEstimate e = estimateScene(scene, voxelSizeOverride, halfWidthOverride);
+    return e.leaves > 0 && e.activeVoxels <= 0.5 * 512 * e.leaves;
 }
 
 std::uint64_t LeafStream::takenLeaves() const

@@ -240,10 +240,10 @@ openvdb::GridCPtrVec pieceFileGrids(const BuildOptions& o, const Scene& scene, c
 }
 
 /// The leaf stream for a piece's level set (leaf_stream.h), when the piece's file holds only it
-/// (no derived grid or fog reads its values) and the scene is one rasterizer pass; else null.
+/// (no derived grid or fog reads its values) and streaming pays (leafStreamPays()); else null.
 std::shared_ptr<LeafStream> pieceLeafStream(const BuildOptions& o, const Scene& scene)
 {
-    if (!o.outputs.grids.empty() || o.fog || !buildsInOnePass(scene)) return nullptr;
+    if (!o.outputs.grids.empty() || o.fog || !leafStreamPays(scene, o.voxelSize, o.halfWidth)) return nullptr;
     VdbWriteOptions wo;
     wo.codec = parseVdbCodec(o.codec);
     wo.half = o.half;
@@ -798,15 +798,16 @@ int runBuild(const BuildOptions& o, const Common& c)
     RasterSettings::ProgressFn onProgress;
     if (bar.enabled()) onProgress = [&bar](double f, const char* step) { bar.update(f, step); };
     // When the .vdb's level set is all the build makes (no derived grid, fog, mesh, preview or
-    // NanoVDB file reads its values) and the rasterizer's nodes are the result, the leaves are
-    // written for the file as they are made and keep only their masks (leaf_stream.h).
+    // NanoVDB file reads its values), the rasterizer's nodes are the result and their leaves are
+    // sparse enough for it to pay, the leaves are written for the file as they are made and keep
+    // only their masks (leaf_stream.h).
     VdbWriteOptions writeOptions;
     writeOptions.codec = parseVdbCodec(o.codec);
     writeOptions.half = o.half;
     const double vs = o.voxelSize > 0 ? o.voxelSize : scene.voxelSize, hw = o.halfWidth > 0 ? o.halfWidth : scene.halfWidth;
     std::shared_ptr<LeafStream> streamed;
     if (prepared.ops.empty() && !o.fog && o.outputs.mesh.empty() && o.outputs.preview.empty() && o.nanovdb.empty() &&
-        buildsInOnePass(scene))
+        leafStreamPays(scene, o.voxelSize, o.halfWidth))
         streamed = std::make_shared<LeafStream>(writeOptions, bandBackground(vs, hw));
     openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress,
                                               streamed ? streamed->sink() : RasterSettings::NodeFn());

@@ -21,6 +21,7 @@
 #pragma once
 
 #include "lskit/rasterize.h"
+#include "lskit/scene.h"
 #include "lskit/vdb_io.h"
 
 #include <openvdb/openvdb.h>
@@ -84,5 +85,15 @@ private:
     std::uint64_t mTaken = 0, mBytes = 0;
     const openvdb::TreeBase* mTree = nullptr; ///< bind()'s
 };
+
+/// Whether building `scene` (with the overrides of buildScene(), ≤ 0: the scene's) through a
+/// LeafStream pays: the scene builds in one pass (buildsInOnePass()) and its leaves are estimated
+/// (estimateScene()) at most half active, so that the bytes kept are at most about half the
+/// values they replace (about 4 bytes an active voxel against 2 KiB a leaf). Denser leaves keep
+/// nearly as many bytes as values, and the write then copies them into the file with no
+/// compression left to overlap that serial copy: 1,000,000 overlapping particles (94 % of their
+/// leaves' voxels active) took 1.82–1.84 s and 713 MiB written from the values, 2.10–2.27 s and
+/// 730 MiB streamed.
+bool leafStreamPays(const Scene& scene, double voxelSizeOverride = 0, double halfWidthOverride = 0);
 
 } // namespace lskit
