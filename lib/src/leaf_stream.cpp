@@ -125,9 +125,12 @@ void LeafStream::write(const openvdb::FloatTree& tree, std::ostream& os, bool ha
 
 bool leafStreamPays(const Scene& scene, double voxelSizeOverride, double halfWidthOverride)
 {
-    if (!buildsInOnePass(scene)) return false;
-    const BuildEstimate e = estimateScene(scene, voxelSizeOverride, halfWidthOverride);
-    return e.leaves > 0 && e.activeVoxels <= 0.5 * 512 * e.leaves;
+    return buildsInOnePass(scene) && leafStreamPays(scene, estimateScene(scene, voxelSizeOverride, halfWidthOverride));
+}
+
+bool leafStreamPays(const Scene& scene, const BuildEstimate& e)
+{
+    return buildsInOnePass(scene) && e.leaves > 0 && e.activeVoxels <= 0.5 * Leaf::SIZE * e.leaves;
 }
 
 std::uint64_t LeafStream::takenLeaves() const

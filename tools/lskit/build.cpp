@@ -97,9 +97,10 @@ std::string describeEstimate(const BuildEstimate& e)
 /// Runs before anything is allocated: prints the estimate for --dry-run (returns true: stop
 /// there), or throws InputError (exit 2) when the estimate exceeds the limit.
 /// `overVerdict`: what --dry-run says of a build over the limit (default: that it is refused).
-bool checkLimits(const LimitOptions& l, const Scene& scene, double vs, double hw, const std::string& overVerdict = "")
+/// `e`: estimateScene() of the scene with the build's overrides (computed once per build: it costs
+/// ~0.04 s for a million spheres).
+bool checkLimits(const LimitOptions& l, const Scene& scene, const BuildEstimate& e, const std::string& overVerdict = "")
 {
-    const BuildEstimate e = estimateScene(scene, vs, hw);
     const MemoryLimit limit = memoryLimit(l);
     const bool over = limit.bytes > 0 && e.peakBytes > limit.bytes;
     if (l.dryRun) {
@@ -241,9 +242,10 @@ openvdb::GridCPtrVec pieceFileGrids(const BuildOptions& o, const Scene& scene, c
 
 /// The leaf stream for a piece's level set (leaf_stream.h), when the piece's file holds only it
 /// (no derived grid or fog reads its values) and streaming pays (leafStreamPays()); else null.
-std::shared_ptr<LeafStream> pieceLeafStream(const BuildOptions& o, const Scene& scene)
+/// `e`: the build's estimateScene().
+std::shared_ptr<LeafStream> pieceLeafStream(const BuildOptions& o, const Scene& scene, const BuildEstimate& e)
 {
-    if (!o.outputs.grids.empty() || o.fog || !leafStreamPays(scene, o.voxelSize, o.halfWidth)) return nullptr;
+    if (!o.outputs.grids.empty() || o.fog || !leafStreamPays(scene, e)) return nullptr;
     VdbWriteOptions wo;
     wo.codec = parseVdbCodec(o.codec);
     wo.half = o.half;
@@ -262,7 +264,8 @@ int runShardBuild(const BuildOptions& o, const Common& c)
         throw InputError("--shard builds a piece of the level set (with --grids and --fog): --mesh, --preview and --nanovdb "
                          "are not available for pieces (make them from the merged file)");
     const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
-    if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth)) return 0;
+    const BuildEstimate estimate = estimateScene(scene, o.voxelSize, o.halfWidth);
+    if (checkLimits(o.limits, scene, estimate)) return 0;
     const VdbCodec codec = parseVdbCodec(o.codec);
     ProgressBar bar(ProgressBar::shouldShow(c.quiet));
     RasterSettings::ProgressFn onProgress;
@@ -270,7 +273,7 @@ int runShardBuild(const BuildOptions& o, const Common& c)
     BuildStats stats;
     const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
     const ShardPlan plan = planShards(scene, spec.count, o.voxelSize, o.halfWidth);
-    const std::shared_ptr<LeafStream> streamed = pieceLeafStream(o, scene);
+    const std::shared_ptr<LeafStream> streamed = pieceLeafStream(o, scene, estimate);
     openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, spec, key, &stats, o.voxelSize, o.halfWidth, interruptRequested,
                                               onProgress, streamed ? streamed->sink() : RasterSettings::NodeFn());
     if (streamed) streamed->bind(*grid);
@@ -306,9 +309,8 @@ int runShardBuild(const BuildOptions& o, const Common& c)
 /// pieces (shard.h) each of whose estimates fits it, or nothing when the whole build fits (or
 /// cannot be split: checkLimits() then refuses it as before). Throws InputError when even one
 /// root node's piece would exceed the limit.
-std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene)
+std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene, const BuildEstimate& e)
 {
-    const BuildEstimate e = estimateScene(scene, o.voxelSize, o.halfWidth);
     const MemoryLimit limit = memoryLimit(o.limits);
     if (limit.bytes <= 0 || !(e.peakBytes > limit.bytes) || !std::isfinite(e.peakBytes) || e.peakBytes > 1e300)
         return std::nullopt;
@@ -351,7 +353,7 @@ std::optional<ShardPlan> outOfCorePlan(const BuildOptions& o, const Scene& scene
 
 /// Builds the pieces of `plan` one at a time into piece files beside the output and merges them
 /// into the output (byte-identical to the in-memory build); the piece files are removed.
-int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene, const ShardPlan& plan)
+int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene, const ShardPlan& plan, const BuildEstimate& estimate)
 {
     const auto t0 = std::chrono::steady_clock::now();
     requireExtension("--output", o.output, {".vdb"});
@@ -378,7 +380,7 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
                 onProgress = [&bar, i, &plan](double f, const char*) {
                     bar.update((i + f) / plan.count, ("piece " + std::to_string(i + 1) + "/" + std::to_string(plan.count)).c_str());
                 };
-            std::shared_ptr<LeafStream> streamed = pieceLeafStream(o, scene);
+            std::shared_ptr<LeafStream> streamed = pieceLeafStream(o, scene, estimate);
             openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, {i, plan.count}, key, nullptr, o.voxelSize, o.halfWidth,
                                                       interruptRequested, onProgress,
                                                       streamed ? streamed->sink() : RasterSettings::NodeFn());
@@ -598,7 +600,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         }
         const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
         timeline.mark("plan");
-        streamed = pieceLeafStream(o, scene);
+        streamed = pieceLeafStream(o, scene, e);
         openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, {world.rank, world.size}, key, nullptr, o.voxelSize, o.halfWidth,
                                                   interruptRequested, {}, streamed ? streamed->sink() : RasterSettings::NodeFn());
         if (streamed) streamed->bind(*grid);
@@ -767,20 +769,22 @@ int runBuild(const BuildOptions& o, const Common& c)
     if (!o.output.empty()) requireExtension("--output", o.output, {".vdb"});
     const PreparedOutputs prepared = prepareOutputs(o.outputs);
     const Scene scene = loadScene(o.scene, [](const std::string& p) { return readMesh(p); });
+    const BuildEstimate estimate = estimateScene(scene, o.voxelSize, o.halfWidth); // (once: the checks and the stream's choice use it)
     if (!o.limits.dryRun)
-        if (const std::optional<ShardPlan> plan = outOfCorePlan(o, scene)) return runOutOfCoreBuild(o, c, scene, *plan);
+        if (const std::optional<ShardPlan> plan = outOfCorePlan(o, scene, estimate))
+            return runOutOfCoreBuild(o, c, scene, *plan, estimate);
     // --dry-run over the limit says what the build would do: go out of core, or be refused and why.
     std::string overVerdict;
     if (o.limits.dryRun) {
         try {
-            if (const std::optional<ShardPlan> plan = outOfCorePlan(o, scene))
+            if (const std::optional<ShardPlan> plan = outOfCorePlan(o, scene, estimate))
                 overVerdict = "over the limit: the build would go out of core, in " + std::to_string(plan->count)
                               + " pieces built one at a time and streamed into the one output";
         } catch (const InputError& e) {
             overVerdict = std::string("the build would be refused: ") + e.what();
         }
     }
-    if (checkLimits(o.limits, scene, o.voxelSize, o.halfWidth, overVerdict)) return 0;
+    if (checkLimits(o.limits, scene, estimate, overVerdict)) return 0;
     // Every output path is checked before any work, and the files are committed together at the
     // end: all of them, or none (an existing output keeps its bytes when a later one fails).
     OutputSet outputs;
@@ -807,7 +811,7 @@ int runBuild(const BuildOptions& o, const Common& c)
     const double vs = o.voxelSize > 0 ? o.voxelSize : scene.voxelSize, hw = o.halfWidth > 0 ? o.halfWidth : scene.halfWidth;
     std::shared_ptr<LeafStream> streamed;
     if (prepared.ops.empty() && !o.fog && o.outputs.mesh.empty() && o.outputs.preview.empty() && o.nanovdb.empty() &&
-        leafStreamPays(scene, o.voxelSize, o.halfWidth))
+        leafStreamPays(scene, estimate))
         streamed = std::make_shared<LeafStream>(writeOptions, bandBackground(vs, hw));
     openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress,
                                               streamed ? streamed->sink() : RasterSettings::NodeFn());

@@ -20,6 +20,7 @@
 // (buildShard(), shard.h) keeps some of the nodes of its boxes' builds, the same objects.
 #pragma once
 
+#include "lskit/estimate.h"
 #include "lskit/rasterize.h"
 #include "lskit/scene.h"
 #include "lskit/vdb_io.h"
@@ -95,5 +96,7 @@ private:
 /// leaves' voxels active) took 1.82–1.84 s and 713 MiB written from the values, 2.10–2.27 s and
 /// 730 MiB streamed.
 bool leafStreamPays(const Scene& scene, double voxelSizeOverride = 0, double halfWidthOverride = 0);
+/// The same with the scene's estimate (estimateScene() with the build's overrides) made already.
+bool leafStreamPays(const Scene& scene, const BuildEstimate& estimate);
 
 } // namespace lskit
