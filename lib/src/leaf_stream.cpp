@@ -67,7 +67,6 @@ void LeafStream::take(Int1& node)
     // The state the archive gives the stream of a level set's leaf buffers (vdb_io.cpp).
     openvdb::io::setDataCompression(os, mFlags);
     openvdb::io::setGridBackgroundValuePtr(os, &mBackground);
-    std::uint64_t taken = 0;
     for (auto it = node.beginChildOn(); it; ++it) {
         Leaf& leaf = *it;
         if (leaf.isInactive()) continue; // (pruning reads its values)
@@ -76,14 +75,11 @@ void LeafStream::take(Int1& node)
         nb.sizes.push_back(std::uint32_t(buf.bytes.size() - before));
         Leaf::Buffer none(openvdb::PartialCreate(), mBackground); // no values
         leaf.swap(none);                                          // (the values freed with `none`)
-        ++taken;
     }
     if (!os) throw std::bad_alloc();
     nb.bytes = std::move(buf.bytes);
     std::lock_guard<std::mutex> lock(mMutex);
-    mTaken += taken;
-    mBytes += nb.bytes.size();
-    mNodes[&node] = std::move(nb);
+    mNodes[&node] = std::move(nb); // (the totals are the kept nodes', counted by bind())
 }
 
 bool LeafStream::matches(const openvdb::FloatGrid& grid, std::uint32_t flags) const
@@ -123,15 +119,18 @@ void LeafStream::write(const openvdb::FloatTree& tree, std::ostream& os, bool ha
         }
 }
 
+namespace {
+/// Leaves at most half active, by the estimate.
+bool sparseLeaves(const BuildEstimate& e) { return e.leaves > 0 && e.activeVoxels <= 0.5 * Leaf::SIZE * e.leaves; }
+} // namespace
+
 bool leafStreamPays(const Scene& scene, double voxelSizeOverride, double halfWidthOverride)
 {
-    return buildsInOnePass(scene) && leafStreamPays(scene, estimateScene(scene, voxelSizeOverride, halfWidthOverride));
+    // (The estimate only for a scene that could stream.)
+    return buildsInOnePass(scene) && sparseLeaves(estimateScene(scene, voxelSizeOverride, halfWidthOverride));
 }
 
-bool leafStreamPays(const Scene& scene, const BuildEstimate& e)
-{
-    return buildsInOnePass(scene) && e.leaves > 0 && e.activeVoxels <= 0.5 * Leaf::SIZE * e.leaves;
-}
+bool leafStreamPays(const Scene& scene, const BuildEstimate& e) { return buildsInOnePass(scene) && sparseLeaves(e); }
 
 std::uint64_t LeafStream::takenLeaves() const
 {

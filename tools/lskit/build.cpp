@@ -240,12 +240,14 @@ openvdb::GridCPtrVec pieceFileGrids(const BuildOptions& o, const Scene& scene, c
     return out;
 }
 
-/// The leaf stream for a piece's level set (leaf_stream.h), when the piece's file holds only it
-/// (no derived grid or fog reads its values) and streaming pays (leafStreamPays()); else null.
-/// `e`: the build's estimateScene().
-std::shared_ptr<LeafStream> pieceLeafStream(const BuildOptions& o, const Scene& scene, const BuildEstimate& e)
+/// The leaf stream for the build's level set (leaf_stream.h), when its `.vdb` is all the build
+/// writes from its values (no derived grid, fog, mesh, preview or NanoVDB file reads them) and
+/// streaming pays (leafStreamPays()); else null. `e`: the build's estimateScene().
+std::shared_ptr<LeafStream> leafStreamFor(const BuildOptions& o, const Scene& scene, const BuildEstimate& e)
 {
-    if (!o.outputs.grids.empty() || o.fog || !leafStreamPays(scene, e)) return nullptr;
+    if (!o.outputs.grids.empty() || o.fog || !o.outputs.mesh.empty() || !o.outputs.preview.empty() || !o.nanovdb.empty() ||
+        !leafStreamPays(scene, e))
+        return nullptr;
     VdbWriteOptions wo;
     wo.codec = parseVdbCodec(o.codec);
     wo.half = o.half;
@@ -273,7 +275,7 @@ int runShardBuild(const BuildOptions& o, const Common& c)
     BuildStats stats;
     const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
     const ShardPlan plan = planShards(scene, spec.count, o.voxelSize, o.halfWidth);
-    const std::shared_ptr<LeafStream> streamed = pieceLeafStream(o, scene, estimate);
+    const std::shared_ptr<LeafStream> streamed = leafStreamFor(o, scene, estimate);
     openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, spec, key, &stats, o.voxelSize, o.halfWidth, interruptRequested,
                                               onProgress, streamed ? streamed->sink() : RasterSettings::NodeFn());
     if (streamed) streamed->bind(*grid);
@@ -380,7 +382,7 @@ int runOutOfCoreBuild(const BuildOptions& o, const Common& c, const Scene& scene
                 onProgress = [&bar, i, &plan](double f, const char*) {
                     bar.update((i + f) / plan.count, ("piece " + std::to_string(i + 1) + "/" + std::to_string(plan.count)).c_str());
                 };
-            std::shared_ptr<LeafStream> streamed = pieceLeafStream(o, scene, estimate);
+            std::shared_ptr<LeafStream> streamed = leafStreamFor(o, scene, estimate);
             openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, {i, plan.count}, key, nullptr, o.voxelSize, o.halfWidth,
                                                       interruptRequested, onProgress,
                                                       streamed ? streamed->sink() : RasterSettings::NodeFn());
@@ -600,7 +602,7 @@ int runMpiBuild(const BuildOptions& o, const Common& c, const mpi::World& world)
         }
         const std::string key = shardKey(scene, o.voxelSize, o.halfWidth, writeOptionWords(o));
         timeline.mark("plan");
-        streamed = pieceLeafStream(o, scene, e);
+        streamed = leafStreamFor(o, scene, e);
         openvdb::FloatGrid::Ptr grid = buildShard(scene, plan, {world.rank, world.size}, key, nullptr, o.voxelSize, o.halfWidth,
                                                   interruptRequested, {}, streamed ? streamed->sink() : RasterSettings::NodeFn());
         if (streamed) streamed->bind(*grid);
@@ -801,18 +803,8 @@ int runBuild(const BuildOptions& o, const Common& c)
     ProgressBar bar(ProgressBar::shouldShow(c.quiet));
     RasterSettings::ProgressFn onProgress;
     if (bar.enabled()) onProgress = [&bar](double f, const char* step) { bar.update(f, step); };
-    // When the .vdb's level set is all the build makes (no derived grid, fog, mesh, preview or
-    // NanoVDB file reads its values), the rasterizer's nodes are the result and their leaves are
-    // sparse enough for it to pay, the leaves are written for the file as they are made and keep
-    // only their masks (leaf_stream.h).
-    VdbWriteOptions writeOptions;
-    writeOptions.codec = parseVdbCodec(o.codec);
-    writeOptions.half = o.half;
-    const double vs = o.voxelSize > 0 ? o.voxelSize : scene.voxelSize, hw = o.halfWidth > 0 ? o.halfWidth : scene.halfWidth;
-    std::shared_ptr<LeafStream> streamed;
-    if (prepared.ops.empty() && !o.fog && o.outputs.mesh.empty() && o.outputs.preview.empty() && o.nanovdb.empty() &&
-        leafStreamPays(scene, estimate))
-        streamed = std::make_shared<LeafStream>(writeOptions, bandBackground(vs, hw));
+    // The leaves written for the file as they are made, where that pays (leafStreamFor()).
+    const std::shared_ptr<LeafStream> streamed = leafStreamFor(o, scene, estimate);
     openvdb::FloatGrid::Ptr grid = buildScene(scene, &stats, o.voxelSize, o.halfWidth, interruptRequested, onProgress,
                                               streamed ? streamed->sink() : RasterSettings::NodeFn());
     if (streamed) streamed->bind(*grid);
@@ -836,7 +828,8 @@ int runBuild(const BuildOptions& o, const Common& c)
     }
     // --- file options (file conventions, issue 5; write speed, issue 7) ---
     LevelSetFileOptions fo;
-    fo.vdb = writeOptions;
+    fo.vdb.codec = parseVdbCodec(o.codec);
+    fo.vdb.half = o.half;
     fo.vdb.leaves = streamed.get();
     fo.fog = o.fog;
     const openvdb::GridCPtrVec out = levelSetFileGrids(grids, fo);

@@ -68,7 +68,8 @@ public:
     /// missing (a tree that is not the one built with this stream).
     void write(const openvdb::FloatTree& tree, std::ostream& os, bool half) const;
 
-    /// Leaves whose values were freed (each 2 KiB less than LeafNode::memUsage() counts with them).
+    /// Leaves of the bound grid whose values were freed (each 2 KiB less than LeafNode::memUsage()
+    /// counts with them); 0 before bind().
     std::uint64_t takenLeaves() const;
     /// The bytes held for them.
     std::uint64_t bytes() const;
